@@ -1,0 +1,120 @@
+"""The result of a closed-loop run: time series and metrics.
+
+Plots and exports take a :class:`Result` as input; the numerical core never imports matplotlib
+or meshcat. All arrays are sampled at the logging instants ``t`` (every ``log_every``-th control
+sample).
+
+Frames and units: joint quantities are in joint coordinates (angles [rad] for revolute joints,
+[m] for prismatic); task quantities are in the world frame of the robot's base (Pinocchio's
+universe frame), positions in [m], velocities in [m/s] (and [rad/s] for the angular part of a
+pose task).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Scalar figures of a run (the ``summary.json`` contract of DESIGN.md).
+
+    Attributes:
+        field_error_rms: RMS of ||v(y) - ydot|| over the last half of the run [m/s].
+        field_error_max: maximum of ||v(y) - ydot|| over the last half [m/s].
+        field_error_initial: ||v(y) - ydot|| at t = 0 [m/s].
+        contour_error_rms: RMS of the distance from y to the desired curve over the last half [m].
+        contour_error_max: maximum of that distance over the last half [m].
+        convergence_time: first time after which the field error stays below the convergence
+            threshold (5 % of the field's nominal speed) until the end [s]; ``None`` if never.
+        torque_peak: max |tau_i| over the run, per joint [N m] (or [N] for prismatic joints).
+        torque_chatter: standard deviation of the sample-to-sample torque change, per joint [N m].
+        joint_drift: max |q_i(t) - q_i(0)| over the run, per joint [rad] (self-motion indicator).
+        joint_limits_violated: names of joints that left their position limits.
+        saturated_fraction: fraction of control samples in which a torque was clipped.
+        wall_time: wall-clock duration of the simulation [s].
+        real_time_factor: simulated time / wall time (> 1 is faster than real time).
+        diverged: whether the run was stopped by the divergence monitor.
+    """
+
+    field_error_rms: float
+    field_error_max: float
+    field_error_initial: float
+    contour_error_rms: float
+    contour_error_max: float
+    convergence_time: float | None
+    torque_peak: list[float]
+    torque_chatter: list[float]
+    joint_drift: list[float]
+    joint_limits_violated: list[str]
+    saturated_fraction: float
+    wall_time: float
+    real_time_factor: float
+    diverged: bool
+
+    def as_dict(self) -> dict[str, Any]:
+        """Return the metrics as a JSON-ready mapping."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass
+class Result:
+    """Time series of a closed-loop run (N logged samples, n joints, task dimension m).
+
+    Attributes:
+        t: time [s], shape (N,).
+        q: joint positions of the plant (true, not measured), shape (N, n).
+        qd: joint velocities of the plant, shape (N, n).
+        q_meas: joint positions as the controller saw them (after the sensor), shape (N, n).
+        y: task coordinates h(q), shape (N, ny) (ny = m for position tasks; 12 for a pose task:
+            position [m] then the rotation matrix row-major).
+        ydot: task velocity J(q) qd, shape (N, m) [m/s] (angular part [rad/s] for pose tasks).
+        v: desired field velocity v(y), shape (N, m).
+        omega_d: desired joint velocity (15), shape (N, n) [rad/s].
+        xi: the estimator's velocity-error signal xi = omega_d - vartheta (20), shape (N, n).
+        tau: applied joint torques, shape (N, n) [N m].
+        distance: distance from the task position to the desired curve, shape (N,) [m].
+        robot: robot name.
+        joint_names: the n controlled joints.
+        task_axes: names of the task coordinates.
+        field_type: the field's ``type``.
+        metrics: the figures of the run (filled by the loop when the run ends).
+        diverged: whether the run stopped on divergence.
+        message: why it stopped early, or "" if it ran to the end.
+        scenario: the resolved scenario mapping the run came from (may be empty).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    q_meas: np.ndarray
+    y: np.ndarray
+    ydot: np.ndarray
+    v: np.ndarray
+    omega_d: np.ndarray
+    xi: np.ndarray
+    tau: np.ndarray
+    distance: np.ndarray
+    robot: str = ""
+    joint_names: tuple[str, ...] = ()
+    task_axes: tuple[str, ...] = ()
+    field_type: str = ""
+    metrics: Metrics | None = None
+    diverged: bool = False
+    message: str = ""
+    scenario: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def field_error(self) -> np.ndarray:
+        """||v(y) - ydot|| at every logged sample, shape (N,) [m/s]."""
+        return np.linalg.norm(self.v - self.ydot, axis=1)
+
+    @property
+    def task_position(self) -> np.ndarray:
+        """The position part of y, shape (N, min(ny, 3)) [m]."""
+        return self.y[:, : min(self.y.shape[1], 3)]
+
+    SERIES = ("t", "q", "qd", "q_meas", "y", "ydot", "v", "omega_d", "xi", "tau", "distance")
