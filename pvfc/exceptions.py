@@ -111,3 +111,12 @@ class DivergenceError(SimulationError):
 
 class SweepError(PvfcError):
     """Problem setting up a parameter sweep (grid syntax, keys, output file)."""
+
+
+# --- visualisation -------------------------------------------------------------------------
+class VizError(PvfcError):
+    """Plots or the animation cannot be produced.
+
+    E.g. an inconsistent :class:`~pvfc.result.Result`, an unusable robot model, a missing
+    browser, an output file that cannot be written.
+    """

@@ -77,6 +77,8 @@ class Result:
         xi: the estimator's velocity-error signal xi = omega_d - vartheta (20), shape (N, n).
         tau: applied joint torques, shape (N, n) [N m].
         distance: distance from the task position to the desired curve, shape (N,) [m].
+        p_world: end-effector position in the world frame, shape (N, 3) [m] (``None`` if the
+            producer did not record it).
         robot: robot name.
         joint_names: the n controlled joints.
         task_axes: names of the task coordinates.
@@ -98,6 +100,7 @@ class Result:
     xi: np.ndarray
     tau: np.ndarray
     distance: np.ndarray
+    p_world: np.ndarray | None = None
     robot: str = ""
     joint_names: tuple[str, ...] = ()
     task_axes: tuple[str, ...] = ()
@@ -117,4 +120,6 @@ class Result:
         """The position part of y, shape (N, min(ny, 3)) [m]."""
         return self.y[:, : min(self.y.shape[1], 3)]
 
-    SERIES = ("t", "q", "qd", "q_meas", "y", "ydot", "v", "omega_d", "xi", "tau", "distance")
+    SERIES = (
+        "t", "q", "qd", "q_meas", "y", "ydot", "v", "omega_d", "xi", "tau", "distance", "p_world",
+    )

@@ -1,0 +1,416 @@
+"""The position-only hierarchical velocity field controller, eqs. (15), (19)-(20).
+
+Two loops, as in the paper:
+
+1. **Kinematic control** (15): omega_d(q) = J(q)^+ v(y(q)), with the damped right pseudoinverse of
+   :mod:`pvfc.dls` (exactly J^T (J J^T)^-1 away from singularities). For redundant arms an optional
+   null-space term pulls towards a posture: omega_d += (I - J^+ J) k_N (q_posture - q); with
+   undamped J^+ it keeps J omega_d = v.
+2. **Joint velocity loop** (19)::
+
+       tau = M(q) omega_d*' + C(q, omega_d) omega_d + g(q) + K_v tanh(xi) + F_v omega_d
+
+   with xi = omega_d - vartheta (20) from an estimator (:mod:`pvfc.estimators`; the paper's filter
+   (23)-(24) by default) and the desired acceleration evaluated along omega_d, not along a measured
+   velocity (none is measured)::
+
+       omega_d*' = Jdot(q, omega_d)^+ v + J^+ (dv/dy) ydot_d,     ydot_d = J omega_d
+
+   (the paper writes v for ydot_d; they are equal wherever J^+ is undamped, and J omega_d is the
+   exact derivative of omega_d(q) along qdot = omega_d otherwise). The feedforward
+   M a + C(q, w) w + g is one RNEA call at (q, omega_d, omega_d*') (``torque_path="rnea"``, the
+   default) or the explicit M, C, g of the paper (``"explicit"``); both agree to rounding.
+
+The public step has the shape of a real-time loop callback (libfranka): :meth:`reset` once with
+the first measurement, then :meth:`step` with each new joint position measurement and the time
+since the last one; it returns the torque to apply. Positions are the only measurement: a velocity
+passed to :meth:`step` is handed to the estimator and read only by the ideal ``velocity``
+reference estimator.
+
+Units: joint positions [rad], velocities [rad/s], torques [N m] (or [m], [m/s], [N] for prismatic
+joints); task positions [m] and velocities [m/s] in the robot's world frame (angular part of a pose
+task [rad/s], world-aligned).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, NamedTuple
+
+import numpy as np
+
+from pvfc.dls import Damping, damped_gram
+from pvfc.estimators import Estimator, positive_gain
+from pvfc.exceptions import (
+    ConfigError,
+    ControllerError,
+    InvalidGainError,
+    NonFiniteInputError,
+    NotResetError,
+    ShapeError,
+    TaskSpecError,
+)
+
+TorquePath = Literal["rnea", "explicit"]
+JdotPinv = Literal["analytic", "finite_difference"]
+
+#: step along omega_d for the finite-difference J^+ derivative [rad]; ~cbrt(machine eps), the
+#: optimum of truncation O(delta^2) against rounding O(eps/delta) for central differences.
+FD_STEP = 6e-6
+
+
+class KinematicState(NamedTuple):
+    """The kinematic control (15) at one configuration (see :meth:`VelocityFieldController.resolve`).
+
+    Attributes:
+        y: task coordinates h(q), shape (ny,) [m] (pose: position then rotation row-major).
+        J: task Jacobian, shape (m, n), LOCAL_WORLD_ALIGNED rows.
+        v: field velocity v(y), shape (m,) [m/s].
+        Jv: field Jacobian dv/dy (along the task velocity), shape (m, m) [1/s].
+        G: damped inverse Gram matrix (J J^T + lambda^2 I)^-1, shape (m, m).
+        u: G v, shape (m,).
+        z: null-space target velocity k_N (q_posture - q), shape (n,), or None.
+        omega_d: desired joint velocity (15), shape (n,) [rad/s].
+        sigma_min: smallest singular value of J [m].
+        lambda2: damping lambda^2 in use [m^2].
+        dlambda2_coef: see :class:`pvfc.dls.Gram`.
+        u_min: eigenvector of J J^T for sigma_min^2 (None when undamped).
+    """
+
+    y: np.ndarray
+    J: np.ndarray
+    v: np.ndarray
+    Jv: np.ndarray
+    G: np.ndarray
+    u: np.ndarray
+    z: np.ndarray | None
+    omega_d: np.ndarray
+    sigma_min: float
+    lambda2: float
+    dlambda2_coef: float
+    u_min: np.ndarray | None
+
+
+class StepOutput(NamedTuple):
+    """What one controller step computes (all at the measured q).
+
+    Attributes:
+        tau: torque to apply, shape (n,) [N m], after saturation if enabled.
+        omega_d: desired joint velocity (15), shape (n,) [rad/s].
+        omega_d_dot: desired joint acceleration omega_d*' (after (20)), shape (n,) [rad/s^2].
+        v: field velocity v(y), shape (m,) [m/s].
+        y: task coordinates h(q), shape (ny,) [m].
+        xi: estimator signal xi = omega_d - vartheta (20), shape (n,) [rad/s].
+        tau_feedforward: M omega_d*' + C(q, omega_d) omega_d + g, shape (n,) [N m].
+        saturated: whether any torque was clipped at its limit.
+        sigma_min: smallest singular value of J [m] (distance to a singularity).
+        lambda2: pseudoinverse damping in use [m^2] (0: the exact J^+).
+    """
+
+    tau: np.ndarray
+    omega_d: np.ndarray
+    omega_d_dot: np.ndarray
+    v: np.ndarray
+    y: np.ndarray
+    xi: np.ndarray
+    tau_feedforward: np.ndarray
+    saturated: bool
+    sigma_min: float
+    lambda2: float
+
+
+class VelocityFieldController:
+    """The paper's controller (15), (19)-(20) for any n-DOF arm and any field.
+
+    Args:
+        robot: a :class:`pvfc.robot.Robot` (supplies h, J, Jdot, M, C, g, RNEA, F_v, limits).
+        field: a :class:`pvfc.fields.Field` of the robot's task dimension.
+        estimator: the source of xi (e.g. :class:`pvfc.estimators.PositionFilter`).
+        Kv: velocity-loop gain K_v, scalar or diagonal (n,) [N m] (the paper: 5).
+        damping: pseudoinverse damping schedule (:class:`pvfc.dls.Damping`; epsilon = 0 disables).
+        torque_path: ``"rnea"`` (one RNEA call, default) or ``"explicit"`` (M, C, g).
+        jdot_pinv: ``"analytic"`` (from Pinocchio's Jdot along omega_d, default) or
+            ``"finite_difference"`` (central differences of J^+ along omega_d).
+        friction: the controller's model of the viscous friction F_v, (n,) [N m s/rad];
+            default the robot's. ``0`` drops the F_v omega_d term.
+        torque_limit: ``None`` (no saturation), ``"effort"`` (the robot's effort limits) or
+            per-joint limits (n,) [N m].
+        nullspace_gain: k_N [1/s] of the posture term (redundant arms); ``None`` disables it.
+        posture: the posture q_posture [rad] (default the robot's reference posture q_ref).
+
+    Raises:
+        InvalidGainError: non-positive or non-finite gains; TaskSpecError: field and robot task
+        dimensions differ; ConfigError: unknown option values.
+    """
+
+    def __init__(
+        self,
+        robot,
+        field,
+        estimator: Estimator,
+        Kv: float | np.ndarray = 5.0,
+        *,
+        damping: Damping | tuple[float, float] = Damping(),
+        torque_path: TorquePath = "rnea",
+        jdot_pinv: JdotPinv = "analytic",
+        friction: float | np.ndarray | None = None,
+        torque_limit: str | float | np.ndarray | None = None,
+        nullspace_gain: float | None = None,
+        posture: np.ndarray | None = None,
+    ) -> None:
+        self.robot = robot
+        self.field = field
+        self.n = n = int(robot.n)
+        self.m = int(robot.m)
+        if int(field.dim) != self.m or int(field.ny) != int(robot.ny):
+            raise TaskSpecError(
+                f"field '{getattr(field, 'type_name', type(field).__name__)}' has dimension "
+                f"{field.dim} (y of length {field.ny}) but the robot's task "
+                f"{''.join(robot.task.axes)} has m = {self.m} (y of length {robot.ny}); "
+                "choose a field of the task's dimension or another robot.task"
+            )
+        if estimator.n != n:
+            raise ShapeError(f"estimator is for {estimator.n} joints, robot has {n}")
+        self.estimator = estimator
+        self.Kv = positive_gain(Kv, n, "controller.Kv")
+        self.damping = Damping(*damping).validated()
+        if torque_path not in ("rnea", "explicit"):
+            raise ConfigError(
+                f"controller.torque_path: unknown {torque_path!r}; valid: 'rnea', 'explicit'"
+            )
+        if jdot_pinv not in ("analytic", "finite_difference"):
+            raise ConfigError(
+                f"controller.jdot_pinv: unknown {jdot_pinv!r}; valid: 'analytic', "
+                "'finite_difference'"
+            )
+        self.torque_path: TorquePath = torque_path
+        self.jdot_pinv: JdotPinv = jdot_pinv
+        fv = robot.F_v if friction is None else friction
+        fv = np.broadcast_to(np.asarray(fv, dtype=float), (n,)).copy()
+        if not np.all(np.isfinite(fv)) or np.any(fv < 0):
+            raise InvalidGainError(f"controller.friction must be finite and >= 0; got {fv}")
+        self.F_v = fv
+        self._use_friction = bool(np.any(fv))
+        self.torque_limit = self._torque_limit(torque_limit)
+        if nullspace_gain is not None:
+            k = float(nullspace_gain)
+            if not math.isfinite(k) or k <= 0:
+                raise InvalidGainError(
+                    f"controller.nullspace_gain must be > 0 [1/s] (or null to disable); got {k}"
+                )
+            if n <= self.m:
+                raise ConfigError(
+                    f"controller.nullspace_gain: the robot has no redundancy (n = {n} joints, "
+                    f"task dimension m = {self.m}); remove the posture term"
+                )
+            self.nullspace_gain: float | None = k
+            p = robot.q_ref if posture is None else posture
+            self.posture = self._vector(p, "controller.posture")
+        else:
+            self.nullspace_gain = None
+            self.posture = None
+        self._ws = robot.workspace()
+        self._I = np.eye(n)
+        self._q_shape = (n,)
+        self._ready = False
+
+    # ------------------------------------------------------------------ helpers
+    def _vector(self, value, name: str) -> np.ndarray:
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (self.n,):
+            raise ShapeError(f"{name} must have shape ({self.n},); got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise NonFiniteInputError(f"{name} has non-finite entries: {arr.tolist()}")
+        return arr
+
+    def _torque_limit(self, spec) -> np.ndarray | None:
+        if spec is None:
+            return None
+        if isinstance(spec, str):
+            if spec != "effort":
+                raise ConfigError(
+                    f"controller.torque_limit: unknown {spec!r}; valid: null, 'effort' or "
+                    "per-joint limits [N m]"
+                )
+            lim = np.asarray(self.robot.effort_limit, dtype=float)
+        else:
+            lim = np.broadcast_to(np.asarray(spec, dtype=float), (self.n,)).copy()
+        if np.any(~(lim > 0)):
+            raise InvalidGainError(
+                f"controller.torque_limit must be > 0 on every joint [N m]; got {lim.tolist()}"
+            )
+        return lim
+
+    def _check_q(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != self._q_shape:
+            raise ShapeError(
+                f"joint positions must have shape ({self.n},) [rad]; got shape {q.shape}"
+            )
+        if not math.isfinite(q.sum()):
+            raise NonFiniteInputError(f"joint positions contain NaN or inf: {q.tolist()}")
+        return q
+
+    # ------------------------------------------------------------------ the two loops
+    def resolve(self, q: np.ndarray) -> KinematicState:
+        """Kinematic control (15) at joint positions q [rad]: omega_d and what it was made of.
+
+        Runs one forward-kinematics + Jacobian pass on the controller's workspace; the
+        workspace then holds q for :meth:`torque`.
+        """
+        ws = self._ws
+        y, J = ws.kinematics(q)
+        v, Jv = self.field.velocity_and_jacobian(y)
+        gram = damped_gram(J, self.damping)
+        G = gram.G
+        u = G @ v
+        omega_d = J.T @ u
+        z = None
+        if self.nullspace_gain is not None:
+            z = self.nullspace_gain * (self.posture - q)
+            omega_d = omega_d + z - J.T @ (G @ (J @ z))
+        return KinematicState(
+            y, J, v, Jv, G, u, z, omega_d, gram.sigma_min, gram.lambda2, gram.dlambda2_coef,
+            gram.u_min,
+        )
+
+    def desired_acceleration(self, q: np.ndarray, k: KinematicState) -> np.ndarray:
+        """omega_d*' = Jdot(q, omega_d)^+ v + J^+ (dv/dy) J omega_d (+ null-space terms).
+
+        Must follow :meth:`resolve` at the same q (uses the workspace's q).
+
+        Returns:
+            Desired joint acceleration, shape (n,) [rad/s^2].
+        """
+        J, G, wd = k.J, k.G, k.omega_d
+        Jdot = self._ws.jacobian_dot(wd)
+        ydot_d = J @ wd
+        if self.jdot_pinv == "analytic":
+            lam2dot = 0.0
+            if k.dlambda2_coef != 0.0:
+                um = k.u_min
+                lam2dot = k.dlambda2_coef * float(um @ (Jdot @ (J.T @ um)))
+
+            def pinv_dot(p: np.ndarray) -> np.ndarray:
+                g = G @ p
+                r = Jdot.T @ g
+                return r - J.T @ (G @ (Jdot @ (J.T @ g) + J @ r + lam2dot * g))
+
+        else:
+            Pdot = self._pinv_dot_fd(q, wd)
+
+            def pinv_dot(p: np.ndarray) -> np.ndarray:
+                return Pdot @ p
+
+        a = pinv_dot(k.v) + J.T @ (G @ (k.Jv @ ydot_d))
+        if k.z is not None:
+            z = k.z
+            zdot = -self.nullspace_gain * wd
+            # d/dt[(I - J^+ J) z] = -(Jdot^+ J + J^+ Jdot) z + (I - J^+ J) zdot
+            a = a - pinv_dot(J @ z) - J.T @ (G @ (Jdot @ z)) + zdot - J.T @ (G @ (J @ zdot))
+        return a
+
+    def _pinv_dot_fd(self, q: np.ndarray, wd: np.ndarray) -> np.ndarray:
+        speed = float(np.linalg.norm(wd))
+        if speed == 0.0:
+            return np.zeros((self.n, self.m))
+        d = wd / speed
+        plus = self.robot.jacobian(q + FD_STEP * d)
+        minus = self.robot.jacobian(q - FD_STEP * d)
+        P1 = plus.T @ damped_gram(plus, self.damping).G
+        P0 = minus.T @ damped_gram(minus, self.damping).G
+        return (P1 - P0) * (speed / (2.0 * FD_STEP))
+
+    def torque(
+        self, q: np.ndarray, k: KinematicState, xi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Joint velocity loop (19) at q given the kinematic state and the estimator's xi.
+
+        Returns:
+            (tau, tau_feedforward, omega_d_dot, saturated) with tau (n,) [N m].
+        """
+        a = self.desired_acceleration(q, k)
+        wd = k.omega_d
+        ws = self._ws
+        if self.torque_path == "rnea":
+            tau_ff = ws.rnea(wd, a).copy()
+        else:
+            tau_ff = ws.mass() @ a + ws.coriolis(wd) @ wd + ws.gravity()
+        tau = tau_ff + self.Kv * np.tanh(xi)
+        if self._use_friction:
+            tau += self.F_v * wd
+        saturated = False
+        lim = self.torque_limit
+        if lim is not None and np.any(np.abs(tau) > lim):
+            tau = np.clip(tau, -lim, lim)
+            saturated = True
+        if not math.isfinite(tau.sum()):
+            raise ControllerError(
+                f"the torque is not finite ({tau.tolist()}) at q = {q.tolist()}: check the field "
+                "and the robot model near this configuration"
+            )
+        return tau, tau_ff, a, saturated
+
+    # ------------------------------------------------------------------ real-time API
+    def reset(self, q0: np.ndarray, qdot0: np.ndarray | None = None) -> StepOutput:
+        """Start a run at the first measurement q0 [rad] and compute its torque (dt = 0).
+
+        Args:
+            q0: measured joint positions, shape (n,) [rad].
+            qdot0: the estimator's initial velocity estimate vartheta(0), shape (n,) [rad/s];
+                default zeros (robot at rest).
+
+        Returns:
+            The step output at q0 (the torque to apply until the next sample).
+        """
+        q0 = self._check_q(q0)
+        qd0 = np.zeros(self.n) if qdot0 is None else self._vector(qdot0, "qdot0")
+        k = self.resolve(q0)
+        self.estimator.reset(q0, k.omega_d, qd0)
+        self._ready = True
+        return self._finish(q0, k, 0.0, qd0)
+
+    def step(
+        self, q_measured: np.ndarray, dt: float, qdot_measured: np.ndarray | None = None
+    ) -> StepOutput:
+        """One control period: positions in, torque out.
+
+        Args:
+            q_measured: joint positions from the encoders, shape (n,) [rad].
+            dt: time since the previous call [s] (> 0; 0 repeats the last sample's estimate).
+            qdot_measured: measured joint velocities [rad/s], read only by the ``velocity``
+                reference estimator; every other estimator ignores it.
+
+        Returns:
+            The :class:`StepOutput` with the torque tau [N m] to hold until the next call.
+
+        Raises:
+            NotResetError: before :meth:`reset`; ShapeError / NonFiniteInputError: bad q or dt;
+            SingularityError: singular J with damping disabled.
+        """
+        if not self._ready:
+            raise NotResetError("call reset(q0) with the first measurement before step()")
+        q = self._check_q(q_measured)
+        if not (dt >= 0.0 and math.isfinite(dt)):
+            raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
+        return self._finish(q, self.resolve(q), dt, qdot_measured)
+
+    def _finish(self, q, k: KinematicState, dt: float, qdot) -> StepOutput:
+        xi = self.estimator.update(q, k.omega_d, dt, qdot)
+        tau, tau_ff, a, sat = self.torque(q, k, xi)
+        return StepOutput(
+            tau, k.omega_d, a, k.v, k.y.copy(), xi, tau_ff, sat, k.sigma_min, k.lambda2
+        )
+
+    # ------------------------------------------------------------------ offline helpers
+    def desired_velocity(self, q: np.ndarray) -> np.ndarray:
+        """omega_d(q) of (15) at joint positions q [rad], shape (n,) [rad/s]."""
+        return self.resolve(self._check_q(q)).omega_d.copy()
+
+    def feedforward(self, q: np.ndarray) -> np.ndarray:
+        """The model part of (19), M omega_d*' + C omega_d + g + F_v omega_d, at q [N m]."""
+        q = self._check_q(q)
+        k = self.resolve(q)
+        a = self.desired_acceleration(q, k)
+        tau = self._ws.rnea(k.omega_d, a).copy()
+        return tau + self.F_v * k.omega_d

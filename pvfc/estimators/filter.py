@@ -1,0 +1,131 @@
+"""The paper's position-only nonlinear filter, eqs. (23)-(24), and its discretizations.
+
+Continuous form (23)-(24), with state x in R^n and diagonal gain A > 0 [1/s]::
+
+    x' = tanh(omega_d - vartheta) - omega_d            (23)
+    vartheta = omega_d + A x + A q                     (24)
+
+so that xi = omega_d - vartheta = -A (x + q) and, along any motion, the error dynamics (26) hold:
+xi' = -A tanh(xi) + A omega_tilde with omega_tilde = omega_d - qdot. vartheta estimates qdot from
+positions only (no differentiation of q).
+
+Discrete forms at sample period T (selectable with ``discretization``):
+
+* ``"euler"``: forward Euler of (23) as written, x_{k+1} = x_k + T (tanh xi_k - omega_d,k).
+  Linearised, xi_{k+1} = (1 - a_i T) xi_k + ..., stable only for a_i T < 2; at a_i T = 1 it is
+  nearly the backward difference of q (xi - tanh xi ~ xi^3/3). Past a_i T = 2 the tanh keeps it
+  bounded, but xi chatters with an amplitude of order one.
+* ``"implicit"``: backward Euler of the error dynamics (26) with the measured increment,
+  xi_{k+1} + a_i T tanh(xi_{k+1}) = xi_k + a_i (T omega_d,k - (q_{k+1} - q_k)),
+  solved per joint by a safeguarded Newton iteration (the left side is strictly increasing, so the
+  solution is unique). The map xi_k -> xi_{k+1} is a contraction for every a_i T > 0: stable at
+  any sample rate. For small a_i T both forms agree to O(T^2) per step.
+
+Both forms use only q (and the controller's omega_d); neither reads a velocity.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar, Literal
+
+import numpy as np
+
+from pvfc.estimators.base import Estimator, positive_gain
+from pvfc.exceptions import ConfigError
+
+Discretization = Literal["euler", "implicit"]
+
+
+class PositionFilter(Estimator):
+    """The nonlinear position filter (23)-(24).
+
+    Args:
+        n: number of joints.
+        A: filter gain, a scalar or the diagonal of A (n,) [1/s] (the paper uses 1000).
+        discretization: ``"euler"`` (the paper's equations by forward Euler) or ``"implicit"``
+            (unconditionally stable; see the module docstring).
+        newton_tol: absolute tolerance of the implicit solve on xi [rad/s].
+    """
+
+    name: ClassVar[str] = "filter"
+
+    def __init__(
+        self,
+        n: int,
+        A: float | np.ndarray = 1000.0,
+        discretization: Discretization = "implicit",
+        newton_tol: float = 1e-13,
+    ) -> None:
+        super().__init__(n)
+        self.A = positive_gain(A, self.n, "estimator.A")
+        if discretization not in ("euler", "implicit"):
+            raise ConfigError(
+                f"estimator.discretization: unknown value {discretization!r}; "
+                "valid: 'euler', 'implicit'"
+            )
+        self.discretization: Discretization = discretization
+        self.newton_tol = float(newton_tol)
+        self.state_size = self.n
+        self._xi = np.zeros(self.n)
+        self._q = np.zeros(self.n)
+        self._wd = np.zeros(self.n)
+
+    # ----- discrete -------------------------------------------------------------------------
+    def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:
+        self._xi = omega_d0 - qdot0
+        self._q = q0.copy()
+        self._wd = omega_d0.copy()
+
+    @property
+    def state(self) -> np.ndarray:
+        """The filter state x of (23), shape (n,) [rad], at the last sample: x = -xi/A - q."""
+        return -self._xi / self.A - self._q
+
+    def _update(
+        self, q: np.ndarray, omega_d: np.ndarray, dt: float, qdot: np.ndarray | None
+    ) -> np.ndarray:
+        if dt > 0.0:
+            a = self.A
+            dq = q - self._q
+            if self.discretization == "euler":
+                # x_k = x_{k-1} + T (tanh xi_{k-1} - omega_d,k-1), xi_k = -A (x_k + q_k)
+                xi = self._xi - a * (dt * (np.tanh(self._xi) - self._wd) + dq)
+            else:
+                xi = self._solve_implicit(self._xi + a * (dt * self._wd - dq), a * dt)
+            self._xi = xi
+            self._q = q.copy()
+        # omega_d enters the next update (the input held over the coming period)
+        self._wd = omega_d.copy()
+        return self._xi.copy()
+
+    def _solve_implicit(self, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """Solve z + c tanh(z) = b per entry (c > 0), z between b/(1 + c) and b."""
+        lo = np.minimum(b, b / (1.0 + c))
+        hi = np.maximum(b, b / (1.0 + c))
+        z = b / (1.0 + c)
+        for _ in range(50):
+            t = np.tanh(z)
+            g = z + c * t - b
+            z_new = np.clip(z - g / (1.0 + c * (1.0 - t * t)), lo, hi)
+            if np.max(np.abs(z_new - z)) <= self.newton_tol:
+                return z_new
+            z = z_new
+        return z
+
+    # ----- continuous -----------------------------------------------------------------------
+    def initial_state(
+        self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray | None = None
+    ) -> np.ndarray:
+        """x(0) = -q(0) - A^-1 (omega_d(0) - qdot0), i.e. vartheta(0) = qdot0 (default 0)."""
+        qdot0 = np.zeros(self.n) if qdot0 is None else np.asarray(qdot0, dtype=float)
+        return -np.asarray(q0, float) - (np.asarray(omega_d0, float) - qdot0) / self.A
+
+    def xi(self, s: np.ndarray, q: np.ndarray, omega_d: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        """xi = omega_d - vartheta = -A (x + q), from (24)."""
+        return -self.A * (s + q)
+
+    def derivative(
+        self, s: np.ndarray, q: np.ndarray, omega_d: np.ndarray, xi: np.ndarray
+    ) -> np.ndarray:
+        """x' = tanh(xi) - omega_d, eq. (23)."""
+        return np.tanh(xi) - omega_d

@@ -1,0 +1,114 @@
+"""Reference estimators, so a comparison changes one part only.
+
+* :class:`MeasuredVelocity` (``velocity``): vartheta = qdot from a (simulated) tachometer: the
+  ideal reference, the only estimator that reads a velocity.
+* :class:`BackwardDifference` (``difference``): vartheta_k = (q_k - q_{k-1}) / T, plain numerical
+  differentiation (discrete only).
+* :class:`DirtyDerivative` (``dirty_derivative``): the linear first-order filter
+  vartheta = s a / (s + a) q, realised as z' = a (q - z), vartheta = a (q - z); discretized by
+  backward Euler, z_k = (z_{k-1} + a T q_k) / (1 + a T): stable at any rate, exact in steady state
+  on a ramp (vartheta = qdot), and the backward difference in the limit a T -> infinity. (A
+  zero-order-hold discretization would overestimate a ramp's slope by a factor ~ 1 + a T / 2.)
+
+Units: [rad], [rad/s], gains [1/s], times [s].
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from pvfc.estimators.base import Estimator, positive_gain
+from pvfc.exceptions import ConfigError, NonFiniteInputError
+
+
+class MeasuredVelocity(Estimator):
+    """vartheta = measured qdot (the ideal reference; needs a velocity sensor)."""
+
+    name: ClassVar[str] = "velocity"
+    needs_velocity: ClassVar[bool] = True
+
+    def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:
+        pass
+
+    def _update(
+        self, q: np.ndarray, omega_d: np.ndarray, dt: float, qdot: np.ndarray | None
+    ) -> np.ndarray:
+        if qdot is None:
+            raise ConfigError(
+                "estimator.type 'velocity' reads measured joint velocities, but step() got none "
+                "(pass qdot_measured, or choose 'filter', 'difference' or 'dirty_derivative')"
+            )
+        qdot = np.asarray(qdot, dtype=float)
+        if qdot.shape != (self.n,) or not np.all(np.isfinite(qdot)):
+            raise NonFiniteInputError(
+                f"qdot_measured must be {self.n} finite values [rad/s]; got {qdot!r}"
+            )
+        return omega_d - qdot
+
+    def xi(self, s: np.ndarray, q: np.ndarray, omega_d: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        """xi = omega_d - qdot."""
+        return omega_d - qdot
+
+
+class BackwardDifference(Estimator):
+    """vartheta_k = (q_k - q_{k-1}) / T (discrete only)."""
+
+    name: ClassVar[str] = "difference"
+
+    def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:
+        self._q = q0.copy()
+        self._theta = qdot0.copy()
+
+    def _update(
+        self, q: np.ndarray, omega_d: np.ndarray, dt: float, qdot: np.ndarray | None
+    ) -> np.ndarray:
+        if dt > 0.0:
+            self._theta = (q - self._q) / dt
+            self._q = q.copy()
+        return omega_d - self._theta
+
+
+class DirtyDerivative(Estimator):
+    """Linear first-order dirty derivative vartheta = s a/(s + a) q.
+
+    Args:
+        n: number of joints.
+        A: bandwidth a, scalar or (n,) [1/s].
+    """
+
+    name: ClassVar[str] = "dirty_derivative"
+
+    def __init__(self, n: int, A: float | np.ndarray = 1000.0) -> None:
+        super().__init__(n)
+        self.A = positive_gain(A, self.n, "estimator.A")
+        self.state_size = self.n
+
+    def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:
+        self._z = q0 - qdot0 / self.A
+
+    def _update(
+        self, q: np.ndarray, omega_d: np.ndarray, dt: float, qdot: np.ndarray | None
+    ) -> np.ndarray:
+        if dt > 0.0:
+            aT = self.A * dt
+            self._z = (self._z + aT * q) / (1.0 + aT)
+        return omega_d - self.A * (q - self._z)
+
+    def initial_state(
+        self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray | None = None
+    ) -> np.ndarray:
+        """z(0) = q(0) - qdot0 / a (vartheta(0) = qdot0, default 0)."""
+        qdot0 = np.zeros(self.n) if qdot0 is None else np.asarray(qdot0, dtype=float)
+        return np.asarray(q0, float) - qdot0 / self.A
+
+    def xi(self, s: np.ndarray, q: np.ndarray, omega_d: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        """xi = omega_d - a (q - z)."""
+        return omega_d - self.A * (q - s)
+
+    def derivative(
+        self, s: np.ndarray, q: np.ndarray, omega_d: np.ndarray, xi: np.ndarray
+    ) -> np.ndarray:
+        """z' = a (q - z)."""
+        return self.A * (q - s)

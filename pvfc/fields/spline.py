@@ -1,0 +1,337 @@
+"""A contour field through given points: a periodic cubic spline (``type: spline``)."""
+
+from __future__ import annotations
+
+import bisect
+import math
+from typing import Any
+
+import numpy as np
+
+from pvfc.exceptions import FieldDomainError, FieldParameterError
+from pvfc.fields._math import polyline_self_intersects
+from pvfc.fields.base import ContourField, Region, check_vector
+from pvfc.fields.registry import register
+
+__all__ = ["SplineField"]
+
+
+@register("spline")
+class SplineField(ContourField):
+    """Contour field along a closed periodic cubic spline through given points (2-D).
+
+    The points are joined by a periodic cubic spline (``scipy.interpolate.CubicSpline``,
+    ``bc_type="periodic"``) in the chord-length parameter s. The field is the contour
+    profile of :class:`~pvfc.fields.base.ContourField` with the *exact* signed distance
+    d = (y - c(s*)) . n(s*) to the nearest curve point c(s*) (positive outside), the outward
+    normal n and the tangent at s*. The nearest point is found by dense sampling (32 samples
+    per spline segment, at least 1024) and Newton's method on s (golden-section search as a
+    fallback), to ~1e-13 of the curve length.
+
+    Jacobian: analytic, through the derivative of the closest point,
+    ds*/dy = c'(s*)^T / (|c'|^2 - (y - c) . c''), and grad d = n.
+
+    Non-smooth set: the medial axis (points with two nearest curve points, e.g. the middle
+    of the interior); at a centre of curvature (|c'|^2 = (y - c) . c'') the Jacobian is
+    undefined and raises :class:`~pvfc.exceptions.FieldDomainError`. The region of use is
+    the tube of points within ``tube`` = 0.5 * (smallest radius of curvature) of the curve
+    (capped at half the size), where the nearest point is unique.
+
+    Args:
+        points: the contour's points [[y1, y2], ...] in order, at least 3 (a repeated first
+            point at the end is dropped) [m].
+        closed: must be true: the contour is a closed loop.
+        **profile: speed, approach_speed, width, circulation_width, direction (see
+            :class:`~pvfc.fields.base.ContourField`).
+    """
+
+    def __init__(self, points: Any, closed: bool = True, **profile: Any) -> None:
+        t = "spline"
+        if closed is not True:
+            raise FieldParameterError(
+                f"field {t!r}, parameter 'closed' must be true (only closed contours are "
+                f"supported), got {closed!r}"
+            )
+        try:
+            pts = np.asarray(points, dtype=float)
+        except (TypeError, ValueError):
+            raise FieldParameterError(
+                f"field {t!r}, parameter 'points' must be a list of [y1, y2] pairs [m], got "
+                f"{points!r}"
+            ) from None
+        if pts.ndim != 2 or pts.shape[1] != 2:
+            raise FieldParameterError(
+                f"field {t!r}, parameter 'points' must be a list of [y1, y2] pairs [m], got "
+                f"shape {pts.shape}"
+            )
+        if not np.isfinite(pts).all():
+            raise FieldParameterError(f"field {t!r}, parameter 'points' must be finite")
+        scale = float(np.max(np.ptp(pts, axis=0))) if len(pts) else 0.0
+        if len(pts) > 1 and np.linalg.norm(pts[-1] - pts[0]) <= 1e-12 * max(scale, 1e-300):
+            pts = pts[:-1]
+        if len(pts) < 3:
+            raise FieldParameterError(
+                f"field {t!r}, parameter 'points' needs at least 3 distinct points, got "
+                f"{len(pts)}"
+            )
+        chords = np.linalg.norm(np.diff(pts, axis=0, append=pts[:1]), axis=1)
+        if np.any(chords <= 1e-9 * scale):
+            i = int(np.argmin(chords))
+            raise FieldParameterError(
+                f"field {t!r}, parameter 'points': consecutive points {i} and "
+                f"{(i + 1) % len(pts)} coincide ({pts[i].tolist()})"
+            )
+        self._pts = pts
+        self._chords = chords
+        self._shape_params = {"points": pts.tolist(), "closed": True}
+        super().__init__(**profile)
+
+    # ------------------------------------------------------------------ geometry setup
+    def _prepare(self) -> tuple[int, float]:
+        from scipy.interpolate import CubicSpline  # lazy: scipy is heavy to import
+
+        pts, chords = self._pts, self._chords
+        knots = np.concatenate([[0.0], np.cumsum(chords)])
+        self._L = float(knots[-1])
+        cs = CubicSpline(knots, np.vstack([pts, pts[:1]]), bc_type="periodic")
+        self._knots = knots[:-1].tolist()
+        c = cs.c  # (4, nseg, 2): c[0] t^3 + c[1] t^2 + c[2] t + c[3]
+        self._coef = [
+            tuple(float(c[k, i, j]) for j in range(2) for k in range(4)) for i in range(len(pts))
+        ]
+        area = 0.5 * float(np.sum(pts[:, 0] * np.roll(pts[:, 1], -1) - np.roll(pts[:, 0], -1) * pts[:, 1]))
+        self._orient = 1.0 if area > 0.0 else -1.0  # +1: the points run counter-clockwise
+        m = max(1024, 32 * len(pts))
+        self._S = np.linspace(0.0, self._L, m, endpoint=False)
+        self._ds = self._L / m
+        dense, d1, d2 = self._eval_many(self._S)
+        self._dense = dense
+        speed = np.linalg.norm(d1, axis=1)
+        curv = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
+        coarse = dense[:: max(1, m // 600)]
+        if polyline_self_intersects(coarse):
+            raise FieldParameterError(
+                "field 'spline': the spline through 'points' crosses itself; a contour must "
+                "be a simple closed curve (reorder the points or add more of them)"
+            )
+        lo, hi = dense.min(axis=0), dense.max(axis=0)
+        self._bbox_c = 0.5 * (lo + hi)
+        self._bbox_h = 0.5 * (hi - lo)
+        size = float(np.max(self._bbox_h))
+        self._rmin = float(1.0 / np.max(curv)) if np.max(curv) > 0 else math.inf
+        self._tube = min(0.5 * self._rmin, 0.5 * size)
+        return 2, size
+
+    def _eval_many(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        out = np.array([self._eval_s(float(x)) for x in s])  # (k, 6)
+        return out[:, 0:2], out[:, 2:4], out[:, 4:6]
+
+    def _eval_s(self, s: float) -> tuple[float, float, float, float, float, float]:
+        """c(s), c'(s), c''(s) as six floats (s wraps around the loop)."""
+        s = s % self._L
+        i = bisect.bisect_right(self._knots, s) - 1
+        i = min(max(i, 0), len(self._coef) - 1)
+        t = s - self._knots[i]
+        a0, a1, a2, a3, b0, b1, b2, b3 = self._coef[i]
+        return (
+            ((a0 * t + a1) * t + a2) * t + a3,
+            ((b0 * t + b1) * t + b2) * t + b3,
+            (3.0 * a0 * t + 2.0 * a1) * t + a2,
+            (3.0 * b0 * t + 2.0 * b1) * t + b2,
+            6.0 * a0 * t + 2.0 * a1,
+            6.0 * b0 * t + 2.0 * b1,
+        )
+
+    def closest_parameter(self, y: Any) -> float:
+        """The arc parameter s* in [0, L) of the nearest curve point [m].
+
+        Args:
+            y: task position [m].
+        """
+        y0, y1 = self._check_y(y).tolist()
+        return self._closest(y0, y1)
+
+    def _closest(self, y0: float, y1: float) -> float:
+        d = self._dense
+        i = int(np.argmin((d[:, 0] - y0) ** 2 + (d[:, 1] - y1) ** 2))
+        s0 = float(self._S[i])
+        s = s0
+        tol = 1e-13 * self._L
+        for _ in range(30):
+            px, py, p1x, p1y, p2x, p2y = self._eval_s(s)
+            ex, ey = px - y0, py - y1
+            g = ex * p1x + ey * p1y
+            h = p1x * p1x + p1y * p1y + ex * p2x + ey * p2y
+            if not h > 0.0:
+                break
+            step = -g / h
+            step = max(-self._ds, min(self._ds, step))
+            s += step
+            if abs(step) < tol:
+                if abs(s - s0) <= 2.0 * self._ds:
+                    return s % self._L
+                break
+        return self._golden(y0, y1, s0)
+
+    def _golden(self, y0: float, y1: float, s0: float) -> float:
+        def dist2(s: float) -> float:
+            px, py, *_ = self._eval_s(s)
+            return (px - y0) ** 2 + (py - y1) ** 2
+
+        lo, hi = s0 - self._ds, s0 + self._ds
+        gr = (math.sqrt(5.0) - 1.0) / 2.0
+        c, d = hi - gr * (hi - lo), lo + gr * (hi - lo)
+        fc, fd = dist2(c), dist2(d)
+        for _ in range(80):
+            if fc < fd:
+                hi, d, fd = d, c, fc
+                c = hi - gr * (hi - lo)
+                fc = dist2(c)
+            else:
+                lo, c, fc = c, d, fd
+                d = lo + gr * (hi - lo)
+                fd = dist2(d)
+        return (0.5 * (lo + hi)) % self._L
+
+    # ------------------------------------------------------------------ evaluation
+    def _eval(self, y: Any, want_jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        y0, y1 = self._check_y(y).tolist()
+        s = self._closest(y0, y1)
+        px, py, p1x, p1y, p2x, p2y = self._eval_s(s)
+        m = math.hypot(p1x, p1y)
+        tx, ty = p1x / m, p1y / m
+        o = self._orient
+        nx, ny = o * ty, -o * tx  # outward normal
+        ex, ey = y0 - px, y1 - py
+        d = ex * nx + ey * ny
+        a, da, b, db = self._profile(d)
+        so = self._sigma * o
+        taux, tauy = so * tx, so * ty  # direction of travel
+        v = np.array([-a * nx + b * taux, -a * ny + b * tauy])
+        if not want_jac:
+            return v, None
+        den = m * m - (ex * p2x + ey * p2y)
+        if not den > 1e-9 * m * m:
+            raise FieldDomainError(
+                f"field 'spline': the Jacobian is undefined at y = ({y0}, {y1}), a centre "
+                "of curvature of the contour (the nearest point moves infinitely fast there)"
+            )
+        sx, sy = p1x / den, p1y / den  # ds*/dy
+        tp = tx * p2x + ty * p2y
+        dtx, dty = (p2x - tx * tp) / m, (p2y - ty * tp) / m  # dT/ds
+        dnx, dny = o * dty, -o * dtx  # dN/ds
+        cx = -da * nx + db * taux
+        cy = -da * ny + db * tauy
+        gx = -a * dnx + b * so * dtx
+        gy = -a * dny + b * so * dty
+        jac = np.array(
+            [[cx * nx + gx * sx, cx * ny + gx * sy], [cy * nx + gy * sx, cy * ny + gy * sy]]
+        )
+        return v, jac
+
+    def velocity(self, y: Any) -> np.ndarray:
+        """Desired velocity v(y), shape (2,) [m/s].
+
+        Args:
+            y: task position [m].
+        """
+        return self._eval(y, False)[0]
+
+    def jacobian(self, y: Any) -> np.ndarray:
+        """Analytic dv/dy through the closest-point derivative, shape (2, 2) [1/s].
+
+        Args:
+            y: task position [m].
+
+        Raises:
+            FieldDomainError: at a centre of curvature.
+        """
+        return self._eval(y, True)[1]  # type: ignore[return-value]
+
+    def velocity_and_jacobian(self, y: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Return v(y) [m/s] and dv/dy [1/s] with one nearest-point search.
+
+        Args:
+            y: task position [m].
+        """
+        return self._eval(y, True)  # type: ignore[return-value]
+
+    def signed_distance(self, y: Any) -> float:
+        """Signed distance to the contour, positive outside [m].
+
+        Args:
+            y: task position [m].
+        """
+        y0, y1 = self._check_y(y).tolist()
+        s = self._closest(y0, y1)
+        px, py, p1x, p1y, *_ = self._eval_s(s)
+        m = math.hypot(p1x, p1y)
+        return self._orient * ((y0 - px) * p1y - (y1 - py) * p1x) / m
+
+    def distance(self, y: Any) -> float:
+        """Distance to the nearest spline point [m] (Newton-refined, ~1e-13 L).
+
+        Args:
+            y: task position [m].
+        """
+        y0, y1 = self._check_y(y).tolist()
+        px, py, *_ = self._eval_s(self._closest(y0, y1))
+        return math.hypot(y0 - px, y1 - py)
+
+    def curve_points(self, n: int = 256) -> np.ndarray:
+        """``n`` points on the spline, equally spaced in arc parameter, shape (n, 2) [m].
+
+        Args:
+            n: number of points (the first is not repeated).
+        """
+        s = np.linspace(0.0, self._L, int(n), endpoint=False)
+        return self._eval_many(s)[0]
+
+    def region(self) -> Region:
+        """The curve's bounding box grown by the tube half-width; sampling stays in the tube."""
+        return Region(
+            center=self._bbox_c.copy(),
+            half_widths=self._bbox_h + self._tube,
+            excluded=f"points farther than the tube half-width {self._tube:.4g} m from the "
+            "contour (where the nearest point may jump: medial axis, centres of curvature)",
+        )
+
+    def admissible(self, y: np.ndarray) -> bool:
+        """Whether y lies in the tube (|d| <= tube) with a well-defined nearest point.
+
+        Args:
+            y: task position [m].
+        """
+        y0, y1 = float(y[0]), float(y[1])
+        s = self._closest(y0, y1)
+        px, py, p1x, p1y, p2x, p2y = self._eval_s(s)
+        ex, ey = y0 - px, y1 - py
+        m2 = p1x * p1x + p1y * p1y
+        return math.hypot(ex, ey) <= self._tube and (m2 - (ex * p2x + ey * p2y)) > 0.5 * m2
+
+    def sample(self, rng: np.random.Generator, k: int) -> np.ndarray:
+        """Random points in the tube about the contour, shape (k, 2) [m].
+
+        Draws s uniformly along the curve and an offset uniformly in (-tube, tube) along the
+        normal, keeping the points whose nearest curve point is the one they were drawn
+        from (so the medial axis is avoided).
+
+        Args:
+            rng: the random generator.
+            k: number of points.
+        """
+        out: list[np.ndarray] = []
+        for _ in range(100 * int(k) + 100):
+            if len(out) == k:
+                break
+            s = float(rng.uniform(0.0, self._L))
+            off = float(rng.uniform(-self._tube, self._tube))
+            px, py, p1x, p1y, *_ = self._eval_s(s)
+            m = math.hypot(p1x, p1y)
+            nx, ny = self._orient * p1y / m, -self._orient * p1x / m
+            y = np.array([px + off * nx, py + off * ny])
+            back = self._closest(float(y[0]), float(y[1]))
+            gap = abs((back - s + 0.5 * self._L) % self._L - 0.5 * self._L)
+            if gap < 1e-6 * self._L and self.admissible(y):
+                out.append(y)
+        return np.array(out).reshape(len(out), 2)

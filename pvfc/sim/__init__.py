@@ -1,0 +1,7 @@
+"""Closed-loop simulation: plant (2), sensor, sampled-data and continuous-time loops."""
+
+from pvfc.sim.loop import SimulationConfig, compute_metrics, simulate
+from pvfc.sim.plant import Plant
+from pvfc.sim.sensor import Encoder
+
+__all__ = ["Encoder", "Plant", "SimulationConfig", "compute_metrics", "simulate"]

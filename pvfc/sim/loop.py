@@ -1,0 +1,399 @@
+"""Closing the loop: sampled-data (a real controller's view) and continuous-time simulation.
+
+**Sampled mode** (``mode="sampled"``): every control period T the sensor reads the plant's true
+joint positions, :meth:`VelocityFieldController.step` turns the reading into a torque, and the
+torque is held (zero-order hold) while the plant (2) is integrated by ``substeps`` RK4 steps of
+T / substeps. This is exactly how the controller would run in a robot's 1 kHz loop.
+
+**Continuous mode** (``mode="continuous"``): controller, estimator state and plant form one ODE,
+integrated by SciPy's ``solve_ivp`` as in the paper's simulations (ideal sensor only).
+
+**Initial state**: q(0) = q0, qdot(0) = qdot0 (default 0, at rest) and the estimator started with
+vartheta(0) = qdot0, i.e. for the paper's filter x(0) = -q(0) - A^-1 (omega_d(q(0)) - qdot0)
+(PAPER-NOTES item 5).
+
+**Divergence**: a non-finite state, a joint speed above ``max_joint_speed``, or an error raised
+inside the loop (singular Jacobian without damping, a field queried where it is undefined) stops
+the run; the result is marked ``diverged`` with the reason and keeps every sample computed so far.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from pvfc.exceptions import ConfigError, PvfcError
+from pvfc.result import Metrics, Result
+from pvfc.sim.plant import Plant
+from pvfc.sim.sensor import Encoder
+
+Mode = Literal["sampled", "continuous"]
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """How to run the closed loop.
+
+    Attributes:
+        mode: ``"sampled"`` or ``"continuous"``.
+        duration: simulated time [s].
+        control_period: controller sample period T [s] (sampled mode); the logging period in
+            continuous mode.
+        substeps: RK4 plant steps per control period (sampled mode).
+        log_every: keep every k-th control sample in the Result (memory for long runs).
+        rtol: relative tolerance of the continuous-mode ODE solver.
+        atol: absolute tolerance of the continuous-mode ODE solver.
+        method: ``solve_ivp`` method of the continuous mode.
+        max_joint_speed: divergence threshold on |qdot_i| [rad/s].
+        convergence_fraction: field error threshold for ``convergence_time``, as a fraction of the
+            field's nominal speed.
+    """
+
+    mode: Mode = "sampled"
+    duration: float = 2.0
+    control_period: float = 1e-3
+    substeps: int = 1
+    log_every: int = 1
+    rtol: float = 1e-9
+    atol: float = 1e-10
+    method: str = "DOP853"
+    max_joint_speed: float = 200.0
+    convergence_fraction: float = 0.05
+
+    def validated(self) -> SimulationConfig:
+        """Return self after range checks (ConfigError naming the key otherwise)."""
+        checks = {
+            "simulation.duration": self.duration > 0,
+            "simulation.control_period": self.control_period > 0,
+            "simulation.substeps": self.substeps >= 1,
+            "simulation.log_every": self.log_every >= 1,
+            "simulation.max_joint_speed": self.max_joint_speed > 0,
+        }
+        for key, ok in checks.items():
+            if not ok:
+                raise ConfigError(f"{key} must be > 0; got {getattr(self, key.split('.')[1])}")
+        if self.mode not in ("sampled", "continuous"):
+            raise ConfigError(
+                f"simulation.mode: unknown {self.mode!r}; valid: 'sampled', 'continuous'"
+            )
+        return self
+
+
+class _Log:
+    """Preallocated storage for the raw series of a run."""
+
+    def __init__(self, size: int, n: int) -> None:
+        self.t = np.empty(size)
+        self.q = np.empty((size, n))
+        self.qd = np.empty((size, n))
+        self.q_meas = np.empty((size, n))
+        self.omega_d = np.empty((size, n))
+        self.xi = np.empty((size, n))
+        self.tau = np.empty((size, n))
+        self.k = 0
+
+    def add(self, t, q, qd, q_meas, out) -> None:
+        k = self.k
+        self.t[k] = t
+        self.q[k] = q
+        self.qd[k] = qd
+        self.q_meas[k] = q_meas
+        self.omega_d[k] = out.omega_d
+        self.xi[k] = out.xi
+        self.tau[k] = out.tau
+        self.k = k + 1
+
+
+def simulate(
+    controller,
+    plant: Plant,
+    q0: np.ndarray,
+    qdot0: np.ndarray | None = None,
+    config: SimulationConfig = SimulationConfig(),
+    sensor: Encoder | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Result:
+    """Run the closed loop and return the :class:`~pvfc.result.Result` with its metrics.
+
+    Args:
+        controller: a :class:`pvfc.controller.VelocityFieldController`.
+        plant: the simulated arm (may differ from the controller's model).
+        q0: initial joint positions, shape (n,) [rad].
+        qdot0: initial joint velocities, shape (n,) [rad/s] (default 0).
+        config: the run's settings.
+        sensor: the position sensor (sampled mode; default ideal).
+        progress: called now and then with the fraction of the run done (0..1).
+
+    Returns:
+        The result; ``result.diverged`` tells whether the run was stopped early.
+    """
+    config = config.validated()
+    n = plant.n
+    q0 = np.asarray(q0, dtype=float).copy()
+    qdot0 = np.zeros(n) if qdot0 is None else np.asarray(qdot0, dtype=float).copy()
+    if q0.shape != (n,) or qdot0.shape != (n,):
+        raise ConfigError(
+            f"robot.q0 / robot.qdot0 must have {n} entries (one per joint); got "
+            f"{q0.shape[0] if q0.ndim else 1} and {qdot0.shape[0] if qdot0.ndim else 1}"
+        )
+    if config.mode == "continuous":
+        if sensor is not None and (
+            sensor.resolution is not None or sensor._noisy or sensor.delay
+        ):
+            raise ConfigError(
+                "sensor: quantization, noise and delay apply to simulation.mode 'sampled' only; "
+                "use an ideal sensor (encoder_counts: null, noise_std: 0) in continuous mode"
+            )
+        return _continuous(controller, plant, q0, qdot0, config, progress)
+    return _sampled(controller, plant, q0, qdot0, config, sensor or Encoder(n), progress)
+
+
+def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
+    T = config.control_period
+    steps = int(round(config.duration / T))
+    log_every = config.log_every
+    n = plant.n
+    log = _Log(steps // log_every + 2, n)
+    stats = _TorqueStats(n, start=steps // 2)
+    h = T / config.substeps
+    vmax = config.max_joint_speed
+    message = ""
+    sensor.reset()
+    wall0 = time.perf_counter()
+    q, qd = q0, qdot0
+    try:
+        z = sensor.read(q)
+        out = controller.reset(z, qdot0)
+    except PvfcError as exc:
+        raise ConfigError(f"the controller cannot start at robot.q0 = {q0.tolist()}: {exc}") from exc
+    log.add(0.0, q, qd, z, out)
+    stats.add(0, out)
+    report = max(1, steps // 100)
+    for k in range(1, steps + 1):
+        q, qd = plant.rk4(q, qd, out.tau, h, config.substeps)
+        speed = np.abs(qd).max()
+        if not speed <= vmax or not math.isfinite(q.sum()):
+            message = (
+                f"diverged at t = {k * T:.6g} s: joint speed {speed:.3g} rad/s exceeds "
+                f"simulation.max_joint_speed = {vmax:g} rad/s (or the state is not finite)"
+            )
+            log.add(k * T, q, qd, z, out) if math.isfinite(speed) else None
+            break
+        z = sensor.read(q)
+        try:
+            out = controller.step(z, T, qd)
+        except PvfcError as exc:
+            message = f"stopped at t = {k * T:.6g} s: {exc}"
+            break
+        stats.add(k, out)
+        if k % log_every == 0:
+            log.add(k * T, q, qd, z, out)
+        if progress is not None and k % report == 0:
+            progress(k / steps)
+    wall = time.perf_counter() - wall0
+    return _finish(controller, plant, log, stats, wall, config, message)
+
+
+def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
+    from scipy.integrate import solve_ivp
+
+    n = plant.n
+    est = controller.estimator
+    k0 = controller.resolve(q0)
+    s0 = est.initial_state(q0, k0.omega_d, qdot0)
+    ns = s0.size
+    vmax = config.max_joint_speed
+    failure: list[str] = []
+
+    def evaluate(x):
+        q, qd, s = x[:n], x[n : 2 * n], x[2 * n :]
+        k = controller.resolve(q)
+        xi = est.xi(s, q, k.omega_d, qd)
+        tau, tau_ff, a, sat = controller.torque(q, k, xi)
+        return q, qd, s, k, xi, tau, sat
+
+    def rhs(t, x):
+        if failure:
+            return np.zeros_like(x)
+        try:
+            q, qd, s, k, xi, tau, _ = evaluate(x)
+        except PvfcError as exc:
+            failure.append(f"stopped at t = {t:.6g} s: {exc}")
+            return np.zeros_like(x)
+        dx = np.empty_like(x)
+        dx[:n] = qd
+        dx[n : 2 * n] = plant.acceleration(q, qd, tau)
+        dx[2 * n :] = est.derivative(s, q, k.omega_d, xi) if ns else 0.0
+        return dx
+
+    def runaway(t, x):
+        qd = x[n : 2 * n]
+        return vmax - float(np.max(np.abs(qd))) if np.all(np.isfinite(qd)) else -1.0
+
+    def stopped(t, x):
+        return -1.0 if failure else 1.0
+
+    runaway.terminal = True
+    stopped.terminal = True
+    T = config.control_period
+    t_eval = np.arange(0.0, config.duration + 0.5 * T, T * config.log_every)
+    t_eval = t_eval[t_eval <= config.duration + 1e-12]
+    wall0 = time.perf_counter()
+    sol = solve_ivp(
+        rhs, (0.0, config.duration), np.concatenate([q0, qdot0, s0]), method=config.method,
+        t_eval=t_eval, rtol=config.rtol, atol=config.atol, events=(runaway, stopped),
+    )
+    wall = time.perf_counter() - wall0
+    message = ""
+    if failure:
+        message = failure[0]
+    elif sol.status == 1 and sol.t_events[0].size:
+        message = (
+            f"diverged at t = {sol.t_events[0][0]:.6g} s: joint speed exceeds "
+            f"simulation.max_joint_speed = {vmax:g} rad/s"
+        )
+    elif sol.status < 0:
+        message = f"the ODE solver failed: {sol.message}"
+    N = sol.t.size
+    log = _Log(N, n)
+    stats = _TorqueStats(n, start=N // 2)
+    for i in range(N):
+        x = sol.y[:, i]
+        try:
+            q, qd, s, k, xi, tau, sat = evaluate(x)
+        except PvfcError:
+            break
+        out = _Out(k.omega_d, xi, tau, sat)
+        log.add(sol.t[i], q, qd, q, out)
+        stats.add(i, out)
+    if progress is not None:
+        progress(1.0)
+    return _finish(controller, plant, log, stats, wall, config, message)
+
+
+class _Out:
+    """Minimal stand-in for a StepOutput in continuous-mode logging."""
+
+    __slots__ = ("omega_d", "xi", "tau", "saturated")
+
+    def __init__(self, omega_d, xi, tau, saturated) -> None:
+        self.omega_d, self.xi, self.tau, self.saturated = omega_d, xi, tau, saturated
+
+
+class _TorqueStats:
+    """Running torque figures over every control sample (not only the logged ones)."""
+
+    def __init__(self, n: int, start: int) -> None:
+        self.peak = np.zeros(n)
+        self.start = start
+        self.prev: np.ndarray | None = None
+        self.s1 = np.zeros(n)
+        self.s2 = np.zeros(n)
+        self.count = 0
+        self.saturated = 0
+        self.samples = 0
+
+    def add(self, k: int, out) -> None:
+        tau = out.tau
+        np.maximum(self.peak, np.abs(tau), out=self.peak)
+        self.samples += 1
+        self.saturated += bool(out.saturated)
+        if k >= self.start:
+            if self.prev is not None:
+                d = tau - self.prev
+                self.s1 += d
+                self.s2 += d * d
+                self.count += 1
+            self.prev = tau
+
+    def chatter(self) -> np.ndarray:
+        """Standard deviation of the sample-to-sample torque change over the last half [N m]."""
+        if self.count < 2:
+            return np.zeros_like(self.s1)
+        mean = self.s1 / self.count
+        return np.sqrt(np.maximum(self.s2 / self.count - mean * mean, 0.0))
+
+
+def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, message) -> Result:
+    robot = controller.robot
+    field = controller.field
+    N = log.k
+    sl = slice(0, N)
+    t, q, qd = log.t[sl].copy(), log.q[sl].copy(), log.qd[sl].copy()
+    m, ny = robot.m, robot.ny
+    y = np.empty((N, ny))
+    ydot = np.empty((N, m))
+    v = np.empty((N, m))
+    dist = np.empty(N)
+    p_world = np.empty((N, 3))
+    for i in range(N):
+        y[i] = robot.h(q[i])
+        ydot[i] = robot.jacobian(q[i]) @ qd[i]
+        p_world[i] = robot.ee_position(q[i])
+        try:
+            v[i] = field.velocity(y[i])
+            dist[i] = field.distance(y[i])
+        except PvfcError:
+            v[i] = np.nan
+            dist[i] = np.nan
+    result = Result(
+        t=t, q=q, qd=qd, q_meas=log.q_meas[sl].copy(), y=y, ydot=ydot, v=v,
+        omega_d=log.omega_d[sl].copy(), xi=log.xi[sl].copy(), tau=log.tau[sl].copy(),
+        distance=dist, p_world=p_world, robot=robot.name, joint_names=tuple(robot.joint_names),
+        task_axes=tuple(robot.task.axes), field_type=getattr(field, "type_name", ""),
+        diverged=bool(message), message=message,
+    )
+    result.metrics = compute_metrics(result, robot, field, stats, wall, config)
+    return result
+
+
+def _nan_rms(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
+
+
+def _nan_max(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.max(x)) if x.size else float("nan")
+
+
+def compute_metrics(result: Result, robot, field, stats, wall: float, config) -> Metrics:
+    """The summary figures of a run (see :class:`pvfc.result.Metrics` for their definitions)."""
+    t = result.t
+    err = result.field_error
+    if t.size == 0:
+        raise ConfigError("the run produced no sample")
+    half = t >= 0.5 * t[-1]
+    threshold = config.convergence_fraction * float(field.nominal_speed)
+    above = np.nonzero(~(err <= threshold))[0]
+    if above.size == 0:
+        conv: float | None = float(t[0])
+    elif above[-1] + 1 < t.size and not result.diverged:
+        conv = float(t[above[-1] + 1])
+    else:
+        conv = None
+    lo, hi = np.asarray(robot.position_lower), np.asarray(robot.position_upper)
+    out = np.any((result.q < lo - 1e-9) | (result.q > hi + 1e-9), axis=0)
+    names = [robot.joint_names[i] for i in np.nonzero(out)[0]]
+    sim_time = float(t[-1])
+    return Metrics(
+        field_error_rms=_nan_rms(err[half]),
+        field_error_max=_nan_max(err[half]),
+        field_error_initial=float(err[0]),
+        contour_error_rms=_nan_rms(result.distance[half]),
+        contour_error_max=_nan_max(result.distance[half]),
+        convergence_time=conv,
+        torque_peak=stats.peak.tolist(),
+        torque_chatter=stats.chatter().tolist(),
+        joint_drift=np.max(np.abs(result.q - result.q[0]), axis=0).tolist(),
+        joint_limits_violated=names,
+        saturated_fraction=stats.saturated / max(stats.samples, 1),
+        wall_time=float(wall),
+        real_time_factor=float(sim_time / wall) if wall > 0 else float("inf"),
+        diverged=bool(result.diverged),
+    )

@@ -1,0 +1,77 @@
+"""The robot plant (2): M(q) qddot + C(q, qdot) qdot + g(q) + F_v qdot (+ F_c sgn) = tau.
+
+Integrated with Pinocchio's ABA (through the robot layer) by fixed-step classical Runge-Kutta 4
+with the torque held constant (zero-order hold) over each step. Coulomb friction, when set, is the
+smooth F_c tanh(qdot / v_eps) so that a fixed-step integrator stays accurate (v_eps = 1e-3 rad/s
+by default).
+
+A plant can differ from the controller's model (model mismatch): it is built from its own robot
+object, e.g. ``robot.with_payload(...)``, and its own friction.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pvfc.exceptions import ConfigError
+
+
+class Plant:
+    """Rigid-body arm with viscous (and optional Coulomb) joint friction.
+
+    Args:
+        robot: the robot whose dynamics are simulated (a :class:`pvfc.robot.Robot`).
+        friction_viscous: F_v (n,) [N m s/rad]; default the robot's.
+        friction_coulomb: F_c (n,) [N m]; default the robot's (often zero).
+        coulomb_velocity: v_eps of the tanh smoothing [rad/s].
+    """
+
+    def __init__(
+        self,
+        robot,
+        friction_viscous: np.ndarray | float | None = None,
+        friction_coulomb: np.ndarray | float | None = None,
+        coulomb_velocity: float = 1e-3,
+    ) -> None:
+        n = robot.n
+        self.robot = robot
+        self.n = n
+        fv = robot.F_v if friction_viscous is None else friction_viscous
+        fc = robot.F_c if friction_coulomb is None else friction_coulomb
+        self.F_v = np.broadcast_to(np.asarray(fv, dtype=float), (n,)).copy()
+        self.F_c = np.broadcast_to(np.asarray(fc, dtype=float), (n,)).copy()
+        if np.any(self.F_v < 0) or np.any(self.F_c < 0) or coulomb_velocity <= 0:
+            raise ConfigError(
+                "plant friction must be >= 0 (viscous [N m s/rad], Coulomb [N m]) and the "
+                f"Coulomb smoothing velocity > 0; got F_v={self.F_v}, F_c={self.F_c}, "
+                f"v_eps={coulomb_velocity}"
+            )
+        self._coulomb = bool(np.any(self.F_c))
+        self.v_eps = float(coulomb_velocity)
+        self._fd = robot.workspace().forward_dynamics
+
+    def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """qddot [rad/s^2] from (2) at state (q [rad], qd [rad/s]) under torque tau [N m]."""
+        t = tau - self.F_v * qd
+        if self._coulomb:
+            t = t - self.F_c * np.tanh(qd / self.v_eps)
+        return self._fd(q, qd, t)
+
+    def rk4(
+        self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float, steps: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Advance (q, qd) by ``steps`` RK4 steps of length h [s] under constant tau [N m]."""
+        acc = self.acceleration
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        for _ in range(steps):
+            a1 = acc(q, qd, tau)
+            v2 = qd + h2 * a1
+            a2 = acc(q + h2 * qd, v2, tau)
+            v3 = qd + h2 * a2
+            a3 = acc(q + h2 * v2, v3, tau)
+            v4 = qd + h * a3
+            a4 = acc(q + h * v3, v4, tau)
+            q = q + h6 * (qd + 2.0 * (v2 + v3) + v4)
+            qd = qd + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+        return q, qd
