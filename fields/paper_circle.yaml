@@ -15,7 +15,7 @@ field:
   k0: 0.65
   v0: 0.65
   C: 50.0
-  epsilon: 0.00075
+  eps: 0.00075
 controller:
   Kv: 5.0
   A: 1000.0

@@ -57,8 +57,10 @@ def exact_model(q, w):
     M = np.array([[a + 2 * b * c2, c + b * c2], [c + b * c2, c]])
     C = b * s2 * np.array([[-w[1], -(w[0] + w[1])], [w[0], 0.0]])
     g = G0 * np.array(
-        [(M1 * LC1 + M2 * L1) * math.sin(q[0]) + M2 * LC2 * math.sin(q[0] + q[1]),
-         M2 * LC2 * math.sin(q[0] + q[1])]
+        [
+            (M1 * LC1 + M2 * L1) * math.sin(q[0]) + M2 * LC2 * math.sin(q[0] + q[1]),
+            M2 * LC2 * math.sin(q[0] + q[1]),
+        ]
     )
     return M, C, g
 
@@ -67,15 +69,17 @@ def printed_model(q, w):
     """Appendix B exactly as printed (4 significant digits), with the rounding bound of every
     entry: each printed coefficient is within half a unit of its last digit of the true one,
     so |true - printed| <= sum over terms of (half unit) * |its q-dependent factor|."""
-    c1, s1, c2, s2 = math.cos(q[0]), math.sin(q[0]), math.cos(q[1]), math.sin(q[1])
+    s1, c2, s2 = math.sin(q[0]), math.cos(q[1]), math.sin(q[1])
     s12 = math.sin(q[0] + q[1])
     M = np.array(
         [[0.3353 + 0.02436 * c2, 0.01267 + 0.01218 * c2], [0.01267 + 0.01218 * c2, 0.01267]]
     )
     dM = np.array([[5e-5 + 5e-6 * abs(c2), 5e-6 + 5e-6 * abs(c2)], [5e-6 + 5e-6 * abs(c2), 5e-6]])
     C = np.array(
-        [[-0.01218 * s2 * w[1], -0.01218 * s2 * w[0] - 0.01218 * s2 * w[1]],
-         [0.01218 * s2 * w[0], 0.0]]
+        [
+            [-0.01218 * s2 * w[1], -0.01218 * s2 * w[0] - 0.01218 * s2 * w[1]],
+            [0.01218 * s2 * w[0], 0.0],
+        ]
     )
     dC = 5e-6 * abs(s2) * np.array([[abs(w[1]), abs(w[0]) + abs(w[1])], [abs(w[0]), 0.0]])
     g = G0 * np.array([1.1731 * s1 + 0.04685 * s12, 0.04685 * s12])
@@ -99,7 +103,7 @@ def test_paper_dynamics_equal_appendix_b(paper):
         np.testing.assert_allclose(g, ge, rtol=0, atol=1e-12)
         # printed constants: the difference must stay within their rounding (4 digits);
         # this is 1e-4 relative or tighter except M22 = 0.01267 (rounding bound 4e-4 relative)
-        for (got, (ref, tol)) in zip((M, C, g), printed_model(q, w), strict=True):
+        for got, (ref, tol) in zip((M, C, g), printed_model(q, w), strict=True):
             assert np.all(np.abs(got - ref) <= tol + 1e-12), (q, w, got, ref, tol)
         checked += 1
     assert checked >= 50
@@ -116,10 +120,14 @@ def test_paper_kinematics_equal_section_5(paper):
         q1, q12 = q[0], q[0] + q[1]
         # Section 5 with the misprints fixed (PAPER-NOTES 1): second row -l1 cos q1 - l2 cos q12,
         # Jacobian's second row starting l1 sin q1 (identical numbers here since l1 = l2)
-        h = np.array([L1 * math.sin(q1) + L2 * math.sin(q12), -L1 * math.cos(q1) - L2 * math.cos(q12)])
+        h = np.array(
+            [L1 * math.sin(q1) + L2 * math.sin(q12), -L1 * math.cos(q1) - L2 * math.cos(q12)]
+        )
         J = np.array(
-            [[L1 * math.cos(q1) + L2 * math.cos(q12), L2 * math.cos(q12)],
-             [L1 * math.sin(q1) + L2 * math.sin(q12), L2 * math.sin(q12)]]
+            [
+                [L1 * math.cos(q1) + L2 * math.cos(q12), L2 * math.cos(q12)],
+                [L1 * math.sin(q1) + L2 * math.sin(q12), L2 * math.sin(q12)],
+            ]
         )
         np.testing.assert_allclose(paper.h(q), h, rtol=0, atol=1e-12)
         np.testing.assert_allclose(paper.jacobian(q), J, rtol=0, atol=1e-12)
@@ -148,9 +156,9 @@ def test_paper_arm_metadata(paper):
 def test_paper_urdf_inertias_physically_consistent():
     model = pin.buildModelFromUrdf(str(data_dir("robots") / "paper_2link.urdf"))
     for inertia, I_axis in zip(model.inertias[1:], (I1, I2), strict=True):
-        I = inertia.inertia  # about the COM, link frame
-        assert I[1, 1] == pytest.approx(I_axis)  # about the joint axis (y)
-        d = np.linalg.eigvalsh(I)
+        inertia_com = inertia.inertia  # about the COM, link frame
+        assert inertia_com[1, 1] == pytest.approx(I_axis)  # about the joint axis (y)
+        d = np.linalg.eigvalsh(inertia_com)
         assert np.all(d > 0) and d[0] + d[1] >= d[2] - 1e-12  # triangle inequality
 
 
@@ -330,7 +338,14 @@ def test_describe_catalog_lists_every_robot():
     info = {i.name: i for i in describe_catalog()}
     assert tuple(info) == catalog_names()
     assert set(catalog_names()) == {
-        "paper_2link", "panda", "ur5", "xarm7", "z1", "kinova", "so101", "double_pendulum",
+        "paper_2link",
+        "panda",
+        "ur5",
+        "xarm7",
+        "z1",
+        "kinova",
+        "so101",
+        "double_pendulum",
     }
     assert info["paper_2link"].aliases == ("paper",)
     assert "paper" in catalog_names(include_aliases=True)
@@ -350,9 +365,21 @@ def test_kinova_angle_config_mapping():
     assert np.all(np.isfinite(np.delete(r.position_lower, cont)))
     q = np.array([2.5, 3.0, 1.2, -3.0, 2.0, 0.4])
     qp = r.to_config(q)
-    np.testing.assert_allclose(qp, [math.cos(2.5), math.sin(2.5), 3.0, 1.2,
-                                    math.cos(-3.0), math.sin(-3.0), 2.0,
-                                    math.cos(0.4), math.sin(0.4)], atol=1e-15)
+    np.testing.assert_allclose(
+        qp,
+        [
+            math.cos(2.5),
+            math.sin(2.5),
+            3.0,
+            1.2,
+            math.cos(-3.0),
+            math.sin(-3.0),
+            2.0,
+            math.cos(0.4),
+            math.sin(0.4),
+        ],
+        atol=1e-15,
+    )
     np.testing.assert_allclose(r.from_config(qp), q, atol=1e-14)
     # the configuration agrees with Pinocchio's own: integrate from neutral by the angles
     np.testing.assert_allclose(qp, pin.integrate(r.model, pin.neutral(r.model), q), atol=1e-14)
@@ -384,8 +411,16 @@ def test_config_map_identity_for_revolute_arms():
 # odds and ends
 # ============================================================================================
 def test_overrides_and_locking():
-    r = load_robot("panda", lock_joints=[], task="xz", q_ref=np.zeros(9) + [0, 0, 0, -1, 0, 1, 0, 0, 0])
+    r = load_robot("panda", lock_joints=[], task="xz")
     assert r.n == 9 and r.locked_joints == () and r.task.axes == ("x", "z")
+    # the catalog's posture is kept by joint name; the unlocked fingers get mid-range
+    np.testing.assert_array_equal(r.q_ref, list(CATALOG["panda"].q_ref) + [0.02, 0.02])
+    dp = load_robot("double_pendulum", lock_joints=["joint1"], task="z")
+    assert dp.n == 1 and dp.effort_limit.tolist() == [1.0] and dp.q_ref.tolist() == [1.0]
+    # a one-joint model: Pinocchio hands back 1-D Jacobians, the robot layer keeps (m, n)
+    y, J = dp.workspace().kinematics(dp.q_ref)
+    assert J.shape == (1, 1) and dp.jacobian_dot(dp.q_ref, [1.0]).shape == (1, 1)
+    np.testing.assert_allclose(J, fd_jacobian(dp, dp.q_ref), atol=1e-7)
     z1 = load_robot("z1", locked_positions={"jointGripper": -0.5})
     z1_closed = robot_for("z1")
     # the gripper mover is not the ee frame: the stator does not move with the locked angle

@@ -33,7 +33,7 @@ _INERTIAL = (
 
 
 def two_link(root_joint: str = "", joint_type: str = "revolute") -> str:
-    """A tiny arm written inline: base -> link1 (joint j1) -> link2 (joint j2)."""
+    """A tiny arm written inline: base -> link1 (j1) -> link2 (j2) -> tip (fixed, 0.2 m)."""
     return f"""<?xml version="1.0"?>
 <robot name="tiny">
   {root_joint}
@@ -48,6 +48,10 @@ def two_link(root_joint: str = "", joint_type: str = "revolute") -> str:
     <limit lower="-1" upper="1" effort="10" velocity="2"/>
   </joint>
   <link name="link2">{_INERTIAL}</link>
+  <joint name="tip_joint" type="fixed">
+    <parent link="link2"/><child link="tip"/><origin xyz="0.2 0 0"/>
+  </joint>
+  <link name="tip"/>
 </robot>
 """
 
@@ -118,7 +122,16 @@ def test_unknown_catalog_name():
         load_robot("pandaa")
     msg = str(e.value)
     assert "'pandaa'" in msg and "did you mean 'panda'" in msg
-    for name in ("paper_2link", "panda", "ur5", "xarm7", "z1", "kinova", "so101", "double_pendulum"):
+    for name in (
+        "paper_2link",
+        "panda",
+        "ur5",
+        "xarm7",
+        "z1",
+        "kinova",
+        "so101",
+        "double_pendulum",
+    ):
         assert name in msg
 
 
@@ -144,8 +157,10 @@ def test_unknown_frame_on_urdf(tmp_path):
 
 # ---- floating base ---------------------------------------------------------------------------
 def test_floating_root_joint(tmp_path):
-    root = '<link name="world"/><joint name="float_root" type="floating">' \
-           '<parent link="world"/><child link="base"/></joint>'
+    root = (
+        '<link name="world"/><joint name="float_root" type="floating">'
+        '<parent link="world"/><child link="base"/></joint>'
+    )
     with pytest.raises(FloatingBaseError) as e:
         load_robot(urdf=write(tmp_path, two_link(root_joint=root)))
     msg = str(e.value)
@@ -158,10 +173,20 @@ def test_planar_joint(tmp_path):
 
 
 def test_fixed_root_joint_is_fine(tmp_path):
-    root = '<link name="world"/><joint name="fix" type="fixed">' \
-           '<parent link="world"/><child link="base"/></joint>'
-    r = load_robot(urdf=write(tmp_path, two_link(root_joint=root)), ee_frame="link2", task="xy")
-    assert r.n == 2 and r.task.axes == ("x", "y")
+    root = (
+        '<link name="world"/><joint name="fix" type="fixed">'
+        '<parent link="world"/><child link="base"/></joint>'
+    )
+    r = load_robot(urdf=write(tmp_path, two_link(root_joint=root)))
+    # defaults for a URDF: the last body frame, and the two axes the tip moves along
+    assert r.n == 2 and r.ee_frame == "tip" and r.task.axes == ("x", "y")
+    assert r.name == "robot" and r.source.startswith("urdf:")
+
+
+def test_frame_on_a_joint_axis_cannot_follow_a_2d_task(tmp_path):
+    # link2's origin lies on joint 2's axis: only joint 1 moves it, so J has rank 1 < m = 2
+    with pytest.raises(TaskSpecError, match="'xy' is not feasible.*rank < m = 2.*dependent"):
+        load_robot(urdf=write(tmp_path, two_link()), ee_frame="link2", task="xy")
 
 
 # ---- task ------------------------------------------------------------------------------------
@@ -248,3 +273,14 @@ def test_bad_overrides():
         load_robot("paper", friction_coulomb=[1.0, 2.0, 3.0])
     with pytest.raises(NonFiniteInputError, match="friction_viscous must be finite"):
         load_robot("paper", friction_viscous=math.nan)
+
+
+# ---- visual model ----------------------------------------------------------------------------
+def test_missing_mesh_gives_no_visual_model_but_a_working_robot(tmp_path, caplog):
+    mesh = '<visual><geometry><mesh filename="package://nopkg/meshes/x.stl"/></geometry></visual>'
+    text = two_link().replace('<link name="link2">', f'<link name="link2">{mesh}', 1)
+    r = load_robot(urdf=write(tmp_path, text))
+    assert r.jacobian(r.q_ref).shape == (2, 2)  # the numerical model does not need meshes
+    with caplog.at_level("WARNING", logger="pvfc.robot.model"):
+        assert r.visual_model is None
+    assert "could not be built" in caplog.text and "nopkg" in caplog.text

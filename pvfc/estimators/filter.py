@@ -26,6 +26,7 @@ Both forms use only q (and the controller's omega_d); neither reads a velocity.
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar, Literal
 
 import numpy as np
@@ -44,7 +45,8 @@ class PositionFilter(Estimator):
         A: filter gain, a scalar or the diagonal of A (n,) [1/s] (the paper uses 1000).
         discretization: ``"euler"`` (the paper's equations by forward Euler) or ``"implicit"``
             (unconditionally stable; see the module docstring).
-        newton_tol: absolute tolerance of the implicit solve on xi [rad/s].
+        newton_tol: relative tolerance of the last Newton correction of the implicit solve
+            (quadratic convergence: the error after it is ~ its square).
     """
 
     name: ClassVar[str] = "filter"
@@ -54,7 +56,7 @@ class PositionFilter(Estimator):
         n: int,
         A: float | np.ndarray = 1000.0,
         discretization: Discretization = "implicit",
-        newton_tol: float = 1e-13,
+        newton_tol: float = 1e-9,
     ) -> None:
         super().__init__(n)
         self.A = positive_gain(A, self.n, "estimator.A")
@@ -99,18 +101,33 @@ class PositionFilter(Estimator):
         return self._xi.copy()
 
     def _solve_implicit(self, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-        """Solve z + c tanh(z) = b per entry (c > 0), z between b/(1 + c) and b."""
-        lo = np.minimum(b, b / (1.0 + c))
-        hi = np.maximum(b, b / (1.0 + c))
-        z = b / (1.0 + c)
-        for _ in range(50):
-            t = np.tanh(z)
-            g = z + c * t - b
-            z_new = np.clip(z - g / (1.0 + c * (1.0 - t * t)), lo, hi)
-            if np.max(np.abs(z_new - z)) <= self.newton_tol:
-                return z_new
-            z = z_new
-        return z
+        """Solve z + c tanh(z) = b per joint (c > 0) by safeguarded Newton.
+
+        The root lies between b/(1 + c) and b (tanh(z)/z is in (0, 1]). The first iterate is the
+        solution of the equation linearised at the previous xi, which in steady operation is
+        already within rounding of the root, so one or two corrections suffice. Scalar math:
+        for the handful of joints of an arm it is several times faster than NumPy here.
+        """
+        out = np.empty(self.n)
+        prev = self._xi
+        tanh = math.tanh
+        for i in range(self.n):
+            bi, ci, z = float(b[i]), float(c[i]), float(prev[i])
+            lo, hi = bi / (1.0 + ci), bi
+            if lo > hi:
+                lo, hi = hi, lo
+            t = tanh(z)
+            s = 1.0 - t * t
+            z = (bi - ci * (t - s * z)) / (1.0 + ci * s)
+            for _ in range(60):
+                z = lo if z < lo else hi if z > hi else z
+                t = tanh(z)
+                dz = (z + ci * t - bi) / (1.0 + ci * (1.0 - t * t))
+                z -= dz
+                if abs(dz) <= self.newton_tol * (1.0 + abs(z)):
+                    break
+            out[i] = lo if z < lo else hi if z > hi else z
+        return out
 
     # ----- continuous -----------------------------------------------------------------------
     def initial_state(

@@ -1,15 +1,15 @@
-"""The velocity field base class, its region description and parameter checks.
+r"""The velocity field base class, its region description and parameter checks.
 
 A velocity field assigns a desired task velocity :math:`v(y)` to every task position :math:`y`
 (Section 3.1 of the paper; the controller resolves it through (15) and needs
-:math:`\\partial v / \\partial y` for the desired joint acceleration after (20)).
+:math:`\partial v / \partial y` for the desired joint acceleration after (20)).
 
 Two kinds of fields exist:
 
-* ``"position"``: :math:`y \\in R^m` holds positions [m] in the world frame of the robot base;
+* ``"position"``: :math:`y \in R^m` holds positions [m] in the world frame of the robot base;
   ``dim == ny == m``.
 * ``"pose"``: :math:`y = [p (3), R (9, row-major)]` (``ny = 12``) and the velocity is the
-  twist :math:`(\\dot p, \\omega)` with the angular velocity in the world frame (``dim = 6``).
+  twist :math:`(\dot p, \omega)` with the angular velocity in the world frame (``dim = 6``).
 
 Every concrete field implements :meth:`Field.velocity`, :meth:`Field.jacobian`,
 :meth:`Field.distance`, :meth:`Field.curve_points` and :meth:`Field.region`; the base class
@@ -146,10 +146,10 @@ class Field(abc.ABC):
 
     @abc.abstractmethod
     def jacobian(self, y: Any) -> np.ndarray:
-        """Derivative of v along the task motion, shape (dim, dim) [1/s].
+        r"""Return the derivative of v along the task motion, shape (dim, dim) [1/s].
 
         ``dv/dt = jacobian(y) @ ydot`` where ydot is the task velocity: for position fields
-        this is :math:`\\partial v / \\partial y`; for pose fields ydot = (pdot, omega) with the
+        this is :math:`\partial v / \partial y`; for pose fields ydot = (pdot, omega) with the
         angular velocity omega in the world frame and R' = [omega]x R.
 
         Args:
@@ -174,7 +174,7 @@ class Field(abc.ABC):
 
     @abc.abstractmethod
     def region(self) -> Region:
-        """The field's intended region of use (see :class:`Region`)."""
+        """Return the field's intended region of use (see :class:`Region`)."""
 
     # ---------------------------------------------------------------- shared behaviour
     def velocity_and_jacobian(self, y: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -292,7 +292,7 @@ class Field(abc.ABC):
 
 
 class ContourField(Field):
-    """Base of the contour-following fields: the shared speed profile (2-D, spline, 3-D).
+    r"""Base of the contour-following fields: the shared speed profile (2-D, spline, 3-D).
 
     With the signed distance d to the curve (its first-order estimate for implicit curves),
     the unit normal n pointing away from the curve and the unit tangent t in the direction of
@@ -300,7 +300,7 @@ class ContourField(Field):
 
     .. math::
 
-        v(y) = -A \\tanh(d / W)\\, n + B \\exp(-(d / W_c)^2)\\, t ,
+        v(y) = -A \tanh(d / W)\, n + B \exp(-(d / W_c)^2)\, t ,
 
     the paper's structure (convergence along the normal, circulation along the tangent that
     fades away from the curve) with smooth profiles. On the curve the speed is exactly B;
@@ -391,9 +391,7 @@ def check_float(
     """
     u = f" [{unit}]" if unit else ""
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise FieldParameterError(
-            f"{_where(type_name, name)} must be a number{u}, got {value!r}"
-        )
+        raise FieldParameterError(f"{_where(type_name, name)} must be a number{u}, got {value!r}")
     x = float(value)
     if not math.isfinite(x):
         raise FieldParameterError(f"{_where(type_name, name)} must be finite{u}, got {x}")
@@ -402,9 +400,7 @@ def check_float(
     if nonnegative and not x >= 0.0:
         raise FieldParameterError(f"{_where(type_name, name)} must be >= 0{u}, got {x}")
     if minimum is not None and not x >= minimum:
-        raise FieldParameterError(
-            f"{_where(type_name, name)} must be >= {minimum}{u}, got {x}"
-        )
+        raise FieldParameterError(f"{_where(type_name, name)} must be >= {minimum}{u}, got {x}")
     return x
 
 
@@ -451,9 +447,7 @@ def check_direction(type_name: str, name: str, value: Any) -> float:
         return 1.0
     if value == "cw":
         return -1.0
-    raise FieldParameterError(
-        f"{_where(type_name, name)} must be 'ccw' or 'cw', got {value!r}"
-    )
+    raise FieldParameterError(f"{_where(type_name, name)} must be 'ccw' or 'cw', got {value!r}")
 
 
 def check_unit_vector(type_name: str, name: str, value: Any) -> np.ndarray:

@@ -1,21 +1,21 @@
-"""Contour fields from implicit plane curves f(y) = 0: circle, ellipse, superellipse, Cassini.
+r"""Contour fields from implicit plane curves f(y) = 0: circle, ellipse, superellipse, Cassini.
 
 The structure is the paper's (Section 5): a convergence term along -grad f plus a circulation
 along the rotated gradient. Two changes make it usable for any curve:
 
 * **Scaling.** For a curve other than a circle |f| is not a distance (and its units depend on
   how f is written), so the field uses the first-order signed distance
-  :math:`d = f / \\|\\nabla f\\|` [m]. Gains are then uniform along the curve and the same
+  :math:`d = f / \|\nabla f\|` [m]. Gains are then uniform along the curve and the same
   parameters mean the same thing for every curve.
 * **Smoothness.** The paper's |f| makes the Jacobian jump across the curve; here both
   profiles are smooth in d, so the only non-smooth / undefined set is where grad f = 0.
 
-With :math:`n = \\nabla f / \\|\\nabla f\\|` (outward normal, f < 0 inside) and the tangent
-:math:`t = \\sigma [-n_2, n_1]` (sigma = +1 counter-clockwise):
+With :math:`n = \nabla f / \|\nabla f\|` (outward normal, f < 0 inside) and the tangent
+:math:`t = \sigma [-n_2, n_1]` (sigma = +1 counter-clockwise):
 
 .. math::
 
-    v(y) = -A \\tanh(d / W)\\, n + B \\exp(-(d / W_c)^2)\\, t .
+    v(y) = -A \tanh(d / W)\, n + B \exp(-(d / W_c)^2)\, t .
 
 On the curve (d = 0) the speed is exactly B (``speed``); the normal (approach) component
 never exceeds A (``approach_speed``); near the curve the distance decays at the rate A / W.
@@ -240,7 +240,7 @@ class ImplicitContourField(ContourField):
         return self._eval(y, True)  # type: ignore[return-value]
 
     def signed_distance_estimate(self, y: Any) -> float:
-        """The first-order signed distance d = f / ||grad f|| used by the field [m].
+        """Return the first-order signed distance d = f / ||grad f|| used by the field [m].
 
         Args:
             y: task position [m].
@@ -332,7 +332,7 @@ class ImplicitContourField(ContourField):
         return self._to_world(np.asarray(u, float), np.asarray(v, float))
 
     def region(self) -> Region:
-        """The curve's bounding box grown by ``size`` on every side, minus grad f ~ 0."""
+        """Return the curve's bounding box grown by ``size`` on every side, minus grad f ~ 0."""
         return Region(
             center=self._bbox_c.copy(),
             half_widths=self._bbox_h + self.size,
@@ -429,8 +429,13 @@ class EllipseField(ImplicitContourField):
 
     def _local(self, u: Any, v: Any) -> Local:
         ia2, ib2 = 1.0 / (self._a * self._a), 1.0 / (self._b * self._b)
-        return u * u * ia2 + v * v * ib2 - 1.0, 2.0 * u * ia2, 2.0 * v * ib2, 2.0 * ia2, 0.0, (
-            2.0 * ib2
+        return (
+            u * u * ia2 + v * v * ib2 - 1.0,
+            2.0 * u * ia2,
+            2.0 * v * ib2,
+            2.0 * ia2,
+            0.0,
+            (2.0 * ib2),
         )
 
     def _local_boundary(self, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

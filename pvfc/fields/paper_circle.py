@@ -16,20 +16,20 @@ __all__ = ["PaperCircleField"]
 
 @register("paper_circle")
 class PaperCircleField(Field):
-    """The circle field of the paper's Section 5 (2-D, exact formula).
+    r"""The circle field of the paper's Section 5 (2-D, exact formula).
 
-    With :math:`f(y) = |y - y_c|^2 - r_0^2` and :math:`\\nabla f = 2 (y - y_c)`:
+    With :math:`f(y) = |y - y_c|^2 - r_0^2` and :math:`\nabla f = 2 (y - y_c)`:
 
     .. math::
 
-        v(y) = -k(y) f(y) \\nabla f + c(y) [-\\partial f/\\partial y_2,\\;
-        \\partial f/\\partial y_1]^T,
+        v(y) = -k(y) f(y) \nabla f + c(y) [-\partial f/\partial y_2,\;
+        \partial f/\partial y_1]^T,
 
-        k(y) = \\frac{k_0}{|f| \\, \\|\\nabla f\\| + \\varepsilon}, \\qquad
-        c(y) = \\frac{v_0 e^{-C |f|}}{\\|\\nabla f\\|}.
+        k(y) = \frac{k_0}{|f| \, \|\nabla f\| + \varepsilon}, \qquad
+        c(y) = \frac{v_0 e^{-C |f|}}{\|\nabla f\|}.
 
     On the circle the speed is exactly v0; the normal (approach) component
-    :math:`k |f| \\|\\nabla f\\|` is always below k0. ``direction: cw`` negates the
+    :math:`k |f| \|\nabla f\|` is always below k0. ``direction: cw`` negates the
     circulation term (the paper's field turns counter-clockwise).
 
     Non-smooth set: the circle itself (|f| makes the Jacobian jump across it; on the circle

@@ -146,7 +146,7 @@ def _constructor_params(cls: type) -> list[tuple[str, Any]]:
 
 
 def _param_doc(cls: type, pname: str) -> str | None:
-    """The docstring description of a parameter, from the class or its bases."""
+    """Return the docstring description of a parameter, from the class or its bases."""
     for klass in cls.__mro__:
         doc = vars(klass).get("__doc__")
         if doc:

@@ -10,7 +10,7 @@ import numpy as np
 
 from pvfc.exceptions import FieldDomainError, FieldParameterError
 from pvfc.fields._math import polyline_self_intersects
-from pvfc.fields.base import ContourField, Region, check_vector
+from pvfc.fields.base import ContourField, Region
 from pvfc.fields.registry import register
 
 __all__ = ["SplineField"]
@@ -71,8 +71,7 @@ class SplineField(ContourField):
             pts = pts[:-1]
         if len(pts) < 3:
             raise FieldParameterError(
-                f"field {t!r}, parameter 'points' needs at least 3 distinct points, got "
-                f"{len(pts)}"
+                f"field {t!r}, parameter 'points' needs at least 3 distinct points, got {len(pts)}"
             )
         chords = np.linalg.norm(np.diff(pts, axis=0, append=pts[:1]), axis=1)
         if np.any(chords <= 1e-9 * scale):
@@ -99,7 +98,9 @@ class SplineField(ContourField):
         self._coef = [
             tuple(float(c[k, i, j]) for j in range(2) for k in range(4)) for i in range(len(pts))
         ]
-        area = 0.5 * float(np.sum(pts[:, 0] * np.roll(pts[:, 1], -1) - np.roll(pts[:, 0], -1) * pts[:, 1]))
+        area = 0.5 * float(
+            np.sum(pts[:, 0] * np.roll(pts[:, 1], -1) - np.roll(pts[:, 0], -1) * pts[:, 1])
+        )
         self._orient = 1.0 if area > 0.0 else -1.0  # +1: the points run counter-clockwise
         m = max(1024, 32 * len(pts))
         self._S = np.linspace(0.0, self._L, m, endpoint=False)
@@ -143,7 +144,7 @@ class SplineField(ContourField):
         )
 
     def closest_parameter(self, y: Any) -> float:
-        """The arc parameter s* in [0, L) of the nearest curve point [m].
+        """Return the arc parameter s* in [0, L) of the nearest curve point [m].
 
         Args:
             y: task position [m].
@@ -288,7 +289,7 @@ class SplineField(ContourField):
         return self._eval_many(s)[0]
 
     def region(self) -> Region:
-        """The curve's bounding box grown by the tube half-width; sampling stays in the tube."""
+        """Return the curve's bounding box grown by the tube half-width (samples: the tube)."""
         return Region(
             center=self._bbox_c.copy(),
             half_widths=self._bbox_h + self._tube,

@@ -95,16 +95,23 @@ def load_robot(
         RobotError: Other invalid overrides (negative friction, q_ref outside the limits).
     """
     load_args: dict[str, Any] = {
-        "name": name, "urdf": urdf, "package_dirs": package_dirs, "ee_frame": ee_frame,
-        "task": task, "lock_joints": lock_joints, "locked_positions": locked_positions,
-        "friction_viscous": friction_viscous, "friction_coulomb": friction_coulomb,
+        "name": name,
+        "urdf": urdf,
+        "package_dirs": package_dirs,
+        "ee_frame": ee_frame,
+        "task": task,
+        "lock_joints": lock_joints,
+        "locked_positions": locked_positions,
+        "friction_viscous": friction_viscous,
+        "friction_coulomb": friction_coulomb,
         "q_ref": q_ref,
     }
     entry: CatalogEntry | None = None
     if urdf is None:
         if name is None:
             raise UnknownRobotError(
-                "no robot given: pass a catalog name (" + ", ".join(catalog_names())
+                "no robot given: pass a catalog name ("
+                + ", ".join(catalog_names())
                 + ") or urdf=PATH"
             )
         entry = get_entry(name)
@@ -122,11 +129,17 @@ def load_robot(
         _add_frame(full, *entry.extra_frame)
 
     # -- locking -----------------------------------------------------------------------------
-    locks = tuple(entry.lock_joints if entry is not None else ()) if lock_joints is None else (
-        _names(lock_joints, "lock_joints")
+    locks = (
+        tuple(entry.lock_joints if entry is not None else ())
+        if lock_joints is None
+        else (_names(lock_joints, "lock_joints"))
     )
     lock_values = _lock_values(
-        full, info, label, locks, locked_positions,
+        full,
+        info,
+        label,
+        locks,
+        locked_positions,
         entry.locked_positions if (entry is not None and lock_joints is None) else None,
     )
     lock_ids = [int(full.getJointId(j)) for j in locks]
@@ -144,26 +157,35 @@ def load_robot(
 
     # -- limits and friction (angle coordinates) ---------------------------------------------
     lower, upper, effort, velocity, damping = _joint_arrays(info, joint_names, label, entry)
+    # the catalog's per-joint values are aligned with its default (reduced) joint list; match
+    # them by joint name, since lock_joints may have changed which joints are controlled
+    entry_joints = tuple(j for j in full.names[1:] if j not in entry.lock_joints) if entry else ()
     if entry is not None and entry.effort_limit is not None:
-        effort = np.array(entry.effort_limit, dtype=float)
+        effort = _by_name(entry.effort_limit, entry_joints, joint_names, effort)
     if entry is not None and entry.velocity_limit is not None:
-        velocity = np.array(entry.velocity_limit, dtype=float)
+        velocity = _by_name(entry.velocity_limit, entry_joints, joint_names, velocity)
     if entry is not None and entry.unlimited_positions:
         lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
-    F_v = damping if friction_viscous is None else _per_joint(
-        friction_viscous, n, "friction_viscous", "[N m s/rad]", joint_names
+    F_v = (
+        damping
+        if friction_viscous is None
+        else _per_joint(friction_viscous, n, "friction_viscous", "[N m s/rad]", joint_names)
     )
-    F_c = np.zeros(n) if friction_coulomb is None else _per_joint(
-        friction_coulomb, n, "friction_coulomb", "[N m]", joint_names
+    F_c = (
+        np.zeros(n)
+        if friction_coulomb is None
+        else _per_joint(friction_coulomb, n, "friction_coulomb", "[N m]", joint_names)
     )
 
     # -- reference posture -------------------------------------------------------------------
     if q_ref is None:
+        # middle of each finite range (0 where unlimited), then the catalog's posture by name
+        finite = np.isfinite(lower) & np.isfinite(upper)
+        qr = np.zeros(n)
+        qr[finite] = 0.5 * (lower[finite] + upper[finite])
+        qr = np.clip(qr, lower, upper)
         if entry is not None:
-            qr = np.array(entry.q_ref, dtype=float)
-        else:
-            qr = np.where(np.isfinite(lower) & np.isfinite(upper), 0.5 * (lower + upper), 0.0)
-            qr = np.clip(qr, lower, upper)
+            qr = _by_name(entry.q_ref, entry_joints, joint_names, qr)
     else:
         qr = _vector(q_ref, n, "q_ref", "[rad]")
     bad = np.flatnonzero((qr < lower - 1e-9) | (qr > upper + 1e-9))
@@ -193,12 +215,24 @@ def load_robot(
         return geom
 
     return Robot(
-        name=label, model=model, ee_frame=ee_frame, ee_frame_id=fid, task=spec,
-        urdf_path=info.path, package_dirs=dirs, locked_joints=locks, F_v=F_v, F_c=F_c,
-        effort_limit=effort, velocity_limit=velocity, position_lower=lower,
-        position_upper=upper, q_ref=qr,
+        name=label,
+        model=model,
+        ee_frame=ee_frame,
+        ee_frame_id=fid,
+        task=spec,
+        urdf_path=info.path,
+        package_dirs=dirs,
+        locked_joints=locks,
+        F_v=F_v,
+        F_c=F_c,
+        effort_limit=effort,
+        velocity_limit=velocity,
+        position_lower=lower,
+        position_upper=upper,
+        q_ref=qr,
         source=entry.source if entry is not None else f"urdf: {info.path}",
-        visual_builder=build_visual, load_args=load_args,
+        visual_builder=build_visual,
+        load_args=load_args,
     )
 
 
@@ -217,12 +251,13 @@ def find_frame(model: pin.Model, name: str, robot: str = "robot") -> int:
     ids = [i for i, f in enumerate(model.frames) if f.name == name]
     if ids:
         preferred = [
-            i for i in ids
-            if model.frames[i].type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+            i for i in ids if model.frames[i].type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
         ]
         return (preferred or ids)[0]
     names = [f.name for f in model.frames]
-    bodies = [f.name for f in model.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)]
+    bodies = [
+        f.name for f in model.frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+    ]
     close = difflib.get_close_matches(str(name), names, n=5, cutoff=0.4)
     hint = f"close matches: {', '.join(close)}; " if close else ""
     shown = bodies[-12:]
@@ -236,7 +271,9 @@ def _build_model(info: UrdfInfo) -> pin.Model:
     try:
         return pin.buildModelFromUrdf(str(info.path))
     except (ValueError, RuntimeError) as exc:
-        raise URDFParseError(f"Pinocchio could not build a model from {str(info.path)!r}: {exc}") from None
+        raise URDFParseError(
+            f"Pinocchio could not build a model from {str(info.path)!r}: {exc}"
+        ) from None
 
 
 def _add_frame(model: pin.Model, name: str, parent: str, xyz: tuple[float, float, float]) -> None:
@@ -343,7 +380,10 @@ def _joint_arrays(
         elif ji.type in ("revolute", "prismatic") and not (entry and entry.unlimited_positions):
             _log.warning(
                 "%s: joint %r has position limits [%g, %g]; treated as unlimited",
-                label, jn, ji.lower, ji.upper,
+                label,
+                jn,
+                ji.lower,
+                ji.upper,
             )
         if ji.effort is not None and ji.effort > 0:
             effort[i] = ji.effort
@@ -353,6 +393,17 @@ def _joint_arrays(
             velocity[i] = ji.velocity
         damping[i] = max(ji.damping, 0.0)
     return lower, upper, effort, velocity, damping
+
+
+def _by_name(
+    values: Sequence[float],
+    value_joints: tuple[str, ...],
+    joint_names: tuple[str, ...],
+    fallback: np.ndarray,
+) -> np.ndarray:
+    """Per-joint values given for ``value_joints``, placed on ``joint_names`` (else fallback)."""
+    table = dict(zip(value_joints, values, strict=True))
+    return np.array([table.get(j, f) for j, f in zip(joint_names, fallback, strict=True)], float)
 
 
 def _vector(x: Any, n: int, name: str, unit: str) -> np.ndarray:
@@ -385,13 +436,13 @@ def _samples(q_ref: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> list[np
     return [q_ref] + [rng.uniform(lo, hi) for _ in range(_RANK_SAMPLES)]
 
 
-def _linear_jacobians(
-    model: pin.Model, fid: int, qs: list[np.ndarray]
-) -> list[np.ndarray]:
+def _linear_jacobians(model: pin.Model, fid: int, qs: list[np.ndarray]) -> list[np.ndarray]:
     data = model.createData()
     cmap = ConfigMap(model)
     return [
-        pin.computeFrameJacobian(model, data, cmap.to_config(q), fid, pin.LOCAL_WORLD_ALIGNED)
+        pin.computeFrameJacobian(
+            model, data, cmap.to_config(q), fid, pin.LOCAL_WORLD_ALIGNED
+        ).reshape(6, model.nv)
         for q in qs
     ]
 
@@ -408,8 +459,13 @@ def _default_task(
 
 
 def _check_task_rank(
-    model: pin.Model, fid: int, spec: TaskSpec, q_ref: np.ndarray, lower: np.ndarray,
-    upper: np.ndarray, label: str,
+    model: pin.Model,
+    fid: int,
+    spec: TaskSpec,
+    q_ref: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    label: str,
 ) -> None:
     rows = list(spec.rows)
     Js = _linear_jacobians(model, fid, _samples(q_ref, lower, upper))
@@ -417,12 +473,14 @@ def _check_task_rank(
     if best < _RANK_TOL:
         # which single axes cannot move at all?
         dead = [
-            spec.axes[k] for k, r in enumerate(rows)
+            spec.axes[k]
+            for k, r in enumerate(rows)
             if max(np.linalg.norm(J[r]) for J in Js) < _RANK_TOL
         ]
         why = (
             f"the end effector cannot move along {', '.join(dead)}"
-            if dead else "the selected axes are dependent"
+            if dead
+            else "the selected axes are dependent"
         )
         raise TaskSpecError(
             f"task {spec.label!r} is not feasible for robot {label!r}: J(q) has rank < "

@@ -120,7 +120,7 @@ class ConfigMap:
         return out
 
     def from_config(self, qp: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Joint angles (nv,) of a Pinocchio configuration ``qp`` (nq,); continuous joints in (-pi, pi]."""
+        """Joint angles (nv,) of a configuration ``qp`` (nq,); continuous ones in (-pi, pi]."""
         if out is None:
             out = np.empty(self.nv)
         if self.identity:
@@ -137,9 +137,7 @@ class ConfigMap:
 def _vector(x: Any, size: int, name: str, unit: str, where: str) -> np.ndarray:
     arr = np.asarray(x, dtype=float)
     if arr.shape != (size,):
-        raise ShapeError(
-            f"{where}: {name} must have shape ({size},) {unit}, got shape {arr.shape}"
-        )
+        raise ShapeError(f"{where}: {name} must have shape ({size},) {unit}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         bad = int(np.flatnonzero(~np.isfinite(arr))[0])
         raise NonFiniteInputError(
@@ -322,9 +320,11 @@ class Robot:
         return np.clip(self._q(q, "clip_to_limits"), self.position_lower, self.position_upper)
 
     def within_limits(self, q: Any, tol: float = 0.0) -> bool:
-        """True if every joint angle of ``q`` (n,) [rad] is within its limits (+- ``tol``)."""
+        """Return True if every joint angle of ``q`` (n,) [rad] is within its limits +- ``tol``."""
         q = self._q(q, "within_limits")
-        return bool(np.all(q >= self.position_lower - tol) and np.all(q <= self.position_upper + tol))
+        return bool(
+            np.all(q >= self.position_lower - tol) and np.all(q <= self.position_upper + tol)
+        )
 
     def random_q(self, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
         """Draw joint angles uniformly within the limits.
@@ -352,7 +352,7 @@ class Robot:
         return pin.updateFramePlacement(self.model, self._data, self.ee_frame_id)
 
     def h(self, q: Any) -> np.ndarray:
-        """Task coordinates y = h(q) of the end-effector frame in the world frame (eq. (7)).
+        """Return the task coordinates y of the end-effector frame in the world frame (eq. (7)).
 
         Args:
             q: Joint angles (n,) [rad].
@@ -387,7 +387,8 @@ class Robot:
         """
         qp = self._cmap.to_config(self._q(q, "jacobian"))
         J6 = pin.computeFrameJacobian(self.model, self._data, qp, self.ee_frame_id, _LWA)
-        return J6[self._rows]
+        # (pinocchio returns a 1-D array when n = 1)
+        return J6.reshape(6, self.n)[self._rows]
 
     def jacobian_dot(self, q: Any, w: Any) -> np.ndarray:
         """Time derivative J'(q, w) (m, n) of the task Jacobian when q' = w.
@@ -406,7 +407,7 @@ class Robot:
         w = self._w(w, "jacobian_dot")
         pin.computeJointJacobiansTimeVariation(self.model, self._data, qp, w)
         Jd6 = pin.getFrameJacobianTimeVariation(self.model, self._data, self.ee_frame_id, _LWA)
-        return Jd6[self._rows]
+        return Jd6.reshape(6, self.n)[self._rows]
 
     # -- dynamics (eq. (2)) ------------------------------------------------------------------
     def mass(self, q: Any) -> np.ndarray:
@@ -417,7 +418,7 @@ class Robot:
         return M + np.triu(M, 1).T
 
     def coriolis(self, q: Any, w: Any) -> np.ndarray:
-        """Coriolis/centrifugal matrix C(q, w) (n, n) [N m s/rad] (Pinocchio's, Christoffel-consistent).
+        """Coriolis/centrifugal matrix C(q, w) (n, n) [N m s/rad], Christoffel-consistent.
 
         It satisfies M'(q) = C(q, q') + C(q, q')^T (eq. (4)) and C(q, x) y = C(q, y) x
         (Property 2, eq. (5)).
@@ -504,6 +505,7 @@ class Workspace:
         self._cmap = robot._cmap
         self._identity = robot._cmap.identity
         n, m = robot.n, robot.m
+        self._n1 = n == 1
         self._qp = np.zeros(robot.nq)
         self._y = np.zeros(robot.ny)
         self._J = np.zeros((m, n))
@@ -530,7 +532,10 @@ class Workspace:
         model, data = self._model, self._data
         pin.computeJointJacobians(model, data, self._qp)
         oMf = pin.updateFramePlacement(model, data, self._fid)
-        np.take(pin.getFrameJacobian(model, data, self._fid, _LWA), self._rows, axis=0, out=self._J)
+        J6 = pin.getFrameJacobian(model, data, self._fid, _LWA)
+        if self._n1:  # pinocchio returns a 1-D array when n = 1
+            J6 = J6.reshape(6, 1)
+        np.take(J6, self._rows, axis=0, out=self._J)
         if self._pose:
             self._y[:3] = oMf.translation
             self._y[3:] = oMf.rotation.reshape(-1)
@@ -542,6 +547,8 @@ class Workspace:
         """J'(q, w) (m, n) at the q of the last :meth:`kinematics` call, for q' = w [rad/s]."""
         pin.computeJointJacobiansTimeVariation(self._model, self._data, self._qp, w)
         Jd6 = pin.getFrameJacobianTimeVariation(self._model, self._data, self._fid, _LWA)
+        if self._n1:
+            Jd6 = Jd6.reshape(6, 1)
         np.take(Jd6, self._rows, axis=0, out=self._Jd)
         return self._Jd
 
@@ -565,5 +572,8 @@ class Workspace:
         return pin.computeGeneralizedGravity(self._model, self._data, self._qp)
 
     def forward_dynamics(self, w: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """q'' (n,) [rad/s^2] from M q'' + C(q, w) w + g = tau at the stored q (ABA, no friction)."""
+        """Joint acceleration (n,) [rad/s^2] from M a + C(q, w) w + g = tau at the stored q.
+
+        ABA; no friction (as :meth:`Robot.forward_dynamics`).
+        """
         return pin.aba(self._model, self._data, self._qp, w, tau)

@@ -103,7 +103,9 @@ def _parse(task: object) -> TaskSpec:
         if names == ["pose"]:
             return TaskSpec("pose", POSE_AXES, 6, 12)
     else:
-        raise TaskSpecError(f"task must be a string or a sequence of axis names, got {task!r}; {valid}")
+        raise TaskSpecError(
+            f"task must be a string or a sequence of axis names, got {task!r}; {valid}"
+        )
     if not names:
         raise TaskSpecError(f"task {task!r} selects no axis; {valid}")
     unknown = [a for a in names if a not in POSITION_AXES]

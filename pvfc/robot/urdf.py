@@ -142,8 +142,8 @@ def read_urdf(path: str | Path) -> UrdfInfo:
     except ET.ParseError as exc:
         line, col = exc.position
         raise URDFParseError(
-            f"URDF file {str(p)!r} is not well-formed XML: {exc.msg if hasattr(exc, 'msg') else exc}"
-            f" (line {line}, column {col}); fix the file or give another"
+            f"URDF file {str(p)!r} is not well-formed XML: {exc} (line {line}, column {col}); "
+            "fix the file or give another"
         ) from None
     if root.tag != "robot":
         raise URDFParseError(
@@ -154,7 +154,10 @@ def read_urdf(path: str | Path) -> UrdfInfo:
 
     try:
         doc = yourdfpy.URDF.load(
-            str(p), build_scene_graph=False, load_meshes=False, build_collision_scene_graph=False,
+            str(p),
+            build_scene_graph=False,
+            load_meshes=False,
+            build_collision_scene_graph=False,
             load_collision_meshes=False,
         )
     except Exception as exc:  # yourdfpy raises ValueError, TypeError, KeyError, ...
@@ -225,6 +228,14 @@ def _joint_info(j: object) -> UrdfJoint:
     damping = _float(getattr(dyn, "damping", None), 0.0) if dyn is not None else 0.0
     friction = _float(getattr(dyn, "friction", None), 0.0) if dyn is not None else 0.0
     return UrdfJoint(
-        name=j.name, type=j.type, parent=j.parent, child=j.child, lower=lower, upper=upper,
-        effort=effort, velocity=velocity, damping=damping, friction=friction,
+        name=j.name,
+        type=j.type,
+        parent=j.parent,
+        child=j.child,
+        lower=lower,
+        upper=upper,
+        effort=effort,
+        velocity=velocity,
+        damping=damping,
+        friction=friction,
     )

@@ -48,7 +48,7 @@ class Plant:
             )
         self._coulomb = bool(np.any(self.F_c))
         self.v_eps = float(coulomb_velocity)
-        self._fd = robot.workspace().forward_dynamics
+        self._fd = robot.forward_dynamics  # TODO: unchecked workspace path
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """qddot [rad/s^2] from (2) at state (q [rad], qd [rad/s]) under torque tau [N m]."""

@@ -61,7 +61,7 @@ __all__ = [
 ]
 
 DEFAULT_DPI = 150
-LOG_MODES = ("inset", "axis", "none")
+LOG_MODES = ("panel", "inset", "axis", "none")
 
 # Scoped style (applied with rc_context, never globally).
 _STYLE = {
@@ -79,8 +79,8 @@ _STYLE = {
     "lines.linewidth": 1.3,
 }
 
-_CURVE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 2.0, "zorder": 4}
-_PATH_STYLE = {"color": "#d62728", "linewidth": 1.6, "zorder": 5}
+_CURVE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 2.0, "zorder": 5}
+_PATH_STYLE = {"color": "#d62728", "linewidth": 1.8, "zorder": 4}
 _START_STYLE = {
     "marker": "o", "markersize": 8, "markerfacecolor": "#2ca02c", "markeredgecolor": "black",
     "linestyle": "none", "zorder": 6,
@@ -96,7 +96,7 @@ _END_STYLE = {
 # ------------------------------------------------------------------------------------------
 def plot_all(
     result: Result, field: Any = None, out_dir: str | os.PathLike[str] = ".", *,
-    dpi: int = DEFAULT_DPI, log: str = "inset",
+    dpi: int = DEFAULT_DPI, log: str = "panel",
 ) -> list[Path]:
     """Write the four standard plots of a run into ``out_dir``.
 
@@ -189,23 +189,25 @@ def plot_field_path(
 
 def plot_field_error(
     result: Result, path: str | os.PathLike[str], *, field: Any = None,
-    dpi: int = DEFAULT_DPI, log: str = "inset",
+    dpi: int = DEFAULT_DPI, log: str = "panel",
 ) -> Path:
     """Plot the velocity field error v(y) - ydot (Fig. 6) and the contour error over time.
 
-    Top panel: the components of v(y) - ydot per task axis and its norm [m/s]; bottom panel:
-    the distance from the task position to the desired curve [m]. The convergence time of the
-    run's metrics (if any) is marked, and with a field its convergence threshold (5 % of the
-    nominal speed).
+    The components of v(y) - ydot per task axis and its norm [m/s] (linear scale, as in the
+    paper's Fig. 6), the norm on a log scale (where the convergence and the steady-state
+    residual are readable), and the distance from the task position to the desired curve
+    [m]. The convergence time of the run's metrics (if any) is marked, and with a field its
+    convergence threshold (5 % of the nominal speed).
 
     Args:
         result: the run.
         path: the PNG to write.
         field: optional; its ``nominal_speed`` [m/s] gives the threshold line.
         dpi: resolution [dots per inch].
-        log: ``"inset"`` (default) adds log-scale insets of the norm and of the distance to
-            linear main panels; ``"axis"`` draws both panels on a log scale; ``"none"`` is
-            linear only.
+        log: ``"panel"`` (default): three panels, the norm on its own log-scale panel and the
+            distance on a log scale; ``"inset"``: two linear panels with log-scale insets of
+            the norm and of the distance; ``"axis"``: two panels on a log scale (absolute
+            components); ``"none"``: two linear panels.
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -223,53 +225,71 @@ def plot_field_error(
     norm[~np.isfinite(norm)] = np.nan
     dist = as_2d(result, "distance")[:, 0]
     labels = task_labels(result)
-    angular = any(lbl.startswith("r") and len(lbl) == 2 for lbl in labels)
+    angular = any(lbl in ("rx", "ry", "rz") for lbl in labels)
     unit = "[m/s] ([rad/s] for rx, ry, rz)" if angular else "[m/s]"
     threshold = _threshold(field)
     conv = getattr(getattr(result, "metrics", None), "convergence_time", None)
     marker = "o" if t.size <= 3 else None
+    norm_label = r"$\|v(y) - \dot y\|$"
 
     with _figure_context(path, dpi) as (fig_factory, save):
-        fig = fig_factory((9.0, 7.2))
-        ax_e, ax_d = fig.subplots(2, 1, sharex=True, height_ratios=[3, 2])
-        if log == "axis":
-            for i, lbl in enumerate(labels):
-                _plot_positive(ax_e, t, np.abs(err[:, i]), lw=0.9, alpha=0.75, marker=marker,
+        if log == "panel":
+            fig = fig_factory((9.0, 9.0))
+            ax_e, ax_n, ax_d = fig.subplots(3, 1, sharex=True, height_ratios=[3, 2, 2])
+        else:
+            fig = fig_factory((9.0, 7.2))
+            ax_e, ax_d = fig.subplots(2, 1, sharex=True, height_ratios=[3, 2])
+            ax_n = None
+        log_main = log == "axis"
+        for i, lbl in enumerate(labels):
+            comp = err[:, i]
+            if log_main:
+                _plot_positive(ax_e, t, np.abs(comp), lw=0.9, alpha=0.8, marker=marker,
                                label=f"$|v_{{{lbl}}} - \\dot y_{{{lbl}}}|$")
-            _plot_positive(ax_e, t, norm, color="black", lw=1.8, marker=marker,
-                           label=r"$\|v(y) - \dot y\|$")
+            else:
+                ax_e.plot(t, comp, lw=0.9, alpha=0.85, marker=marker,
+                          label=f"$v_{{{lbl}}} - \\dot y_{{{lbl}}}$")
+        if log_main:
+            _plot_positive(ax_e, t, norm, color="black", lw=1.8, marker=marker, label=norm_label)
             ax_e.set_yscale("log")
         else:
-            for i, lbl in enumerate(labels):
-                ax_e.plot(t, err[:, i], lw=0.9, alpha=0.8, marker=marker,
-                          label=f"$v_{{{lbl}}} - \\dot y_{{{lbl}}}$")
-            ax_e.plot(t, norm, color="black", lw=1.8, marker=marker,
-                      label=r"$\|v(y) - \dot y\|$")
+            ax_e.plot(t, norm, color="black", lw=1.8, marker=marker, label=norm_label)
             ax_e.axhline(0.0, color="0.5", lw=0.6, zorder=0)
             _robust_ylim(ax_e, np.concatenate([err.ravel(), norm]))
-        if threshold is not None:
-            ax_e.axhline(threshold, color="#2ca02c", lw=0.9, ls=":",
-                         label=f"threshold {threshold:.3g} m/s (5 % of nominal speed)")
-        if conv is not None and np.isfinite(conv):
-            for ax in (ax_e, ax_d):
-                ax.axvline(conv, color="#9467bd", lw=1.0, ls="-.",
-                           label=f"convergence at {conv:.3g} s" if ax is ax_e else None)
-        ax_e.set_ylabel(f"field error $v(y) - \\dot y$ {unit}")
+        ax_e.set_ylabel(f"$v(y) - \\dot y$ {unit}")
         ax_e.set_title(_title("Velocity field error in operational space (Fig. 6)", result))
-        ax_e.legend(loc="upper left", ncol=2 if len(labels) > 3 else 1)
 
-        if log == "axis":
+        if ax_n is not None:
+            _plot_positive(ax_n, t, norm, color="black", lw=1.4, marker=marker, label=norm_label)
+            ax_n.set_yscale("log")
+            ax_n.set_ylabel(f"norm {unit.split(' ')[0]}, log scale")
+            ax_n.set_title("Norm of the field error (log scale)")
+        if threshold is not None:  # on the log panel when there is one
+            (ax_n or ax_e).axhline(
+                threshold, color="#2ca02c", lw=1.0, ls=":",
+                label=f"threshold {threshold:.3g} m/s (5 % of nominal speed)",
+            )
+        if conv is not None and np.isfinite(conv):
+            for ax in (a for a in (ax_e, ax_n, ax_d) if a is not None):
+                ax.axvline(conv, color="#9467bd", lw=1.0, ls="-.",
+                           label=f"convergence at {conv:.3g} s" if ax is not ax_d else None)
+        ax_e.legend(loc="upper right", ncol=2 if len(labels) > 3 else 1)
+        if ax_n is not None:
+            ax_n.legend(loc="upper right")
+
+        if log in ("axis", "panel"):
             _plot_positive(ax_d, t, dist, color="#1f77b4", marker=marker,
                            label="distance to the desired curve")
             ax_d.set_yscale("log")
+            ax_d.set_ylabel("contour error [m], log scale")
         else:
             ax_d.plot(t, dist, color="#1f77b4", marker=marker,
                       label="distance to the desired curve")
             _robust_ylim(ax_d, dist, floor=0.0)
-        ax_d.set_ylabel("contour error [m]")
+            ax_d.set_ylabel("contour error [m]")
         ax_d.set_xlabel("time $t$ [s]")
         ax_d.set_title("Contour error (distance from $y$ to the desired curve)")
-        ax_d.legend(loc="upper left")
+        ax_d.legend(loc="upper right")
         if log == "inset":
             _log_inset(ax_e, t, norm, r"$\|v - \dot y\|$ [m/s], log")
             _log_inset(ax_d, t, dist, "distance [m], log")
@@ -583,12 +603,16 @@ def _streamplot(
     if u.count() < 4:
         logger.info("the field could not be evaluated on the plot grid; no streamlines")
         return False
-    speed = np.ma.sqrt(u**2 + w**2)
+    speed = np.sqrt(u.filled(np.nan) ** 2 + w.filled(np.nan) ** 2)
+    import matplotlib as mpl
+    from matplotlib.colors import ListedColormap, Normalize
+
+    # Blues without its near-white and near-black ends: visible on white, quiet under the path.
+    cmap = ListedColormap(mpl.colormaps["Blues"](np.linspace(0.3, 0.85, 256)))
     strm = ax.streamplot(
-        xs, ys, u.filled(0.0), w.filled(0.0), color=speed.filled(np.nan), cmap="viridis",
-        density=1.25, linewidth=0.8, arrowsize=0.9, zorder=1,
+        xs, ys, u, w, color=speed, cmap=cmap, norm=Normalize(0.0, float(np.nanmax(speed))),
+        density=1.25, linewidth=0.85, arrowsize=0.9, zorder=1,
     )
-    strm.lines.set_alpha(0.85)
     fig.colorbar(strm.lines, ax=ax, shrink=0.85, label=r"field speed $\|v(y)\|$ [m/s]")
     return True
 
