@@ -152,8 +152,8 @@ def cmd_robots(args) -> int:
     """``pvfc robots``: the catalog with DOF and frames."""
     from pvfc.robot import describe_catalog
 
-    rows = describe_catalog()
-    keys = ("name", "dof", "ee_frame", "task", "source")
+    rows = [info._asdict() for info in describe_catalog()]
+    keys = ("name", "dof", "ee_frame", "task", "description")
     widths = {k: max(len(k), *(len(str(r.get(k, ""))) for r in rows)) for k in keys}
     print("  ".join(f"{k:<{widths[k]}}" for k in keys))
     for r in rows:
@@ -167,14 +167,10 @@ def cmd_fields(args) -> int:
 
     for name, info in field_types().items():
         print(f"{name}: {info.get('description', '')}")
-        for pname, p in info.get("parameters", {}).items():
-            if isinstance(p, dict):
-                unit = f" [{p['unit']}]" if p.get("unit") else ""
-                default = p.get("default", "required")
-                desc = p.get("description", "")
-                print(f"    {pname}{unit} = {default!r}  {desc}")
-            else:
-                print(f"    {pname}: {p}")
+        for pname, p in info.get("params", {}).items():
+            unit = f" [{p['unit']}]" if p.get("unit") else ""
+            default = "(required)" if p.get("required") else f"= {p.get('default')!r}"
+            print(f"    {pname}{unit} {default}  {p.get('description', '')}")
     return EXIT_OK
 
 

@@ -292,6 +292,13 @@ def test_workspace_agrees_with_pure_methods(name, task):
         tau = r.rnea(q, w, a)
         np.testing.assert_allclose(ws.forward_dynamics(w, tau), a, rtol=0, atol=1e-8)
         np.testing.assert_allclose(ws.q_config, r.to_config(q), rtol=0, atol=0)
+        # set_q: the dynamics at another posture without a kinematics pass
+        q2 = r.random_q(rng)
+        ws.set_q(q2)
+        np.testing.assert_allclose(ws.gravity(), r.gravity(q2), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            ws.forward_dynamics(w, a), r.forward_dynamics(q2, w, a), atol=1e-9
+        )
         if r.task.kind == "pose":
             R = y[3:].reshape(3, 3)  # row-major rotation matrix
             np.testing.assert_allclose(R, r.ee_rotation(q), atol=1e-14)
@@ -351,6 +358,7 @@ def test_describe_catalog_lists_every_robot():
     assert "paper" in catalog_names(include_aliases=True)
     for i in info.values():
         assert i.dof == CATALOG[i.name].dof and i.ee_frame and i.task and i.source
+        assert i.get("dof") == i.dof and i.get("nonsense", "-") == "-"  # for `pvfc robots`
 
 
 # ============================================================================================

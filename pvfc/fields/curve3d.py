@@ -228,6 +228,78 @@ class _PlanarConic3D(ImplicitCurve3DField):
         self._a, self._b = a, b
         self._H2 = 2.0 * (np.outer(self._e1, self._e1) / a**2 + np.outer(self._e2, self._e2) / b**2)
         self._H1 = np.zeros((3, 3))
+        self._q = np.column_stack([self._e1, self._e2, normal])  # local -> world
+        self._ia2, self._ib2 = 1.0 / a**2, 1.0 / b**2
+
+    def _eval(self, y: Any, want_jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """Plain-float version of the base class's evaluation in the (e1, e2, n) frame.
+
+        Here grad f1 = n, H1 = 0 and f2 depends on the in-plane coordinates only, so the
+        3-D expressions reduce to a 2x2 in-plane block plus the height; the result is
+        rotated back to the world frame (same numbers as the generic path, ~5x faster).
+        """
+        y = self._check_y(y)
+        u, v, h = self._q.T @ (y - self._c)  # local coordinates (e1, e2, n)
+        u, v, h = float(u), float(v), float(h)
+        ia2, ib2 = self._ia2, self._ib2
+        f2 = u * u * ia2 + v * v * ib2 - 1.0
+        gu_, gv_ = 2.0 * u * ia2, 2.0 * v * ib2
+        g2 = math.hypot(gu_, gv_)
+        if not g2 > self._gu_tiny:
+            raise FieldDomainError(
+                f"field {self.label!r} is undefined at y = {y.tolist()}: it lies on the "
+                "curve's axis (the line through the centre along the normal)"
+            )
+        nu, nv = gu_ / g2, gv_ / g2
+        d2 = f2 / g2
+        wu, wv, wh = d2 * nu, d2 * nv, h
+        r = math.sqrt(wu * wu + wv * wv + wh * wh)
+        s, s_r = tanh_ratio(r, self._A, self._W)
+        q = r / self._Wc
+        b = self._B * math.exp(-q * q)
+        sg = self._sigma
+        thu, thv = -nv, nu  # (grad f1 x grad f2) / |.|, in-plane
+        tu, tv = sg * thu, sg * thv
+        vl = np.array([-s * wu + b * tu, -s * wv + b * tv, -s * wh])
+        if not want_jac:
+            return self._q @ vl, None
+        hnu, hnv = 2.0 * ia2 * nu, 2.0 * ib2 * nv
+        k = d2 / g2
+        gdu, gdv = nu - k * hnu, nv - k * hnv
+        # dw (in-plane block) = n2 grad d2^T + d2 dn2, dn2 = (H2 - n2 (H2 n2)^T) / g2
+        D00 = nu * gdu + d2 * (2.0 * ia2 - nu * hnu) / g2
+        D01 = nu * gdv - d2 * nu * hnv / g2
+        D10 = nv * gdu - d2 * nv * hnu / g2
+        D11 = nv * gdv + d2 * (2.0 * ib2 - nv * hnv) / g2
+        wd0 = wu * D00 + wv * D10
+        wd1 = wu * D01 + wv * D11
+        wd2 = wh
+        # d(that) = (du - that (that^T du)) / g2, du = [[0, -2 ib2], [2 ia2, 0]]
+        du01, du10 = -2.0 * ib2, 2.0 * ia2
+        p0 = thv * du10
+        p1 = thu * du01
+        T00 = sg * (0.0 - thu * p0) / g2
+        T01 = sg * (du01 - thu * p1) / g2
+        T10 = sg * (du10 - thv * p0) / g2
+        T11 = sg * (0.0 - thv * p1) / g2
+        cb = -2.0 * b / (self._Wc * self._Wc)
+        db0, db1, db2 = cb * wd0, cb * wd1, cb * wd2
+        jl = np.array(
+            [
+                [
+                    -(s * D00 + s_r * wu * wd0) + tu * db0 + b * T00,
+                    -(s * D01 + s_r * wu * wd1) + tu * db1 + b * T01,
+                    -(s_r * wu * wd2) + tu * db2,
+                ],
+                [
+                    -(s * D10 + s_r * wv * wd0) + tv * db0 + b * T10,
+                    -(s * D11 + s_r * wv * wd1) + tv * db1 + b * T11,
+                    -(s_r * wv * wd2) + tv * db2,
+                ],
+                [-(s_r * wh * wd0), -(s_r * wh * wd1), -(s + s_r * wh * wd2)],
+            ]
+        )
+        return self._q @ vl, self._q @ jl @ self._q.T
 
     def _surfaces(self, y: np.ndarray) -> Surfaces:
         p = y - self._c

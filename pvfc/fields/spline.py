@@ -109,7 +109,7 @@ class SplineField(ContourField):
         self._dense = dense
         speed = np.linalg.norm(d1, axis=1)
         curv = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
-        coarse = dense[:: max(1, m // 600)]
+        coarse = dense[:: -(-m // 256)]  # <= 256 vertices: an O(k^2) test
         if polyline_self_intersects(coarse):
             raise FieldParameterError(
                 "field 'spline': the spline through 'points' crosses itself; a contour must "

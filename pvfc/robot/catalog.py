@@ -234,6 +234,10 @@ class CatalogInfo(NamedTuple):
     source: str
     description: str
 
+    def get(self, key: str, default: object = None) -> object:
+        """Mapping-style read of a field (``info.get("dof")``), for table printers."""
+        return getattr(self, key, default) if key in self._fields else default
+
 
 def catalog_names(include_aliases: bool = False) -> tuple[str, ...]:
     """Names of the catalog robots, in catalog order (aliases appended if asked)."""

@@ -484,9 +484,10 @@ class Robot:
 class Workspace:
     """Preallocated, unchecked evaluation of one robot's model for a control step.
 
-    Call :meth:`kinematics` first at the current joint angles q; the other methods then
-    evaluate at that q. Each call is one Pinocchio pass. Inputs are **not** validated (shapes
-    (n,), finite values are the caller's duty: :class:`Robot` methods check them).
+    Call :meth:`kinematics` first at the current joint angles q (or :meth:`set_q` when y and J
+    are not needed); the other methods then evaluate at that q. Each call is one Pinocchio
+    pass. Inputs are **not** validated (shapes (n,), finite values are the caller's duty:
+    :class:`Robot` methods check them).
 
     Returned arrays may be internal buffers (or Pinocchio's results) that are overwritten by
     the next call of the same method: copy them if you keep them.
@@ -515,8 +516,20 @@ class Workspace:
 
     @property
     def q_config(self) -> np.ndarray:
-        """Pinocchio configuration (nq,) of the last :meth:`kinematics` call (a buffer)."""
+        """Pinocchio configuration (nq,) of the last :meth:`kinematics` or :meth:`set_q`."""
         return self._qp
+
+    def set_q(self, q: np.ndarray) -> None:
+        """Store joint angles ``q`` (n,) [rad] for the dynamics methods, without kinematics.
+
+        For callers that need only M, C, g, RNEA, ABA or J' at q (e.g. a plant), this saves
+        the Jacobian pass of :meth:`kinematics`; after it, call :meth:`kinematics` before
+        relying on y or J.
+        """
+        if self._identity:
+            self._qp[:] = q
+        else:
+            self._cmap.to_config(q, out=self._qp)
 
     def kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Forward kinematics and Jacobian at joint angles ``q`` (n,) [rad]; stores q.
