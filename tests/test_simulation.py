@@ -110,3 +110,25 @@ def test_sensor_settings_rejected_in_continuous_mode():
 
     with pytest.raises(ConfigError, match="sampled"):
         result_of("simulation.mode=continuous", "sensor.encoder_counts=4096")
+
+
+def test_payload_plant_is_a_model_mismatch_the_loop_tolerates():
+    from conftest import robot
+
+    r = robot("paper_2link")
+    p = r.with_payload(0.5, [0.0, 0.0, 0.0])  # 0.5 kg at the tip
+    q = np.array([0.3, 0.7])
+    # the payload's gravity torque is m g (dz_tip/dq): J's second row is d(z)/dq
+    np.testing.assert_allclose(p.gravity(q) - r.gravity(q), 0.5 * 9.81 * r.jacobian(q)[1],
+                               rtol=1e-12)
+    np.testing.assert_allclose(r.gravity(q), robot("paper_2link").gravity(q))  # original intact
+    err = {}
+    for kv in (5, 50):
+        res = result_of("simulation.mode=sampled", "simulation.duration=2.0",
+                        "plant.payload_mass=0.5", "plant.friction_coulomb=[0.05, 0.02]",
+                        f"controller.Kv={kv}")
+        assert not res.diverged
+        err[kv] = res.metrics.contour_error_rms
+    # (19) has no integral action: the unmodelled 1.5 N m of payload gravity is met by
+    # K_v tanh(xi) alone, so K_v = 5 leaves a centimetre-level error and K_v = 50 a sub-mm one
+    assert err[50] < 1e-3 < err[5] < 3e-2

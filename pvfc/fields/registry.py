@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 
 from pvfc.exceptions import FieldParameterError, UnknownFieldTypeError
-from pvfc.fields.base import Field
+from pvfc.fields.base import Field, _jsonable
 
 __all__ = ["REQUIRED", "FieldTypeInfo", "ParamInfo", "field_types", "make", "register"]
 
@@ -77,7 +77,7 @@ class FieldTypeInfo:
             "class": f"{self.cls.__module__}.{self.cls.__qualname__}",
             "params": {
                 p.name: {
-                    "default": None if p.required else p.default,
+                    "default": None if p.required else _jsonable(p.default),
                     "required": p.required,
                     "unit": p.unit,
                     "description": p.description,
@@ -182,7 +182,10 @@ def register(name: str):
                     "documented in the Args section of its (or a base class's) docstring"
                 )
             units = _UNIT.findall(desc)
-            params[pname] = ParamInfo(pname, default, units[-1] if units else "", desc)
+            unit = units[-1] if units else ""
+            if unit and desc.rstrip(". ").endswith(f"[{unit}]"):  # the unit is shown apart
+                desc = desc.rstrip(". ")[: -len(unit) - 2].rstrip()
+            params[pname] = ParamInfo(pname, default, unit, desc.rstrip("."))
         summary = inspect.cleandoc(cls.__doc__ or name).splitlines()[0].strip()
         cls.type_name = name
         _REGISTRY[name] = FieldTypeInfo(name, cls, summary, params)

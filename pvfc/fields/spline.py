@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from pvfc.exceptions import FieldDomainError, FieldParameterError
+from pvfc.exceptions import FieldDomainError, FieldError, FieldParameterError
 from pvfc.fields._math import polyline_self_intersects
 from pvfc.fields.base import ContourField, Region
 from pvfc.fields.registry import register
@@ -95,6 +95,8 @@ class SplineField(ContourField):
         cs = CubicSpline(knots, np.vstack([pts, pts[:1]]), bc_type="periodic")
         self._knots = knots[:-1].tolist()
         c = cs.c  # (4, nseg, 2): c[0] t^3 + c[1] t^2 + c[2] t + c[3]
+        self._knots_a = knots[:-1].copy()
+        self._coef_a = np.array(c)  # (4, nseg, 2), for vectorised evaluation
         self._coef = [
             tuple(float(c[k, i, j]) for j in range(2) for k in range(4)) for i in range(len(pts))
         ]
@@ -124,8 +126,15 @@ class SplineField(ContourField):
         return 2, size
 
     def _eval_many(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        out = np.array([self._eval_s(float(x)) for x in s])  # (k, 6)
-        return out[:, 0:2], out[:, 2:4], out[:, 4:6]
+        s = np.mod(np.asarray(s, dtype=float), self._L)
+        i = np.clip(np.searchsorted(self._knots_a, s, side="right") - 1, 0, len(self._coef) - 1)
+        t = (s - self._knots_a[i])[:, None]
+        c0, c1, c2, c3 = (self._coef_a[k][i] for k in range(4))  # each (k, 2)
+        return (
+            ((c0 * t + c1) * t + c2) * t + c3,
+            (3.0 * c0 * t + 2.0 * c1) * t + c2,
+            6.0 * c0 * t + 2.0 * c1,
+        )
 
     def _eval_s(self, s: float) -> tuple[float, float, float, float, float, float]:
         """c(s), c'(s), c''(s) as six floats (s wraps around the loop)."""
@@ -335,4 +344,8 @@ class SplineField(ContourField):
             gap = abs((back - s + 0.5 * self._L) % self._L - 0.5 * self._L)
             if gap < 1e-6 * self._L and self.admissible(y):
                 out.append(y)
-        return np.array(out).reshape(len(out), 2)
+        if len(out) < k:
+            raise FieldError(
+                f"field 'spline': could not draw {k} points in the tube (got {len(out)})"
+            )
+        return np.array(out)

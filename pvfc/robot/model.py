@@ -464,6 +464,36 @@ class Robot:
         tau = self._w(tau, "forward_dynamics", "tau", "[N m]")
         return pin.aba(self.model, self._data, qp, w, tau)
 
+    def with_payload(self, mass: float, position: Any = (0.0, 0.0, 0.0)) -> Robot:
+        """A copy of this robot carrying a point-mass payload (a model mismatch for the plant).
+
+        Args:
+            mass: Payload mass [kg], >= 0.
+            position: Payload position in the end-effector frame (3,) [m].
+
+        Returns:
+            A new :class:`Robot` whose model has the payload added to the inertia of the body
+            that carries the end-effector frame; everything else (limits, friction, task) is
+            unchanged. Used as the simulated plant while the controller keeps the nominal model.
+        """
+        mass = float(mass)
+        p = _vector(position, 3, "position", "[m]", "payload")
+        if not math.isfinite(mass) or mass < 0:
+            raise RobotError(f"payload mass must be finite and >= 0 [kg]; got {mass}")
+        model = self.model.copy()
+        frame = model.frames[self.ee_frame_id]
+        com_in_joint = frame.placement.act(p)
+        model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + pin.Inertia(
+            mass, com_in_joint, np.zeros((3, 3))
+        )
+        clone = object.__new__(Robot)
+        state = {k: v for k, v in self.__dict__.items() if k not in ("_frozen",)}
+        state.update(model=model, _data=model.createData(), name=f"{self.name}+payload")
+        for key, value in state.items():
+            object.__setattr__(clone, key, value)
+        object.__setattr__(clone, "_frozen", True)
+        return clone
+
     def friction_torque(self, w: Any) -> np.ndarray:
         """Friction torque (n,) [N m] at joint velocity ``w`` [rad/s]: F_v w + F_c tanh(w / eps).
 

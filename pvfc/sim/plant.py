@@ -2,8 +2,8 @@
 
 Integrated with Pinocchio's ABA (through the robot layer) by fixed-step classical Runge-Kutta 4
 with the torque held constant (zero-order hold) over each step. Coulomb friction, when set, is the
-smooth F_c tanh(qdot / v_eps) so that a fixed-step integrator stays accurate (v_eps = 1e-3 rad/s
-by default).
+smooth F_c tanh(qdot / v_eps) so that a fixed-step integrator stays accurate (v_eps is the robot's
+``coulomb_smoothing``, 0.01 rad/s by default).
 
 A plant can differ from the controller's model (model mismatch): it is built from its own robot
 object, e.g. ``robot.with_payload(...)``, and its own friction.
@@ -31,7 +31,7 @@ class Plant:
         robot,
         friction_viscous: np.ndarray | float | None = None,
         friction_coulomb: np.ndarray | float | None = None,
-        coulomb_velocity: float = 1e-3,
+        coulomb_velocity: float | None = None,
     ) -> None:
         n = robot.n
         self.robot = robot
@@ -40,6 +40,8 @@ class Plant:
         fc = robot.F_c if friction_coulomb is None else friction_coulomb
         self.F_v = np.broadcast_to(np.asarray(fv, dtype=float), (n,)).copy()
         self.F_c = np.broadcast_to(np.asarray(fc, dtype=float), (n,)).copy()
+        if coulomb_velocity is None:
+            coulomb_velocity = float(getattr(robot, "coulomb_smoothing", 0.01))
         if np.any(self.F_v < 0) or np.any(self.F_c < 0) or coulomb_velocity <= 0:
             raise ConfigError(
                 "plant friction must be >= 0 (viscous [N m s/rad], Coulomb [N m]) and the "
@@ -48,14 +50,16 @@ class Plant:
             )
         self._coulomb = bool(np.any(self.F_c))
         self.v_eps = float(coulomb_velocity)
-        self._fd = robot.forward_dynamics  # TODO: unchecked workspace path
+        self._ws = robot.workspace()
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """qddot [rad/s^2] from (2) at state (q [rad], qd [rad/s]) under torque tau [N m]."""
         t = tau - self.F_v * qd
         if self._coulomb:
             t = t - self.F_c * np.tanh(qd / self.v_eps)
-        return self._fd(q, qd, t)
+        ws = self._ws
+        ws.set_q(q)
+        return ws.forward_dynamics(qd, t)
 
     def rk4(
         self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float, steps: int = 1

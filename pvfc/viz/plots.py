@@ -77,6 +77,7 @@ _STYLE = {
     "figure.facecolor": "white",
     "savefig.facecolor": "white",
     "lines.linewidth": 1.3,
+    "axes.formatter.useoffset": False,
 }
 
 _CURVE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 2.0, "zorder": 5}
@@ -142,7 +143,7 @@ def plot_field_path(
     with the in-plane streamlines. 1-D tasks: y(t) against the curve's values.
 
     The plotted area is the field's ``region()`` joined with the curve and the path; a path
-    that runs far outside (a diverged run) is cut at three region sizes and flagged.
+    that runs far outside (a diverged run) is cut at one region size beyond it and flagged.
 
     Args:
         result: the run (task positions from ``Result.y`` [m]).
@@ -231,6 +232,7 @@ def plot_field_error(
     conv = getattr(getattr(result, "metrics", None), "convergence_time", None)
     marker = "o" if t.size <= 3 else None
     norm_label = r"$\|v(y) - \dot y\|$"
+    diverged = _diverged(result)
 
     with _figure_context(path, dpi) as (fig_factory, save):
         if log == "panel":
@@ -251,19 +253,19 @@ def plot_field_error(
                           label=f"$v_{{{lbl}}} - \\dot y_{{{lbl}}}$")
         if log_main:
             _plot_positive(ax_e, t, norm, color="black", lw=1.8, marker=marker, label=norm_label)
-            ax_e.set_yscale("log")
+            _set_log(ax_e, np.concatenate([np.abs(err).ravel(), norm]))
         else:
             ax_e.plot(t, norm, color="black", lw=1.8, marker=marker, label=norm_label)
             ax_e.axhline(0.0, color="0.5", lw=0.6, zorder=0)
-            _robust_ylim(ax_e, np.concatenate([err.ravel(), norm]))
+            _robust_ylim(ax_e, np.column_stack([err, norm]), diverged=diverged)
         ax_e.set_ylabel(f"$v(y) - \\dot y$ {unit}")
         ax_e.set_title(_title("Velocity field error in operational space (Fig. 6)", result))
 
         if ax_n is not None:
             _plot_positive(ax_n, t, norm, color="black", lw=1.4, marker=marker, label=norm_label)
-            ax_n.set_yscale("log")
-            ax_n.set_ylabel(f"norm {unit.split(' ')[0]}, log scale")
-            ax_n.set_title("Norm of the field error (log scale)")
+            scale = _set_log(ax_n, norm)
+            ax_n.set_ylabel(f"norm {unit.split(' ')[0]}{scale}")
+            ax_n.set_title("Norm of the field error" + (" (log scale)" if scale else ""))
         if threshold is not None:  # on the log panel when there is one
             (ax_n or ax_e).axhline(
                 threshold, color="#2ca02c", lw=1.0, ls=":",
@@ -280,12 +282,11 @@ def plot_field_error(
         if log in ("axis", "panel"):
             _plot_positive(ax_d, t, dist, color="#1f77b4", marker=marker,
                            label="distance to the desired curve")
-            ax_d.set_yscale("log")
-            ax_d.set_ylabel("contour error [m], log scale")
+            ax_d.set_ylabel("contour error [m]" + _set_log(ax_d, dist))
         else:
             ax_d.plot(t, dist, color="#1f77b4", marker=marker,
                       label="distance to the desired curve")
-            _robust_ylim(ax_d, dist, floor=0.0)
+            _robust_ylim(ax_d, dist, diverged=diverged, floor=0.0)
             ax_d.set_ylabel("contour error [m]")
         ax_d.set_xlabel("time $t$ [s]")
         ax_d.set_title("Contour error (distance from $y$ to the desired curve)")
@@ -324,7 +325,7 @@ def plot_torques(
         for i, name in enumerate(names):
             ax.plot(t, tau[:, i], lw=1.1, marker=marker, label=name, color=_joint_color(i))
         ax.axhline(0.0, color="0.5", lw=0.6, zorder=0)
-        _robust_ylim(ax, tau.ravel())
+        _robust_ylim(ax, tau, diverged=_diverged(result))
         ax.set_xlabel("time $t$ [s]")
         ax.set_ylabel(r"joint torque $\tau$ [N m]")
         ax.set_title(_title("Joint torques (19)", result))
@@ -373,9 +374,10 @@ def plot_estimator(
             ax_e.plot(t, wd[:, i] - qd[:, i], color=color, lw=1.1, marker=marker)
         for ax in (ax_xi, ax_e):
             ax.axhline(0.0, color="0.5", lw=0.6, zorder=0)
-        _robust_ylim(ax_xi, xi.ravel())
-        _robust_ylim(ax_w, np.concatenate([wd.ravel(), qd.ravel()]))
-        _robust_ylim(ax_e, (wd - qd).ravel())
+        diverged = _diverged(result)
+        _robust_ylim(ax_xi, xi, diverged=diverged)
+        _robust_ylim(ax_w, np.column_stack([wd, qd]), diverged=diverged)
+        _robust_ylim(ax_e, wd - qd, diverged=diverged)
         ax_xi.set_ylabel(r"$\xi = \omega_d - \vartheta$ [rad/s]")
         ax_xi.set_title(_title(r"Estimator signal $\xi$ (20)", result))
         ax_xi.legend(loc="upper right", ncol=_ncol(len(names)), title="joint")
@@ -474,29 +476,63 @@ def _threshold(field: Any) -> float | None:
     return 0.05 * speed if np.isfinite(speed) and speed > 0 else None
 
 
-def _robust_ylim(ax: Axes, values: np.ndarray, floor: float | None = None) -> None:
-    """Keep the y range readable when a diverged run ends in huge values.
+def _diverged(result: Any) -> bool:
+    """Whether a run blew up: flagged as diverged, or with non-finite values in its series."""
+    if getattr(result, "diverged", False):
+        return True
+    return any(
+        not np.all(np.isfinite(as_2d(result, name))) for name in ("q", "tau", "y", "v", "ydot")
+    )
 
-    The limits cover the 0.5-99.5 % quantiles of the finite values (at least their first
-    half, so the transient stays visible), widened by 8 %; a NaN-only series leaves the
-    default limits.
+
+def _robust_ylim(
+    ax: Axes, values: np.ndarray, *, diverged: bool = False, floor: float | None = None,
+) -> None:
+    """Set y limits that keep a diverged run readable.
+
+    ``values`` has time along its first axis. For a run that did not diverge the limits cover
+    every finite value. For a diverged run whose last 20 % of finite samples reach more than
+    ten times the range of the first 80 % beyond that range (a blow-up at the end, not a
+    transient at the start), the axis covers the first 80 % widened by its range on each
+    side, so the run before the blow-up stays visible; a note says that values were cut.
     """
-    vals = np.asarray(values, dtype=float).ravel()
-    vals = vals[np.isfinite(vals)]
-    if vals.size == 0:
+    arr = np.asarray(values, dtype=float)
+    arr = arr.reshape(arr.shape[0], -1) if arr.ndim else arr.reshape(1, 1)
+    finite = np.isfinite(arr)
+    if not finite.any():
         return
-    lo, hi = np.quantile(vals, [0.005, 0.995])
-    full_lo, full_hi = vals.min(), vals.max()
-    # Only clip when the extremes are far out (a blow-up), not for an ordinary transient.
-    span = hi - lo
-    if span <= 0 or (full_hi - full_lo) <= 20 * span:
-        lo, hi = full_lo, full_hi
+    lo, hi = float(arr[finite].min()), float(arr[finite].max())
+    cut = False
+    rows = np.nonzero(finite.any(axis=1))[0]
+    if diverged and rows.size >= 10:
+        head = arr[rows[: int(0.8 * rows.size)]]
+        head = head[np.isfinite(head)]
+        a, b = float(head.min()), float(head.max())
+        span = max(b - a, 1e-12 * max(abs(a), abs(b), 1.0))
+        if lo < a - 10.0 * span or hi > b + 10.0 * span:
+            lo, hi, cut = max(lo, a - span), min(hi, b + span), True
     span = hi - lo
     pad = 0.08 * span if span > 0 else max(abs(hi), 1.0) * 0.1
-    low = lo - pad if floor is None else max(floor, lo - pad)
-    if floor is not None and lo >= floor and low > floor and lo - floor < 0.2 * span:
-        low = floor
+    low = lo - pad
+    if floor is not None:
+        low = floor if lo - floor < 0.2 * max(span, 1e-300) else max(floor, low)
     ax.set_ylim(low, hi + pad)
+    if cut:
+        ax.text(0.99, 0.02, "values beyond the axis are cut (blow-up)", transform=ax.transAxes,
+                fontsize=7.5, color="#b00000", ha="right", va="bottom")
+
+
+def _set_log(ax: Axes, values: np.ndarray) -> str:
+    """Log scale when the positive finite values span at least a factor 10, else linear.
+
+    Returns ", log scale" or "" (for the axis label).
+    """
+    vals = np.asarray(values, dtype=float).ravel()
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    if vals.size and vals.max() >= 10.0 * vals.min():
+        ax.set_yscale("log")
+        return ", log scale"
+    return ""
 
 
 def _plot_positive(ax: Axes, t: np.ndarray, values: np.ndarray, **kwargs: Any) -> None:
@@ -548,8 +584,8 @@ def _plot_box(
 ) -> tuple[np.ndarray, np.ndarray, bool]:
     """Axis box (lo, hi) joining region, curve and path; whether the path was cut.
 
-    A path that leaves the region + curve box by more than three times its size (a diverged
-    run) is not allowed to stretch the box.
+    A path that leaves the region + curve box by more than its size (a diverged run) is not
+    allowed to stretch the box further.
     """
     boxes = []
     if region is not None:
@@ -564,7 +600,7 @@ def _plot_box(
             c_lo = np.min([b[0] for b in boxes], axis=0)
             c_hi = np.max([b[1] for b in boxes], axis=0)
             size = np.max(c_hi - c_lo) if np.max(c_hi - c_lo) > 0 else 1.0
-            a_lo, a_hi = c_lo - 3.0 * size, c_hi + 3.0 * size
+            a_lo, a_hi = c_lo - size, c_hi + size
             cut = bool(np.any(p_lo < a_lo) or np.any(p_hi > a_hi))
             p_lo, p_hi = np.maximum(p_lo, a_lo), np.minimum(p_hi, a_hi)
         boxes.append((p_lo, p_hi))
