@@ -1,0 +1,47 @@
+"""Packaging: every subpackage is listed, and bundled data is found from an installed copy."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_every_subpackage_is_in_pyproject():
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    listed = set(cfg["tool"]["setuptools"]["packages"])
+    found = {
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for p in (ROOT / "pvfc").rglob("__init__.py")
+        if "__pycache__" not in p.parts
+    }
+    assert found - listed == set(), "add these to [tool.setuptools] packages"
+    assert {"pvfc._robots", "pvfc._fields"} <= listed
+    assert cfg["tool"]["setuptools"]["package-dir"]["pvfc._robots"] == "robots"
+
+
+def test_bundled_data_from_the_installed_package(tmp_path):
+    """Run outside the source tree: the installed pvfc must carry its URDFs and scenarios."""
+    code = (
+        "import pvfc, json; from pvfc._resources import data_dir; "
+        "from pvfc.config import bundled_scenarios; from pvfc.robot import load_robot; "
+        "r = load_robot('paper_2link'); "
+        "print(json.dumps({'file': pvfc.__file__, 'robots': str(data_dir('robots')), "
+        "'urdf': str(r.urdf_path), 'scenarios': [p.name for p in bundled_scenarios()]}))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    import json
+
+    info = json.loads(proc.stdout.strip().splitlines()[-1])
+    if Path(info["file"]).resolve().is_relative_to(ROOT):
+        pytest.skip("pvfc is installed in editable mode here; CI installs it with `pip install .`")
+    assert "paper_circle.yaml" in info["scenarios"]
+    assert not Path(info["urdf"]).resolve().is_relative_to(ROOT)
+    assert Path(info["urdf"]).name == "paper_2link.urdf"
