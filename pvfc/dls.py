@@ -82,6 +82,12 @@ SINGULAR_RTOL = 1e-14
 def damped_gram(J: np.ndarray, damping: Damping) -> Gram:
     """Return the damped inverse Gram matrix (J J^T + lambda^2 I)^-1 and the damping data.
 
+    For m <= 3 everything is closed-form scalar math (no LAPACK call: at these sizes a
+    ``numpy.linalg`` call costs more than the whole formula): m = 2 by the 2 x 2 eigenvalue
+    formula and the adjugate; m = 3 by the trigonometric formula for the smallest eigenvalue of
+    a symmetric 3 x 3 matrix and, when undamped, the adjugate (the damped case, rare, takes
+    ``eigh`` for an accurate eigenvector). Larger m use ``eigh``.
+
     Args:
         J: task Jacobian, shape (m, n), m <= n.
         damping: the schedule (validated).
@@ -91,50 +97,98 @@ def damped_gram(J: np.ndarray, damping: Damping) -> Gram:
     """
     JJt = J @ J.T
     m = JJt.shape[0]
+    eps, lam_max = damping
+    if m == 2:
+        return _gram2(JJt, eps, lam_max)
+    if m == 3:
+        g = _gram3_undamped(JJt, eps)
+        if g is not None:
+            return g
     if m == 1:
         s2 = float(JJt[0, 0])
-        u = np.ones(1)
-    elif m == 2:
-        a, b, c = float(JJt[0, 0]), float(JJt[0, 1]), float(JJt[1, 1])
-        mean = 0.5 * (a + c)
-        rad = math.hypot(0.5 * (a - c), b)
-        s2 = max(mean - rad, 0.0)
-        u = None
-    else:
-        w, U = np.linalg.eigh(JJt)
-        s2 = max(float(w[0]), 0.0)
-        u = U[:, 0]
+        sigma = math.sqrt(max(s2, 0.0))
+        lam2, coef = _schedule(s2, sigma, s2, eps, lam_max)
+        return Gram(np.array([[1.0 / (s2 + lam2)]]), sigma, lam2, coef,
+                    np.ones(1) if coef != 0.0 else None)
+    w, U = np.linalg.eigh(JJt)
+    s2 = max(float(w[0]), 0.0)
     sigma = math.sqrt(s2)
-    eps, lam_max = damping
+    lam2, coef = _schedule(s2, sigma, float(np.trace(JJt)), eps, lam_max)
+    G = (U * (1.0 / (w + lam2))) @ U.T
+    return Gram(G, sigma, lam2, coef, U[:, 0] if coef != 0.0 else None)
+
+
+def _schedule(s2: float, sigma: float, trace: float, eps: float, lam_max: float
+              ) -> tuple[float, float]:
+    """(lambda^2, dlambda2_coef) for smallest squared singular value s2 [m^2] (see module)."""
     if sigma >= eps:  # includes eps == 0: undamped
-        trace = float(np.trace(JJt))
         if eps == 0.0 and s2 <= SINGULAR_RTOL * max(trace, 1e-300):
             raise SingularityError(
                 f"the task Jacobian is singular (smallest singular value {sigma:.3g}) and "
                 "damping is disabled (controller.damping.epsilon = 0); enable damping or keep "
                 "the field's region away from singular configurations"
             )
-        lam2, coef = 0.0, 0.0
+        return 0.0, 0.0
+    r = 1.0 - s2 / (eps * eps)
+    return lam_max * lam_max * r * r, -4.0 * lam_max * lam_max * r / (eps * eps)
+
+
+def _gram2(JJt: np.ndarray, eps: float, lam_max: float) -> Gram:
+    """m = 2: closed-form smallest eigenvalue, eigenvector and inverse."""
+    (a, b), (_, c) = JJt.tolist()
+    mean = 0.5 * (a + c)
+    rad = math.hypot(0.5 * (a - c), b)
+    s2 = max(mean - rad, 0.0)
+    sigma = math.sqrt(s2)
+    lam2, coef = _schedule(s2, sigma, a + c, eps, lam_max)
+    a2, c2 = a + lam2, c + lam2
+    det = a2 * c2 - b * b
+    G = np.array((c2 / det, -b / det, -b / det, a2 / det)).reshape(2, 2)
+    u = None
+    if coef != 0.0:
+        # eigenvector of [[a, b], [b, c]] for the smaller eigenvalue s2
+        if abs(s2 - a) + abs(b) > abs(s2 - c):
+            v1, v2 = b, s2 - a
+        else:
+            v1, v2 = s2 - c, b
+        nv = math.hypot(v1, v2)
+        u = np.array((v1 / nv, v2 / nv)) if nv > 0 else np.array((1.0, 0.0))
+    return Gram(G, sigma, lam2, coef, u)
+
+
+def _gram3_undamped(JJt: np.ndarray, eps: float) -> Gram | None:
+    """m = 3 away from the damping zone: closed forms; ``None`` if damping is needed.
+
+    The smallest eigenvalue of the symmetric J J^T by the trigonometric (Cardano) formula,
+    accurate to ~1e-16 of its largest; the inverse by the adjugate.
+    """
+    (a, d, e), (_, b, f), (_, _, c) = JJt.tolist()
+    p1 = d * d + e * e + f * f
+    tr = a + b + c
+    if p1 == 0.0:
+        s2 = min(a, b, c)
     else:
-        r = 1.0 - s2 / (eps * eps)
-        lam2 = lam_max * lam_max * r * r
-        coef = -4.0 * lam_max * lam_max * r / (eps * eps)
-    if m == 2:
-        a2, c2 = a + lam2, c + lam2
-        det = a2 * c2 - b * b
-        G = np.array([[c2, -b], [-b, a2]]) / det
-        if coef != 0.0:
-            # eigenvector of [[a, b], [b, c]] for the smaller eigenvalue s2
-            v1 = np.array([b, s2 - a]) if abs(s2 - a) + abs(b) > abs(s2 - c) else np.array(
-                [s2 - c, b]
-            )
-            nv = math.hypot(v1[0], v1[1])
-            u = v1 / nv if nv > 0 else np.array([1.0, 0.0])
-    elif m == 1:
-        G = np.array([[1.0 / (s2 + lam2)]])
-    else:
-        G = (U * (1.0 / (w + lam2))) @ U.T
-    return Gram(G, sigma, lam2, coef, u if coef != 0.0 else None)
+        qm = tr / 3.0
+        aq, bq, cq = a - qm, b - qm, c - qm
+        p = math.sqrt((aq * aq + bq * bq + cq * cq + 2.0 * p1) / 6.0)
+        detB = (aq * (bq * cq - f * f) - d * (d * cq - f * e) + e * (d * f - bq * e)) / (p * p * p)
+        r = min(max(0.5 * detB, -1.0), 1.0)
+        s2 = qm + 2.0 * p * math.cos(math.acos(r) / 3.0 + _TWO_PI_3)
+    s2 = max(s2, 0.0)
+    sigma = math.sqrt(s2)
+    if sigma < eps:
+        return None
+    _schedule(s2, sigma, tr, eps, 0.0)  # raises if exactly singular with damping off
+    c00, c01, c02 = b * c - f * f, e * f - d * c, d * f - b * e
+    c11, c12, c22 = a * c - e * e, d * e - a * f, a * b - d * d
+    det = a * c00 + d * c01 + e * c02
+    k = 1.0 / det
+    G = np.array((c00 * k, c01 * k, c02 * k, c01 * k, c11 * k, c12 * k, c02 * k, c12 * k,
+                  c22 * k)).reshape(3, 3)
+    return Gram(G, sigma, 0.0, 0.0, None)
+
+
+_TWO_PI_3 = 2.0 * math.pi / 3.0
 
 
 def pinv(J: np.ndarray, damping: Damping = Damping()) -> np.ndarray:

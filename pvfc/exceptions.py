@@ -96,6 +96,22 @@ class NotResetError(ControllerError):
     """``step`` was called before ``reset``."""
 
 
+class FieldInputShapeError(FieldError, ShapeError):
+    """A task position ``y`` given to a field has the wrong shape.
+
+    It is both a :class:`~pvfc.exceptions.FieldError` and a
+    :class:`~pvfc.exceptions.ShapeError`, so either can catch it.
+    """
+
+
+class NonFiniteFieldInputError(FieldDomainError, NonFiniteInputError):
+    """A task position ``y`` given to a field holds NaN or infinity.
+
+    It is both a :class:`~pvfc.exceptions.FieldDomainError` and a
+    :class:`~pvfc.exceptions.NonFiniteInputError`.
+    """
+
+
 # --- simulation ----------------------------------------------------------------------------
 class SimulationError(PvfcError):
     """Problem setting up a simulation."""

@@ -1,4 +1,4 @@
-"""Parameter sweeps: a grid of scenario overrides, each point one run, executed on Dask.
+r"""Parameter sweeps: a grid of scenario overrides, each point one run, executed on Dask.
 
 ``pvfc sweep [SCENARIO] --grid KEY=V1,V2,... [--grid ...] [--samples N --seed S] --out DIR``
 runs the Cartesian product of the grid's overrides (values parsed as YAML scalars:
@@ -63,10 +63,10 @@ may write to a folder at a time (an ``flock`` on ``DIR/.lock``).
 The estimator study of the README (integration period x encoder resolution x estimator, 36
 cells of the paper's example, plotted as one heatmap per estimator)::
 
-    pvfc sweep --set simulation.mode=sampled \\
-        --grid simulation.control_period=0.001,0.0005,0.00025 \\
-        --grid sensor.encoder_counts=4096,65536,null \\
-        --grid estimator.type=filter,difference,dirty_derivative,velocity \\
+    pvfc sweep --set simulation.mode=sampled \
+        --grid simulation.control_period=0.001,0.0005,0.00025 \
+        --grid sensor.encoder_counts=4096,65536,null \
+        --grid estimator.type=filter,difference,dirty_derivative,velocity \
         --out out/estimator_sweep
 
 Python API: :func:`parse_grid`, :func:`plan_cells`, :func:`run_cell`, :func:`run_sweep`,
@@ -275,7 +275,7 @@ class CellSpec:
 
 def cell_id(overrides: Mapping[str, Any], sample: int | None, seed: int = 0,
             q0_spread: float = DEFAULT_Q0_SPREAD) -> str:
-    """The stable id of a cell: 16 hex digits of the SHA-256 of its overrides and sample.
+    """Return the stable id of a cell: 16 hex digits of the SHA-256 of its overrides and sample.
 
     The key order of ``overrides`` does not matter; ``seed`` and ``q0_spread`` enter only when
     ``sample`` is not ``None`` (they define its initial state).
@@ -338,7 +338,7 @@ def plan_cells(
     seed: int = 0,
     q0_spread: float = DEFAULT_Q0_SPREAD,
 ) -> list[CellSpec]:
-    """The cells of a sweep, validated, in run order.
+    """Return the cells of a sweep, validated, in run order.
 
     Every grid point is validated against the scenario schema here (cheaply, without loading a
     robot), so a misspelt key or an out-of-range value fails before any cluster starts.
@@ -376,7 +376,8 @@ def plan_cells(
         try:
             parse_scenario(_cell_mapping(probe), source=source)
         except ConfigError as exc:
-            raise ConfigError(f"grid point {_describe(overrides)}: {exc}") from None
+            text = str(exc).removeprefix(f"{source}: ")
+            raise ConfigError(f"{source}: grid point {_describe(overrides)}: {text}") from None
         for sample in sample_list:
             cid = cell_id(dict(overrides), sample, seed, q0_spread)
             cells.append(CellSpec(cid, len(cells), combo, overrides, sample, seed,
@@ -423,7 +424,7 @@ def run_cell(spec: CellSpec) -> dict[str, Any]:
 
         scn = parse_scenario(_cell_mapping(spec), source=spec.source)
         if spec.sample is not None:
-            scn.robot.q0 = _perturbed_q0(scn, spec.sample, spec.seed, spec.q0_spread)
+            scn.robot.q0 = row["q0"] = _perturbed_q0(scn, spec.sample, spec.seed, spec.q0_spread)
         outcome = run(scn, out_dir=None)
         summary = outcome.summary
         for key in (*SCALAR_METRICS, *LIST_METRICS, "diverged", "message", "q0"):
@@ -439,7 +440,7 @@ def run_cell(spec: CellSpec) -> dict[str, Any]:
 
 
 def _lost_row(spec: CellSpec, exc: BaseException) -> dict[str, Any]:
-    """The row of a cell whose task Dask gave up on (its worker kept dying)."""
+    """Return the row of a cell whose task Dask gave up on (its worker kept dying)."""
     return {
         "cell_id": spec.cell_id, "cell": spec.cell, "combo": spec.combo, "sample": spec.sample,
         "seed": spec.seed if spec.sample is not None else None, "status": "error",
@@ -450,7 +451,7 @@ def _lost_row(spec: CellSpec, exc: BaseException) -> dict[str, Any]:
 
 # --- results file ---------------------------------------------------------------------------
 def _format_scalar(value: Any) -> str:
-    """A grid value as a YAML scalar, the way it would be typed on the command line."""
+    """Format a grid value as a YAML scalar, the way it would be typed on the command line."""
     if value is None:
         return "null"
     if isinstance(value, bool):
@@ -681,7 +682,7 @@ def _check_manifest(out: Path, manifest: dict[str, Any]) -> None:
 
 # --- Dask -----------------------------------------------------------------------------------
 def default_workers() -> int:
-    """The machine's usable cores (the local cluster's default number of workers)."""
+    """Return the machine's usable cores (the local cluster's default number of workers)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
@@ -690,7 +691,7 @@ def default_workers() -> int:
 
 @contextlib.contextmanager
 def _client(scheduler: str | None, n_workers: int):
-    """A Dask client on ``scheduler``, or on a local loopback cluster closed on exit."""
+    """Yield a Dask client on ``scheduler``, or on a local loopback cluster closed on exit."""
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -1086,7 +1087,7 @@ def _heatmaps(t: PlotTable, mlabel: str, Figure) -> Any:  # noqa: N803 - a class
     k1, k2 = t.keys
     v1, v2 = t.values[k1], t.values[k2]
     n = len(t.facets)
-    ncols = min(n, 4)
+    ncols = n if n <= 3 else math.ceil(math.sqrt(n))  # 4 panels: 2 x 2
     nrows = math.ceil(n / ncols)
     w = max(3.2, 0.8 * len(v1) + 1.6)
     h = max(2.8, 0.55 * len(v2) + 1.4)
@@ -1135,9 +1136,7 @@ def _heatmaps(t: PlotTable, mlabel: str, Figure) -> Any:  # noqa: N803 - a class
 def _cmap():
     import matplotlib as mpl
 
-    cmap = mpl.colormaps["viridis"].copy()
-    cmap.set_bad("0.8")
-    return cmap
+    return mpl.colormaps["viridis"].with_extremes(bad="0.8")
 
 
 # --- CLI ------------------------------------------------------------------------------------

@@ -117,13 +117,19 @@ def test_panda_meshes_render(chromium, panda, tmp_path):
 
     res, field = panda_result(panda, duration=0.3)
     page = write_animation(res, panda, field, tmp_path / "panda.html")
-    shown = _rgb(browser.screenshot(page, tmp_path / "shown.png", fragment="t=0", width=800,
-                                    height=500, budget_ms=15000))
-    hidden = _rgb(browser.screenshot(page, tmp_path / "hidden.png",
-                                     fragment="t=0&hide=pvfc/robot", width=800, height=500,
-                                     budget_ms=15000))
-    robot = _robot_pixels(shown, hidden)
-    # The Collada meshes (white and dark grey) cover a large part of the view (~20 %).
+    # Only the robot on the background: the background is a vertical gradient, uniform along
+    # each row, so a pixel far from its row's median colour belongs to the robot.
+    shot = _rgb(browser.screenshot(
+        page, tmp_path / "panda.png", fragment="t=0&hide=Grid,pvfc/desired_curve,pvfc/path,pvfc/ee",
+        width=800, height=500, budget_ms=15000))
+    background = np.median(shot, axis=1, keepdims=True)
+    robot = np.abs(shot - background).sum(axis=2) > 40
+    robot[:110, :300] = False  # the info box in the upper left corner
+    robot[:30, -260:] = False  # the viewer's control bar
+    # The Collada meshes cover a large part of the view (measured ~20 %).
     assert robot.mean() > 0.05, robot.mean()
-    dark = shown.sum(axis=2) < 200  # the black parts of the Collada materials
+    # Their materials are white and black: both kinds of pixel appear in the robot.
+    dark = shot.sum(axis=2) < 150
+    light = shot.min(axis=2) > 200
     assert np.count_nonzero(dark & robot) > 500
+    assert np.count_nonzero(light & robot) > 2000

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import pickle
 import sys
 import textwrap
 
@@ -27,8 +28,10 @@ from pvfc.fields._math import so3_exp
 from pvfc.fields.bounds import region_bounds
 
 SPLINE_POINTS = [
-    [0.26 + 0.1 * math.cos(t) * (1 + 0.2 * math.cos(3 * t)),
-     0.08 * math.sin(t) * (1 + 0.2 * math.cos(3 * t))]
+    [
+        0.26 + 0.1 * math.cos(t) * (1 + 0.2 * math.cos(3 * t)),
+        0.08 * math.sin(t) * (1 + 0.2 * math.cos(3 * t)),
+    ]
     for t in np.linspace(0.0, 2.0 * np.pi, 12, endpoint=False)
 ]
 
@@ -44,10 +47,17 @@ BUILTIN_SPECS = {
     "ellipse3d": {"type": "ellipse3d", "normal": [0.3, -0.5, 1.0], "angle": 0.4},
     "attractor": {"type": "attractor"},
     "pose": {"type": "pose", "position": {"type": "circle3d"}, "rpy": [0.1, 0.2, 0.3]},
-    "sum": {"type": "sum", "fields": [{"type": "circle"}, {"type": "attractor", "max_speed": 0.05}]},
+    "sum": {
+        "type": "sum",
+        "fields": [{"type": "circle"}, {"type": "attractor", "max_speed": 0.05}],
+    },
     "scale": {"type": "scale", "field": {"type": "ellipse"}, "factor": 2.0},
-    "python": {"type": "python", "target": "pvfc.fields.examples:vortex",
-               "params": {"center": [0.26, 0.0]}, "center": [0.26, 0.0]},
+    "python": {
+        "type": "python",
+        "target": "pvfc.fields.examples:vortex",
+        "params": {"center": [0.26, 0.0]},
+        "center": [0.26, 0.0],
+    },
 }
 
 
@@ -67,8 +77,15 @@ def paper_field_literal(y, yc=(0.26, 0.0), r0=0.085, k0=0.65, v0=0.65, C=50.0, e
 
 def test_paper_circle_defaults_are_section_5():
     f = make({"type": "paper_circle"})
-    assert f.params == {"center": [0.26, 0.0], "radius": 0.085, "k0": 0.65, "v0": 0.65,
-                        "C": 50.0, "eps": 0.00075, "direction": "ccw"}
+    assert f.params == {
+        "center": [0.26, 0.0],
+        "radius": 0.085,
+        "k0": 0.65,
+        "v0": 0.65,
+        "C": 50.0,
+        "eps": 0.00075,
+        "direction": "ccw",
+    }
     assert (f.dim, f.ny, f.kind, f.nominal_speed, f.size) == (2, 2, "position", 0.65, 0.085)
 
 
@@ -84,8 +101,7 @@ def test_paper_circle_matches_the_printed_formula(params):
     pts = c + rng.uniform(-3 * r0, 3 * r0, size=(500, 2))
     for y in pts:
         # both sides are O(1) m/s; the only difference is rounding order (~1e-16 relative)
-        np.testing.assert_allclose(f.velocity(y), paper_field_literal(y, **lit), rtol=0,
-                                   atol=1e-12)
+        np.testing.assert_allclose(f.velocity(y), paper_field_literal(y, **lit), rtol=0, atol=1e-12)
 
 
 def test_paper_circle_speed_on_the_circle_is_v0():
@@ -148,9 +164,11 @@ def test_contract_of_every_type(name):
     assert reg.center.shape == reg.half_widths.shape == (npos,)
     assert np.all(np.abs(pts[:, :npos] - reg.center) <= reg.half_widths + 1e-12)
     json.dumps(f.describe())  # JSON-ready
-    # spec() rebuilds an equal field
+    # spec() rebuilds an equal field; fields pickle (for parallel sweeps)
     g = make(json.loads(json.dumps(f.spec())))
     np.testing.assert_array_equal(g.velocity(pts[1]), f.velocity(pts[1]))
+    h = pickle.loads(pickle.dumps(f))
+    np.testing.assert_array_equal(h.velocity(pts[1]), f.velocity(pts[1]))
 
 
 @pytest.mark.parametrize("name", sorted(set(BUILTIN_SPECS) - {"python", "attractor"}))
@@ -209,7 +227,11 @@ def test_field_types_lists_every_type_with_documented_parameters():
         for pname, p in t["params"].items():
             assert p["description"], (name, pname)
     assert info["paper_circle"]["params"]["radius"] == {
-        "default": 0.085, "required": False, "unit": "m", "description": "circle radius r0"}
+        "default": 0.085,
+        "required": False,
+        "unit": "m",
+        "description": "circle radius r0",
+    }
     assert info["paper_circle"]["params"]["eps"]["unit"] == "m^3"
     assert info["spline"]["params"]["points"]["required"] is True
 
@@ -298,8 +320,10 @@ def test_undocumented_constructor_parameter_is_refused_at_registration():
         ({"type": "scale", "field": {"type": "circle"}, "factor": 0}, r"'factor' must be > 0"),
         ({"type": "scale", "field": "circle"}, r"'field' must be a field mapping"),
         ({"type": "sum", "fields": []}, r"non-empty list"),
-        ({"type": "sum", "fields": [{"type": "circle"}, {"type": "circle3d"}]},
-         r"fields\[1\] .* does not match fields\[0\]"),
+        (
+            {"type": "sum", "fields": [{"type": "circle"}, {"type": "circle3d"}]},
+            r"fields\[1\] .* does not match fields\[0\]",
+        ),
         ({"type": "pose", "position": {"type": "circle"}}, r"must be a 3-D position field"),
         ({"type": "pose", "rpy": [0, 0, 0], "quaternion": [0, 0, 0, 1]}, r"give the target"),
         ({"type": "pose", "quaternion": [0, 0, 0, 0]}, r"must be non-zero"),
@@ -338,8 +362,10 @@ def test_wrong_shape_and_non_finite_y_are_typed_errors(name):
         ({"type": "ellipse", "angle": 0.3}, [[0.26, 0.0]]),
         ({"type": "superellipse"}, [[0.26, 0.0]]),
         ({"type": "cassini"}, [[0.26, 0.0], [0.33, 0.0], [0.19, 0.0]]),  # centre and foci
-        ({"type": "circle3d", "normal": [0, 1, 1]},
-         [[0.4, 0.0, 0.4], [0.4, 0.3, 0.7], [0.4, -1.0, -0.6]]),  # on the axis
+        (
+            {"type": "circle3d", "normal": [0, 1, 1]},
+            [[0.4, 0.0, 0.4], [0.4, 0.3, 0.7], [0.4, -1.0, -0.6]],
+        ),  # on the axis
         ({"type": "ellipse3d"}, [[0.4, 0.0, 0.4], [0.4, 0.0, 0.9]]),
     ],
 )
@@ -375,7 +401,8 @@ def test_never_nan_silently(name):
 # ------------------------------------------------------------------------------ user fields
 @pytest.fixture()
 def user_module(tmp_path, monkeypatch):
-    (tmp_path / "pvfc_user_fields_test.py").write_text(textwrap.dedent("""
+    (tmp_path / "pvfc_user_fields_test.py").write_text(
+        textwrap.dedent("""
         import numpy as np
 
         def good(y, gain=1.0):
@@ -403,7 +430,8 @@ def user_module(tmp_path, monkeypatch):
             return np.zeros((3, 3))
 
         NOT_CALLABLE = 3.0
-    """))
+    """)
+    )
     (tmp_path / "pvfc_user_broken_test.py").write_text("raise RuntimeError('broken module')\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     yield "pvfc_user_fields_test"
@@ -412,8 +440,14 @@ def user_module(tmp_path, monkeypatch):
 
 
 def test_python_field_with_params_and_analytic_jacobian(user_module):
-    f = make({"type": "python", "target": f"{user_module}:good", "params": {"gain": 3.0},
-              "jacobian": f"{user_module}:good_jac"})
+    f = make(
+        {
+            "type": "python",
+            "target": f"{user_module}:good",
+            "params": {"gain": 3.0},
+            "jacobian": f"{user_module}:good_jac",
+        }
+    )
     np.testing.assert_allclose(f.velocity([0.1, 0.2]), [-0.3, -0.6], rtol=1e-15)
     np.testing.assert_array_equal(f.jacobian([0.1, 0.2]), -3.0 * np.eye(2))
 
@@ -438,8 +472,8 @@ def test_python_field_distance_from_curve_or_callable():
     poly = make({**base, "curve": "pvfc.fields.examples:vortex_curve"})
     y = np.array([0.4, 0.1])
     assert exact.distance(y) == pytest.approx(math.hypot(0.14, 0.1) - 0.08, abs=1e-15)
-    # polyline of 1024 chords on r = 0.08: sagitta r (1 - cos(pi/1024)) ~ 4e-7 m
-    assert abs(poly.distance(y) - exact.distance(y)) < 5e-7
+    # polyline of 4096 chords on r = 0.08: sagitta r (1 - cos(pi/4096)) ~ 2.4e-8 m
+    assert abs(poly.distance(y) - exact.distance(y)) < 3e-8
     assert poly.curve_points(10).shape == (10, 2)
 
 
@@ -472,8 +506,13 @@ def test_user_field_errors_at_call_time_and_in_the_jacobian(user_module):
     with pytest.raises(UserFieldError, match="non-finite"):
         f.velocity([2.0, 0.0])
     with pytest.raises(UserFieldError, match=r"must return shape \(2, 2\)"):
-        make({"type": "python", "target": f"{user_module}:good",
-              "jacobian": f"{user_module}:bad_jac"})
+        make(
+            {
+                "type": "python",
+                "target": f"{user_module}:good",
+                "jacobian": f"{user_module}:bad_jac",
+            }
+        )
     with pytest.raises(UserFieldError, match="integer >= 1"):
         make({"type": "python", "target": f"{user_module}:good", "dim": 0})
 
@@ -514,6 +553,44 @@ def test_pose_angular_velocity_sign_and_frame():
     assert f.angle_error(y) == pytest.approx(0.2, abs=1e-12)
 
 
+def test_so3_log_near_and_at_pi():
+    from pvfc.fields._math import so3_log
+
+    a = np.array([0.48, -0.6, 0.64])  # unit axis
+    for th in (np.pi - 1e-3, np.pi - 1e-5, np.pi - 1e-8):
+        # the near-pi branch recovers axis and angle; sin(th) ~ 1e-8 limits it to ~1e-8
+        np.testing.assert_allclose(so3_log(so3_exp(th * a)), th * a, atol=1e-7)
+    # at exactly pi (R = 2 a a^T - I, symmetric: no sign information) the documented choice
+    # is the axis with a non-negative largest component (here a_z, so +a, for a and -a)
+    r_pi = 2.0 * np.outer(a, a) - np.eye(3)
+    np.testing.assert_allclose(so3_log(r_pi), np.pi * a, atol=1e-12)
+    np.testing.assert_allclose(so3_log(2.0 * np.outer(-a, -a) - np.eye(3)), np.pi * a, atol=1e-12)
+    f = make({"type": "pose"})
+    y = np.concatenate([f.curve_points(1)[0], r_pi.ravel()])
+    v, jac = f.velocity_and_jacobian(y)  # documented value, finite
+    np.testing.assert_allclose(v[3:], -2.0 * np.pi * a, atol=1e-6)
+    assert np.all(np.isfinite(jac))
+
+
+def test_paper_circle_jacobian_on_the_circle_is_a_one_sided_limit():
+    # centre 0, r0 = 0.5: f(0.5, 0) = 0.25 - 0.25 is exactly 0, where the outer limit is used
+    f = make({"type": "paper_circle", "center": [0.0, 0.0], "radius": 0.5})
+    on = np.array([0.5, 0.0])
+    outer, inner = f.jacobian(on * (1 + 1e-9)), f.jacobian(on * (1 - 1e-9))
+    # 5e-10 m away the Jacobian differs from its one-sided limit by ~1e-6 relative (it
+    # varies over eps / |grad f|^2 = 7.5e-4 m here)
+    np.testing.assert_allclose(f.jacobian(on), outer, rtol=0, atol=1e-5 * np.max(np.abs(outer)))
+    assert np.max(np.abs(outer - inner)) > 1.0  # the jump across the circle is O(1/s)
+    # elsewhere on the circle f = +-1e-17 after rounding: one of the two limits, never NaN
+    g = make({"type": "paper_circle"})
+    for y in g.curve_points(16):
+        e = (y - [0.26, 0.0]) * 1e-9
+        jac = g.jacobian(y)
+        assert min(
+            np.max(np.abs(jac - g.jacobian(y + e))), np.max(np.abs(jac - g.jacobian(y - e)))
+        ) < 1e-6 * np.max(np.abs(jac))
+
+
 def test_pose_target_forms_agree():
     rpy = [0.1, -0.4, 2.0]
     a = make({"type": "pose", "rpy": rpy}).target_rotation
@@ -537,8 +614,14 @@ def test_pose_target_forms_agree():
 
 # ------------------------------------------------------------------------------ bounds
 def test_bounds_of_a_linear_user_field_are_exact(user_module):
-    f = make({"type": "python", "target": f"{user_module}:good", "params": {"gain": 2.0},
-              "jacobian": f"{user_module}:good_jac"})
+    f = make(
+        {
+            "type": "python",
+            "target": f"{user_module}:good",
+            "params": {"gain": 2.0},
+            "jacobian": f"{user_module}:good_jac",
+        }
+    )
     pts = np.array([[0.1, 0.0], [0.0, -0.3], [0.2, 0.2]])
     b = estimate_bounds(f, pts)
     assert b == (pytest.approx(0.6, abs=1e-15), pytest.approx(2.0, abs=1e-15))
@@ -560,8 +643,9 @@ def test_bounds_of_the_paper_circle_over_its_region():
     b = region_bounds(f, k=500)
     # |v|^2 = (normal)^2 + (tangential)^2 <= k0^2 + v0^2; the speed peaks at v0 on the circle
     # itself, which the region's samples avoid, so add points of the circle
-    on = estimate_bounds(f, np.vstack([f.sample(np.random.default_rng(0), 500),
-                                       f.curve_points(64)]))
+    on = estimate_bounds(
+        f, np.vstack([f.sample(np.random.default_rng(0), 500), f.curve_points(64)])
+    )
     assert b.v_M1 < 0.65 and on.v_M1 == pytest.approx(0.65, abs=1e-12)
     assert on.v_M1 <= math.hypot(0.65, 0.65)
     # near the circle the normal slope is k0 |grad f|^2 / eps = 0.65 * 0.17^2 / 0.00075 ~ 25/s

@@ -6,15 +6,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from test_fields import BUILTIN_SPECS
 
 from pvfc.fields import make
 from pvfc.fields._math import skew
-from test_fields import BUILTIN_SPECS
 
 CONTOURS = {
     name: BUILTIN_SPECS[name]
-    for name in ("paper_circle", "circle", "ellipse", "superellipse", "cassini", "spline",
-                 "circle3d", "ellipse3d")
+    for name in (
+        "paper_circle",
+        "circle",
+        "ellipse",
+        "superellipse",
+        "cassini",
+        "spline",
+        "circle3d",
+        "ellipse3d",
+    )
 }
 CONTOURS["cassini_cw"] = {"type": "cassini", "a": 0.06, "b": 0.066, "direction": "cw"}
 CONTOURS["superellipse_p6"] = {"type": "superellipse", "exponent": 6.0, "angle": 1.0}
@@ -42,8 +50,14 @@ def test_flow_converges_to_the_curve(name):
     starts = f.sample(rng, 5)
     t_end = settle_time(f)
     for y0 in starts:
-        sol = solve_ivp(lambda t, y: f.velocity(y), (0.0, t_end), y0, method="DOP853",
-                        rtol=1e-9, atol=1e-12 * f.size)
+        sol = solve_ivp(
+            lambda t, y: f.velocity(y),
+            (0.0, t_end),
+            y0,
+            method="DOP853",
+            rtol=1e-9,
+            atol=1e-12 * f.size,
+        )
         assert sol.success, sol.message
         y_end = sol.y[:, -1]
         # on the curve to 1e-4 of its size, moving at the nominal speed along it
@@ -58,11 +72,16 @@ def test_flow_converges_to_the_curve(name):
 
 def test_direction_of_travel():
     """ccw: the angle about the centre increases; cw: it decreases (2-D and about the normal)."""
-    for spec, sign in (({"type": "ellipse"}, 1), ({"type": "ellipse", "direction": "cw"}, -1),
-                       ({"type": "spline", "points": BUILTIN_SPECS["spline"]["points"]}, 1),
-                       ({"type": "spline", "points": BUILTIN_SPECS["spline"]["points"][::-1]},
-                        1),  # the points' own order does not matter
-                       ({"type": "paper_circle", "direction": "cw"}, -1)):
+    for spec, sign in (
+        ({"type": "ellipse"}, 1),
+        ({"type": "ellipse", "direction": "cw"}, -1),
+        ({"type": "spline", "points": BUILTIN_SPECS["spline"]["points"]}, 1),
+        (
+            {"type": "spline", "points": BUILTIN_SPECS["spline"]["points"][::-1]},
+            1,
+        ),  # the points' own order does not matter
+        ({"type": "paper_circle", "direction": "cw"}, -1),
+    ):
         f = make(spec)
         c = f.region().center
         for y in f.curve_points(16):
@@ -76,8 +95,14 @@ def test_direction_of_travel():
 
 
 def test_pose_flow_converges_in_position_and_orientation():
-    f = make({"type": "pose", "position": {"type": "circle3d", "normal": [0.2, -0.1, 1.0]},
-              "rpy": [0.4, -0.3, 1.2], "k_R": 4.0})
+    f = make(
+        {
+            "type": "pose",
+            "position": {"type": "circle3d", "normal": [0.2, -0.1, 1.0]},
+            "rpy": [0.4, -0.3, 1.2],
+            "k_R": 4.0,
+        }
+    )
 
     def rhs(t, y):
         v = f.velocity(y)

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_fields import BUILTIN_SPECS
 
 from pvfc.fields import make
 from pvfc.fields._math import so3_exp
-from test_fields import BUILTIN_SPECS
 
 N_POINTS = 100
 
@@ -35,6 +35,7 @@ def fd_pose_jacobian(f, y, h, ha):
     r = y[3:].reshape(3, 3)
     cols = []
     for j in range(6):
+
         def moved(s, j=j):
             z = y.copy()
             if j < 3:
@@ -62,17 +63,32 @@ def check(f, points):
 
 
 EXTRA_SPECS = {
-    "paper_circle_cw_custom": {"type": "paper_circle", "direction": "cw", "center": [0.1, 0.2],
-                               "radius": 0.15, "C": 20.0, "eps": 0.002},
+    "paper_circle_cw_custom": {
+        "type": "paper_circle",
+        "direction": "cw",
+        "center": [0.1, 0.2],
+        "radius": 0.15,
+        "C": 20.0,
+        "eps": 0.002,
+    },
     "superellipse_p2.5": {"type": "superellipse", "exponent": 2.5, "angle": -0.7},
     "superellipse_p8": {"type": "superellipse", "exponent": 8.0},
     "cassini_convex_cw": {"type": "cassini", "a": 0.05, "b": 0.08, "direction": "cw"},
     "ellipse_cw": {"type": "ellipse", "semi_axes": [0.05, 0.12], "direction": "cw"},
-    "ellipse3d_axis": {"type": "ellipse3d", "normal": [1, 1, 0], "axis": [0, 0, 1],
-                       "angle": 0.2, "direction": "cw"},
+    "ellipse3d_axis": {
+        "type": "ellipse3d",
+        "normal": [1, 1, 0],
+        "axis": [0, 0, 1],
+        "angle": 0.2,
+        "direction": "cw",
+    },
     "attractor_3d": {"type": "attractor", "target": [0.1, 0.2, 0.3], "gain": 3.0},
-    "pose_ellipse3d_quat": {"type": "pose", "position": {"type": "ellipse3d"},
-                            "quaternion": [0.2, -0.3, 0.5, 0.8], "k_R": 4.0},
+    "pose_ellipse3d_quat": {
+        "type": "pose",
+        "position": {"type": "ellipse3d"},
+        "quaternion": [0.2, -0.3, 0.5, 0.8],
+        "k_R": 4.0,
+    },
 }
 
 
@@ -137,3 +153,25 @@ def test_function_contour_and_example_subclass():
     check(fc, pts)
     q = QuarticOvalField()
     check(q, q.sample(np.random.default_rng(14), N_POINTS))
+
+
+def test_implicit_function_derivatives_and_signed_distances():
+    f = make({"type": "cassini", "angle": 0.7, "center": [0.1, -0.2]})
+    for y in f.sample(np.random.default_rng(15), 30):
+        val, grad, hess = f.implicit(y)
+        h = 1e-6 * f.size
+        num_g = [(f.implicit(y + h * e)[0] - f.implicit(y - h * e)[0]) / (2 * h) for e in np.eye(2)]
+        num_h = np.column_stack(
+            [(f.implicit(y + h * e)[1] - f.implicit(y - h * e)[1]) / (2 * h) for e in np.eye(2)]
+        )
+        # same (h / L)^2 + eps / h argument as above, relative to the largest entry
+        np.testing.assert_allclose(grad, num_g, atol=1e-6 * np.max(np.abs(grad)))
+        np.testing.assert_allclose(hess, num_h, atol=1e-6 * np.max(np.abs(hess)))
+        # d = f / |grad f| has the sign of f and vanishes with it
+        assert np.sign(f.signed_distance_estimate(y)) == np.sign(val)
+    s = make(BUILTIN_SPECS["spline"])
+    c = s.region().center
+    for y in s.curve_points(8):
+        out, inside = c + 1.05 * (y - c), c + 0.95 * (y - c)
+        assert s.signed_distance(out) > 0 > s.signed_distance(inside)
+        assert abs(s.signed_distance(out)) == pytest.approx(s.distance(out), abs=1e-15)

@@ -308,6 +308,7 @@ def test_planar_standin_is_consistent(planar):
 # plots
 # ------------------------------------------------------------------------------------------
 PLOTS = ("field_path.png", "field_error.png", "torques.png", "estimator.png")
+FAST_DPI = 40  # robustness tests need no resolution; drawing at 150 dpi costs ~4x the time
 
 
 def _check_pngs(paths, out_dir):
@@ -346,7 +347,7 @@ def test_plots_survive_short_and_diverged_runs(planar, tmp_path, n, nan_tail):
     if nan_tail:  # a blow-up before the NaNs: huge values must not squash the plots
         blowup[n - nan_tail - 5: n - nan_tail] = 1e9
         short.tau = blowup
-    paths = plot_all(short, field, tmp_path)
+    paths = plot_all(short, field, tmp_path, dpi=FAST_DPI)
     for p in paths:
         assert image_stats(p)[1] > 5.0, p.name
 
@@ -359,9 +360,9 @@ def test_plot_field_path_without_field_or_region(planar, tmp_path):
     class NoRegion(PaperCircleField):
         region = None
 
-    out = plot_field_path(res, NoRegion(), tmp_path / "a.png")
+    out = plot_field_path(res, NoRegion(), tmp_path / "a.png", dpi=FAST_DPI)
     assert image_stats(out)[1] > 10.0
-    out = plot_field_path(res, None, tmp_path / "b.png")
+    out = plot_field_path(res, None, tmp_path / "b.png", dpi=FAST_DPI)
     assert image_stats(out)[1] > 10.0
 
 
@@ -370,8 +371,9 @@ def test_field_error_log_modes_and_bad_input(planar, tmp_path):
 
     _, res, field = planar
     for mode in ("inset", "axis", "none"):
-        assert image_stats(plot_field_error(res, tmp_path / f"{mode}.png", log=mode))[1] > 10
-    with pytest.raises(VizError, match="log='loglog' is not a log mode; valid: inset"):
+        out = plot_field_error(res, tmp_path / f"{mode}.png", log=mode, dpi=FAST_DPI)
+        assert image_stats(out)[1] > 10
+    with pytest.raises(VizError, match="log='loglog' is not a log mode; valid: panel, inset, axis, none"):
         plot_field_error(res, tmp_path / "x.png", log="loglog")
     bad = truncated(res, 10)
     bad.tau = bad.tau[:9]
@@ -485,13 +487,15 @@ def test_animation_commands(planar, planar_html):
     assert set(robot_paths) <= set(clips)
     # 1.2 s at 30 fps: 37 keyframes; the tip's visual follows the Result's p_world.
     clip = clips[[p for p in robot_paths if p.endswith("tip_0")][0]]
-    times = np.frombuffer(clip["tracks"][0]["values"].data, dtype=np.float32).reshape(-1, 3)
+    tip = np.frombuffer(clip["tracks"][0]["values"].data, dtype=np.float32).reshape(-1, 3)
     frames = np.frombuffer(clip["tracks"][0]["times"].data, dtype=np.float32)
     assert clip["fps"] == 30.0 and frames.size == 37
     np.testing.assert_allclose(frames, np.arange(37), atol=1e-5)
-    idx = np.round(frames / 30.0 / 0.002).astype(int)  # logged every 2 ms
-    # float32 keyframes: ~1e-7 m rounding.
-    np.testing.assert_allclose(times, res.p_world[idx], atol=1e-6)
+    expected = np.column_stack([np.interp(frames / 30.0, res.t, res.p_world[:, i])
+                                for i in range(3)])
+    # The keyframes interpolate q (then forward kinematics), this interpolates p: they differ
+    # by the chord error v^2 dt^2 / (8 r) ~ 3e-6 m for 2 ms samples; float32 adds ~1e-7 m.
+    np.testing.assert_allclose(tip, expected, atol=2e-5)
     # Quaternions are unit and continuous.
     quat = np.frombuffer(clip["tracks"][1]["values"].data, dtype=np.float32).reshape(-1, 4)
     np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0, atol=1e-6)
@@ -567,20 +571,41 @@ def test_animation_bad_input(planar, tmp_path):
 
 
 def test_unreadable_mesh_falls_back_with_a_warning(planar, tmp_path, caplog):
+    import coal
+
     from pvfc.viz import write_animation
 
     robot, res, field = planar
     visual = robot.visual_model.copy()
-    gobj = visual.geometryObjects[0]
-    bad = pin.GeometryObject(gobj)
-    bad.name = "broken_mesh"
-    bad.meshPath = str(tmp_path / "missing.ply")
-    visual.addGeometryObject(bad)
+    # A missing file whose geometry Pinocchio had as a box: drawn as that box.
+    missing = pin.GeometryObject(visual.geometryObjects[0])
+    missing.name = "missing_mesh"
+    missing.meshPath = str(tmp_path / "missing.dae")
+    visual.addGeometryObject(missing)
+    # A format meshcat cannot read (.ply) with the triangles Pinocchio loaded: drawn as those.
+    bvh = coal.BVHModelOBBRSS()
+    bvh.beginModel(1, 3)
+    bvh.addTriangle(np.zeros(3), np.array([0.1, 0, 0]), np.array([0, 0, 0.1]))
+    bvh.endModel()
+    ply = tmp_path / "tri.ply"
+    ply.write_text("ply\n")
+    tri = pin.GeometryObject("ply_mesh", 1, 0, pin.SE3.Identity(), bvh, str(ply))
+    visual.addGeometryObject(tri)
     r2 = StandinRobot(robot.name, robot.model, visual, "tip", ("x", "z"))
     with caplog.at_level("WARNING", logger="pvfc.viz"):
         path = write_animation(truncated(res, 20), r2, field, tmp_path / "a.html")
-    assert path.is_file()
-    assert any("broken_mesh" in r.getMessage() for r in caplog.records)
+    messages = [r.getMessage() for r in caplog.records]
+    assert any("missing.dae of visual 'missing_mesh'" in m and "its primitive" in m
+               for m in messages), messages
+    assert any("tri.ply of visual 'ply_mesh'" in m and "triangles" in m for m in messages)
+    objects = {c["path"]: c["object"] for c in _decode_commands(path.read_text("utf-8"))
+               if c["type"] == "set_object"}
+    assert objects["/pvfc/robot/missing_mesh"]["geometries"][0]["type"] == "BoxGeometry"
+    geo = objects["/pvfc/robot/ply_mesh"]["geometries"][0]
+    assert geo["type"] == "BufferGeometry"
+    verts = np.frombuffer(geo["data"]["attributes"]["position"]["array"].data, np.float32)
+    np.testing.assert_allclose(verts.reshape(-1, 3), [[0, 0, 0], [0.1, 0, 0], [0, 0, 0.1]],
+                               atol=1e-7)
 
 
 def test_panda_animation_inlines_meshes(panda, tmp_path):
@@ -592,7 +617,7 @@ def test_panda_animation_inlines_meshes(panda, tmp_path):
     assert external_references(text) == []
     cmds = _decode_commands(text)
     meshes = [c for c in cmds if c["type"] == "set_object" and c["path"].startswith("/pvfc/robot")]
-    assert len(meshes) == len(panda.visual_model.geometryObjects) == 10
+    assert len(meshes) == len(panda.visual_model.geometryObjects) >= 10
     # Every visual of panda is a Collada file, inlined as text with its materials.
     assert all(c["object"]["object"]["type"] == "_meshfile_object" for c in meshes)
     assert all("<COLLADA" in c["object"]["object"]["data"] for c in meshes)

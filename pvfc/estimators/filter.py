@@ -68,39 +68,52 @@ class PositionFilter(Estimator):
         self.discretization: Discretization = discretization
         self.newton_tol = float(newton_tol)
         self.state_size = self.n
-        self._xi = np.zeros(self.n)
-        self._q = np.zeros(self.n)
-        self._wd = np.zeros(self.n)
+        self._reset(np.zeros(self.n), np.zeros(self.n), np.zeros(self.n))
 
     # ----- discrete -------------------------------------------------------------------------
+    # The discrete state is kept as plain Python floats: for the handful of joints of an arm,
+    # per-joint scalar math is several times faster than NumPy calls on tiny arrays (and the
+    # implicit form needs a scalar Newton iteration per joint anyway).
     def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:
-        self._xi = omega_d0 - qdot0
-        self._q = q0.copy()
-        self._wd = omega_d0.copy()
+        self._xi = (omega_d0 - qdot0).tolist()
+        self._q = q0.tolist()
+        self._wd = omega_d0.tolist()
+        self._a = self.A.tolist()
+        self._dt = -1.0
+        self._c: list[float] = []
 
     @property
     def state(self) -> np.ndarray:
         """The filter state x of (23), shape (n,) [rad], at the last sample: x = -xi/A - q."""
-        return -self._xi / self.A - self._q
+        return -np.array(self._xi) / self.A - np.array(self._q)
 
     def _update(
         self, q: np.ndarray, omega_d: np.ndarray, dt: float, qdot: np.ndarray | None
     ) -> np.ndarray:
         if dt > 0.0:
-            a = self.A
-            dq = q - self._q
+            ql = q.tolist()
             if self.discretization == "euler":
                 # x_k = x_{k-1} + T (tanh xi_{k-1} - omega_d,k-1), xi_k = -A (x_k + q_k)
-                xi = self._xi - a * (dt * (np.tanh(self._xi) - self._wd) + dq)
+                tanh = math.tanh
+                self._xi = [
+                    z - a * (dt * (tanh(z) - w) + (qk - qp))
+                    for z, a, w, qk, qp in zip(self._xi, self._a, self._wd, ql, self._q)
+                ]
             else:
-                xi = self._solve_implicit(self._xi + a * (dt * self._wd - dq), a * dt)
-            self._xi = xi
-            self._q = q.copy()
+                if dt != self._dt:
+                    self._dt = dt
+                    self._c = [a * dt for a in self._a]
+                b = [
+                    z + a * (dt * w - (qk - qp))
+                    for z, a, w, qk, qp in zip(self._xi, self._a, self._wd, ql, self._q)
+                ]
+                self._xi = self._solve_implicit(b, self._c)
+            self._q = ql
         # omega_d enters the next update (the input held over the coming period)
-        self._wd = omega_d.copy()
-        return self._xi.copy()
+        self._wd = omega_d.tolist()
+        return np.array(self._xi)
 
-    def _solve_implicit(self, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    def _solve_implicit(self, b: list[float], c: list[float]) -> list[float]:
         """Solve z + c tanh(z) = b per joint (c > 0) by safeguarded Newton.
 
         The root lies between b/(1 + c) and b (tanh(z)/z is in (0, 1]). The first iterate is the
@@ -108,11 +121,10 @@ class PositionFilter(Estimator):
         already within rounding of the root, so one or two corrections suffice. Scalar math:
         for the handful of joints of an arm it is several times faster than NumPy here.
         """
-        out = np.empty(self.n)
-        prev = self._xi
+        out = []
         tanh = math.tanh
-        for i in range(self.n):
-            bi, ci, z = float(b[i]), float(c[i]), float(prev[i])
+        tol = self.newton_tol
+        for bi, ci, z in zip(b, c, self._xi):
             lo, hi = bi / (1.0 + ci), bi
             if lo > hi:
                 lo, hi = hi, lo
@@ -124,9 +136,9 @@ class PositionFilter(Estimator):
                 t = tanh(z)
                 dz = (z + ci * t - bi) / (1.0 + ci * (1.0 - t * t))
                 z -= dz
-                if abs(dz) <= self.newton_tol * (1.0 + abs(z)):
+                if abs(dz) <= tol * (1.0 + abs(z)):
                     break
-            out[i] = lo if z < lo else hi if z > hi else z
+            out.append(lo if z < lo else hi if z > hi else z)
         return out
 
     # ----- continuous -----------------------------------------------------------------------

@@ -87,13 +87,17 @@ class DirtyDerivative(Estimator):
 
     def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:
         self._z = q0 - qdot0 / self.A
+        self._dt = -1.0
 
     def _update(
         self, q: np.ndarray, omega_d: np.ndarray, dt: float, qdot: np.ndarray | None
     ) -> np.ndarray:
         if dt > 0.0:
-            aT = self.A * dt
-            self._z = (self._z + aT * q) / (1.0 + aT)
+            if dt != self._dt:  # the coefficients of the period, computed once per T
+                self._dt = dt
+                self._aT = self.A * dt
+                self._den = 1.0 + self._aT
+            self._z = (self._z + self._aT * q) / self._den
         return omega_d - self.A * (q - self._z)
 
     def initial_state(

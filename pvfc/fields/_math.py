@@ -69,20 +69,22 @@ def so3_log(r: np.ndarray) -> np.ndarray:
     Args:
         r: a rotation matrix, shape (3, 3).
     """
-    cos_t = min(1.0, max(-1.0, 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r.tolist()
+    cos_t = min(1.0, max(-1.0, 0.5 * (r00 + r11 + r22 - 1.0)))
     th = math.acos(cos_t)
-    vee = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    vx, vy, vz = r21 - r12, r02 - r20, r10 - r01
     if th < 1e-6:
-        # th / (2 sin th) = 1/2 + th^2 / 12 + ...
-        return (0.5 + th * th / 12.0) * vee
+        k = 0.5 + th * th / 12.0  # th / (2 sin th) = 1/2 + th^2 / 12 + ...
+        return np.array([k * vx, k * vy, k * vz])
     if th < math.pi - 1e-4:
-        return th / (2.0 * math.sin(th)) * vee
+        k = th / (2.0 * math.sin(th))
+        return np.array([k * vx, k * vy, k * vz])
     # near pi: (R + R^T)/2 - cos(th) I = (1 - cos th) a a^T
     b = 0.5 * (r + r.T) - cos_t * np.eye(3)
     i = int(np.argmax(np.diag(b)))
     axis = b[:, i] / math.sqrt(max(b[i, i], 1e-300))
     axis /= np.linalg.norm(axis)
-    s = float(axis @ vee)
+    s = float(axis @ np.array([vx, vy, vz]))
     if s < 0.0 or (s == 0.0 and axis[i] < 0.0):
         axis = -axis
     return th * axis
@@ -94,18 +96,27 @@ def so3_left_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
     ``log(exp([d]x) exp([phi]x)) = phi + Jl^-1(phi) d + O(d^2)``, i.e. for a rotation
     R = exp([phi]x) moving as R' = [omega]x R (omega in the world frame),
     ``d(phi)/dt = Jl^-1(phi) omega``. ``Jl^-1 = I - [phi]x/2 + c(th) [phi]x^2`` with
-    ``c = 1/th^2 - cot(th/2) / (2 th)`` (-> 1/12 at th = 0, 1/pi^2 at th = pi).
+    ``c = 1/th^2 - cot(th/2) / (2 th)`` (-> 1/12 at th = 0, 1/pi^2 at th = pi); it is
+    evaluated as ``(1 - c th^2) I - [phi]x / 2 + c phi phi^T`` ([phi]x^2 = phi phi^T - th^2 I).
 
     Args:
         phi: rotation vector [rad], angle <= pi.
     """
-    th = float(np.linalg.norm(phi))
-    k = skew(phi)
+    x, y, z = (float(c) for c in phi)
+    t2 = x * x + y * y + z * z
+    th = math.sqrt(t2)
     if th < 1e-4:
-        c = 1.0 / 12.0 + th * th / 720.0
+        c = 1.0 / 12.0 + t2 / 720.0
     else:
-        c = 1.0 / (th * th) - 1.0 / (2.0 * th * math.tan(0.5 * th))
-    return np.eye(3) - 0.5 * k + c * (k @ k)
+        c = 1.0 / t2 - 1.0 / (2.0 * th * math.tan(0.5 * th))
+    d = 1.0 - c * t2
+    return np.array(
+        [
+            [d + c * x * x, 0.5 * z + c * x * y, -0.5 * y + c * x * z],
+            [-0.5 * z + c * x * y, d + c * y * y, 0.5 * x + c * y * z],
+            [0.5 * y + c * x * z, -0.5 * x + c * y * z, d + c * z * z],
+        ]
+    )
 
 
 def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:

@@ -27,11 +27,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from pvfc.exceptions import (
-    FieldDomainError,
     FieldError,
+    FieldInputShapeError,
     FieldParameterError,
-    NonFiniteInputError,
-    ShapeError,
+    NonFiniteFieldInputError,
 )
 
 __all__ = [
@@ -41,22 +40,6 @@ __all__ = [
     "NonFiniteFieldInputError",
     "Region",
 ]
-
-
-class FieldInputShapeError(FieldError, ShapeError):
-    """A task position ``y`` given to a field has the wrong shape.
-
-    It is both a :class:`~pvfc.exceptions.FieldError` and a
-    :class:`~pvfc.exceptions.ShapeError`, so either can catch it.
-    """
-
-
-class NonFiniteFieldInputError(FieldDomainError, NonFiniteInputError):
-    """A task position ``y`` given to a field holds NaN or infinity.
-
-    It is both a :class:`~pvfc.exceptions.FieldDomainError` and a
-    :class:`~pvfc.exceptions.NonFiniteInputError`.
-    """
 
 
 @dataclass(frozen=True)

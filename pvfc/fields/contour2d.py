@@ -30,6 +30,7 @@ lines, see ``pvfc.fields.examples``), or a :class:`FunctionContourField` built f
 
 from __future__ import annotations
 
+import abc
 import math
 from collections.abc import Callable
 from typing import Any
@@ -110,13 +111,13 @@ class ImplicitContourField(ContourField):
         self._c0, self._c1 = float(center[0]), float(center[1])
         self._ca, self._sa = math.cos(angle), math.sin(angle)
 
+    @abc.abstractmethod
     def _local(self, u: Any, v: Any) -> Local:
         """Return (f, f_u, f_v, f_uu, f_uv, f_vv) at local coordinates (u, v) [m].
 
         Must accept floats and numpy arrays (use arithmetic and ``abs`` only) so that the
         boundary can be sampled in one call.
         """
-        raise NotImplementedError
 
     def _local_boundary(self, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Points on the curve at polar angles ``phi`` about the local origin [m].
@@ -283,16 +284,21 @@ class ImplicitContourField(ContourField):
             r2 = v - qv + lam * fv
             r3 = f
             a11, a12, a22 = 1.0 + lam * fuu, lam * fuv, 1.0 + lam * fvv
-            # solve [[a11, a12, fu], [a12, a22, fv], [fu, fv, 0]] s = -r (Cramer)
+            # solve [[a11, a12, fu], [a12, a22, fv], [fu, fv, 0]] (su, sv, sl) = -r by
+            # Cramer's rule (the matrix is symmetric; det = 0 only at a degenerate point)
             det = -a11 * fv * fv + 2.0 * a12 * fu * fv - a22 * fu * fu
             if det == 0.0 or not math.isfinite(det):
                 break
-            m = np.array([[a11, a12, fu], [a12, a22, fv], [fu, fv, 0.0]])
-            step = np.linalg.solve(m, [-r1, -r2, -r3])
-            u += step[0]
-            v += step[1]
-            lam += step[2]
-            if abs(step[0]) + abs(step[1]) < tol:
+            b1, b2, b3 = -r1, -r2, -r3
+            su = (-b1 * fv * fv + a12 * fv * b3 + fu * (b2 * fv - a22 * b3)) / det
+            sv = (-a11 * fv * b3 + b1 * fv * fu + fu * a12 * b3 - fu * fu * b2) / det
+            sl = (
+                a11 * (a22 * b3 - b2 * fv) - a12 * (a12 * b3 - b2 * fu) + b1 * (a12 * fv - a22 * fu)
+            ) / det
+            u += su
+            v += sv
+            lam += sl
+            if abs(su) + abs(sv) < tol:
                 ok = True
                 break
         if ok and math.hypot(u - u0, v - v0) <= 2.0 * self._spacing:

@@ -18,6 +18,7 @@ plane's normal through the centre; sigma = +1 turns counter-clockwise about the 
 
 from __future__ import annotations
 
+import abc
 import math
 from typing import Any
 
@@ -54,11 +55,13 @@ class ImplicitCurve3DField(ContourField):
 
     n_dense: int = 1024
 
+    @abc.abstractmethod
     def _surfaces(self, y: np.ndarray) -> Surfaces:
-        raise NotImplementedError
+        """Return f1, grad f1 (3,), Hessian f1 (3, 3), f2, grad f2, Hessian f2 at y [m]."""
 
+    @abc.abstractmethod
     def _curve(self, theta: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """Return points on the curve for parameters theta in [0, 2 pi), shape (k, 3) [m]."""
 
     def _prepare(self) -> tuple[int, float]:
         th = np.linspace(0.0, 2.0 * np.pi, self.n_dense, endpoint=False)

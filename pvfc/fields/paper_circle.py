@@ -32,8 +32,10 @@ class PaperCircleField(Field):
     :math:`k |f| \|\nabla f\|` is always below k0. ``direction: cw`` negates the
     circulation term (the paper's field turns counter-clockwise).
 
-    Non-smooth set: the circle itself (|f| makes the Jacobian jump across it; on the circle
-    :meth:`jacobian` returns the one-sided value from outside, f -> 0+). Undefined set: the
+    Non-smooth set: the circle itself (|f| makes the Jacobian jump across it; where f
+    evaluates to exactly 0, :meth:`jacobian` returns the one-sided limit from outside,
+    f -> 0+; points computed on the circle have f = +-1e-17 after rounding and get the limit
+    of that side). The velocity itself is continuous there. Undefined set: the
     centre (grad f = 0); within 1e-9 * radius of it every evaluation raises
     :class:`~pvfc.exceptions.FieldDomainError`.
 

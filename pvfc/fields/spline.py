@@ -29,7 +29,9 @@ class SplineField(ContourField):
     fallback), to ~1e-13 of the curve length.
 
     Jacobian: analytic, through the derivative of the closest point,
-    ds*/dy = c'(s*)^T / (|c'|^2 - (y - c) . c''), and grad d = n.
+    ds*/dy = c'(s*)^T / (|c'|^2 - (y - c) . c''), and grad d = n. The spline is C^2, so the
+    field is C^1 in the tube: its Jacobian is continuous, its second derivatives jump across
+    the normals through the knots.
 
     Non-smooth set: the medial axis (points with two nearest curve points, e.g. the middle
     of the interior); at a centre of curvature (|c'|^2 = (y - c) . c'') the Jacobian is

@@ -81,7 +81,7 @@ class PythonField(Field):
     normalised.
 
     Without ``distance`` or ``curve``, :meth:`distance` returns NaN (no desired curve is
-    known); with ``curve`` only, it is the distance to the polyline of 1024 curve points.
+    known); with ``curve`` only, it is the distance to the polyline of 4096 curve points.
 
     Args:
         target: "module:callable" returning v(y, **params), shape (dim,) [m/s].
@@ -159,8 +159,8 @@ class PythonField(Field):
         )
         self._polyline = None
         if self._curve_fn is not None:
-            pts = self._call(self._curve_fn, "curve", 1024)
-            pts = self._as_array(pts, "curve", None, "n = 1024")
+            pts = self._call(self._curve_fn, "curve", 4096)
+            pts = self._as_array(pts, "curve", None, "n = 4096")
             if pts.ndim != 2 or pts.shape[1] != self.dim:
                 raise UserFieldError(
                     f"field 'python': curve {curve!r} must return points of shape (n, "

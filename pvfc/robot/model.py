@@ -522,6 +522,12 @@ class Workspace:
     Returned arrays may be internal buffers (or Pinocchio's results) that are overwritten by
     the next call of the same method: copy them if you keep them.
 
+    Performance notes (a control step is a few microseconds of Pinocchio work, so the Python
+    and NumPy glue around it matters): the task rows are selected with a basic slice where
+    they are evenly spaced (``xz`` -> rows 0, 2), a view instead of a fancy-index copy; the
+    kinematics pass is ``computeFrameJacobian`` (forward kinematics of the supporting chain
+    plus the frame Jacobian in one call) followed by ``updateFramePlacement``.
+
     Args:
         robot: The robot to evaluate; the workspace owns its own ``pinocchio.Data``.
     """
@@ -531,7 +537,9 @@ class Workspace:
         self._model = robot.model
         self._data = robot.model.createData()
         self._fid = robot.ee_frame_id
-        self._rows = np.array(robot.task.rows, dtype=np.intp)
+        rows = tuple(robot.task.rows)
+        self._rows = np.array(rows, dtype=np.intp)
+        self._sel = _as_slice(rows)
         self._pose = robot.task.kind == "pose"
         self._cmap = robot._cmap
         self._identity = robot._cmap.identity
@@ -539,8 +547,6 @@ class Workspace:
         self._n1 = n == 1
         self._qp = np.zeros(robot.nq)
         self._y = np.zeros(robot.ny)
-        self._J = np.zeros((m, n))
-        self._Jd = np.zeros((m, n))
         self._M = np.zeros((n, n))
         self._lower = np.tril_indices(n, -1)
 
@@ -566,25 +572,26 @@ class Workspace:
 
         Returns:
             ``(y, J)``: y = h(q) (ny,) and J(q) (m, n) in the world frame, as
-            :meth:`Robot.h` and :meth:`Robot.jacobian` (internal buffers).
+            :meth:`Robot.h` and :meth:`Robot.jacobian` (y is an internal buffer; J a view of
+            a fresh array, not necessarily contiguous).
         """
+        qp = self._qp
         if self._identity:
-            self._qp[:] = q
+            qp[:] = q
         else:
-            self._cmap.to_config(q, out=self._qp)
-        model, data = self._model, self._data
-        pin.computeJointJacobians(model, data, self._qp)
-        oMf = pin.updateFramePlacement(model, data, self._fid)
-        J6 = pin.getFrameJacobian(model, data, self._fid, _LWA)
+            self._cmap.to_config(q, out=qp)
+        model, data, fid = self._model, self._data, self._fid
+        J6 = pin.computeFrameJacobian(model, data, qp, fid, _LWA)
+        oMf = pin.updateFramePlacement(model, data, fid)
         if self._n1:  # pinocchio returns a 1-D array when n = 1
             J6 = J6.reshape(6, 1)
-        np.take(J6, self._rows, axis=0, out=self._J)
+        y = self._y
         if self._pose:
-            self._y[:3] = oMf.translation
-            self._y[3:] = oMf.rotation.reshape(-1)
+            y[:3] = oMf.translation
+            y[3:] = oMf.rotation.reshape(-1)
         else:
-            np.take(oMf.translation, self._rows, out=self._y)
-        return self._y, self._J
+            y[:] = oMf.translation[self._sel]
+        return y, J6[self._sel]
 
     def jacobian_dot(self, w: np.ndarray) -> np.ndarray:
         """J'(q, w) (m, n) at the q of the last :meth:`kinematics` call, for q' = w [rad/s]."""
@@ -592,8 +599,7 @@ class Workspace:
         Jd6 = pin.getFrameJacobianTimeVariation(self._model, self._data, self._fid, _LWA)
         if self._n1:
             Jd6 = Jd6.reshape(6, 1)
-        np.take(Jd6, self._rows, axis=0, out=self._Jd)
-        return self._Jd
+        return Jd6[self._sel]
 
     def rnea(self, w: np.ndarray, a: np.ndarray) -> np.ndarray:
         """M(q) a + C(q, w) w + g(q) (n,) [N m] at the stored q (w [rad/s], a [rad/s^2])."""
@@ -617,6 +623,33 @@ class Workspace:
     def forward_dynamics(self, w: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Joint acceleration (n,) [rad/s^2] from M a + C(q, w) w + g = tau at the stored q.
 
-        ABA; no friction (as :meth:`Robot.forward_dynamics`).
+        ABA; no friction (as :meth:`Robot.forward_dynamics`). The result is a new array.
         """
         return pin.aba(self._model, self._data, self._qp, w, tau)
+
+    def forward_dynamics_at(self, q: np.ndarray, w: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """:meth:`set_q` then :meth:`forward_dynamics`, in one call (a plant's RK4 stages).
+
+        Args:
+            q: joint angles (n,) [rad]; w: joint velocity (n,) [rad/s]; tau: torque (n,) [N m].
+
+        Returns:
+            Joint acceleration (n,) [rad/s^2], a new array.
+        """
+        if self._identity:  # the angles are Pinocchio's configuration: no copy needed
+            return pin.aba(self._model, self._data, q, w, tau)
+        self._cmap.to_config(q, out=self._qp)
+        return pin.aba(self._model, self._data, self._qp, w, tau)
+
+
+def _as_slice(rows: tuple[int, ...]) -> slice | np.ndarray:
+    """A basic slice selecting ``rows`` when they are evenly spaced and increasing, else indices.
+
+    A slice gives a view (no copy, ~10x cheaper than fancy indexing on small arrays).
+    """
+    if len(rows) == 1:
+        return slice(rows[0], rows[0] + 1)
+    step = rows[1] - rows[0]
+    if step > 0 and all(b - a == step for a, b in zip(rows, rows[1:])):
+        return slice(rows[0], rows[-1] + 1, step)
+    return np.array(rows, dtype=np.intp)

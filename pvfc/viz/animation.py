@@ -495,32 +495,44 @@ def _mesh_file_object(gobj: Any, rgba: Any, scale: np.ndarray) -> dict[str, Any]
 
 
 def _visual_object(gobj: Any) -> dict[str, Any]:
-    """The three.js object of one Pinocchio visual (mesh file, primitive, or a fallback)."""
+    """The three.js object of one Pinocchio visual (mesh file, primitive, or a fallback).
+
+    A mesh file that is missing, unreadable or not .dae/.obj/.stl is replaced (with a logged
+    warning) by the primitive or the triangles that Pinocchio loaded for it, else by a 2 cm
+    box.
+    """
     rgba = np.asarray(getattr(gobj, "meshColor", [0.8, 0.8, 0.8, 1.0]), dtype=float)
     if rgba.size < 4 or not np.all(np.isfinite(rgba)):
         rgba = np.array([0.8, 0.8, 0.8, 1.0])
     scale = _scale_matrix(getattr(gobj, "meshScale", None))
     geom = getattr(gobj, "geometry", None)
-    obj = _mesh_file_object(gobj, rgba, scale)
+    name = getattr(gobj, "name", "?")
+    mesh_path = str(getattr(gobj, "meshPath", "") or "")
+    # Pinocchio names primitives "BOX", "CYLINDER", ...: a file reference has a suffix.
+    names_file = bool(Path(mesh_path).suffix) or "/" in mesh_path
+    obj = _mesh_file_object(gobj, rgba, scale) if names_file else None
+    fallback = ""
     if obj is None and geom is not None:
         obj = _primitive_object(geom, rgba, scale)
+        fallback = "its primitive shape"
         if obj is None:
             tri = _triangles_of(geom)
             if tri is not None:
-                if str(getattr(gobj, "meshPath", "")):
-                    logger.warning(
-                        "mesh file %s of visual %r is not .dae/.obj/.stl or unreadable; "
-                        "drawing the triangles Pinocchio loaded", gobj.meshPath, gobj.name,
-                    )
                 obj = _mesh_object(_buffer_geometry(*tri), _phong(rgba), scale)
+                fallback = "the triangles Pinocchio loaded"
     if obj is None:
-        logger.warning(
-            "visual %r (%s, mesh %r) cannot be drawn; a 2 cm box stands in for it",
-            getattr(gobj, "name", "?"), type(geom).__name__, str(getattr(gobj, "meshPath", "")),
-        )
         box = {"uuid": _uid(), "type": "BoxGeometry", "width": 0.02, "height": 0.02,
                "depth": 0.02}
         obj = _mesh_object(box, _phong(rgba))
+        fallback = "a 2 cm box"
+        if not names_file:
+            logger.warning("visual %r (%s) cannot be drawn; %s stands in for it", name,
+                           type(geom).__name__, fallback)
+    if names_file and fallback:
+        logger.warning(
+            "mesh file %s of visual %r is missing, unreadable or not .dae/.obj/.stl; "
+            "drawing %s instead", mesh_path, name, fallback,
+        )
     return obj
 
 
@@ -562,19 +574,17 @@ def _robot_visuals(robot: Any, model: Any) -> tuple[list[_Visual], Any]:
         return visuals, update
     logger.info("robot %r has no visual model; drawing a stick figure of its joints",
                 getattr(robot, "name", "?"))
-    return _stick_figure(model, used), lambda data: None
+    return _stick_figure(model, used, getattr(robot, "ee_frame", None)), lambda data: None
 
 
-def _stick_figure(model: Any, used: set[str]) -> list[_Visual]:
-    """Spheres at the joints and cylinders to each child joint (and the end-effector frame)."""
-    import pinocchio as pin
-
+def _stick_figure(model: Any, used: set[str], ee_frame: str | None) -> list[_Visual]:
+    """Spheres at the joints and cylinders to each child joint and to the end-effector."""
     segments = []  # (parent joint, offset in the parent joint frame)
     for j in range(1, model.njoints):
         segments.append((int(model.parents[j]), np.asarray(model.jointPlacements[j].translation)))
-    for frame in model.frames:
-        if frame.type == pin.FrameType.OP_FRAME:  # e.g. the end-effector frame
-            segments.append((int(frame.parentJoint), np.asarray(frame.placement.translation)))
+    if ee_frame and model.existFrame(str(ee_frame)):
+        frame = model.frames[model.getFrameId(str(ee_frame))]
+        segments.append((int(frame.parentJoint), np.asarray(frame.placement.translation)))
     total = sum(float(np.linalg.norm(off)) for _, off in segments) or 0.5
     radius = float(np.clip(0.03 * total, 0.005, 0.05))
     visuals: list[_Visual] = []
