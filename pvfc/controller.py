@@ -210,7 +210,7 @@ class VelocityFieldController:
             self.nullspace_gain = None
             self.posture = None
         self._ws = robot.workspace()
-        self._I = np.eye(n)
+        self._ws_fd = robot.workspace()  # the finite-difference J^+ derivative's evaluations
         self._q_shape = (n,)
         self._ready = False
 
@@ -242,82 +242,95 @@ class VelocityFieldController:
         return lim
 
     def _check_q(self, q) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
+        if type(q) is not np.ndarray or q.dtype != np.float64:
+            q = np.asarray(q, dtype=float)
         if q.shape != self._q_shape:
             raise ShapeError(
                 f"joint positions must have shape ({self.n},) [rad]; got shape {q.shape}"
             )
-        if not math.isfinite(q.sum()):
+        # one pass over plain floats (NaN and inf propagate through the sum); ~4x cheaper than
+        # ndarray.sum() or np.isfinite(q).all() on a handful of joints
+        if not math.isfinite(sum(q.tolist())):
             raise NonFiniteInputError(f"joint positions contain NaN or inf: {q.tolist()}")
         return q
 
     # ------------------------------------------------------------------ the two loops
+    # Hot path: a control step is ~6 Pinocchio calls of ~0.5-2 us each, and every NumPy call on
+    # these tiny arrays costs ~0.5-1 us, so the algebra below is written with as few array
+    # operations as possible (products fused, no copies of what is freshly allocated anyway,
+    # closed-form m x m algebra in :func:`pvfc.dls.damped_gram`).
     def resolve(self, q: np.ndarray) -> KinematicState:
         """Kinematic control (15) at joint positions q [rad]: omega_d and what it was made of.
 
         Runs one forward-kinematics + Jacobian pass on the controller's workspace; the
-        workspace then holds q for :meth:`torque`.
+        workspace then holds q for :meth:`torque`. ``y`` of the result is the workspace's
+        buffer (overwritten by the next call): copy it to keep it.
         """
-        ws = self._ws
-        y, J = ws.kinematics(q)
+        y, J = self._ws.kinematics(q)
         v, Jv = self.field.velocity_and_jacobian(y)
-        gram = damped_gram(J, self.damping)
-        G = gram.G
+        G, sigma, lam2, coef, u_min = damped_gram(J, self.damping)
         u = G @ v
         omega_d = J.T @ u
         z = None
         if self.nullspace_gain is not None:
             z = self.nullspace_gain * (self.posture - q)
             omega_d = omega_d + z - J.T @ (G @ (J @ z))
-        return KinematicState(
-            y, J, v, Jv, G, u, z, omega_d, gram.sigma_min, gram.lambda2, gram.dlambda2_coef,
-            gram.u_min,
-        )
+        return KinematicState(y, J, v, Jv, G, u, z, omega_d, sigma, lam2, coef, u_min)
 
     def desired_acceleration(self, q: np.ndarray, k: KinematicState) -> np.ndarray:
         """omega_d*' = Jdot(q, omega_d)^+ v + J^+ (dv/dy) J omega_d (+ null-space terms).
+
+        With J^+ = J^T G, G = (J J^T + lambda^2 I)^-1 (see :mod:`pvfc.dls`), the analytic
+        derivative along qdot = omega_d is, for any p in R^m::
+
+            Jdot^+ p = Jdot^T G p - J^T G (Jdot J^T G p + J Jdot^T G p + lambda2' G p)
+
+        and with p = v, G v = u and J^T u = omega_d (no posture term) the two terms of
+        omega_d*' fuse into omega_d*' = r + J^T G (Jv ydot_d - Jdot omega_d - J r - lambda2' u)
+        with r = Jdot^T u, ydot_d = J omega_d.
 
         Must follow :meth:`resolve` at the same q (uses the workspace's q).
 
         Returns:
             Desired joint acceleration, shape (n,) [rad/s^2].
         """
-        J, G, wd = k.J, k.G, k.omega_d
-        Jdot = self._ws.jacobian_dot(wd)
+        J, G, wd, u = k.J, k.G, k.omega_d, k.u
+        analytic = self.jdot_pinv == "analytic"
+        Jdot = self._ws.jacobian_dot(wd) if analytic or k.z is not None else None
         ydot_d = J @ wd
-        if self.jdot_pinv == "analytic":
-            lam2dot = 0.0
+        lam2dot = 0.0
+        if analytic:
             if k.dlambda2_coef != 0.0:
                 um = k.u_min
                 lam2dot = k.dlambda2_coef * float(um @ (Jdot @ (J.T @ um)))
-
-            def pinv_dot(p: np.ndarray) -> np.ndarray:
-                g = G @ p
-                r = Jdot.T @ g
-                return r - J.T @ (G @ (Jdot @ (J.T @ g) + J @ r + lam2dot * g))
-
+            w0 = wd if k.z is None else J.T @ u  # J^+ v (omega_d without the posture term)
+            r = Jdot.T @ u
+            s = k.Jv @ ydot_d - Jdot @ w0 - J @ r
+            if lam2dot != 0.0:
+                s -= lam2dot * u
+            a = r + J.T @ (G @ s)
+            Pdot = None
         else:
             Pdot = self._pinv_dot_fd(q, wd)
-
-            def pinv_dot(p: np.ndarray) -> np.ndarray:
-                return Pdot @ p
-
-        a = pinv_dot(k.v) + J.T @ (G @ (k.Jv @ ydot_d))
+            a = Pdot @ k.v + J.T @ (G @ (k.Jv @ ydot_d))
         if k.z is not None:
             z = k.z
             zdot = -self.nullspace_gain * wd
+            Jz = J @ z
+            pz = Pdot @ Jz if Pdot is not None else _jdot_pinv(J, G, Jdot, lam2dot, Jz)
             # d/dt[(I - J^+ J) z] = -(Jdot^+ J + J^+ Jdot) z + (I - J^+ J) zdot
-            a = a - pinv_dot(J @ z) - J.T @ (G @ (Jdot @ z)) + zdot - J.T @ (G @ (J @ zdot))
+            a = a - pz - J.T @ (G @ (Jdot @ z)) + zdot - J.T @ (G @ (J @ zdot))
         return a
 
     def _pinv_dot_fd(self, q: np.ndarray, wd: np.ndarray) -> np.ndarray:
-        speed = float(np.linalg.norm(wd))
+        speed = math.sqrt(float(wd @ wd))
         if speed == 0.0:
             return np.zeros((self.n, self.m))
-        d = wd / speed
-        plus = self.robot.jacobian(q + FD_STEP * d)
-        minus = self.robot.jacobian(q - FD_STEP * d)
+        d = wd * (FD_STEP / speed)
+        ws = self._ws_fd
+        plus = ws.kinematics(q + d)[1]
         P1 = plus.T @ damped_gram(plus, self.damping).G
+        minus = ws.kinematics(q - d)[1]
         P0 = minus.T @ damped_gram(minus, self.damping).G
         return (P1 - P0) * (speed / (2.0 * FD_STEP))
 
@@ -333,10 +346,12 @@ class VelocityFieldController:
         wd = k.omega_d
         ws = self._ws
         if self.torque_path == "rnea":
-            tau_ff = ws.rnea(wd, a).copy()
+            tau_ff = ws.rnea(wd, a)  # a new array
         else:
             tau_ff = ws.mass() @ a + ws.coriolis(wd) @ wd + ws.gravity()
-        tau = tau_ff + self.Kv * np.tanh(xi)
+        tau = np.tanh(xi)
+        tau *= self.Kv
+        tau += tau_ff
         if self._use_friction:
             tau += self.F_v * wd
         saturated = False
@@ -344,7 +359,7 @@ class VelocityFieldController:
         if lim is not None and np.any(np.abs(tau) > lim):
             tau = np.clip(tau, -lim, lim)
             saturated = True
-        if not math.isfinite(tau.sum()):
+        if not math.isfinite(sum(tau.tolist())):
             raise ControllerError(
                 f"the torque is not finite ({tau.tolist()}) at q = {q.tolist()}: check the field "
                 "and the robot model near this configuration"
@@ -414,3 +429,11 @@ class VelocityFieldController:
         a = self.desired_acceleration(q, k)
         tau = self._ws.rnea(k.omega_d, a).copy()
         return tau + self.F_v * k.omega_d
+
+
+def _jdot_pinv(J: np.ndarray, G: np.ndarray, Jdot: np.ndarray, lam2dot: float, p: np.ndarray
+               ) -> np.ndarray:
+    """Jdot^+ p = Jdot^T G p - J^T G (Jdot J^T G p + J Jdot^T G p + lambda2' G p), shape (n,)."""
+    g = G @ p
+    r = Jdot.T @ g
+    return r - J.T @ (G @ (Jdot @ (J.T @ g) + J @ r + lam2dot * g))

@@ -1,0 +1,92 @@
+"""What a run leaves behind: every file, the summary.json contract, atomic writing."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from pvfc.cli import main
+from pvfc.config import load_scenario
+
+SUMMARY_KEYS = {  # DESIGN.md's contract, plus context
+    "field_error_rms", "contour_error_rms", "field_error_max", "convergence_time",
+    "torque_peak", "wall_time", "real_time_factor", "diverged", "message", "robot", "field",
+    "simulation", "versions", "scenario", "files", "q0", "joint_limits_violated", "joint_drift",
+    "torque_chatter",
+}
+FILES = {"summary.json", "trajectory.csv", "field_path.png", "field_error.png", "torques.png",
+         "estimator.png", "animation.html"}
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    code = main(["run", "--out", str(out), "--quiet", "--set", "simulation.duration=0.6"])
+    assert code == 0
+    return out
+
+
+def test_paper_run_writes_every_file(paper_run):
+    names = {p.name for p in paper_run.iterdir()}
+    assert names == FILES  # and nothing else (no staging folder, no temp files)
+    for name in FILES:
+        assert (paper_run / name).stat().st_size > 1000
+
+
+def test_summary_json_contract(paper_run):
+    s = json.loads((paper_run / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(s)
+    assert s["robot"]["name"] == "paper_2link" and s["robot"]["dof"] == 2
+    assert len(s["torque_peak"]) == 2 and s["diverged"] is False
+    assert s["scenario"]["controller"]["Kv"] == 5.0 and s["scenario"]["field"]["type"] == \
+        "paper_circle"
+    assert s["simulation"]["mode"] == "continuous" and s["simulation"]["duration"] == 0.6
+    assert set(s["files"]) == FILES
+    for key in ("field_error_rms", "contour_error_rms", "wall_time", "real_time_factor"):
+        assert np.isfinite(s[key]) and s[key] >= 0
+
+
+def test_trajectory_csv_columns_and_rows(paper_run):
+    with open(paper_run / "trajectory.csv") as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    for col in ("t", "q[joint1]", "q[joint2]", "xi[joint1]", "tau[joint2]", "v[x]", "ydot[z]",
+                "distance", "p_world[0]"):
+        assert col in header
+    data = np.array(rows[1:], dtype=float)
+    assert data.shape[1] == len(header)
+    t = data[:, header.index("t")]
+    assert t[0] == 0.0 and t[-1] == pytest.approx(0.6) and np.all(np.diff(t) > 0)
+
+
+def test_failed_write_leaves_no_file_that_looks_complete(tmp_path, monkeypatch):
+    """An error while writing (here: the animation) leaves neither summary.json nor partial
+    outputs, and removes the staging folder; an earlier complete run in the folder is dropped
+    only file by file as new ones replace it."""
+    import pvfc.viz.animation as anim
+    from pvfc.runner import run
+
+    def boom(*args, **kwargs):
+        raise OSError("disk full (simulated)")
+
+    monkeypatch.setattr(anim, "write_animation", boom)
+    scn = load_scenario(None, ["simulation.duration=0.1", "simulation.mode=sampled"])
+    out = tmp_path / "o"
+    with pytest.raises(OSError, match="disk full"):
+        run(scn, out)
+    assert list(out.iterdir()) == []
+
+
+def test_rerun_replaces_stale_outputs(tmp_path):
+    out = tmp_path / "o"
+    base = ["run", "--out", str(out), "--quiet", "--set", "simulation.duration=0.1",
+            "--set", "simulation.mode=sampled"]
+    assert main(base + ["--set", "output.animation=false"]) == 0
+    assert not (out / "animation.html").exists()
+    (out / "animation.html").write_text("stale")
+    assert main(base + ["--set", "output.animation=false", "--set", "output.plots=false"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert names == {"summary.json", "trajectory.csv"}
