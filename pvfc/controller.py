@@ -427,7 +427,7 @@ class VelocityFieldController:
         q = self._check_q(q)
         k = self.resolve(q)
         a = self.desired_acceleration(q, k)
-        tau = self._ws.rnea(k.omega_d, a).copy()
+        tau = self._ws.rnea(k.omega_d, a)
         return tau + self.F_v * k.omega_d
 
 
