@@ -20,7 +20,7 @@
 # Start at rest at q0 = q_ref = (0.5, 1.0) rad: the tip at (-0.267, 0.138) m, 0.061 m outside
 # the circle (the paper's start, 0.145 m outside, scaled: 0.089 m); filter at vartheta(0) = 0.
 name: double_pendulum_paper
-description: double pendulum, the paper's circle field scaled by 0.615 (r = 0.052 m, 0.4 m/s), plane y-z
+description: double pendulum (plane y-z), the paper's circle field scaled by 0.615, 0.4 m/s
 robot:
   name: double_pendulum
   q0: [0.5, 1.0]

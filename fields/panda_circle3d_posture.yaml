@@ -23,7 +23,7 @@
 # Start at rest at q0 = q_ref: the tcp 0.032 m off the circle's plane and 0.015 m outside the
 # circle; filter at vartheta(0) = 0. Joint 7 does not move the tcp (it lies on its axis).
 name: panda_circle3d_posture
-description: Panda 7-DOF, tilted 3-D circle (r = 0.06 m, 0.15 m/s) with the null-space posture term k_N = 5 1/s
+description: Panda 7-DOF, tilted 3-D circle r = 0.06 m at 0.15 m/s, posture term k_N = 5 1/s
 robot:
   name: panda
   task: xyz

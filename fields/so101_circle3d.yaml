@@ -2,9 +2,10 @@
 # small horizontal circle with its gripper frame (task xyz; redundant: n = 5 > m = 3).
 # Region: circle of radius 0.03 m in the plane z = 0.12 m, centred at (0.25, -0.05, 0.12) m,
 # 0.03 m from the gripper frame at the catalog's reference posture q_ref (gripper_frame_link at
-# (0.275, -0.048, 0.108) m), mid-reach for this arm (reach ~0.4 m). Checked by running it
-# (tests/test_generality.py): along the visited path sigma_min(J) >= 0.09 m, above
-# controller.damping.epsilon = 0.02 m (J^+ stays undamped), and no joint leaves its limits.
+# (0.275, -0.048, 0.108) m), mid-reach for this arm (reach ~0.45 m from the shoulder).
+# Checked by running it (tests/test_generality.py): along the visited path
+# sigma_min(J) >= 0.09 m, above controller.damping.epsilon = 0.02 m (J^+ stays undamped), and
+# no joint leaves its limits.
 # Scaled to the arm: speed 0.05 m/s (one lap in 3.8 s), approach speed 0.05 m/s over a
 # width of 0.01 m (convergence rate 5 1/s, as on the big arms).
 # Gains: K_v_i = 25 1/s x M_ii(q_ref) (rounded): tiny (the wrist roll has M55 = 4e-5 kg m^2,

@@ -1,7 +1,7 @@
 # A composed field on the paper's arm: scale(sum(circle, attractor)), sampled at 1 kHz.
 # The primary term is a circle of radius 0.07 m about the paper's centre (0.26, 0) m at
 # 0.1 m/s; a weak attractor (at most 0.01 m/s, towards (0.30, 0) m) biases the flow, and the
-# sum is scaled by 1.5 (0.15 m/s nominal). The bias moves the limit cycle by a few mm from
+# sum is scaled by 1.5 (0.15 m/s nominal). The bias moves the limit cycle by ~1.5 mm (RMS) from
 # the circle: the contour error reports that offset, the field error converges as usual
 # (the sum's geometry and nominal speed are the first term's, times the factor).
 # Region: as in circle.yaml, 0.19-0.33 m from the shoulder, far from the singular q2 = 0

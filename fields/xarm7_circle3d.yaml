@@ -2,7 +2,7 @@
 # circle in front of it, like drawing on a wall (plane normal along world x).
 # Region: circle of radius 0.08 m centred at (0.40, 0, 0.45) m, 0.07 m below the end-effector
 # at the catalog's reference posture q_ref (link_eef at (0.387, 0, 0.519) m), mid-reach
-# (xArm7 reach 0.7 m), elbow bent (q4 = 1.2 rad), away from stretched-out and wrist-aligned
+# (xArm7 reach ~0.75 m), elbow bent (q4 = 1.2 rad), away from stretched-out and wrist-aligned
 # singularities. Checked by running it (tests/test_generality.py): along the visited path
 # sigma_min(J) >= 0.23 m, far above controller.damping.epsilon = 0.02 m (J^+ stays undamped),
 # and no joint leaves its limits. The self-motion is left free (no posture term): over the

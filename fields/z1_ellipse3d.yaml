@@ -3,10 +3,10 @@
 # Region: ellipse 0.08 m x 0.05 m in a plane tilted 27 deg about the world y axis (normal
 # (0.5, 0, 1)), centred at (0.30, 0, 0.45) m, 0.06 m below the end-effector at the catalog's
 # reference posture q_ref (gripperStator at (0.294, 0.020, 0.509) m), mid-reach (Z1 reach
-# ~0.7 m), elbow bent. Checked by running it (tests/test_generality.py): along the visited
+# ~0.74 m), elbow bent. Checked by running it (tests/test_generality.py): along the visited
 # path sigma_min(J) >= 0.24 m, far above controller.damping.epsilon = 0.02 m (J^+ stays
 # undamped), and no joint leaves its limits.
-# Speed 0.15 m/s (one lap in ~2.2 s), approach speed 0.1 m/s.
+# Speed 0.15 m/s (one lap in 2.8 s), approach speed 0.1 m/s.
 # Gains: K_v_i = 25 1/s x M_ii(q_ref) (rounded), a joint-loop rate of ~25 1/s on every joint,
 # five times the field's convergence rate approach_speed / width = 5 1/s, K_v T / M << 1
 # (see panda_circle3d.yaml). A = 300 1/s (A T = 0.3 at T = 1 ms).

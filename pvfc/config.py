@@ -120,11 +120,23 @@ class SimulationSection(_Section):
     mode: Literal["continuous", "sampled"] = "sampled"
     duration: float = Field(2.0, gt=0, description="simulated time [s]")
     control_period: float = Field(1e-3, gt=0, description="sample period T [s]")
-    substeps: int = Field(1, ge=1, description="plant RK4 steps per period")
+    substeps: int | Literal["auto"] = Field(
+        "auto",
+        description="plant RK4 steps per period; 'auto' keeps h * (fastest friction rate) <= 1.5",
+    )
+    check_reach: bool = Field(True, description="check the curve is reachable before running")
     rtol: float = Field(1e-9, gt=0)
     atol: float = Field(1e-10, gt=0)
     method: str = "DOP853"
     max_joint_speed: float = Field(200.0, gt=0, description="divergence threshold [rad/s]")
+
+
+    @field_validator("substeps")
+    @classmethod
+    def _substeps(cls, value: int | str) -> int | str:
+        if isinstance(value, int) and value < 1:
+            raise ValueError("must be >= 1 or 'auto'")
+        return value
 
 
 class OutputSection(_Section):

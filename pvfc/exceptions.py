@@ -112,6 +112,18 @@ class NonFiniteFieldInputError(FieldDomainError, NonFiniteInputError):
     """
 
 
+class FieldRegionError(PvfcError):
+    """The field's curve does not fit the robot: out of reach, or only through singularities."""
+
+
+class UnreachableRegionError(FieldRegionError):
+    """A point of the desired curve is outside the arm's reachable workspace."""
+
+
+class SingularRegionError(FieldRegionError):
+    """The desired curve can be reached only through singular configurations."""
+
+
 # --- simulation ----------------------------------------------------------------------------
 class SimulationError(PvfcError):
     """Problem setting up a simulation."""

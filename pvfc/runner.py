@@ -135,20 +135,47 @@ def build(scn: Scenario) -> Setup:
     s = scn.sensor
     sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
     sim = scn.simulation
-    sim_cfg = SimulationConfig(
-        mode=sim.mode, duration=sim.duration, control_period=sim.control_period,
-        substeps=sim.substeps, log_every=scn.output.log_every, rtol=sim.rtol, atol=sim.atol,
-        method=sim.method, max_joint_speed=sim.max_joint_speed,
-    ).validated()
     q0 = _joint_vector(scn.robot.q0, n, "robot.q0")
     q0 = np.asarray(robot.q_ref, dtype=float).copy() if q0 is None else q0
+    substeps = sim.substeps
+    if substeps == "auto":
+        substeps = auto_substeps(plant, q0, sim.control_period)
+    sim_cfg = SimulationConfig(
+        mode=sim.mode, duration=sim.duration, control_period=sim.control_period,
+        substeps=substeps, log_every=scn.output.log_every, rtol=sim.rtol, atol=sim.atol,
+        method=sim.method, max_joint_speed=sim.max_joint_speed,
+    ).validated()
     qdot0 = _joint_vector(scn.robot.qdot0, n, "robot.qdot0")
     try:
         controller.desired_velocity(q0)
     except PvfcError as exc:
         raise type(exc)(f"robot.q0 = {q0.tolist()}: the controller cannot start there: {exc}") \
             from None
+    if sim.check_reach:
+        from pvfc.reach import check_reach
+
+        check_reach(robot, field, q0, controller.damping.epsilon)
     return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0)
+
+
+#: RK4 is stable on the negative real axis up to h * lambda ~ 2.785; 1.5 leaves room for the
+#: inertia changing along the motion and keeps the step accurate
+RK4_STIFFNESS_LIMIT = 1.5
+
+
+def auto_substeps(plant, q0: np.ndarray, period: float) -> int:
+    """Plant substeps per control period so that h * lambda_max <= RK4_STIFFNESS_LIMIT.
+
+    lambda_max [1/s] is the fastest decay rate of the joint friction, the largest generalized
+    eigenvalue of (F_v + F_c / v_eps, M(q0)): e.g. 1.4e4 1/s for the xArm7's wrist (damping 2 N m
+    s/rad on 1.4e-4 kg m^2), against 13 1/s for the paper arm.
+    """
+    from scipy.linalg import eigh
+
+    M = plant.robot.mass(q0)
+    D = np.diag(plant.F_v + plant.F_c / plant.v_eps)
+    lam = float(np.max(eigh(D, M, eigvals_only=True)))
+    return max(1, int(np.ceil(period * lam / RK4_STIFFNESS_LIMIT)))
 
 
 def simulate_setup(setup: Setup, progress: Callable[[float], None] | None = None) -> Result:
