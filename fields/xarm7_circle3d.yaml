@@ -13,8 +13,8 @@
 # (see panda_circle3d.yaml). A = 300 1/s (A T = 0.3 at T = 1 ms).
 # Plant integration: the xArm7 URDF's joint damping (F_v = 10 ... 2 N m s/rad) is stiff on the
 # light wrist: joint 7 has M77 = 1.4e-4 kg m^2 and F_v = 2 N m s/rad, a time constant of
-# 70 us, and RK4 at h = T = 1 ms is unstable (the run blows up in 2 ms). substeps: 8
-# (h = 0.125 ms, h F_v / M = 1.8, inside RK4's stability interval of 2.78).
+# 70 us, and RK4 at h = T = 1 ms is unstable (the run blows up in 2 ms). substeps: auto (the
+# default) picks 10 (h = 0.1 ms, h F_v / M <= 1.5, inside RK4's stability interval of 2.78).
 # Start at rest at q0 = q_ref; filter at vartheta(0) = 0. Joint 7 does not move link_eef
 # (it lies on its axis).
 name: xarm7_circle3d
@@ -42,4 +42,3 @@ simulation:
   mode: sampled
   duration: 5.0
   control_period: 0.001
-  substeps: 8

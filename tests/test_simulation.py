@@ -132,3 +132,14 @@ def test_payload_plant_is_a_model_mismatch_the_loop_tolerates():
     # (19) has no integral action: the unmodelled 1.5 N m of payload gravity is met by
     # K_v tanh(xi) alone, so K_v = 5 leaves a centimetre-level error and K_v = 50 a sub-mm one
     assert err[50] < 1e-3 < err[5] < 3e-2
+
+
+def test_auto_substeps_follow_the_stiffest_friction_rate():
+    from pvfc.runner import auto_substeps, build
+
+    paper = build(load_scenario(None, ["simulation.mode=sampled"]))
+    assert paper.sim.substeps == 1  # F_v / M ~ 14 1/s: h lambda = 0.014
+    xarm = build(load_scenario("fields/xarm7_circle3d.yaml"))
+    # joint 7: F_v / M77 = 2 / 1.4e-4 ~ 1.4e4 1/s -> h <= 1.5 / 1.4e4 s: ~10 substeps of 1 ms
+    assert 8 <= xarm.sim.substeps <= 14
+    assert auto_substeps(xarm.plant, xarm.q0, 1e-3) == xarm.sim.substeps
