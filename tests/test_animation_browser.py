@@ -49,18 +49,49 @@ def _status(dom: str) -> str:
 
 
 def test_offline_mode_blocks_the_network(chromium, tmp_path):
-    # A page that tries to load an image from another host: offline, it must fail. The host
-    # name is in the reserved .invalid domain and resolution is mapped to nothing, so no
-    # packet leaves the machine either way.
-    page = tmp_path / "net.html"
-    page.write_text(
-        "<!DOCTYPE html><html><body data-img=\"pending\">"
-        "<img src=\"http://pvfc-offline-check.invalid/x.png\" "
-        "onload=\"document.body.dataset.img='loaded'\" "
-        "onerror=\"document.body.dataset.img='blocked'\"></body></html>"
-    )
-    dom = browser.dump_dom(page, budget_ms=3000)
-    assert 'data-img="blocked"' in dom
+    # A page that loads an image from a web server on the loopback interface (the only place
+    # a test may send traffic to). Online, the image loads; offline, the browser must not
+    # even reach the server.
+    import http.server
+    import threading
+
+    from PIL import Image
+
+    Image.new("RGB", (4, 4), "red").save(tmp_path / "x.png")
+    hits = []
+
+    class Handler(http.server.SimpleHTTPRequestHandler):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, directory=str(tmp_path), **kwargs)
+
+        def do_GET(self):  # noqa: N802 (the http.server API)
+            hits.append(self.path)
+            super().do_GET()
+
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        page = tmp_path / "net.html"
+        page.write_text(
+            '<!DOCTYPE html><html><body data-img="pending">'
+            f'<img src="http://127.0.0.1:{server.server_port}/x.png" '
+            "onload=\"document.body.dataset.img='loaded'\" "
+            "onerror=\"document.body.dataset.img='blocked'\"></body></html>"
+        )
+        online = browser.dump_dom(page, budget_ms=3000, offline=False)
+        assert 'data-img="loaded"' in online and hits  # the check itself works
+        hits.clear()
+        offline = browser.dump_dom(page, budget_ms=3000)
+        assert 'data-img="blocked"' in offline
+        assert hits == []
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join(timeout=5)
 
 
 @pytest.fixture(scope="module")
@@ -103,10 +134,11 @@ def test_robot_is_drawn_and_moves(chromium, planar_page, tmp_path):
     # under Phong shading the dominant channel survives.
     r, g, b = (start[..., i][robot] for i in range(3))
     assert np.count_nonzero((b > r + 60) & (b > g + 30)) > 2000  # blue link pixels
-    assert np.count_nonzero((g > r + 60) & (g > b + 30)) > 2000  # green link pixels
-    # Those colours are the robot's, not the background's.
+    green = np.count_nonzero((g > r + 60) & (g > b + 30))
+    assert green > 2000  # green link pixels
+    # That green is the robot's: without it only a few edge pixels of the teal path qualify.
     hr, hg, hb = (hidden[..., i] for i in range(3))
-    assert np.count_nonzero((hg > hr + 60) & (hg > hb + 30)) == 0
+    assert np.count_nonzero((hg > hr + 60) & (hg > hb + 30)) < 0.05 * green
     # At the end of the run the arm is elsewhere: its pixels differ from the start.
     moved = _robot_pixels(start, end) & robot
     assert moved.mean() > 0.3 * robot.mean()

@@ -277,8 +277,10 @@ def image_stats(path: Path) -> tuple[tuple[int, int], float, int]:
     from PIL import Image
 
     with Image.open(path) as img:
-        arr = np.asarray(img.convert("RGB"), dtype=float)
-    return (arr.shape[1], arr.shape[0]), float(arr.std()), len(np.unique(arr.reshape(-1, 3), axis=0))
+        arr = np.asarray(img.convert("RGB"), dtype=np.int64)
+    packed = (arr[..., 0] << 16) | (arr[..., 1] << 8) | arr[..., 2]
+    colours = np.count_nonzero(np.bincount(packed.ravel(), minlength=1 << 24))
+    return (arr.shape[1], arr.shape[0]), float(arr.std()), int(colours)
 
 
 @pytest.fixture(scope="module")
@@ -366,6 +368,49 @@ def test_plot_field_path_without_field_or_region(planar, tmp_path):
     assert image_stats(out)[1] > 10.0
 
 
+class AttractorField:
+    """A point attractor: one curve point, and region() as an object (like pvfc's Region)."""
+
+    dim = 2
+    kind = "position"
+    type_name = "attractor"
+    nominal_speed = 0.0
+    size = 0.05
+
+    class Box:
+        center = np.array([0.3, -0.2])
+        half_widths = np.array([0.15, 0.15])
+
+    def velocity(self, y):
+        return -2.0 * (np.asarray(y, float) - self.Box.center)
+
+    def distance(self, y):
+        return float(np.linalg.norm(np.asarray(y, float) - self.Box.center))
+
+    def curve_points(self, n):
+        return self.Box.center[None, :].copy()
+
+    def region(self):
+        return self.Box()
+
+
+def test_attractor_field_target_point(planar, tmp_path):
+    from pvfc.viz import plot_field_path, write_animation
+
+    robot, res, _ = planar
+    out = plot_field_path(res, AttractorField(), tmp_path / "a.png", dpi=FAST_DPI)
+    assert image_stats(out)[1] > 10.0
+    page = write_animation(truncated(res, 50), robot, AttractorField(), tmp_path / "a.html")
+    text = page.read_text("utf-8")
+    info = re.search(r'<div id="pvfc-info">.*?</div>', text).group(0)
+    assert "</span>target<br>" in info and "desired curve" not in info  # the legend
+    (obj,) = [c["object"] for c in _decode_commands(text) if c["path"] == "/pvfc/desired_curve"]
+    assert obj["geometries"][0]["type"] == "SphereGeometry"
+    # Placed at the target in the task plane (x, z), y from the end-effector's start.
+    matrix = np.array(obj["object"]["matrix"]).reshape(4, 4).T  # column-major
+    np.testing.assert_allclose(matrix[:3, 3], [0.3, res.p_world[0, 1], -0.2], atol=1e-12)
+
+
 def test_field_error_log_modes_and_bad_input(planar, tmp_path):
     from pvfc.viz import plot_field_error
 
@@ -373,7 +418,8 @@ def test_field_error_log_modes_and_bad_input(planar, tmp_path):
     for mode in ("inset", "axis", "none"):
         out = plot_field_error(res, tmp_path / f"{mode}.png", log=mode, dpi=FAST_DPI)
         assert image_stats(out)[1] > 10
-    with pytest.raises(VizError, match="log='loglog' is not a log mode; valid: panel, inset, axis, none"):
+    valid = "valid: panel, inset, axis, none"
+    with pytest.raises(VizError, match=f"log='loglog' is not a log mode; {valid}"):
         plot_field_error(res, tmp_path / "x.png", log="loglog")
     bad = truncated(res, 10)
     bad.tau = bad.tau[:9]
@@ -480,11 +526,24 @@ def test_animation_commands(planar, planar_html):
     objects = {c["path"]: c for c in cmds if c["type"] == "set_object"}
     robot_paths = [p for p in objects if p.startswith("/pvfc/robot/")]
     assert len(robot_paths) == len(robot.visual_model.geometryObjects) == 5
-    assert {"/pvfc/desired_curve", "/pvfc/path", "/pvfc/ee"} <= set(objects)
+    assert {"/pvfc/desired_curve", "/pvfc/ee"} <= set(objects)
     (anim,) = [c for c in cmds if c["type"] == "set_animation"]
     assert cmds[-1] is anim  # after the objects it moves
     clips = {a["path"]: a["clip"] for a in anim["animations"]}
     assert set(robot_paths) <= set(clips)
+    # The path grows: one chunk per frame interval (36), each shown from when it is reached.
+    chunks = sorted(p for p in objects if p.startswith("/pvfc/path/"))
+    assert len(chunks) == 36 and chunks[0] not in clips
+    appear = []
+    for p in chunks[1:]:
+        (track,) = clips[p]["tracks"]
+        assert track["name"] == ".visible" and track["values"] == [False, True]
+        appear.append(np.frombuffer(track["times"].data, dtype=np.float32)[1] / 30.0)
+    hidden_at_start = [c["path"] for c in cmds if c["type"] == "set_property"
+                       and c["property"] == "visible" and c["value"] is False]
+    assert hidden_at_start[1:] == chunks[1:]  # [0] is the viewer's axes
+    # Chunk k (k >= 1) appears at the last logged sample before frame k: within one 2 ms step.
+    np.testing.assert_allclose(appear, np.arange(1, 36) / 30.0, atol=0.002 + 1e-6)
     # 1.2 s at 30 fps: 37 keyframes; the tip's visual follows the Result's p_world.
     clip = clips[[p for p in robot_paths if p.endswith("tip_0")][0]]
     tip = np.frombuffer(clip["tracks"][0]["values"].data, dtype=np.float32).reshape(-1, 3)
@@ -508,7 +567,7 @@ def test_desired_curve_is_embedded_in_the_task_plane(planar, planar_html):
     (curve,) = [c for c in cmds if c["path"] == "/pvfc/desired_curve"]
     pos = curve["object"]["geometries"][0]["data"]["attributes"]["position"]["array"]
     verts = np.frombuffer(pos.data, dtype=np.float32).reshape(-1, 3)
-    radius = 0.006 * 0.55  # tube radius: 0.6 % of the scene size (~0.55 m)
+    radius = 0.0035 * 0.8  # tube radius: 0.35 % of the scene size (< 0.8 m)
     # The tube surrounds the circle centre (0.26, *, 0) in the x-z plane at y = p_world[0].
     assert abs(np.mean(verts[:, 1]) - res.p_world[0, 1]) < 1e-6
     r = np.hypot(verts[:, 0] - 0.26, verts[:, 2])

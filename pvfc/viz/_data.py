@@ -6,6 +6,7 @@ Private to :mod:`pvfc.viz`. Nothing here imports matplotlib or meshcat.
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -129,8 +130,10 @@ def finite_rows(arr: np.ndarray) -> np.ndarray:
 def field_region(field: Any, dim: int) -> tuple[np.ndarray, np.ndarray] | None:
     """Return the field's box of intended use as (center, half_widths), or None.
 
-    Accepts a missing ``region`` method, one that returns None or raises, and boxes whose size
-    does not match ``dim`` (those are ignored with a logged note).
+    ``region()`` may return a mapping with ``center`` and ``half_widths`` or an object with
+    those attributes (:class:`pvfc.fields.base.Region`). Accepts a missing ``region`` method,
+    one that returns None or raises, and boxes whose size does not match ``dim`` (those are
+    ignored with a logged note).
     """
     region_fn = getattr(field, "region", None)
     if region_fn is None:
@@ -140,12 +143,16 @@ def field_region(field: Any, dim: int) -> tuple[np.ndarray, np.ndarray] | None:
     except (PvfcError, NotImplementedError, TypeError, ValueError) as exc:
         logger.info("field.region() failed (%s); using the data extent", exc)
         return None
-    if not region:
+    if region is None:
         return None
-    try:
-        center = np.asarray(region["center"], dtype=float).reshape(-1)
-        half = np.abs(np.asarray(region["half_widths"], dtype=float)).reshape(-1)
-    except (KeyError, TypeError, ValueError):
+    try:  # a mapping {"center", "half_widths"} or an object with those attributes
+        if isinstance(region, Mapping):
+            center, half = region["center"], region["half_widths"]
+        else:
+            center, half = region.center, region.half_widths
+        center = np.asarray(center, dtype=float).reshape(-1)
+        half = np.abs(np.asarray(half, dtype=float)).reshape(-1)
+    except (AttributeError, KeyError, TypeError, ValueError):
         logger.info("field.region() is not a {'center', 'half_widths'} box; ignored")
         return None
     if half.size == 1 and center.size == dim:
@@ -181,11 +188,11 @@ def field_velocity_at(
 ) -> np.ndarray:
     """Evaluate the field's (translational) velocity at task positions [m/s].
 
-    For a position field (``field.dim`` equal to the number of position coordinates) this is
-    ``field.velocity(p)``. For a field over a larger task vector (a pose task), the other task
-    coordinates are taken from ``y_ref`` (e.g. the orientation at t = 0) and the first
-    ``dim_pos`` components of the velocity are returned. Points where the field is undefined
-    (e.g. the circle's centre) or raises give NaN.
+    For a position field (``field.ny``, else ``field.dim``, equal to the number of position
+    coordinates) this is ``field.velocity(p)``. For a field over a larger task vector (a pose
+    task: y = [p, R row-major]), the other task coordinates are taken from ``y_ref`` (e.g. the
+    orientation at t = 0) and the first ``dim_pos`` components of the velocity are returned.
+    Points where the field is undefined (e.g. the circle's centre) or raises give NaN.
 
     Args:
         field: a field object with ``velocity(y)``.
@@ -198,10 +205,10 @@ def field_velocity_at(
     positions = np.asarray(positions, dtype=float)
     k, dim_pos = positions.shape
     out = np.full((k, dim_pos), np.nan)
-    fdim = int(getattr(field, "dim", dim_pos) or dim_pos)
+    ny = int(getattr(field, "ny", None) or getattr(field, "dim", dim_pos) or dim_pos)
     base = None
-    if fdim != dim_pos:
-        if y_ref is None or np.asarray(y_ref).size < dim_pos:
+    if ny != dim_pos:
+        if y_ref is None or np.asarray(y_ref).size != ny:
             return out
         base = np.array(y_ref, dtype=float).reshape(-1)
     with np.errstate(all="ignore"):

@@ -72,9 +72,10 @@ CURVE_PATH = ROOT + "/desired_curve"
 TRAVEL_PATH = ROOT + "/path"
 EE_PATH = ROOT + "/ee"
 
-CURVE_COLOR = (1.0, 0.55, 0.0)  # orange
-PATH_COLOR = (0.12, 0.47, 0.71)  # blue
-EE_COLOR = (0.84, 0.15, 0.16)  # red
+# Colours rare on robots, so the curve and the path stand out from the links.
+CURVE_COLOR = (0.85, 0.2, 0.65)  # magenta
+PATH_COLOR = (0.05, 0.62, 0.55)  # teal
+EE_COLOR = (1.0, 0.8, 0.1)  # gold
 STICK_COLOR = (0.55, 0.6, 0.68, 1.0)
 BACKGROUND_TOP = (0.98, 0.98, 0.99)
 BACKGROUND_BOTTOM = (0.80, 0.83, 0.88)
@@ -136,12 +137,22 @@ def build_animation_html(
     result: Result, robot: Any, field: Any = None, *, fps: float = 30.0,
     max_frames: int = 1800, compress: bool = True, loop: bool = True,
 ) -> str:
-    """Build the HTML text of :func:`write_animation` without writing it.
+    """Build the HTML page of :func:`write_animation` without writing it.
 
-    Args and Raises: as :func:`write_animation`.
+    Args:
+        result: the run (see :func:`write_animation`).
+        robot: the robot the run used (see :func:`write_animation`).
+        field: the velocity field, or ``None``.
+        fps: animation frame rate [1/s].
+        max_frames: upper bound of the number of keyframes.
+        compress: gzip the scene inside the page.
+        loop: play the animation in a loop.
 
     Returns:
-        The complete HTML page (UTF-8 text).
+        The complete, self-contained HTML page (text; write it as UTF-8).
+
+    Raises:
+        VizError: as :func:`write_animation`.
     """
     if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
         raise VizError(f"fps={fps!r} must be a positive frame rate [1/s]")
@@ -280,8 +291,8 @@ def _grid_faces(rows: int, cols: int, offset: int = 0) -> np.ndarray:
     b = r * cols + (c + 1) % cols
     d = (r + 1) * cols + c
     e = (r + 1) * cols + (c + 1) % cols
-    tris = np.concatenate([np.stack([a, b, e], -1), np.stack([a, e, d], -1)], axis=0)
-    return tris.reshape(-1, 3) + offset
+    tris = np.stack([np.stack([a, b, e], -1), np.stack([a, e, d], -1)], axis=2)
+    return tris.reshape(-1, 3) + offset  # ordered along the rows
 
 
 def _capsule(radius: float, half_length: float, sides: int = 24, cap: int = 8) -> Any:
@@ -342,7 +353,9 @@ def _segments(points: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def _tube_object(polylines: list[np.ndarray], radius: float, rgb: Any) -> dict[str, Any] | None:
+def _tube_object(
+    polylines: list[np.ndarray], radius: float, rgb: Any, opacity: float = 1.0,
+) -> dict[str, Any] | None:
     verts, faces, offset = [], [], 0
     for line in polylines:
         tube = _tube(line, radius)
@@ -355,7 +368,7 @@ def _tube_object(polylines: list[np.ndarray], radius: float, rgb: Any) -> dict[s
     if not verts:
         return None
     return _mesh_object(
-        _buffer_geometry(np.vstack(verts), np.vstack(faces)), _phong(list(rgb) + [1.0])
+        _buffer_geometry(np.vstack(verts), np.vstack(faces)), _phong(list(rgb) + [opacity])
     )
 
 
@@ -536,6 +549,39 @@ def _visual_object(gobj: Any) -> dict[str, Any]:
     return obj
 
 
+def _local_box(gobj: Any) -> np.ndarray | None:
+    """The 8 corners of a visual's bounding box in its own frame (mesh scale applied) [m]."""
+    import coal
+
+    geom = getattr(gobj, "geometry", None)
+    half = None
+    try:
+        if isinstance(geom, coal.Box):
+            half = np.asarray(geom.halfSide, dtype=float)
+        elif isinstance(geom, coal.Sphere):
+            half = np.full(3, float(geom.radius))
+        elif isinstance(geom, coal.Ellipsoid):
+            half = np.asarray(geom.radii, dtype=float)
+        elif isinstance(geom, coal.Capsule):
+            r, h = float(geom.radius), float(geom.halfLength)
+            half = np.array([r, r, h + r])
+        elif isinstance(geom, (coal.Cylinder, coal.Cone)):
+            r, h = float(geom.radius), float(geom.halfLength)
+            half = np.array([r, r, h])
+        else:
+            tri = _triangles_of(geom)
+            if tri is None:
+                return None
+            lo, hi = tri[0].min(axis=0), tri[0].max(axis=0)
+    except (AttributeError, RuntimeError, TypeError, ValueError):
+        return None
+    if half is not None:
+        lo, hi = -half, half
+    corners = np.array(np.meshgrid(*zip(lo, hi, strict=True), indexing="ij")).reshape(3, -1).T
+    scale = np.asarray(getattr(gobj, "meshScale", np.ones(3)), dtype=float).reshape(-1)[:3]
+    return corners * scale
+
+
 def _safe_name(name: str, index: int, used: set[str]) -> str:
     base = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in str(name)) or "visual"
     out = base if base not in used else f"{base}_{index}"
@@ -546,10 +592,13 @@ def _safe_name(name: str, index: int, used: set[str]) -> str:
 class _Visual:
     """One drawn body: its scene path, three.js object and a function giving its pose."""
 
-    def __init__(self, path: str, obj: dict[str, Any], pose: Any) -> None:
+    def __init__(
+        self, path: str, obj: dict[str, Any], pose: Any, box: np.ndarray | None = None,
+    ) -> None:
         self.path = path
         self.obj = obj
-        self.pose = pose  # (pinocchio data, geometry data) -> 4x4 world transform
+        self.pose = pose  # pinocchio data -> 4x4 world transform of the visual
+        self.box = box  # (8, 3) bounding-box corners in the visual's frame [m], or None
 
 
 def _robot_visuals(robot: Any, model: Any) -> tuple[list[_Visual], Any]:
@@ -565,7 +614,7 @@ def _robot_visuals(robot: Any, model: Any) -> tuple[list[_Visual], Any]:
             name = _safe_name(gobj.name, gi, used)
             visuals.append(_Visual(
                 f"{ROBOT_PATH}/{name}", _visual_object(gobj),
-                lambda data, gi=gi: vdata.oMg[gi].homogeneous,
+                lambda data, gi=gi: vdata.oMg[gi].homogeneous, _local_box(gobj),
             ))
 
         def update(data: Any) -> None:
@@ -722,10 +771,8 @@ def _build_scene(
     ok = finite_rows(q) & np.isfinite(t)
     if not ok.any():
         raise VizError("the Result has no sample with finite joint positions to animate")
-    # Animate up to the last finite sample (a diverged run ends in NaN).
-    last = int(np.nonzero(ok)[0][-1])
-    keep = ok.copy()
-    keep[last + 1:] = False
+    # Animate the finite samples: a diverged run ends at its last finite one.
+    keep = ok
     t_ok, q_ok = t[keep], q[keep]
     times, fps_used = _frame_times(t_ok, fps, max_frames)
     q_frames = _resample(t_ok, q_ok, times)
@@ -755,8 +802,14 @@ def _build_scene(
     p_ok = finite_rows(p_all)
     base = p_all[np.argmax(p_ok)] if p_ok.any() else np.zeros(3)
 
-    # Points that the camera must see.
+    # Points that the camera must see: the visuals' bounding boxes over (a sample of) the
+    # frames, the path and the curve.
     pts = [poses[:, :, :3, 3].reshape(-1, 3)] if visuals else []
+    sample = np.unique(np.linspace(0, len(times) - 1, min(len(times), 40)).astype(int))
+    for i, vis in enumerate(visuals):
+        if vis.box is not None:
+            rot, trans = poses[i, sample, :3, :3], poses[i, sample, :3, 3]
+            pts.append((np.einsum("fij,cj->fci", rot, vis.box) + trans[:, None, :]).reshape(-1, 3))
     if p_ok.any():
         pts.append(p_all[p_ok])
     axes = position_axes(result, robot)
@@ -777,6 +830,7 @@ def _build_scene(
         allpts = np.zeros((1, 3))
     size = max(float(np.max(allpts.max(axis=0) - allpts.min(axis=0))), 0.1)
 
+    curve_label = "desired curve"
     scene = _Scene()
     scene.set_property("/Background", "top_color", list(BACKGROUND_TOP))
     scene.set_property("/Background", "bottom_color", list(BACKGROUND_BOTTOM))
@@ -790,17 +844,28 @@ def _build_scene(
     for i, vis in enumerate(visuals):
         scene.set_object(vis.path, vis.obj)
         scene.set_transform(vis.path, poses[i, 0])
-    if curve_world is not None:
-        obj = _tube_object([_closed_world(curve_world)], 0.006 * size, CURVE_COLOR)
+    if curve_world is not None and float(np.ptp(curve_world, axis=0).max()) > 0:
+        # Thinner than the path's tube: where the path has converged it covers the curve, and
+        # the curve shows where the path is off it.
+        obj = _tube_object([_closed_world(curve_world)], 0.0035 * size, CURVE_COLOR)
         if obj is not None:
             scene.set_object(CURVE_PATH, obj)
-    path_pts = p_all[:]  # subsample long paths, keep the NaN gaps
-    if path_pts.shape[0] > _MAX_PATH_POINTS:
+    elif curve_world is not None:  # an attractor: its target point
+        curve_label = "target"
+        target = {"uuid": _uid(), "type": "SphereGeometry", "radius": 0.015 * size,
+                  "widthSegments": 24, "heightSegments": 16}
+        at = np.eye(4)
+        at[:3, 3] = curve_world[0]
+        scene.set_object(CURVE_PATH, _mesh_object(target, _phong(list(CURVE_COLOR) + [1.0]), at))
+    # The travelled path grows with the animation: it is cut into chunks by time, each shown
+    # from the moment the end-effector reaches it (a boolean ".visible" track).
+    t_path, path_pts = t, p_all
+    if path_pts.shape[0] > _MAX_PATH_POINTS:  # subsample long paths, keep the NaN gaps
         idx = np.unique(np.linspace(0, path_pts.shape[0] - 1, _MAX_PATH_POINTS).astype(int))
-        path_pts = path_pts[idx]
-    path_obj = _tube_object(_segments(path_pts), 0.0035 * size, PATH_COLOR)
-    if path_obj is not None:
-        scene.set_object(TRAVEL_PATH, path_obj)
+        t_path, path_pts = t_path[idx], path_pts[idx]
+    chunks = _path_chunks(t_path, path_pts, times, 0.005 * size)
+    for k, (_, obj) in enumerate(chunks):
+        scene.set_object(f"{TRAVEL_PATH}/{k:03d}", obj)
 
     clips = []
     frames = (times - times[0]) * fps_used
@@ -820,6 +885,11 @@ def _build_scene(
         start[:3, 3] = ee_frames[0]
         scene.set_transform(EE_PATH, start)
         clips.append(_clip(EE_PATH, frames, fps_used, ee_frames, None))
+    for k, (appear, _) in enumerate(chunks):
+        if appear > times[0]:
+            chunk_path = f"{TRAVEL_PATH}/{k:03d}"
+            scene.set_property(chunk_path, "visible", False)  # the state at t = 0
+            clips.append(_visibility_clip(chunk_path, (appear - times[0]) * fps_used, fps_used))
     if len(times) > 1 and clips:
         scene.set_animation(clips, play=True, repetitions=math.inf if loop else 1)
 
@@ -834,7 +904,8 @@ def _build_scene(
         "fps": float(fps_used),
         "diverged": bool(getattr(result, "diverged", False)),
         "has_curve": curve_world is not None,
-        "has_path": path_obj is not None,
+        "curve_label": curve_label,
+        "has_path": bool(chunks),
         "colors": {"curve": _hex(CURVE_COLOR), "path": _hex(PATH_COLOR), "ee": _hex(EE_COLOR)},
     }
     return scene, config
@@ -860,6 +931,37 @@ def _clip(
         tracks.append({"name": ".quaternion", "type": "quaternion", "times": times,
                        "values": _ext(_EXT_FLOAT32, quaternions.astype(np.float32).reshape(-1))})
     return {"path": path, "clip": {"fps": float(fps), "name": "default", "tracks": tracks}}
+
+
+def _path_chunks(
+    t: np.ndarray, points: np.ndarray, times: np.ndarray, radius: float, max_chunks: int = 120,
+) -> list[tuple[float, dict[str, Any]]]:
+    """Cut the path into tubes by time: (time it appears [s], three.js object) per chunk.
+
+    The chunk boundaries are the animation frames (at most ``max_chunks`` of them); each chunk
+    starts at the last point of the one before, so the tubes join. Only the samples up to the
+    last animation frame are drawn.
+    """
+    ok = np.isfinite(t)
+    t, points = t[ok], points[ok]
+    n_chunks = int(min(max_chunks, max(1, len(times) - 1)))
+    edges = np.linspace(times[0], times[-1], n_chunks + 1)
+    bounds = np.searchsorted(t, edges, side="right")
+    chunks = []
+    for k in range(n_chunks):
+        lo = max(int(bounds[k]) - 1, 0)
+        hi = int(bounds[k + 1])
+        obj = _tube_object(_segments(points[lo:hi]), radius, PATH_COLOR) if hi - lo >= 2 else None
+        if obj is not None:
+            chunks.append((float(t[lo]) if k else float(times[0]), obj))
+    return chunks
+
+
+def _visibility_clip(path: str, frame: float, fps: float) -> dict[str, Any]:
+    """A clip that hides ``path`` until ``frame`` and shows it from then on."""
+    times = _ext(_EXT_FLOAT32, np.array([0.0, frame], dtype=np.float32))
+    track = {"name": ".visible", "type": "bool", "times": times, "values": [False, True]}
+    return {"path": path, "clip": {"fps": float(fps), "name": "default", "tracks": [track]}}
 
 
 def _hex(rgb: Any) -> str:
@@ -989,7 +1091,7 @@ def _render_page(commands: list[bytes], config: dict[str, Any], compress: bool) 
     legend = [f"<b>{html.escape(config['title'])}</b>"]
     if config.get("has_curve"):
         legend.append(f'<span class="sw" style="background:{colors["curve"]}"></span>'
-                      "desired curve")
+                      + html.escape(config.get("curve_label", "desired curve")))
     if config.get("has_path"):
         legend.append(f'<span class="sw" style="background:{colors["path"]}"></span>'
                       "end-effector path"

@@ -21,6 +21,7 @@ import shutil
 import signal
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 from pvfc.exceptions import VizError
@@ -116,7 +117,9 @@ def _file_url(html_path: Path, fragment: str) -> str:
     return url + ("#" + fragment.lstrip("#") if fragment else "")
 
 
-def _run(cmd_for_profile, timeout: float) -> subprocess.CompletedProcess[bytes]:
+def _run(
+    cmd_for_profile: Callable[[str], list[str]], timeout: float,
+) -> subprocess.CompletedProcess[bytes]:
     """Run Chromium with a fresh profile that is removed afterwards; kill it on a timeout."""
     profile = tempfile.mkdtemp(prefix="pvfc-chromium-")
     try:
@@ -127,10 +130,12 @@ def _run(cmd_for_profile, timeout: float) -> subprocess.CompletedProcess[bytes]:
         )
         try:
             out, err = proc.communicate(timeout=timeout)
-        except subprocess.TimeoutExpired:
+        except subprocess.TimeoutExpired as exc:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
-            raise VizError(f"Chromium did not finish within {timeout} s: {' '.join(cmd)}")
+            raise VizError(
+                f"Chromium did not finish within {timeout} s: {' '.join(cmd)}"
+            ) from exc
         finally:
             try:  # leftover helpers of our own process group (renderer, GPU process)
                 os.killpg(proc.pid, signal.SIGKILL)
@@ -186,10 +191,26 @@ def dump_dom(
     offline: bool = True, timeout: float = 120.0, chromium: str | os.PathLike[str] | None = None,
     width: int = 1280, height: int = 800,
 ) -> str:
-    """Return the page's DOM (serialized HTML) after its scripts ran headless.
+    """Return the page's DOM (serialized HTML) after its scripts ran in headless Chromium.
 
-    Args and Raises: as :func:`screenshot` (no PNG). Useful to read state the page writes into
-    its DOM, e.g. ``data-pvfc-status`` of an animation.
+    Useful to read state that a page writes into its DOM, e.g. ``data-pvfc-status`` of an
+    animation written by :func:`pvfc.viz.write_animation`.
+
+    Args:
+        html_path: the page.
+        fragment: URL fragment to append.
+        budget_ms: virtual time the page gets before the DOM is read [ms].
+        offline: block every network route (see the module docstring).
+        timeout: wall-clock limit of the browser run [s].
+        chromium: the executable; default :func:`find_chromium`.
+        width: window width [px].
+        height: window height [px].
+
+    Returns:
+        The serialized DOM.
+
+    Raises:
+        VizError: no Chromium, no such HTML file, or Chromium printed no DOM.
     """
     page = Path(html_path)
     url = _file_url(page, fragment)

@@ -86,6 +86,10 @@ _START_STYLE = {
     "marker": "o", "markersize": 8, "markerfacecolor": "#2ca02c", "markeredgecolor": "black",
     "linestyle": "none", "zorder": 6,
 }
+_TARGET_STYLE = {
+    "marker": "*", "markersize": 15, "markerfacecolor": "gold", "markeredgecolor": "black",
+    "linestyle": "none", "zorder": 6,
+}
 _END_STYLE = {
     "marker": "X", "markersize": 8, "markerfacecolor": "#d62728", "markeredgecolor": "black",
     "linestyle": "none", "zorder": 6,
@@ -527,23 +531,36 @@ def _set_log(ax: Axes, values: np.ndarray) -> str:
 
     Returns ", log scale" or "" (for the axis label).
     """
-    vals = np.asarray(values, dtype=float).ravel()
-    vals = vals[np.isfinite(vals) & (vals > 0)]
+    vals = _positive(values).ravel()
+    vals = vals[np.isfinite(vals)]
     if vals.size and vals.max() >= 10.0 * vals.min():
         ax.set_yscale("log")
         return ", log scale"
     return ""
 
 
+def _positive(values: np.ndarray) -> np.ndarray:
+    """Values for a log axis: NaN where not finite or not above 1e-10 of the largest value.
+
+    (A series that starts at exactly 0, or at 1e-17 by rounding, would otherwise stretch a
+    log axis over twenty decades.)
+    """
+    vals = np.asarray(values, dtype=float)
+    good = np.isfinite(vals) & (vals > 0)
+    if not good.any():
+        return np.full(vals.shape, np.nan)
+    floor = 1e-10 * float(vals[good].max())
+    return np.where(good & (vals > floor), vals, np.nan)
+
+
 def _plot_positive(ax: Axes, t: np.ndarray, values: np.ndarray, **kwargs: Any) -> None:
     """Plot on a log axis: non-positive and non-finite values become gaps."""
-    vals = np.where(np.isfinite(values) & (values > 0), values, np.nan)
-    ax.plot(t, vals, **kwargs)
+    ax.plot(t, _positive(values), **kwargs)
 
 
 def _log_inset(ax: Axes, t: np.ndarray, values: np.ndarray, label: str) -> None:
-    """A small log-scale copy of a positive series in the upper right of ``ax``."""
-    vals = np.where(np.isfinite(values) & (values > 0), values, np.nan)
+    """Draw a small log-scale copy of a positive series in the upper right of ``ax``."""
+    vals = _positive(values)
     if not np.any(np.isfinite(vals)):
         return
     ins = ax.inset_axes((0.58, 0.5, 0.4, 0.46))
@@ -568,6 +585,11 @@ def _note_divergence(ax: Axes, result: Any) -> None:
 # ------------------------------------------------------------------------------------------
 # the field plots
 # ------------------------------------------------------------------------------------------
+def _is_point(curve: np.ndarray) -> bool:
+    """Whether the "curve" is a single target point (an attractor field)."""
+    return curve.shape[0] == 1 or float(np.ptp(curve, axis=0).max()) == 0.0
+
+
 def _closed(curve: np.ndarray) -> np.ndarray:
     """Append the first point if the curve is closed (first and last points are neighbours)."""
     if curve.shape[0] < 3:
@@ -657,7 +679,9 @@ def _draw_curve_path_2d(
     ax: Axes, curve: np.ndarray | None, path: np.ndarray, lo: np.ndarray, hi: np.ndarray,
     cut: bool,
 ) -> None:
-    if curve is not None:
+    if curve is not None and _is_point(curve):
+        ax.plot(curve[0, 0], curve[0, 1], label="target", **_TARGET_STYLE)
+    elif curve is not None:
         c = _closed(curve)
         ax.plot(c[:, 0], c[:, 1], label="desired curve", **_CURVE_STYLE)
     if path.size:
@@ -727,14 +751,18 @@ def _field_path_3d(
         good = finite_rows(vel)
         if good.any():
             speed = np.linalg.norm(vel[good], axis=1)
-            scale = 0.6 * float(np.min(hi - lo)) / (k + 1) / max(float(speed.max()), 1e-12)
+            # Typical arrows (90th percentile of the speed) span 80 % of the grid spacing.
+            spacing = float(np.min(hi - lo)) / (k + 1)
+            scale = 0.8 * spacing / max(float(np.quantile(speed, 0.9)), 1e-12)
             ax3.quiver(
                 pts[good, 0], pts[good, 1], pts[good, 2],
                 vel[good, 0] * scale, vel[good, 1] * scale, vel[good, 2] * scale,
                 color="#4c72b0", alpha=0.55, linewidth=0.8, arrow_length_ratio=0.35,
                 label="field v(y)",
             )
-    if curve is not None:
+    if curve is not None and _is_point(curve):
+        ax3.plot([curve[0, 0]], [curve[0, 1]], [curve[0, 2]], label="target", **_TARGET_STYLE)
+    elif curve is not None:
         c = _closed(curve)
         ax3.plot(c[:, 0], c[:, 1], c[:, 2], label="desired curve", **_CURVE_STYLE)
     if path.size:
@@ -754,7 +782,7 @@ def _field_path_3d(
     ax3.legend(loc="upper left", fontsize=8)
 
     # --- projection onto the best-fit plane of the curve (or of the path).
-    ref = curve if curve is not None and curve.shape[0] >= 3 else path
+    ref = curve if curve is not None and curve.shape[0] >= 3 and not _is_point(curve) else path
     if ref.shape[0] == 0:
         axp.set_axis_off()
         return
