@@ -47,7 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, help="write the report as JSON here")
     p.add_argument("--samples", type=int, default=200, help="configurations sampled")
     p.add_argument("--d", type=float, default=1.0, help="the constant d of the set D (36)")
-    p = sub.add_parser("sweep", help="run a grid of scenario overrides on Dask")
+    p = sub.add_parser("sweep", help="run a grid of scenario overrides on Dask (exit 1: some "
+                       "cells failed; their rows are still written)")
     _add_scenario_args(p, optional=True)
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...")
     p.add_argument("--samples", type=int, default=0, help="random initial states per cell")
@@ -56,6 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     p.add_argument("--workers", type=int, default=None, help="local cluster workers")
     p.add_argument("--metric", default="contour_error_rms", help="metric to plot")
+    p.add_argument("--plot", default=None, metavar="KEY1[,KEY2]",
+                   help="grid keys of the plot axes (default: the first two)")
+    p.add_argument("--q0-spread", type=float, default=None,
+                   help="half-width of the random q0 perturbation per joint [rad] (default 0.1)")
     p.add_argument("--quiet", action="store_true")
     return parser
 

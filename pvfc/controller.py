@@ -39,7 +39,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from pvfc.dls import Damping, damped_gram
+from pvfc.dls import Damping, damped_gram, gram2_scalar
 from pvfc.estimators import Estimator, positive_gain
 from pvfc.exceptions import (
     ConfigError,
@@ -211,6 +211,10 @@ class VelocityFieldController:
             self.posture = None
         self._ws = robot.workspace()
         self._ws_fd = robot.workspace()  # the finite-difference J^+ derivative's evaluations
+        # planar two-joint arms (the paper's): a scalar-arithmetic step, see _step2
+        self._scalar2 = (
+            n == 2 and self.m == 2 and jdot_pinv == "analytic" and torque_path == "rnea"
+        )
         self._q_shape = (n,)
         self._ready = False
 
@@ -408,7 +412,74 @@ class VelocityFieldController:
         q = self._check_q(q_measured)
         if not (dt >= 0.0 and math.isfinite(dt)):
             raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
+        if self._scalar2:
+            return self._step2(q, dt, qdot_measured)
         return self._finish(q, self.resolve(q), dt, qdot_measured)
+
+    def _step2(self, q: np.ndarray, dt: float, qdot) -> StepOutput:
+        """The step for n = m = 2 (planar two-joint arms) in plain-float arithmetic.
+
+        The same formulas as :meth:`resolve`, :meth:`desired_acceleration` and :meth:`torque`
+        (RNEA path, analytic Jdot^+), with every 2 x 2 product written out: at this size a
+        NumPy call (~0.5-1 us) costs ten times the arithmetic it does. Only the Pinocchio
+        calls, the field and the estimator see arrays. Equal to the general path to rounding.
+        """
+        ws = self._ws
+        y, J = ws.kinematics(q)
+        v, Jv = self.field.velocity_and_jacobian(y)
+        (j11, j12), (j21, j22) = J.tolist()
+        v1, v2 = v.tolist()
+        # (15): omega_d = J^T G v
+        g11, g12, g22, sigma, lam2, coef, um1, um2 = gram2_scalar(
+            j11 * j11 + j12 * j12, j11 * j21 + j12 * j22, j21 * j21 + j22 * j22,
+            *self.damping,
+        )
+        u1 = g11 * v1 + g12 * v2
+        u2 = g12 * v1 + g22 * v2
+        w1 = j11 * u1 + j21 * u2
+        w2 = j12 * u1 + j22 * u2
+        wd = np.array((w1, w2))
+        xi = self.estimator.update(q, wd, dt, qdot)
+        # omega_d*' = r + J^T G (Jv ydot_d - Jdot omega_d - J r - lambda2' u), r = Jdot^T u
+        (d11, d12), (d21, d22) = ws.jacobian_dot(wd).tolist()
+        (f11, f12), (f21, f22) = Jv.tolist()
+        yd1 = j11 * w1 + j12 * w2
+        yd2 = j21 * w1 + j22 * w2
+        r1 = d11 * u1 + d21 * u2
+        r2 = d12 * u1 + d22 * u2
+        s1 = f11 * yd1 + f12 * yd2 - (d11 * w1 + d12 * w2) - (j11 * r1 + j12 * r2)
+        s2 = f21 * yd1 + f22 * yd2 - (d21 * w1 + d22 * w2) - (j21 * r1 + j22 * r2)
+        if coef != 0.0:  # lambda2' = coef u_min^T Jdot J^T u_min
+            x1 = j11 * um1 + j21 * um2
+            x2 = j12 * um1 + j22 * um2
+            lam2dot = coef * (um1 * (d11 * x1 + d12 * x2) + um2 * (d21 * x1 + d22 * x2))
+            s1 -= lam2dot * u1
+            s2 -= lam2dot * u2
+        t1 = g11 * s1 + g12 * s2
+        t2 = g12 * s1 + g22 * s2
+        acc = np.array((r1 + (j11 * t1 + j21 * t2), r2 + (j12 * t1 + j22 * t2)))
+        # (19): tau = M a + C w + g (RNEA) + K_v tanh(xi) + F_v omega_d
+        tau_ff = ws.rnea(wd, acc)
+        k1, k2 = self.Kv.tolist()
+        fv1, fv2 = self.F_v.tolist() if self._use_friction else (0.0, 0.0)
+        lim = None if self.torque_limit is None else self.torque_limit.tolist()
+        tf1, tf2 = tau_ff.tolist()
+        x1, x2 = xi.tolist()
+        tau1 = math.tanh(x1) * k1 + tf1 + fv1 * w1
+        tau2 = math.tanh(x2) * k2 + tf2 + fv2 * w2
+        saturated = False
+        if lim is not None and (abs(tau1) > lim[0] or abs(tau2) > lim[1]):
+            tau1 = min(max(tau1, -lim[0]), lim[0])
+            tau2 = min(max(tau2, -lim[1]), lim[1])
+            saturated = True
+        if not math.isfinite(tau1 + tau2):
+            raise ControllerError(
+                f"the torque is not finite ({[tau1, tau2]}) at q = {q.tolist()}: check the "
+                "field and the robot model near this configuration"
+            )
+        return StepOutput(
+            np.array((tau1, tau2)), wd, acc, v, y.copy(), xi, tau_ff, saturated, sigma, lam2
+        )
 
     def _finish(self, q, k: KinematicState, dt: float, qdot) -> StepOutput:
         xi = self.estimator.update(q, k.omega_d, dt, qdot)

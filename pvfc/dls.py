@@ -134,8 +134,33 @@ def _schedule(s2: float, sigma: float, trace: float, eps: float, lam_max: float
 
 
 def _gram2(JJt: np.ndarray, eps: float, lam_max: float) -> Gram:
-    """m = 2: closed-form smallest eigenvalue, eigenvector and inverse."""
+    """m = 2: :func:`gram2_scalar` packed into a :class:`Gram`."""
     (a, b), (_, c) = JJt.tolist()
+    g11, g12, g22, sigma, lam2, coef, u1, u2 = gram2_scalar(a, b, c, eps, lam_max)
+    G = np.array((g11, g12, g12, g22)).reshape(2, 2)
+    return Gram(G, sigma, lam2, coef, np.array((u1, u2)) if coef != 0.0 else None)
+
+
+def gram2_scalar(
+    a: float, b: float, c: float, eps: float, lam_max: float
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """The damped inverse Gram matrix of a 2-row Jacobian in plain floats.
+
+    Args:
+        a: entry (1, 1) of J J^T = [[a, b], [b, c]] [m^2].
+        b: entry (1, 2) [m^2].
+        c: entry (2, 2) [m^2].
+        eps: the :class:`Damping` threshold epsilon [m].
+        lam_max: the :class:`Damping` lambda_max [m].
+
+    Returns:
+        ``(g11, g12, g22, sigma_min, lambda2, dlambda2_coef, u1, u2)``: G = [[g11, g12],
+        [g12, g22]] = (J J^T + lambda^2 I)^-1, and (u1, u2) the unit eigenvector of J J^T for
+        sigma_min^2 when damped ((0, 0) when undamped).
+
+    Raises:
+        SingularityError: damping is disabled and J is (numerically) rank deficient.
+    """
     mean = 0.5 * (a + c)
     rad = math.hypot(0.5 * (a - c), b)
     s2 = max(mean - rad, 0.0)
@@ -143,8 +168,7 @@ def _gram2(JJt: np.ndarray, eps: float, lam_max: float) -> Gram:
     lam2, coef = _schedule(s2, sigma, a + c, eps, lam_max)
     a2, c2 = a + lam2, c + lam2
     det = a2 * c2 - b * b
-    G = np.array((c2 / det, -b / det, -b / det, a2 / det)).reshape(2, 2)
-    u = None
+    u1 = u2 = 0.0
     if coef != 0.0:
         # eigenvector of [[a, b], [b, c]] for the smaller eigenvalue s2
         if abs(s2 - a) + abs(b) > abs(s2 - c):
@@ -152,8 +176,8 @@ def _gram2(JJt: np.ndarray, eps: float, lam_max: float) -> Gram:
         else:
             v1, v2 = s2 - c, b
         nv = math.hypot(v1, v2)
-        u = np.array((v1 / nv, v2 / nv)) if nv > 0 else np.array((1.0, 0.0))
-    return Gram(G, sigma, lam2, coef, u)
+        u1, u2 = (v1 / nv, v2 / nv) if nv > 0 else (1.0, 0.0)
+    return c2 / det, -b / det, a2 / det, sigma, lam2, coef, u1, u2
 
 
 def _gram3_undamped(JJt: np.ndarray, eps: float) -> Gram | None:

@@ -18,8 +18,9 @@ initial velocity stays the scenario's ``robot.qdot0``. With ``--samples 0`` (the
 grid point runs once from the scenario's own state.
 
 Execution: a local cluster by default (``LocalCluster(n_workers, threads_per_worker=1,
-processes=True, host="127.0.0.1", dashboard_address=None)``: loopback only, no dashboard, one
-worker per core unless ``--workers``), closed when the sweep ends, fails or is interrupted;
+processes=True, host="127.0.0.1", dashboard_address=None)``: loopback only, no dashboard (the
+scheduler's remaining HTTP routes on a free loopback port, not 8787), one worker per core unless
+``--workers``), closed when the sweep ends, fails or is interrupted;
 ``--scheduler ADDRESS`` uses an existing cluster as it is (its workers need pvfc installed; the
 scenario travels with each task, so they need not see the scenario file). A cell that fails
 (bad build, an exception in the run) or diverges is recorded with its status and does not stop
@@ -37,28 +38,30 @@ Outputs in ``DIR``:
   ``cell`` (run index), ``combo`` (grid point index), ``sample`` and ``seed`` (empty without
   samples), ``status`` (``ok``, ``diverged``, ``error``), ``error`` (exception type and message),
   ``started_at`` / ``finished_at`` (UTC, ISO 8601), ``cell_time`` (the cell's wall time incl.
-  loading and building [s]), ``worker`` (host:pid), ``overrides`` (the grid overrides as a JSON
-  object), one column per grid key (the value as a YAML scalar), ``q0`` (the initial state run,
-  JSON list [rad]), then the summary metrics of :class:`pvfc.result.Metrics` (scalars as numbers,
-  empty when unknown; the per-joint lists ``torque_peak``, ``torque_chatter``, ``joint_drift``,
-  ``joint_limits_violated`` as JSON lists, because the number of joints may change along a grid
-  that sweeps ``robot.name`` and a CSV header is fixed before the first row) and the run's
-  ``message``.
+  loading and building [s]), ``cpu_time`` (CPU time of the worker process meanwhile [s]: well
+  below ``cell_time`` when the machine is oversubscribed), ``worker`` (host:pid), ``overrides``
+  (the grid overrides as a JSON object), one column per grid key (the value as a YAML scalar),
+  ``q0`` (the initial state run, JSON list [rad]), then the summary metrics of
+  :class:`pvfc.result.Metrics` (scalars as numbers, empty when unknown; the per-joint lists
+  ``torque_peak``, ``torque_chatter``, ``joint_drift``, ``joint_limits_violated`` as JSON lists,
+  because the number of joints may change along a grid that sweeps ``robot.name`` and a CSV
+  header is fixed before the first row) and the run's ``message``.
 - ``sweep.json``: what the sweep was (scenario, base overrides, grid, samples, seed, spread,
   a fingerprint of the base scenario).
 - ``<metric>.png``: the chosen metric (``--metric``, default ``contour_error_rms``; a per-joint
   metric is plotted as its maximum over the joints) over the grid, mean over samples: a line
   plot for one key (one line per value of the other keys), a heatmap for two keys, and for
-  three or more keys a row of heatmaps over the first two keys (or those picked by
-  ``plot_keys``), one panel per combination of the others. Cells without an ``ok`` run are grey
-  and marked ``div`` / ``err``.
+  three or more keys a grid of heatmaps over the first two keys (or those picked by
+  ``plot_keys``, CLI ``--plot KEY1,KEY2``), one panel per combination of the others. Cells
+  without an ``ok`` run are grey and marked ``div`` / ``err``.
 
 Resuming: running the same sweep again with the same ``--out`` reads ``results.csv``, skips
 every cell whose ``cell_id`` already has a row (whatever its status) and appends only the others,
 so nothing is re-run or duplicated. The grid may be extended (new values, new samples): new cells
-run, old rows stay. A different base scenario (file content or ``--set`` overrides) or a
-different set of grid keys in the same folder is refused with :class:`SweepError`. Only one sweep
-may write to a folder at a time (an ``flock`` on ``DIR/.lock``).
+run, old rows stay. Values are compared as parsed: ``5`` and ``5.0`` are different cells. A
+different base scenario (file content or ``--set`` overrides) or a different set of grid keys in
+a folder that has rows is refused with :class:`SweepError`. Only one sweep may write to a folder
+at a time (an ``flock`` on ``DIR/.lock``).
 
 The estimator study of the README (integration period x encoder resolution x estimator, 36
 cells of the paper's example, plotted as one heatmap per estimator)::
@@ -99,7 +102,7 @@ from typing import Any
 
 import yaml
 
-from pvfc.exceptions import ConfigError, PvfcError, SweepError
+from pvfc.exceptions import ConfigError, DivergenceError, PvfcError, SweepError
 
 log = logging.getLogger(__name__)
 
@@ -112,7 +115,7 @@ DEFAULT_Q0_SPREAD = 0.1
 #: columns before the grid keys
 FIXED_COLUMNS = (
     "cell_id", "cell", "combo", "sample", "seed", "status", "error", "started_at",
-    "finished_at", "cell_time", "worker", "overrides",
+    "finished_at", "cell_time", "cpu_time", "worker", "overrides",
 )
 #: scalar metrics of the run summary (``pvfc.result.Metrics``), in column order
 SCALAR_METRICS = (
@@ -129,12 +132,17 @@ PLOTTABLE = {
     "field_error_rms": "m/s", "field_error_max": "m/s", "field_error_initial": "m/s",
     "contour_error_rms": "m", "contour_error_max": "m", "convergence_time": "s",
     "saturated_fraction": "-", "wall_time": "s", "real_time_factor": "-", "cell_time": "s",
-    "torque_peak": "N m", "torque_chatter": "N m", "joint_drift": "rad",
+    "cpu_time": "s", "torque_peak": "N m", "torque_chatter": "N m", "joint_drift": "rad",
 }
 _INT_COLUMNS = {"cell", "combo", "sample", "seed"}
-_FLOAT_COLUMNS = {"cell_time", *SCALAR_METRICS}
+_FLOAT_COLUMNS = {"cell_time", "cpu_time", *SCALAR_METRICS}
 _JSON_COLUMNS = {"overrides", "q0", *LIST_METRICS}
 STATUSES = ("ok", "diverged", "error")
+#: the scheduler serves a few HTTP routes (health, metrics) even without a dashboard, by default
+#: on port 8787: put them on a free loopback port instead
+LOOPBACK_HTTP = {"dashboard_address": "127.0.0.1:0"}
+#: failed cells listed on stderr by the CLI (the rest are in results.csv)
+MAX_ERROR_LINES = 10
 #: at most this many panels (or lines) in a plot; beyond, the other keys are averaged over
 MAX_PANELS = 24
 
@@ -411,7 +419,7 @@ def run_cell(spec: CellSpec) -> dict[str, Any]:
     writing anything. Top-level and picklable: this is the Dask task. It never raises for a
     failing cell: the exception is recorded in the row with ``status = "error"``.
     """
-    started, t0 = _now(), time.perf_counter()
+    started, t0, c0 = _now(), time.perf_counter(), time.process_time()
     row: dict[str, Any] = {
         "cell_id": spec.cell_id, "cell": spec.cell, "combo": spec.combo, "sample": spec.sample,
         "seed": spec.seed if spec.sample is not None else None, "status": "error", "error": "",
@@ -430,12 +438,19 @@ def run_cell(spec: CellSpec) -> dict[str, Any]:
         for key in (*SCALAR_METRICS, *LIST_METRICS, "diverged", "message", "q0"):
             row[key] = summary.get(key)
         row["status"] = "diverged" if summary.get("diverged") else "ok"
+    except DivergenceError as exc:  # runner.run returns diverged runs; this is in case
+        metrics = getattr(getattr(exc, "result", None), "metrics", None)
+        if metrics is not None:
+            row.update({k: v for k, v in metrics.as_dict().items()
+                        if k in (*SCALAR_METRICS, *LIST_METRICS)})
+        row.update(status="diverged", diverged=True, message=str(exc))
     except Exception as exc:  # a failing cell is data, not the end of the sweep
         kind = "" if isinstance(exc, PvfcError) else " (unexpected)"
         row["error"] = f"{type(exc).__name__}{kind}: {exc}"
         log.debug("cell %s failed", spec.cell_id, exc_info=True)
     row["finished_at"] = _now()
     row["cell_time"] = time.perf_counter() - t0
+    row["cpu_time"] = time.process_time() - c0
     return row
 
 
@@ -584,7 +599,9 @@ class _ResultsFile:
 
     def _open(self, grid_keys: list[str]) -> None:
         wanted = [*FIXED_COLUMNS, *grid_keys, *TAIL_COLUMNS]
-        header, _, end = _read_raw(self.path)
+        header, lines, end = _read_raw(self.path)
+        if header is not None and not lines and header != wanted:
+            header, end = None, 0  # a header without rows: start the file afresh
         if header is not None and header != wanted:
             if set(header) != set(wanted):
                 raise SweepError(
@@ -597,6 +614,7 @@ class _ResultsFile:
         if os.fstat(self._fd).st_size != end:  # drop a partial last line (crash mid-write)
             os.ftruncate(self._fd, end)
         if header is None:
+            os.ftruncate(self._fd, 0)
             self._write(self._line(self.header))
 
     @staticmethod
@@ -616,11 +634,15 @@ class _ResultsFile:
         """Append one row as one line and fsync it."""
         self._write(_encode_row(row, self.header, self.grid_keys))
 
-    def close(self) -> None:
-        """Close the file and release the folder's lock."""
+    def close_file(self) -> None:
+        """Close the file (the folder stays locked)."""
         if self._fd >= 0:
             os.close(self._fd)
             self._fd = -1
+
+    def close(self) -> None:
+        """Close the file and release the folder's lock."""
+        self.close_file()
         if self._lock_fd >= 0:
             fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
             os.close(self._lock_fd)
@@ -664,9 +686,9 @@ def _atomic_json(path: Path, data: Mapping[str, Any]) -> None:
         raise
 
 
-def _check_manifest(out: Path, manifest: dict[str, Any]) -> None:
+def _check_manifest(out: Path, manifest: dict[str, Any], resuming: bool) -> None:
     path = out / MANIFEST_FILE
-    if path.exists() and (out / RESULTS_FILE).exists():
+    if resuming and path.exists():
         try:
             old = json.loads(path.read_text())
         except (OSError, json.JSONDecodeError):
@@ -707,7 +729,8 @@ def _client(scheduler: str | None, n_workers: int):
             client.close()
         return
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None)
+                           host="127.0.0.1", dashboard_address=None,
+                           scheduler_kwargs=LOOPBACK_HTTP)
     try:
         client = Client(cluster)
         try:
@@ -819,8 +842,8 @@ def run_sweep(
     results = _ResultsFile(out, list(grid))
     counts = {"total": len(cells), "skipped": 0, "ran": 0}
     try:
-        _check_manifest(out, manifest)
         done = {r["cell_id"] for r in read_results(results.path, grid)}
+        _check_manifest(out, manifest, resuming=bool(done))
         todo = [c for c in cells if c.cell_id not in done]
         counts["skipped"] = len(cells) - len(todo)
         if counts["skipped"]:
@@ -829,9 +852,10 @@ def run_sweep(
         if todo:
             counts["ran"] = _execute(todo, results, len(cells), counts["skipped"], scheduler,
                                      n_workers, progress, retries)
+        results.close_file()
+        _compact(results.path)  # still under the folder's lock
     finally:
         results.close()
-    _compact(results.path)
     by_id = {r["cell_id"]: r for r in read_results(results.path, grid)}
     rows = [by_id[c.cell_id] for c in cells if c.cell_id in by_id]
     for s in STATUSES:
@@ -862,6 +886,9 @@ def _execute(todo: list[CellSpec], results: _ResultsFile, total: int, skipped: i
     written = 0
     try:
         with _client(scheduler, workers) as client:
+            if scheduler is not None and not client.scheduler_info().get("workers"):
+                log.warning("the Dask scheduler at %s has no workers yet: cells wait for some",
+                            scheduler)
             futures = {
                 client.submit(run_cell, c, key=f"pvfc-cell-{c.cell_id}", pure=False,
                               retries=retries): c
@@ -891,7 +918,7 @@ def _execute(todo: list[CellSpec], results: _ResultsFile, total: int, skipped: i
 
 # --- plot -----------------------------------------------------------------------------------
 def _plot_keys(grid: Mapping[str, Sequence[Any]], keys: Sequence[str] | None) -> list[str]:
-    if keys is None:
+    if not keys:
         return list(grid)[:2]
     keys = [k.strip() for k in keys]
     if not 1 <= len(keys) <= 2 or len(set(keys)) != len(keys):
@@ -1025,7 +1052,12 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], grid: Mapping[str, Sequence[An
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    note = f" (mean over {', '.join(table.averaged)})" if table.averaged else ""
+    notes = []
+    if table.keys and any(r.get("sample") is not None for r in rows):
+        n = len({r.get("sample") for r in rows})
+        notes.append(f"mean over the ok runs of {n} random initial states")
+    if table.averaged:
+        notes.append(f"mean over {', '.join(table.averaged)}")
     if not table.keys:
         vals = hist
         fig = Figure(figsize=(6, 4), layout="constrained")
@@ -1038,8 +1070,8 @@ def plot_sweep(rows: Sequence[Mapping[str, Any]], grid: Mapping[str, Sequence[An
         fig = _line_plot(table, mlabel, Figure)
     else:
         fig = _heatmaps(table, mlabel, Figure)
-    if note:
-        fig.suptitle(note.strip(" ()"), fontsize=9)
+    if notes:
+        fig.suptitle("; ".join(notes), fontsize=9)
     out = Path(path)
     try:
         FigureCanvasAgg(fig).print_png(str(out))
@@ -1055,12 +1087,13 @@ def _line_plot(t: PlotTable, mlabel: str, Figure) -> Any:  # noqa: N803 - a clas
     vals = t.values[key]
     numeric = _is_numeric_axis(vals)
     x = np.array(vals, dtype=float) if numeric else np.arange(len(vals))
-    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    fig = Figure(figsize=(7 + (3.5 if t.facet_keys else 0), 4.5), layout="constrained")
     ax = fig.add_subplot()
+    styles = ("-", "--", ":", "-.")
     for f, facet in enumerate(t.facets):
         y = t.mean[f, 0, :]
         label = ", ".join(f"{k}={_label(v)}" for k, v in zip(t.facet_keys, facet, strict=True))
-        ax.plot(x, y, marker="o", label=label or None)
+        ax.plot(x, y, marker="o", linestyle=styles[(f // 10) % len(styles)], label=label or None)
         for i, st in enumerate(t.status[f, 0, :]):
             if st in ("div", "err"):
                 ax.annotate(st, (x[i], np.nanmax(t.mean) if np.isfinite(t.mean).any() else 0),
@@ -1076,7 +1109,7 @@ def _line_plot(t: PlotTable, mlabel: str, Figure) -> Any:  # noqa: N803 - a clas
     ax.set_ylabel(mlabel)
     ax.grid(True, alpha=0.3)
     if t.facet_keys:
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     return fig
 
 
@@ -1159,11 +1192,12 @@ def main(args) -> int:
     out = Path(args.out) if args.out else Path("out") / f"sweep_{name}"
     plot = getattr(args, "plot", None)
     plot_keys = [k for k in plot.split(",") if k.strip()] if plot else None
+    spread = getattr(args, "q0_spread", None)
     report = run_sweep(
         args.scenario, grid, base_overrides=list(args.overrides or []), samples=args.samples,
         seed=args.seed, out_dir=out, scheduler=args.scheduler, n_workers=args.workers,
         progress=not args.quiet, metric=args.metric, plot_keys=plot_keys,
-        q0_spread=getattr(args, "q0_spread", None) or DEFAULT_Q0_SPREAD,
+        q0_spread=DEFAULT_Q0_SPREAD if spread is None else spread,
     )
     c = report.counts
     if not args.quiet:
@@ -1172,17 +1206,20 @@ def main(args) -> int:
         ok = [r for r in report.rows if r["status"] == "ok"
               and math.isfinite(_metric_value(r, report.metric))]
         if ok:
-            best = min(ok, key=lambda r: _metric_value(r, report.metric))
-            desc = _describe(list((best.get("overrides") or {}).items()))
-            extra = f" sample {best['sample']}" if best.get("sample") is not None else ""
-            print(f"  best      {report.metric} = {_metric_value(best, report.metric):.4g} "
+            low = min(ok, key=lambda r: _metric_value(r, report.metric))
+            desc = _describe(list((low.get("overrides") or {}).items()))
+            extra = f" sample {low['sample']}" if low.get("sample") is not None else ""
+            print(f"  lowest    {report.metric} = {_metric_value(low, report.metric):.4g} "
                   f"at {desc}{extra}")
         print(f"  results   {report.paths['results']}")
         if "plot" in report.paths:
             print(f"  plot      {report.paths['plot']}")
-    for r in report.rows:
-        if r["status"] == "error":
-            print(f"pvfc: cell {r['cell_id']} "
-                  f"({_describe(list((r.get('overrides') or {}).items()))}) failed: "
-                  f"{r['error']}", file=sys.stderr)
+    errors = [r for r in report.rows if r["status"] == "error"]
+    for r in errors[:MAX_ERROR_LINES]:
+        print(f"pvfc: cell {r['cell_id']} "
+              f"({_describe(list((r.get('overrides') or {}).items()))}) failed: "
+              f"{r['error']}", file=sys.stderr)
+    if len(errors) > MAX_ERROR_LINES:
+        print(f"pvfc: ... and {len(errors) - MAX_ERROR_LINES} more failed cells (status error "
+              f"in {report.paths['results']})", file=sys.stderr)
     return 1 if c["error"] else 0

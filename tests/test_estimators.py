@@ -80,10 +80,10 @@ def _run_discrete(f, T, steps, rng=None, noise=0.0):
 
 
 def test_euler_filter_at_aT_1_is_nearly_backward_difference():
-    """At a T = 1: xi_k - xi_diff,k = (xi - tanh xi)_{k-1} - (omega_d,k - omega_d,k-1).
+    """At a T = 1: xi_k - xi_diff,k = (xi - tanh xi)_{k-1} exactly.
 
-    So the filter's velocity estimate differs from the backward difference by xi^3/3 (to leading
-    order) plus the change of omega_d over one sample: both small when |xi| << 1 rad/s."""
+    So the filter's velocity estimate differs from the backward difference only by xi^3/3 (to
+    leading order): small when |xi| << 1 rad/s."""
     T = 1e-3
     f = PositionFilter(2, 1.0 / T, discretization="euler")
     b = BackwardDifference(2)
@@ -102,15 +102,15 @@ def test_euler_filter_at_aT_1_is_nearly_backward_difference():
         q, wd = near(t)
         xf = f.update(q, wd, T)
         xb = b.update(q, wd, T)
-        predicted = xf_prev - np.tanh(xf_prev) - (wd - wd_prev)
+        predicted = xf_prev - np.tanh(xf_prev)
         np.testing.assert_allclose(xf - xb, predicted, rtol=0, atol=1e-9)  # the identity
-        bound = np.abs(xf_prev) ** 3 / 3 + np.abs(wd - wd_prev)
+        bound = np.abs(xf_prev) ** 3 / 3
         assert np.all(np.abs(xf - xb) <= 1.01 * bound + 1e-9)
         worst = max(worst, float(np.max(np.abs(xf - xb))))
         scale = max(scale, float(np.max(np.abs(xb))))
         xf_prev, wd_prev = xf, wd
-    # |xi| <= 0.13 rad/s: xi^3/3 <= 7e-4 and |d omega_d| <= 2e-3 per sample: within 2 % of |xi|
-    assert worst < 0.02 * scale
+    # |xi| <= 0.13 rad/s: xi^3/3 <= 7e-4 rad/s, within 1 % of the signal's amplitude
+    assert worst < 0.01 * scale
 
 
 def test_past_aT_2_euler_chatters_but_implicit_converges():

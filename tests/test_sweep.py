@@ -24,6 +24,7 @@ import pytest
 from pvfc.exceptions import ConfigError, SweepError
 from pvfc.sweep import (
     FIXED_COLUMNS,
+    LOOPBACK_HTTP,
     TAIL_COLUMNS,
     _ResultsFile,
     cell_id,
@@ -51,7 +52,8 @@ def cluster():
     from distributed import Client, LocalCluster
 
     c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                     dashboard_address=None)
+                     dashboard_address=None,
+                     scheduler_kwargs=LOOPBACK_HTTP)
     client = None
     try:
         client = Client(c)
@@ -238,9 +240,37 @@ def test_results_file_round_trips_types_and_drops_a_torn_last_line(tmp_path):
     assert path.read_bytes().endswith(b"\n") and _data_lines(path) == 3
 
 
+def test_a_finished_sweep_compacts_duplicate_and_malformed_lines(tmp_path):
+    cid = cell_id({}, None)
+    f = _ResultsFile(tmp_path, [])
+    try:
+        for when in ("2026-01-01T00:00:00", "2026-01-02T00:00:00"):
+            f.append({"cell_id": cid, "status": "ok", "overrides": {}, "started_at": when,
+                      "contour_error_rms": 1e-3})
+    finally:
+        f.close()
+    with open(tmp_path / "results.csv", "a") as fh:
+        fh.write("not,a,row\n")
+    assert _data_lines(tmp_path / "results.csv") == 3
+    report = run_sweep(None, {}, base_overrides=QUICK, out_dir=tmp_path)  # nothing to run
+    assert report.counts["skipped"] == 1 and report.counts["ran"] == 0
+    assert _data_lines(tmp_path / "results.csv") == 1
+    (row,) = read_results(tmp_path)
+    assert row["started_at"] == "2026-01-02T00:00:00"  # the last row of an id wins
+    assert "plot" not in report.paths  # one cell, no grid: nothing to plot
+
+
 def test_resuming_into_another_sweeps_folder_is_refused(tmp_path):
-    f = _ResultsFile(tmp_path, ["controller.Kv"])
+    # a file with a header but no rows yet is simply started afresh
+    f = _ResultsFile(tmp_path, ["controller.A"])
     f.close()
+    f = _ResultsFile(tmp_path, ["controller.Kv"])
+    try:
+        assert "controller.Kv" in f.header and "controller.A" not in f.header
+        f.append({"cell_id": cell_id({"controller.Kv": 5.0}, None), "status": "ok",
+                  "overrides": {"controller.Kv": 5.0}, "controller.Kv": 5.0})
+    finally:
+        f.close()
     with pytest.raises(SweepError, match="grid keys controller.Kv, not controller.A"):
         run_sweep(None, {"controller.A": [100.0]}, base_overrides=QUICK, out_dir=tmp_path)
     (tmp_path / "sweep.json").write_text(json.dumps({"base_fingerprint": "0" * 16}))
@@ -318,7 +348,8 @@ def test_plot_sweep_has_nothing_to_plot_for_one_cell(tmp_path):
 
 
 # --- sweeps on Dask -------------------------------------------------------------------------
-def test_2x2_sweep_on_a_local_two_worker_cluster(tmp_path):
+def test_2x2_sweep_on_a_local_two_worker_cluster(tmp_path, capsys):
+    from pvfc.cli import main as cli_main
     from pvfc.config import load_scenario
     from pvfc.runner import run
 
@@ -338,7 +369,7 @@ def test_2x2_sweep_on_a_local_two_worker_cluster(tmp_path):
         assert r["overrides"] == {"controller.Kv": r["controller.Kv"],
                                   "sensor.encoder_counts": r["sensor.encoder_counts"]}
         for k in ("field_error_rms", "field_error_max", "contour_error_rms", "wall_time",
-                  "real_time_factor", "cell_time"):
+                  "real_time_factor", "cell_time", "cpu_time"):
             assert math.isfinite(r[k]) and r[k] >= 0, k
         assert len(r["torque_peak"]) == 2 and all(math.isfinite(x) for x in r["torque_peak"])
         assert r["started_at"] <= r["finished_at"]
@@ -355,11 +386,51 @@ def test_2x2_sweep_on_a_local_two_worker_cluster(tmp_path):
         assert cell[k] == pytest.approx(direct[k], rel=1e-9), k
     np.testing.assert_allclose(cell["torque_peak"], direct["torque_peak"], rtol=1e-9)
     assert cell["q0"] == direct["q0"]
-    # run again: everything is done, nothing runs, nothing is appended
+    # the same sweep from the command line: everything is done, nothing runs or is appended
     text = (tmp_path / "results.csv").read_text()
-    again = run_sweep(None, grid, base_overrides=QUICK, out_dir=tmp_path, n_workers=2)
-    assert again.counts["skipped"] == 4 and again.counts["ran"] == 0
+    args = ["sweep", "--out", str(tmp_path), "--grid", "controller.Kv=2.0,5.0",
+            "--grid", "sensor.encoder_counts=4096,null"]
+    for o in QUICK:
+        args += ["--set", o]
+    assert cli_main(args) == 0
+    out = capsys.readouterr().out
+    assert "4 (4 already done, 0 run now)" in out and "4 ok, 0 diverged, 0 error" in out
     assert (tmp_path / "results.csv").read_text() == text
+    # options the parser may add later (--plot, --q0-spread) are read when present
+    import matplotlib.image
+
+    from pvfc.cli import build_parser
+    from pvfc.sweep import main as sweep_main
+
+    ns = build_parser().parse_args(args + ["--quiet", "--metric", "field_error_rms"])
+    ns.plot, ns.q0_spread = "sensor.encoder_counts", None
+    assert sweep_main(ns) == 0
+    img = matplotlib.image.imread(tmp_path / "field_error_rms.png")
+    assert img.shape[1] > 1.8 * img.shape[0]  # the wide line plot with its legend, no heatmap
+    ns.plot = "controller.A"
+    with pytest.raises(SweepError, match="--plot controller.A: not a grid key"):
+        sweep_main(ns)
+
+
+def test_failing_cells_are_rows_and_exit_1(tmp_path, cluster, capsys):
+    from pvfc.cli import main as cli_main
+
+    c, _ = cluster
+    args = ["sweep", "--quiet", "--scheduler", c.scheduler_address, "--out", str(tmp_path),
+            "--grid", "robot.name=paper_2link,paper_3link"]
+    for o in QUICK:
+        args += ["--set", o]
+    assert cli_main(args) == 1
+    err = capsys.readouterr().err
+    assert "robot.name=paper_3link) failed: UnknownRobotError" in err
+    rows = {r["robot.name"]: r for r in read_results(tmp_path)}
+    assert rows["paper_2link"]["status"] == "ok"
+    assert rows["paper_3link"]["status"] == "error"
+    assert "paper_3link" in rows["paper_3link"]["error"]
+    # bad input is exit 2 with one line, before any cell runs
+    assert cli_main(["sweep", "--out", str(tmp_path / "x"), "--grid", "controller.Kv"]) == 2
+    assert "expected KEY=V1,V2" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
 
 
 def _sweep_cmd(out: Path) -> list[str]:
@@ -420,10 +491,10 @@ def test_an_interrupted_sweep_resumes_without_rerunning_or_duplicating(tmp_path,
     with open(out / "results.csv", "ab") as fh:
         fh.write(b"0123456789abcdef,5,5,,,ok,,2026-")
     # 3. resume to the end on the test's cluster
-    _, client = cluster
+    c, _ = cluster
     report = run_sweep(None, parse_grid(["controller.Kv=2,3,5,8",
                                          "estimator.type=filter,velocity,difference"]),
-                       base_overrides=SLOWER, out_dir=out, scheduler=client.scheduler_info()['address'])
+                       base_overrides=SLOWER, out_dir=out, scheduler=c.scheduler_address)
     assert report.counts["skipped"] == len(second)
     assert report.counts["ran"] == total - len(second)
     assert report.counts["ok"] == total
@@ -436,8 +507,18 @@ def test_an_interrupted_sweep_resumes_without_rerunning_or_duplicating(tmp_path,
     assert {c.cell_id for c in plan_cells(None, report.grid, base_overrides=SLOWER)} == set(by_id)
 
 
-def test_a_worker_killed_mid_sweep_does_not_lose_cells(tmp_path, cluster):
+def test_the_cluster_listens_on_loopback_only(cluster):
     _, client = cluster
+    pids = [os.getpid(), *client.run(os.getpid).values()]
+    listening = [c for pid in pids for c in psutil.Process(pid).net_connections(kind="inet")
+                 if c.status == psutil.CONN_LISTEN]
+    assert len(listening) >= 3  # scheduler + one per worker at least: not vacuous
+    assert {c.laddr.ip for c in listening} == {"127.0.0.1"}
+    assert 8787 not in {c.laddr.port for c in listening}
+
+
+def test_a_worker_killed_mid_sweep_does_not_lose_cells(tmp_path, cluster):
+    c, client = cluster
     pids = client.run(os.getpid)  # {worker address: pid}
     own = _descendants()
     assert set(pids.values()) <= own  # only processes this test started
@@ -460,7 +541,7 @@ def test_a_worker_killed_mid_sweep_does_not_lose_cells(tmp_path, cluster):
     thread = threading.Thread(target=killer, daemon=True)
     thread.start()
     report = run_sweep(None, grid, base_overrides=SLOWER, out_dir=out,
-                       scheduler=client.scheduler_info()['address'])
+                       scheduler=c.scheduler_address)
     thread.join(timeout=5)
     assert "pid" in killed, "no worker was busy when the sweep had rows: nothing was tested"
     assert report.counts == {"total": 8, "skipped": 0, "ran": 8, "ok": 8, "diverged": 0,
@@ -483,12 +564,19 @@ def test_bench_tiny_writes_its_json(tmp_path):
                           timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     data = json.loads(out.read_text())
-    for key in ("benchmark", "date", "machine", "config", "modes", "rows", "speedup",
-                "overhead_per_cell", "target_speedup"):
+    for key in ("benchmark", "date", "machine", "config", "modes", "rows", "columns", "cells",
+                "speedup", "overhead_per_cell", "engine_overhead_per_cell", "target_speedup",
+                "target_met"):
         assert key in data, key
+    for key in ("cpu", "cores", "python", "load_average_start", "load_average_end"):
+        assert key in data["machine"], key
     assert set(data["modes"]) == {"loop", "workers_1", "workers_2"}
-    assert len(data["rows"]) == data["config"]["cells"]
-    for row in data["rows"]:
-        assert {"cell_id", "overrides", "loop", "workers_1", "workers_2"} <= set(row)
+    assert [r["mode"] for r in data["rows"]] == ["loop", "workers_1", "workers_2"]
+    assert all(set(data["columns"]) == set(r) for r in data["rows"])
+    assert data["modes"]["workers_2"]["distinct_worker_processes"] == 2
+    assert len(data["cells"]) == data["config"]["cells"]
+    for cell in data["cells"]:
+        assert {"cell_id", "overrides", "loop", "workers_1", "workers_2"} <= set(cell)
+        assert all(cell[m] > 0 for m in ("loop", "workers_1", "workers_2"))
     assert data["speedup"] > 0 and math.isfinite(data["overhead_per_cell"])
-    assert "speed-up" in proc.stdout
+    assert "speed-up 2 workers vs 1" in proc.stdout

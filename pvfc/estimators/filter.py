@@ -11,15 +11,22 @@ positions only (no differentiation of q).
 
 Discrete forms at sample period T (selectable with ``discretization``):
 
-* ``"euler"``: forward Euler of (23) as written, x_{k+1} = x_k + T (tanh xi_k - omega_d,k).
-  Linearised, xi_{k+1} = (1 - a_i T) xi_k + ..., stable only for a_i T < 2; at a_i T = 1 it is
-  nearly the backward difference of q (xi - tanh xi ~ xi^3/3). Past a_i T = 2 the tanh keeps it
+* ``"euler"``: explicit (forward) Euler of (23) as written, the tanh term taken at the start of
+  the period: x_k = x_{k-1} + T (tanh xi_{k-1} - omega_d,k), so
+  xi_k = xi_{k-1} - a_i T tanh(xi_{k-1}) + a_i (T omega_d,k - (q_k - q_{k-1})).
+  Linearised, xi_k = (1 - a_i T) xi_{k-1} + ..., stable only for a_i T < 2; at a_i T = 1 it is
+  the backward difference of q up to xi - tanh xi ~ xi^3/3. Past a_i T = 2 the tanh keeps it
   bounded, but xi chatters with an amplitude of order one.
 * ``"implicit"``: backward Euler of the error dynamics (26) with the measured increment,
-  xi_{k+1} + a_i T tanh(xi_{k+1}) = xi_k + a_i (T omega_d,k - (q_{k+1} - q_k)),
+  xi_k + a_i T tanh(xi_k) = xi_{k-1} + a_i (T omega_d,k - (q_k - q_{k-1})),
   solved per joint by a safeguarded Newton iteration (the left side is strictly increasing, so the
-  solution is unique). The map xi_k -> xi_{k+1} is a contraction for every a_i T > 0: stable at
+  solution is unique). The map xi_{k-1} -> xi_k is a contraction for every a_i T > 0: stable at
   any sample rate. For small a_i T both forms agree to O(T^2) per step.
+
+The desired velocity in both is omega_d,k, the one computed from the k-th measurement q_k before
+the filter is updated (causal: it is known at that instant). Taking the previous sample's
+omega_d instead (the input held over the period, forward Euler in the strict sense) lags the
+estimate by one sample: the benchmark study measured about twice the contour error at T = 1 ms.
 
 Both forms use only q (and the controller's omega_d); neither reads a velocity.
 """
@@ -90,33 +97,33 @@ class PositionFilter(Estimator):
     def _update(
         self, q: np.ndarray, omega_d: np.ndarray, dt: float, qdot: np.ndarray | None
     ) -> np.ndarray:
+        # omega_d,k is known when the k-th measurement arrives (it is computed from q_k): the
+        # update over [t_{k-1}, t_k] uses it (see the module docstring)
+        self._wd = omega_d.tolist()
         if dt > 0.0:
             ql = q.tolist()
             if self.discretization == "euler":
-                # x_k = x_{k-1} + T (tanh xi_{k-1} - omega_d,k-1), xi_k = -A (x_k + q_k)
+                # x_k = x_{k-1} + T (tanh xi_{k-1} - omega_d,k), xi_k = -A (x_k + q_k)
                 tanh = math.tanh
                 self._xi = [
                     z - a * (dt * (tanh(z) - w) + (qk - qp))
-                    for z, a, w, qk, qp in zip(self._xi, self._a, self._wd, ql, self._q)
+                    for z, a, w, qk, qp in zip(
+                        self._xi, self._a, self._wd, ql, self._q, strict=True
+                    )
                 ]
             else:
                 if dt != self._dt:
                     self._dt = dt
                     self._c = [a * dt for a in self._a]
-                b = [
-                    z + a * (dt * w - (qk - qp))
-                    for z, a, w, qk, qp in zip(self._xi, self._a, self._wd, ql, self._q)
-                ]
-                self._xi = self._solve_implicit(b, self._c)
+                self._xi = self._solve_implicit(ql, dt)
             self._q = ql
-        # omega_d enters the next update (the input held over the coming period)
-        self._wd = omega_d.tolist()
         return np.array(self._xi)
 
-    def _solve_implicit(self, b: list[float], c: list[float]) -> list[float]:
-        """Solve z + c tanh(z) = b per joint (c > 0) by safeguarded Newton.
+    def _solve_implicit(self, ql: list[float], dt: float) -> list[float]:
+        """Solve z + c tanh(z) = b per joint (c = a T > 0) by safeguarded Newton.
 
-        The root lies between b/(1 + c) and b (tanh(z)/z is in (0, 1]). The first iterate is the
+        b = xi_{k-1} + a (T omega_d,k - (q_k - q_{k-1})) is formed per joint in the same pass. The
+        root lies between b/(1 + c) and b (tanh(z)/z is in (0, 1]). The first iterate is the
         solution of the equation linearised at the previous xi, which in steady operation is
         already within rounding of the root, so one or two corrections suffice. Scalar math:
         for the handful of joints of an arm it is several times faster than NumPy here.
@@ -124,7 +131,9 @@ class PositionFilter(Estimator):
         out = []
         tanh = math.tanh
         tol = self.newton_tol
-        for bi, ci, z in zip(b, c, self._xi):
+        state = zip(self._xi, self._a, self._c, self._wd, ql, self._q, strict=True)
+        for z, a, ci, w, qk, qp in state:
+            bi = z + a * (dt * w - (qk - qp))
             lo, hi = bi / (1.0 + ci), bi
             if lo > hi:
                 lo, hi = hi, lo

@@ -543,12 +543,13 @@ class Workspace:
         self._pose = robot.task.kind == "pose"
         self._cmap = robot._cmap
         self._identity = robot._cmap.identity
-        n, m = robot.n, robot.m
+        n = robot.n
         self._n1 = n == 1
         self._qp = np.zeros(robot.nq)
         self._y = np.zeros(robot.ny)
         self._M = np.zeros((n, n))
         self._lower = np.tril_indices(n, -1)
+        self._oMf: Any = None
 
     @property
     def q_config(self) -> np.ndarray:
@@ -582,7 +583,7 @@ class Workspace:
             self._cmap.to_config(q, out=qp)
         model, data, fid = self._model, self._data, self._fid
         J6 = pin.computeFrameJacobian(model, data, qp, fid, _LWA)
-        oMf = pin.updateFramePlacement(model, data, fid)
+        self._oMf = oMf = pin.updateFramePlacement(model, data, fid)
         if self._n1:  # pinocchio returns a 1-D array when n = 1
             J6 = J6.reshape(6, 1)
         y = self._y
@@ -592,6 +593,14 @@ class Workspace:
         else:
             y[:] = oMf.translation[self._sel]
         return y, J6[self._sel]
+
+    def ee_position(self) -> np.ndarray:
+        """World position (3,) [m] of the end-effector frame at the last :meth:`kinematics` q.
+
+        A view into Pinocchio's data (overwritten by the next kinematics call): copy it to
+        keep it.
+        """
+        return self._oMf.translation
 
     def jacobian_dot(self, w: np.ndarray) -> np.ndarray:
         """J'(q, w) (m, n) at the q of the last :meth:`kinematics` call, for q' = w [rad/s]."""
@@ -631,7 +640,9 @@ class Workspace:
         """:meth:`set_q` then :meth:`forward_dynamics`, in one call (a plant's RK4 stages).
 
         Args:
-            q: joint angles (n,) [rad]; w: joint velocity (n,) [rad/s]; tau: torque (n,) [N m].
+            q: joint angles (n,) [rad].
+            w: joint velocity (n,) [rad/s].
+            tau: joint torque (n,) [N m].
 
         Returns:
             Joint acceleration (n,) [rad/s^2], a new array.
@@ -650,6 +661,6 @@ def _as_slice(rows: tuple[int, ...]) -> slice | np.ndarray:
     if len(rows) == 1:
         return slice(rows[0], rows[0] + 1)
     step = rows[1] - rows[0]
-    if step > 0 and all(b - a == step for a, b in zip(rows, rows[1:])):
+    if step > 0 and all(b - a == step for a, b in zip(rows, rows[1:], strict=False)):
         return slice(rows[0], rows[-1] + 1, step)
     return np.array(rows, dtype=np.intp)

@@ -85,9 +85,14 @@ class SimulationConfig:
 
 
 class _Log:
-    """Preallocated storage for the raw series of a run."""
+    """Preallocated storage for the raw series of a run.
 
-    def __init__(self, size: int, n: int) -> None:
+    ``v`` keeps the field velocity the controller computed at the measured positions: where
+    the measurement equals the true state (ideal sensor, continuous mode) it is v(h(q)) and
+    :func:`_finish` need not evaluate the field again.
+    """
+
+    def __init__(self, size: int, n: int, m: int) -> None:
         self.t = np.empty(size)
         self.q = np.empty((size, n))
         self.qd = np.empty((size, n))
@@ -95,6 +100,7 @@ class _Log:
         self.omega_d = np.empty((size, n))
         self.xi = np.empty((size, n))
         self.tau = np.empty((size, n))
+        self.v = np.empty((size, m))
         self.k = 0
 
     def add(self, t, q, qd, q_meas, out) -> None:
@@ -106,6 +112,7 @@ class _Log:
         self.omega_d[k] = out.omega_d
         self.xi[k] = out.xi
         self.tau[k] = out.tau
+        self.v[k] = out.v
         self.k = k + 1
 
 
@@ -158,7 +165,7 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
     steps = int(round(config.duration / T))
     log_every = config.log_every
     n = plant.n
-    log = _Log(steps // log_every + 2, n)
+    log = _Log(steps // log_every + 2, n, controller.robot.m)
     stats = _TorqueStats(n, start=steps // 2)
     h = T / config.substeps
     vmax = config.max_joint_speed
@@ -174,27 +181,37 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
     log.add(0.0, q, qd, z, out)
     stats.add(0, out)
     report = max(1, steps // 100)
+    # bound methods looked up once: the loop body is a few microseconds
+    rk4, read, step = plant.rk4, sensor.read, controller.step
+    add_stats, add_log = stats.add, log.add
+    substeps = config.substeps
+    isfinite = math.isfinite
     for k in range(1, steps + 1):
-        q, qd = plant.rk4(q, qd, out.tau, h, config.substeps)
-        speed = np.abs(qd).max()
-        if not speed <= vmax or not math.isfinite(q.sum()):
+        q, qd = rk4(q, qd, out.tau, h, substeps)
+        vl = qd.tolist()
+        # NaN/inf anywhere in the state makes the sum non-finite (cheaper than np.isfinite)
+        finite = isfinite(sum(vl) + sum(q.tolist()))
+        speed = max(max(vl), -min(vl)) if finite else math.nan
+        if not speed <= vmax:
             message = (
                 f"diverged at t = {k * T:.6g} s: joint speed {speed:.3g} rad/s exceeds "
                 f"simulation.max_joint_speed = {vmax:g} rad/s (or the state is not finite)"
             )
-            log.add(k * T, q, qd, z, out) if math.isfinite(speed) else None
+            if isfinite(speed):
+                add_log(k * T, q, qd, z, out)
             break
-        z = sensor.read(q)
+        z = read(q)
         try:
-            out = controller.step(z, T, qd)
+            out = step(z, T, qd)
         except PvfcError as exc:
             message = f"stopped at t = {k * T:.6g} s: {exc}"
             break
-        stats.add(k, out)
+        add_stats(k, out)
         if k % log_every == 0:
-            log.add(k * T, q, qd, z, out)
+            add_log(k * T, q, qd, z, out)
         if progress is not None and k % report == 0:
             progress(k / steps)
+    stats.flush()
     wall = time.perf_counter() - wall0
     return _finish(controller, plant, log, stats, wall, config, message)
 
@@ -260,7 +277,7 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
     elif sol.status < 0:
         message = f"the ODE solver failed: {sol.message}"
     N = sol.t.size
-    log = _Log(N, n)
+    log = _Log(N, n, controller.robot.m)
     stats = _TorqueStats(n, start=N // 2)
     for i in range(N):
         x = sol.y[:, i]
@@ -268,9 +285,10 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
             q, qd, s, k, xi, tau, sat = evaluate(x)
         except PvfcError:
             break
-        out = _Out(k.omega_d, xi, tau, sat)
+        out = _Out(k.omega_d, xi, tau, sat, k.v)
         log.add(sol.t[i], q, qd, q, out)
         stats.add(i, out)
+    stats.flush()
     if progress is not None:
         progress(1.0)
     return _finish(controller, plant, log, stats, wall, config, message)
@@ -279,14 +297,22 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
 class _Out:
     """Minimal stand-in for a StepOutput in continuous-mode logging."""
 
-    __slots__ = ("omega_d", "xi", "tau", "saturated")
+    __slots__ = ("omega_d", "xi", "tau", "saturated", "v")
 
-    def __init__(self, omega_d, xi, tau, saturated) -> None:
+    def __init__(self, omega_d, xi, tau, saturated, v) -> None:
         self.omega_d, self.xi, self.tau, self.saturated = omega_d, xi, tau, saturated
+        self.v = v
 
 
 class _TorqueStats:
-    """Running torque figures over every control sample (not only the logged ones)."""
+    """Running torque figures over every control sample (not only the logged ones).
+
+    Samples arrive in order (k = 0, 1, 2, ...); they are buffered in a fixed block and reduced
+    a block at a time with vectorised NumPy (one row copy per sample instead of ~6 small-array
+    operations): memory stays bounded however long the run. Call :meth:`flush` at the end.
+    """
+
+    BLOCK = 1024
 
     def __init__(self, n: int, start: int) -> None:
         self.peak = np.zeros(n)
@@ -297,19 +323,38 @@ class _TorqueStats:
         self.count = 0
         self.saturated = 0
         self.samples = 0
+        self._buf = np.empty((self.BLOCK, n))
+        self._i = 0
+        self._k0 = 0  # sample index of the block's first row
 
     def add(self, k: int, out) -> None:
-        tau = out.tau
-        np.maximum(self.peak, np.abs(tau), out=self.peak)
+        """Record the torque of control sample k (consecutive k from 0)."""
+        i = self._i
+        self._buf[i] = out.tau
         self.samples += 1
-        self.saturated += bool(out.saturated)
-        if k >= self.start:
-            if self.prev is not None:
-                d = tau - self.prev
-                self.s1 += d
-                self.s2 += d * d
-                self.count += 1
-            self.prev = tau
+        if out.saturated:
+            self.saturated += 1
+        self._i = i + 1
+        if i + 1 == self.BLOCK:
+            self.flush()
+
+    def flush(self) -> None:
+        """Reduce the buffered block into the running figures."""
+        i = self._i
+        if i == 0:
+            return
+        blk = self._buf[:i]
+        np.maximum(self.peak, np.abs(blk).max(axis=0), out=self.peak)
+        j = max(self.start - self._k0, 0)  # first row with k >= start
+        if j < i:
+            seg = blk[j:] if self.prev is None else np.vstack([self.prev, blk[j:]])
+            d = np.diff(seg, axis=0)
+            self.s1 += d.sum(axis=0)
+            self.s2 += (d * d).sum(axis=0)
+            self.count += d.shape[0]
+            self.prev = blk[i - 1].copy()
+        self._k0 += i
+        self._i = 0
 
     def chatter(self) -> np.ndarray:
         """Standard deviation of the sample-to-sample torque change over the last half [N m]."""
@@ -328,16 +373,25 @@ def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, mes
     m, ny = robot.m, robot.ny
     y = np.empty((N, ny))
     ydot = np.empty((N, m))
-    v = np.empty((N, m))
+    v = log.v[sl].copy()
     dist = np.empty(N)
     p_world = np.empty((N, 3))
+    # where the controller measured the true state, its v(y) is the field velocity at y(q)
+    known = np.all(log.q_meas[sl] == q, axis=1).tolist() if N else []
+    # one unchecked workspace pass per logged sample (the states are the simulation's own,
+    # finite by construction) instead of four validated Robot calls
+    ws = robot.workspace()
+    velocity, distance = field.velocity, field.distance
     for i in range(N):
-        y[i] = robot.h(q[i])
-        ydot[i] = robot.jacobian(q[i]) @ qd[i]
-        p_world[i] = robot.ee_position(q[i])
+        yi, J = ws.kinematics(q[i])
+        y[i] = yi
+        ydot[i] = J @ qd[i]
+        p_world[i] = ws.ee_position()
+        yi = y[i]
         try:
-            v[i] = field.velocity(y[i])
-            dist[i] = field.distance(y[i])
+            if not known[i]:
+                v[i] = velocity(yi)
+            dist[i] = distance(yi)
         except PvfcError:
             v[i] = np.nan
             dist[i] = np.nan

@@ -1,0 +1,144 @@
+"""Benchmark of one controller step (positions in, torque out) on the catalog arms.
+
+For each arm and each option (torque path ``rnea`` / ``explicit``, J^+ derivative ``analytic`` /
+``finite_difference``) the controller is reset at the first of a pre-recorded sequence of
+measured joint positions (from a short closed-loop run, so the estimator sees realistic
+motion) and ``step(q, T)`` is timed call by call with ``perf_counter_ns`` (gc disabled, after
+a warm-up pass). Beside the median, p95 and p99:
+
+* ``floor_us``: the sum of the bare Pinocchio calls that step makes, timed alone;
+* ``field_us``: the field's ``velocity_and_jacobian`` alone (the field is not the
+  controller's code, but the step cannot be faster than it);
+* ``estimator_us``: the estimator's update alone;
+* ``rest_us``: what remains, the controller's own NumPy/Python work.
+
+Targets (issue): median <= 10 us for the paper arm and <= 15 us for panda (RNEA path,
+analytic J^+, the defaults).
+
+Usage: ``python benchmarks/bench_step.py [--tiny] [--json FILE] [--compare OLD.json]``
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+OPTIONS = (("rnea", "analytic"), ("explicit", "analytic"), ("rnea", "finite_difference"),
+           ("explicit", "finite_difference"))
+TARGETS = {"paper_2link": 10.0, "panda": 15.0}
+COLUMNS = ("robot", "dof", "m", "torque_path", "jdot_pinv", "median_us", "p95_us", "p99_us",
+           "floor_us", "field_us", "estimator_us", "rest_us")
+KEYS = ("robot", "torque_path", "jdot_pinv")
+
+
+def pinocchio_floor(ctrl: Any, q: np.ndarray, wd: np.ndarray, a: np.ndarray) -> dict[str, float]:
+    """The bare Pinocchio calls one step makes at (q, omega_d, omega_d*'), each timed alone [us]."""
+    ws = ctrl._ws
+    model, data, fid = ws._model, ws._data, ws._fid
+    qp = np.array(ws.q_config)
+    calls: dict[str, Any] = {
+        "computeFrameJacobian": lambda: pin.computeFrameJacobian(model, data, qp, fid, LWA),
+        "updateFramePlacement": lambda: pin.updateFramePlacement(model, data, fid),
+    }
+    if ctrl.jdot_pinv == "analytic" or ctrl.nullspace_gain is not None:
+        calls["computeJointJacobiansTimeVariation"] = (
+            lambda: pin.computeJointJacobiansTimeVariation(model, data, qp, wd))
+        calls["getFrameJacobianTimeVariation"] = (
+            lambda: pin.getFrameJacobianTimeVariation(model, data, fid, LWA))
+    if ctrl.jdot_pinv == "finite_difference":  # two more kinematics passes at q +- h d
+        calls["computeFrameJacobian x2 (FD)"] = lambda: (
+            pin.computeFrameJacobian(model, data, qp, fid, LWA),
+            pin.computeFrameJacobian(model, data, qp, fid, LWA))
+        calls["updateFramePlacement x2 (FD)"] = lambda: (
+            pin.updateFramePlacement(model, data, fid), pin.updateFramePlacement(model, data, fid))
+    if ctrl.torque_path == "rnea":
+        calls["rnea"] = lambda: pin.rnea(model, data, qp, wd, a)
+    else:
+        calls["crba"] = lambda: pin.crba(model, data, qp)
+        calls["computeCoriolisMatrix"] = lambda: pin.computeCoriolisMatrix(model, data, qp, wd)
+        calls["computeGeneralizedGravity"] = lambda: pin.computeGeneralizedGravity(model, data, qp)
+    return {name: C.time_call(f, number=2000, repeat=5) for name, f in calls.items()}
+
+
+def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: Any,
+              torque_path: str, jdot_pinv: str, repeats: int, period: float) -> dict[str, Any]:
+    """One row: the step timed over ``seq`` (``repeats`` passes) plus its floor and parts."""
+    ctrl = C.make_controller(robot, field, torque_path=torque_path, jdot_pinv=jdot_pinv)
+    qs = list(seq[1:])
+
+    def reset() -> None:
+        ctrl.reset(seq[0])
+
+    def step(q: np.ndarray) -> None:
+        ctrl.step(q, period)
+
+    C.time_each(step, qs, 1, reset)  # warm-up pass
+    ns = C.time_each(step, qs, repeats, reset)
+    stats = C.percentiles(ns)
+    # the parts, at a state from the middle of the sequence
+    reset()
+    for q in qs[: len(qs) // 2]:
+        out = ctrl.step(q, period)
+    qm = qs[len(qs) // 2]
+    k = ctrl.resolve(qm)
+    a = ctrl.desired_acceleration(qm, k)
+    floor = pinocchio_floor(ctrl, qm, k.omega_d, a)
+    y = k.y.copy()
+    field_us = C.time_call(lambda: field.velocity_and_jacobian(y), number=2000, repeat=5)
+    est = ctrl.estimator
+    wd = out.omega_d
+    est_us = C.time_call(lambda: est.update(qm, wd, period), number=2000, repeat=5)
+    floor_us = sum(floor.values())
+    return {
+        "robot": name if task is None else f"{name} ({task})",
+        "dof": robot.n,
+        "m": robot.m,
+        "torque_path": torque_path,
+        "jdot_pinv": jdot_pinv,
+        **stats,
+        "floor_us": floor_us,
+        "field_us": field_us,
+        "estimator_us": est_us,
+        "rest_us": stats["median_us"] - floor_us - field_us - est_us,
+        "floor_calls_us": floor,
+        "path": "scalar 2x2" if getattr(ctrl, "_scalar2", False) else "general (NumPy)",
+        "field": field.type_name,
+        "calls": int(ns.size),
+    }
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Run the benchmark; return the JSON payload."""
+    args = C.parse(__doc__.splitlines()[0], argv)
+    info = C.machine_info()
+    duration, repeats = (0.03, 1) if args.tiny else (1.0, 5)
+    period = 1e-3
+    rows = []
+    for name in C.STEP_ARMS:
+        task = "pose" if name == "ur5" else None
+        robot, field, q0 = C.arm_setup(name, task)
+        seq = C.record_measurements(robot, field, q0, duration, period)
+        for torque_path, jdot_pinv in OPTIONS:
+            C.log(f"step: {name} {torque_path} {jdot_pinv}")
+            rows.append(bench_arm(name, task, seq, robot, field, torque_path, jdot_pinv,
+                                  repeats, period))
+    targets = []
+    for row in rows:
+        base = row["robot"].split(" ")[0]
+        if base in TARGETS and row["torque_path"] == "rnea" and row["jdot_pinv"] == "analytic":
+            lim = TARGETS[base]
+            targets.append(C.target(f"step median, {base} (rnea, analytic) [us]",
+                                    row["median_us"], f"<= {lim:g}", row["median_us"] <= lim))
+    return C.finish(args, "step", rows, COLUMNS, KEYS, {"targets": targets}, info)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,469 @@
+"""Run every benchmark at full size and regenerate ``benchmarks/RESULTS.md``.
+
+Each script runs as a subprocess with ``--json benchmarks/results/<name>.json``; then
+RESULTS.md is written from those JSON files (targets, tables, where the time goes, the
+estimator study's findings). ``benchmarks/bench_sweep.py`` (another module's benchmark) is run
+too when it exists, and its table included when ``results/sweep.json`` exists.
+
+Usage::
+
+    python benchmarks/run_all.py                # run all, write RESULTS.md
+    python benchmarks/run_all.py --only step simulate
+    python benchmarks/run_all.py --report-only  # rewrite RESULTS.md from the saved JSON
+    python benchmarks/run_all.py --tiny --results DIR --out FILE   # smoke run elsewhere
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+NAMES = ("step", "scaling", "simulate", "memory", "estimators")
+
+
+def run(names: list[str], results: Path, tiny: bool) -> None:
+    """Run the benchmark scripts (and bench_sweep.py if present) into ``results``."""
+    results.mkdir(parents=True, exist_ok=True)
+    for name in (n for n in names if n != "sweep"):
+        cmd = [sys.executable, str(C.HERE / f"bench_{name}.py"), "--json",
+               str(results / f"{name}.json")]
+        if name == "estimators":
+            cmd += ["--png", str(results / "estimators.png")]
+        if tiny:
+            cmd.append("--tiny")
+        C.log("run_all:", " ".join(cmd[1:]))
+        subprocess.run(cmd, check=True)
+    sweep = C.HERE / "bench_sweep.py"
+    if sweep.exists() and "sweep" in names:
+        cmd = [sys.executable, str(sweep), "--json", str(results / "sweep.json")]
+        C.log("run_all:", " ".join(cmd[1:]))
+        subprocess.run(cmd + (["--tiny"] if tiny else []), check=False)
+
+
+def load(results: Path, name: str) -> dict[str, Any] | None:
+    """The saved JSON of one benchmark, or None."""
+    path = results / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def f(x: Any, digits: int = 3) -> str:
+    """Short number formatting for prose."""
+    return C.fmt(x) if not isinstance(x, float) else f"{x:.{digits}g}"
+
+
+# ---------------------------------------------------------------------------------- sections
+def machine_section(data: dict[str, dict[str, Any]]) -> list[str]:
+    """Where and when the figures were measured."""
+    first = next(iter(data.values()))["machine"]
+    out = [
+        "## Machine",
+        "",
+        f"- CPU: {first['cpu']}, {first['cores']} cores; {first.get('platform', '')}",
+        f"- Python {first['python']}, NumPy {first['numpy']}, Pinocchio {first['pinocchio']}"
+        + (f", OPENBLAS_CORETYPE={first['OPENBLAS_CORETYPE']}"
+           if first.get("OPENBLAS_CORETYPE") else ""),
+        "",
+        "| benchmark | date | load average at start (1, 5, 15 min) | at end |",
+        "| --- | --- | --- | --- |",
+    ]
+    for name, d in data.items():
+        m = d["machine"]
+        out.append(f"| {name} | {m['date']} | {m.get('load_average_start')} | "
+                   f"{m.get('load_average_end')} |")
+    out += [
+        "",
+        "The machine has 2 cores and was shared: other agents ran their test suites while "
+        "these benchmarks ran (see the load averages). Medians of per-call timings are "
+        "robust to that (a preempted call is one outlier); p95/p99 and wall times are not: "
+        "`bench_simulate` also reports the process CPU time, which is what the simulation "
+        "itself cost.",
+        "",
+    ]
+    return out
+
+
+def targets_section(data: dict[str, dict[str, Any]]) -> list[str]:
+    """Every benchmark's targets, measured figure and verdict."""
+    out = ["## Targets", "", "| benchmark | target | measured | limit | met |",
+           "| --- | --- | --- | --- | --- |"]
+    for name, d in data.items():
+        for t in d.get("targets", []):
+            out.append(f"| {name} | {t['target']} | {C.fmt(t['measured'])} | {t['limit']} | "
+                       f"**{C.fmt(t['met'])}** |")
+    return out + [""]
+
+
+def step_section(d: dict[str, Any]) -> list[str]:
+    """Step table and where its time goes."""
+    rows = d["rows"]
+    out = ["## Controller step (`bench_step.py`)", "",
+           "`step(q, T)`, positions in, torque out, timed per call over a recorded closed-loop "
+           "sequence (after a warm-up pass, gc off). `floor_us` = the bare Pinocchio calls the "
+           "step makes, `field_us` = the field's `velocity_and_jacobian`, `estimator_us` = the "
+           "estimator update, each timed alone; `rest_us` = median minus those = the "
+           "controller's own NumPy/Python work.", "",
+           C.markdown_table(rows, d["columns"]), ""]
+    main = [r for r in rows if r["torque_path"] == "rnea" and r["jdot_pinv"] == "analytic"]
+    out += ["### Where the time goes (default options: RNEA path, analytic J^+ derivative)", ""]
+    for r in main:
+        med = r["median_us"]
+        out.append(
+            f"- **{r['robot']}** ({r['path']}, field `{r['field']}`): median {f(med)} us = "
+            f"Pinocchio {f(r['floor_us'])} + field {f(r['field_us'])} "
+            f"({100 * r['field_us'] / med:.0f} %) + estimator {f(r['estimator_us'])} + "
+            f"controller glue {f(r['rest_us'])} us.")
+    out += ["", STEP_NOTES.strip(), "", "### Why the targets are not met", ""]
+    targets = {"paper_2link": 10.0, "panda": 15.0}
+    for r in main:
+        base = r["robot"].split(" ")[0]
+        if base not in targets:
+            continue
+        lim, med = targets[base], r["median_us"]
+        fixed = r["floor_us"] + r["field_us"] + r["estimator_us"]
+        verdict = "met" if med <= lim else "not met"
+        room = (f"which leaves {f(lim - fixed)} us of the target for the rest" if fixed < lim
+                else f"already {f(fixed - lim)} us over the target")
+        out.append(
+            f"- **{base}** (target {lim:g} us, {verdict}): Pinocchio, field and estimator alone "
+            f"take {f(fixed)} us, {room}; the rest costs {f(r['rest_us'])} us.")
+    out += ["", STEP_WHY, ""]
+    return out
+
+
+STEP_NOTES = """What was done (same numbers to rounding; the controller, estimator, simulation and
+robot tests pass unchanged):
+
+- `Workspace.kinematics` is one `computeFrameJacobian` (forward kinematics of the supporting
+  chain plus the frame Jacobian) and one `updateFramePlacement`, instead of
+  `computeJointJacobians` + `updateFramePlacement` + `getFrameJacobian`; the task rows are a
+  basic slice (a view) instead of `np.take` (~3 us per call on this machine).
+  `computeJointJacobiansTimeVariation` does also fill `data.J`, but it needs omega_d, which
+  needs J first, so the first pass cannot be dropped.
+- `pvfc.dls.damped_gram`: closed forms for m = 2 and m = 3 (trigonometric smallest
+  eigenvalue of J J^T, adjugate inverse) instead of `numpy.linalg.eigh` (4-15 us here); `eigh`
+  stays for the damped m = 3 case (rare) and m >= 4 (the 6-D pose task).
+- The analytic J^+ derivative and the field term are fused into one expression
+  (omega_d*' = r + J^T G (Jv ydot_d - Jdot omega_d - J r - lambda2' u), r = Jdot^T u, using
+  J^T u = omega_d): 10 small NumPy calls instead of ~16, no closure per step.
+- Planar two-joint arms (n = m = 2, RNEA, analytic) take a scalar path: every 2 x 2 product
+  written out in plain floats; only Pinocchio, the field and the estimator see arrays.
+- The filter keeps its state as Python floats (one list pass for the implicit Newton solve);
+  the torque is assembled in place; finiteness checks are `math.isfinite(sum(x.tolist()))`
+  (~0.4 us) instead of `ndarray.sum()` / `np.isfinite(x).all()` (~1.5-3 us); no defensive
+  copies of arrays that are freshly allocated anyway (RNEA's result).
+
+"""
+
+
+STEP_WHY = """The rest is interpreter work, not arithmetic. In the scalar 2 x 2 path it is ~25
+Python-level calls and conversions (the workspace and estimator calls, 4 `tolist` and 3
+`np.array` of 2 numbers, the `StepOutput` tuple, the input and output checks) at 0.1-0.5 us
+each; the 2 x 2 arithmetic itself is ~100 float operations (~2 us). In the general path it is
+~25 NumPy calls on 3- to 7-element arrays (matrix-vector products, the torque assembly,
+slicing) at 0.5-1 us each, the NumPy dispatch cost, not the flops. The estimator is the
+implicit filter's per-joint safeguarded Newton solve in Python (~0.7 us per joint). The field
+classes (`pvfc/fields/*`, another module) spend most of their time in input checks and array
+construction: `Field._check_y` calls `np.isfinite(y).all()` (~2-3 us, about 40 % of
+`paper_circle.velocity_and_jacobian`), and the two results are built with `np.array` (~1 us);
+`circle3d._eval` is ~2/3 scalar Python (two implicit surfaces with gradients and Hessians);
+`pose` adds an SO(3) log, its left-Jacobian inverse and its own arrays on top of `circle3d`.
+Meeting 10 us (paper arm) and 15 us (panda) in this design needs the field under ~2-3 us and
+the control law compiled (a C++/Numba kernel for resolve + acceleration + torque): a Python
+step cannot issue its ~25 calls in less than ~8-10 us."""
+
+
+def scaling_section(d: dict[str, Any]) -> list[str]:
+    """Scaling table and fitted exponents."""
+    fits = d.get("growth_exponent", {})
+    out = ["## Scaling with the number of joints (`bench_scaling.py`)", "",
+           "Planar n-link chains generated as URDF, 2-D task (x, z), `circle` field; "
+           "general (NumPy) path at every n (the shipped n = 2 step takes the scalar path: "
+           "its own row). `numpy_us` is the step's NumPy calls replayed alone (an estimate), "
+           "`python_us` the remainder.", "",
+           C.markdown_table(d["rows"], d["columns"]), ""]
+    if fits:
+        out.append("Fitted growth exponents b (cost ~ n^b, log-log least squares over n): "
+                   + ", ".join(f"{k.replace('_us', '')} {v:.2f}" for k, v in fits.items()
+                               if v is not None) + ".")
+        out += ["", "The step is dominated by per-call overheads that do not depend on n "
+                "(Python calls, NumPy dispatch ~0.5 us per call, the field): at these sizes "
+                "the cost grows far slower than linearly. Pinocchio's recursive algorithms are "
+                "O(n) and become the larger share only for long chains.", ""]
+    return out
+
+
+def simulate_section(d: dict[str, Any]) -> list[str]:
+    """Whole-simulation table."""
+    out = ["## Simulation (`bench_simulate.py`)", "",
+           "`simulate()` of whole runs (best of 5): `loop_s` is the closed loop, `finish_s` "
+           "the post-processing (kinematics, field velocity and distance per logged sample), "
+           "`cpu_s` the process CPU time; `rtf` = simulated time / wall time (the target's "
+           "figure), `rtf_cpu` = simulated time / CPU time; "
+           "`plant_error_rad` = max |q - q_fine| against the same run with a 10x finer plant "
+           "step.", "", C.markdown_table(d["rows"], d["columns"]), "", SIM_NOTES, ""]
+    return out
+
+
+SIM_NOTES = """What was done (the same trajectories bit for bit: `plant_error_rad` and the
+contour errors are unchanged): the plant's RK4 does its stage arithmetic in plain floats (written
+out for two joints, list comprehensions up to four; NumPy above, where the vector length repays
+NumPy's per-call cost) and passes the stage configuration to ABA without a copy; the loop's
+divergence check is one pass over floats and its bound methods are looked up once; the running
+torque statistics are buffered a block (1024 samples) at a time and reduced with vectorised
+NumPy (one row copy per sample instead of ~6 small-array operations; bounded memory);
+`_finish` evaluates h, J and the end-effector position per logged sample with one unchecked
+`Workspace` pass instead of four validated `Robot` calls, and reuses the field velocity that the
+controller computed wherever it measured the true state (ideal sensor, continuous mode).
+
+What remains per control period: the controller step (see above), the four ABA calls with
+their array conversions (~8 us for the paper arm), the log's row copies (~2 us) and, in
+`_finish`, one kinematics pass and the field's `distance` per logged sample (field code). The
+continuous mode calls the general (NumPy) controller path for every right-hand-side
+evaluation of DOP853 at rtol 1e-9; it is the paper's reference, not a real-time mode. Wall
+times include waiting for a core on the shared machine (compare `cpu_s`)."""
+
+
+def memory_section(d: dict[str, Any]) -> list[str]:
+    """Peak memory table."""
+    return ["## Memory (`bench_memory.py`)", "",
+            f"Paper example, sampled, T = {d.get('control_period_s', 0.00025) * 1e3:g} ms; "
+            "each run in a fresh subprocess; peak RSS from `getrusage`. Ratio of the long "
+            f"run's peak to the short run's: {f(d.get('ratio_long_full'))} without "
+            f"decimation, {f(d.get('ratio_long_decimated'))} with it.", "",
+            C.markdown_table(d["rows"], d["columns"]), "",
+            "Most of the peak is the interpreter with NumPy, SciPy and Pinocchio loaded "
+            "(`rss_before_mb`). The log is preallocated for the logged samples only and the "
+            "torque statistics use a fixed block, so with `output.log_every` the memory of a "
+            "run is bounded by the number of logged samples, not by its duration.", ""]
+
+
+def estimators_section(d: dict[str, Any]) -> list[str]:
+    """The estimator study: pivot tables, the PNG and findings from the numbers."""
+    rows = d["rows"]
+    variants = list(dict.fromkeys(r["estimator"] for r in rows))
+    cols = list(dict.fromkeys((r["T_ms"], r["counts"]) for r in rows))
+    idx = {(r["estimator"], r["T_ms"], r["counts"]): r for r in rows}
+
+    def pivot(key: str, unit: str) -> list[str]:
+        head = "| estimator | " + " | ".join(f"T={T:g} ms, {c}" for T, c in cols) + " |"
+        lines = [head, "|" + " --- |" * (len(cols) + 1)]
+        for v in variants:
+            cells = []
+            for T, c in cols:
+                r = idx.get((v, T, c), {})
+                val = r.get(key)
+                cells.append(("div. " if r.get("diverged") else "") + C.fmt(val))
+            lines.append(f"| {v} | " + " | ".join(cells) + " |")
+        return [f"{unit}:", "", *lines, ""]
+
+    out = ["## Estimator study (`bench_estimators.py`)", "",
+           "The paper example in sampled mode, 2 s, per control period T x encoder counts "
+           "per revolution x estimator; figures over the last half of each run.", "",
+           "![estimator study](results/estimators.png)", ""]
+    out += pivot("contour_error_rms_mm", "Contour error RMS [mm]")
+    out += pivot("torque_chatter", "Torque chatter, std of the sample-to-sample torque change, "
+                 "worse joint [N m]")
+    out += ["### Findings", "", *estimator_findings(rows, cols, idx), ""]
+    return out
+
+
+def estimator_findings(rows: list[dict[str, Any]], cols: list[tuple[float, str]],
+                       idx: dict[tuple[str, float, str], dict[str, Any]]) -> list[str]:
+    """Plain statements computed from the study's numbers."""
+    out: list[str] = []
+    periods = list(dict.fromkeys(T for T, _ in cols))
+    F, BD = "filter A=1000 implicit", "backward difference"
+
+    def val(v: str, T: float, c: str, key: str) -> float | None:
+        r = idx.get((v, T, c))
+        x = None if r is None else r.get(key)
+        return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else x
+
+    def pair(T: float, c: str, a: str = F, b: str = BD) -> str | None:
+        e1, e2 = val(a, T, c, "contour_error_rms_mm"), val(b, T, c, "contour_error_rms_mm")
+        c1, c2 = val(a, T, c, "torque_chatter"), val(b, T, c, "torque_chatter")
+        if None in (e1, e2, c1, c2):
+            return None
+        return (f"T = {T:g} ms: contour {e1:.3g} vs {e2:.3g} mm, chatter {c1:.3g} vs "
+                f"{c2:.3g} N m")
+
+    for c, label in (("2^12", "coarse encoder (2^12 counts)"),
+                     ("2^16", "fine encoder (2^16 counts)"), ("ideal", "ideal sensor")):
+        parts = [p for T in periods if (p := pair(T, c))]
+        if not parts:
+            continue
+        e_wins = sum(val(F, T, c, "contour_error_rms_mm") < val(BD, T, c, "contour_error_rms_mm")
+                     for T in periods if pair(T, c))
+        c_wins = sum(val(F, T, c, "torque_chatter") < 0.8 * val(BD, T, c, "torque_chatter")
+                     for T in periods if pair(T, c))
+        n = len(parts)
+        verdict = (f"contour error lower at {e_wins} of {n} periods, torque chatter lower "
+                   f"(by > 20 %) at {c_wins} of {n}")
+        out.append(f"- **{label}**, filter (A = 1000, implicit) vs backward difference: "
+                   f"{verdict}; " + "; ".join(parts) + ".")
+    # Euler at a T >= 2 and at a T = 1
+    for A in (300, 1000, 3000):
+        for T in periods:
+            aT = A * T * 1e-3
+            if aT >= 2.0 - 1e-9:
+                e = idx.get((f"filter A={A} euler", T, "ideal"), {})
+                i = idx.get((f"filter A={A} implicit", T, "ideal"), {})
+                if e and i:
+                    out.append(
+                        f"- **Euler at a T = {aT:g}** (A = {A}, T = {T:g} ms, ideal sensor) "
+                        f"chatters: {C.fmt(e.get('torque_chatter'))} N m against "
+                        f"{C.fmt(i.get('torque_chatter'))} N m for the implicit form (contour "
+                        f"{C.fmt(e.get('contour_error_rms_mm'))} vs "
+                        f"{C.fmt(i.get('contour_error_rms_mm'))} mm)"
+                        + (", diverged" if e.get("diverged") else "") + ".")
+            if abs(aT - 1.0) < 1e-9 and (p := pair(T, "2^12", f"filter A={A} euler")):
+                out.append(f"- **At a T = 1** (A = {A}, T = {T:g} ms, 2^12 encoder), Euler "
+                           f"filter vs backward difference: {p}. The chatter is nearly the "
+                           "difference's (for small xi the two are the same), the contour "
+                           "error is not: a count spike that drives xi past tanh's linear "
+                           "range leaves xi - tanh(xi) in the state, so large spikes are "
+                           "smoothed.")
+    # A against quantization
+    for T in periods[:1]:
+        parts = []
+        for A in (300, 1000, 3000):
+            ch = val(f"filter A={A} implicit", T, "2^12", "torque_chatter")
+            e = val(f"filter A={A} implicit", T, "2^12", "contour_error_rms_mm")
+            if ch is not None and e is not None:
+                parts.append(f"A = {A}: chatter {ch:.3g} N m, contour {e:.3g} mm")
+        if parts:
+            out.append(f"- **Higher A amplifies quantization** (implicit filter, 2^12, "
+                       f"T = {T:g} ms): " + "; ".join(parts) + ".")
+    for c, counts in (("2^12", 4096), ("2^16", 65536)):
+        res = 2 * math.pi / counts
+        amp = ", ".join(f"{A * res:.3g}" for A in (300, 1000, 3000))
+        bd = ", ".join(f"{res / (T * 1e-3):.3g}" for T in periods)
+        out.append(f"- One count of the {c} encoder is {res:.3g} rad: a filter or dirty "
+                   f"derivative estimate moves by ~A x resolution = {amp} rad/s for "
+                   f"A = 300, 1000, 3000; the backward difference by resolution / T = {bd} rad/s "
+                   f"at T = {', '.join(f'{T:g}' for T in periods)} ms.")
+    # the chatter floor with ideal measurements: the same for every stable estimator?
+    floors = []
+    for T in periods:
+        vals = [x for v in dict.fromkeys(r["estimator"] for r in rows)
+                if (x := val(v, T, "ideal", "torque_chatter")) is not None
+                and not (("euler" in v) and float(v.split("A=")[1].split()[0]) * T * 1e-3 >= 2)]
+        if vals and max(vals) <= 1.2 * min(vals):
+            floors.append(f"{min(vals):.3g}-{max(vals):.3g} N m at T = {T:g} ms")
+    if floors:
+        out.append("- With ideal measurements every stable estimator, the measured velocity "
+                   "included, shows the same chatter (" + "; ".join(floors) + "): that floor is "
+                   "the torque's own change along the motion (it halves with T: "
+                   "delta tau ~ tau' T), not estimation noise.")
+    best = []
+    for T, c in cols:
+        cand = [(val(v, T, c, "contour_error_rms_mm"), v)
+                for v in dict.fromkeys(r["estimator"] for r in rows)
+                if v != "measured velocity" and not v.startswith("experiment")
+                and not idx.get((v, T, c), {}).get("diverged")]
+        cand = [x for x in cand if x[0] is not None]
+        if cand:
+            e, v = min(cand)
+            best.append(f"{T:g} ms/{c}: {v} ({e:.3g} mm)")
+    out.append("- Lowest contour error among the position-only estimators: "
+               + "; ".join(best) + ".")
+    exp = next((v for v in dict.fromkeys(r["estimator"] for r in rows)
+                if v.startswith("experiment")), None)
+    if exp is not None:
+        parts = []
+        for T in periods:
+            a = val(F, T, "ideal", "contour_error_rms_mm")
+            b = val(exp, T, "ideal", "contour_error_rms_mm")
+            d = val(BD, T, "ideal", "contour_error_rms_mm")
+            if None not in (a, b, d):
+                parts.append(f"T = {T:g} ms: {a:.3g} -> {b:.3g} mm (backward difference "
+                             f"{d:.3g})")
+        if parts:
+            out.append("- **Experiment** (the last row; not a shipped estimator): the implicit "
+                       "filter fed the current sample's omega_d instead of the previous one, "
+                       "ideal sensor: contour error " + "; ".join(parts) + ". The shipped "
+                       "filter's extra contour error with fine measurements is that one-sample "
+                       "shift of omega_d (`pvfc/estimators/filter.py` holds omega_d over the "
+                       "coming period), not its 1/A lag: a discretization choice for the "
+                       "estimator's owner.")
+    bd = [val(BD, T, "2^12", "contour_error_rms_mm") for T in periods]
+    out += ["", ESTIMATOR_NOTES.replace("@BD@", ", ".join(C.fmt(x) for x in bd))]
+    return out
+
+
+ESTIMATOR_NOTES = """**Why.** Linearised, the filter's error at period T obeys
+xi_{k+1} ~ (1 - a T) xi_k + a (T omega_d - dq). Forward Euler is stable only for a T < 2;
+past it the tanh keeps xi bounded but xi swings by order one every sample, and K_v tanh(xi)
+turns that into torque chatter of order K_v. At a T = 1 the Euler filter is, to third order in
+xi, the backward difference of q (xi - tanh xi ~ xi^3/3), so it can differ from differencing only
+where a T is well below 1. The implicit form is a contraction for every a T. With a coarse
+encoder every estimator differentiates a staircase: one count moves the estimate by
+~A x resolution (filter, dirty derivative) or resolution / T (backward difference), and
+K_v tanh(xi) passes it on. When the spikes exceed tanh's linear range (the backward
+difference at 2^12: resolution / T = 1.5-6 rad/s per count) the torque is bang-bang and its
+average no longer follows the mean velocity error: the velocity loop's effective gain
+collapses and the contour error grows as T shrinks (@BD@ mm). The filter's xi is the
+velocity error smoothed over ~1/A (the tanh inside (26) limits how fast it moves), so it stays
+near the linear range: there it wins on both counts. With fine or ideal measurements that
+advantage is gone and the filter tracks the contour worse than the plain difference: its
+contour error halves with T and is about twice the difference's at every T, hardly changing
+with A: an O(T) effect of the discretization, not the 1/A lag (see the experiment above).
+The measured-velocity row is the ideal reference."""
+
+
+def sweep_section(d: dict[str, Any]) -> list[str]:
+    """The sweep benchmark (another module's), if it saved its JSON."""
+    cols = d.get("columns") or (list(d["rows"][0]) if d.get("rows") else [])
+    return ["## Sweep (`bench_sweep.py`)", "", C.markdown_table(d.get("rows", []), cols), ""]
+
+
+def write_report(results: Path, out: Path) -> Path:
+    """Write RESULTS.md from the JSON files in ``results``."""
+    data = {name: d for name in NAMES if (d := load(results, name)) is not None}
+    if not data:
+        raise SystemExit(f"no benchmark JSON in {results}: run the benchmarks first")
+    lines = ["# pvfc benchmark results", "",
+             "Regenerated by `python benchmarks/run_all.py` from `benchmarks/results/*.json`; "
+             "do not edit by hand. Each script also runs alone (`--json`, `--compare`, "
+             "`--tiny`).", ""]
+    if any(d.get("tiny") for d in data.values()):
+        lines += ["**Smoke-size (`--tiny`) figures: not representative.**", ""]
+    lines += targets_section(data) + machine_section(data)
+    sections = {"step": step_section, "scaling": scaling_section,
+                "simulate": simulate_section, "memory": memory_section,
+                "estimators": estimators_section}
+    for name, fn in sections.items():
+        if name in data:
+            lines += fn(data[name])
+    sweep = load(results, "sweep")
+    if sweep is not None:
+        lines += sweep_section(sweep)
+    out.write_text("\n".join(lines).rstrip() + "\n")
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command line entry point."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--only", nargs="+", choices=(*NAMES, "sweep"), help="run only these")
+    p.add_argument("--report-only", action="store_true", help="only rewrite RESULTS.md")
+    p.add_argument("--tiny", action="store_true", help="smoke-test sizes")
+    p.add_argument("--results", default=str(C.RESULTS_DIR), help="JSON folder")
+    p.add_argument("--out", default=str(C.HERE / "RESULTS.md"), help="report file")
+    args = p.parse_args(argv)
+    results = Path(args.results)
+    if not args.report_only:
+        run(list(args.only or (*NAMES, "sweep")), results, args.tiny)
+    print(f"wrote {write_report(results, Path(args.out))}")
+
+
+if __name__ == "__main__":
+    main()
