@@ -3,8 +3,7 @@
 Grid: control period T in {1, 0.5, 0.25} ms x encoder counts per revolution in {2^12, 2^16,
 ideal} x estimator in {the paper's filter with A in {300, 1000, 3000} [1/s] and both
 discretizations (``euler``, ``implicit``), backward difference, dirty derivative (A = 1000),
-measured velocity (the ideal reference)}, plus one experiment (the implicit filter fed the
-current sample's omega_d; not a shipped estimator). Each run is the paper example
+measured velocity (the ideal reference)}. Each run is the paper example
 (``paper_circle.yaml``) for 2 s in sampled mode; the figures are the summary's: contour and
 field error RMS over the
 last half, torque chatter (std of the sample-to-sample torque change over the last half, per
@@ -29,9 +28,6 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
-#: an experiment, not a shipped estimator: the implicit filter fed this sample's omega_d
-EXPERIMENT = "experiment: A=1000, omega_d(k)"
-
 PERIODS = (1e-3, 5e-4, 2.5e-4)
 COUNTS: tuple[int | None, ...] = (4096, 65536, None)
 VARIANTS: tuple[tuple[str, dict[str, Any]], ...] = (
@@ -41,9 +37,6 @@ VARIANTS: tuple[tuple[str, dict[str, Any]], ...] = (
     ("backward difference", {"estimator.type": "difference"}),
     ("dirty derivative A=1000", {"estimator.type": "dirty_derivative", "controller.A": 1000}),
     ("measured velocity", {"estimator.type": "velocity"}),
-    # not a shipped estimator: the question the study raised (see RESULTS.md)
-    (EXPERIMENT, {"estimator.type": "filter", "controller.A": 1000,
-                  "estimator.discretization": "implicit"}),
 )
 COLUMNS = ("estimator", "T_ms", "counts", "contour_error_rms_mm", "field_error_rms",
            "torque_chatter", "diverged")
@@ -53,22 +46,6 @@ KEYS = ("estimator", "T_ms", "counts")
 def counts_label(counts: int | None) -> str:
     """'2^12', '2^16' or 'ideal'."""
     return "ideal" if counts is None else f"2^{int(round(math.log2(counts)))}"
-
-
-def _current_omega_d_filter(n: int, A: float) -> Any:
-    """The implicit filter with omega_d of the current sample in its update (experiment).
-
-    The shipped filter holds omega_d over the coming period, so sample k's update uses
-    omega_d of sample k - 1; this variant uses omega_d of sample k, as omega_d - dq/T does.
-    """
-    from pvfc.estimators import PositionFilter
-
-    class CurrentOmegaD(PositionFilter):
-        def _update(self, q, omega_d, dt, qdot):  # type: ignore[no-untyped-def]
-            self._wd = omega_d.tolist()
-            return super()._update(q, omega_d, dt, qdot)
-
-    return CurrentOmegaD(n, A)
 
 
 def run_one(job: tuple[str, dict[str, Any], float, int | None, float]) -> dict[str, Any]:
@@ -88,8 +65,6 @@ def run_one(job: tuple[str, dict[str, Any], float, int | None, float]) -> dict[s
                            "robot": "paper_2link", "dof": 2}
     try:
         s = build(load_scenario(None, sets))
-        if name == EXPERIMENT:
-            s.controller.estimator = _current_omega_d_filter(s.robot.n, over["controller.A"])
         res = simulate(s.controller, s.plant, s.q0, s.qdot0, s.sim, sensor=s.sensor)
     except PvfcError as exc:  # a run that cannot even start counts as diverged
         row.update(contour_error_rms_mm=None, contour_error_rms=None, field_error_rms=None,

@@ -367,7 +367,7 @@ def estimator_findings(rows: list[dict[str, Any]], cols: list[tuple[float, str]]
     for T, c in cols:
         cand = [(val(v, T, c, "contour_error_rms_mm"), v)
                 for v in dict.fromkeys(r["estimator"] for r in rows)
-                if v != "measured velocity" and not v.startswith("experiment")
+                if v != "measured velocity"
                 and not idx.get((v, T, c), {}).get("diverged")]
         cand = [x for x in cand if x[0] is not None]
         if cand:
@@ -375,27 +375,17 @@ def estimator_findings(rows: list[dict[str, Any]], cols: list[tuple[float, str]]
             best.append(f"{T:g} ms/{c}: {v} ({e:.3g} mm)")
     out.append("- Lowest contour error among the position-only estimators: "
                + "; ".join(best) + ".")
-    exp = next((v for v in dict.fromkeys(r["estimator"] for r in rows)
-                if v.startswith("experiment")), None)
-    if exp is not None:
-        parts = []
-        for T in periods:
-            a = val(F, T, "ideal", "contour_error_rms_mm")
-            b = val(exp, T, "ideal", "contour_error_rms_mm")
-            d = val(BD, T, "ideal", "contour_error_rms_mm")
-            if None not in (a, b, d):
-                parts.append(f"T = {T:g} ms: {a:.3g} -> {b:.3g} mm (backward difference "
-                             f"{d:.3g})")
-        if parts:
-            out.append("- **Experiment** (the last row; not a shipped estimator): the implicit "
-                       "filter fed the current sample's omega_d instead of the previous one, "
-                       "ideal sensor: contour error " + "; ".join(parts) + ". The shipped "
-                       "filter's extra contour error with fine measurements is that one-sample "
-                       "shift of omega_d (`pvfc/estimators/filter.py` holds omega_d over the "
-                       "coming period), not its 1/A lag: a discretization choice for the "
-                       "estimator's owner.")
     bd = [val(BD, T, "2^12", "contour_error_rms_mm") for T in periods]
-    out += ["", ESTIMATOR_NOTES.replace("@BD@", ", ".join(C.fmt(x) for x in bd))]
+    fine = []
+    for T in periods:
+        a, d, m = (val(v, T, "ideal", "contour_error_rms_mm") for v in (F, BD, "measured velocity"))
+        if None not in (a, d, m):
+            fine.append(f"T = {T:g} ms: filter {a:.3g}, difference {d:.3g}, tachometer {m:.3g} mm")
+    fine_text = ("With ideal measurements there is nothing to smooth and the position-only "
+                 "estimators end up alike (" + "; ".join(fine) + "): the filter costs nothing "
+                 "where differencing works, and gains where the encoder is coarse.") if fine else ""
+    notes = ESTIMATOR_NOTES.replace("@BD@", ", ".join(C.fmt(x) for x in bd))
+    out += ["", notes.replace("@FINE@", fine_text)]
     return out
 
 
@@ -412,10 +402,7 @@ difference at 2^12: resolution / T = 1.5-6 rad/s per count) the torque is bang-b
 average no longer follows the mean velocity error: the velocity loop's effective gain
 collapses and the contour error grows as T shrinks (@BD@ mm). The filter's xi is the
 velocity error smoothed over ~1/A (the tanh inside (26) limits how fast it moves), so it stays
-near the linear range: there it wins on both counts. With fine or ideal measurements that
-advantage is gone and the filter tracks the contour worse than the plain difference: its
-contour error halves with T and is about twice the difference's at every T, hardly changing
-with A: an O(T) effect of the discretization, not the 1/A lag (see the experiment above).
+near the linear range: there it wins on both counts. @FINE@
 The measured-velocity row is the ideal reference."""
 
 

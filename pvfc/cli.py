@@ -94,10 +94,11 @@ def _fmt(value) -> str:
 
 def print_summary(summary: dict, out: Path | None) -> None:
     """The end-of-run table on stdout."""
+    sim = summary["simulation"]
     rows = [
         ("robot", f"{summary['robot']['name']} ({summary['robot']['dof']} DOF)"),
         ("field", summary["field"]["type"]),
-        ("mode", f"{summary['simulation']['mode']}, T = {summary['simulation']['control_period']:g} s"),
+        ("mode", f"{sim['mode']}, T = {sim['control_period']:g} s"),
         ("field error RMS, last half [m/s]", _fmt(summary["field_error_rms"])),
         ("field error max, last half [m/s]", _fmt(summary["field_error_max"])),
         ("contour error RMS, last half [m]", _fmt(summary["contour_error_rms"])),

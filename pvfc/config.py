@@ -281,17 +281,29 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
             value = yaml.safe_load(raw) if raw.strip() else None
         except yaml.YAMLError:
             value = raw
-        node: dict[str, Any] = data
-        parts = key.split(".")
-        for part in parts[:-1]:
-            child = node.get(part)
-            if child is None:
-                child = node[part] = {}
-            elif not isinstance(child, dict):
-                raise ConfigError(f"--set {key}: '{part}' is not a section")
-            node = child
-        node[parts[-1]] = value
+        set_key(data, key, value)
     return data
+
+
+def set_key(data: dict[str, Any], key: str, value: Any, option: str = "--set") -> None:
+    """Set the dotted ``key`` (e.g. ``controller.Kv``) of a scenario mapping to ``value``.
+
+    Missing intermediate sections are created; ``option`` names the command-line flag in the
+    error message.
+
+    Raises:
+        ConfigError: an intermediate part of the key is a value, not a section.
+    """
+    node: dict[str, Any] = data
+    parts = key.split(".")
+    for part in parts[:-1]:
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
+        elif not isinstance(child, dict):
+            raise ConfigError(f"{option} {key}: '{part}' is not a section")
+        node = child
+    node[parts[-1]] = value
 
 
 def load_scenario(path: str | Path | None, overrides: Sequence[str] = ()) -> Scenario:

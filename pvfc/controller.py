@@ -39,7 +39,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from pvfc.dls import Damping, damped_gram, gram2_scalar
+from pvfc.dls import DEFAULT_DAMPING, Damping, damped_gram, gram2_scalar
 from pvfc.estimators import Estimator, positive_gain
 from pvfc.exceptions import (
     ConfigError,
@@ -60,7 +60,7 @@ FD_STEP = 6e-6
 
 
 class KinematicState(NamedTuple):
-    """The kinematic control (15) at one configuration (see :meth:`VelocityFieldController.resolve`).
+    """The kinematic control (15) at one configuration (:meth:`VelocityFieldController.resolve`).
 
     Attributes:
         y: task coordinates h(q), shape (ny,) [m] (pose: position then rotation row-major).
@@ -150,7 +150,7 @@ class VelocityFieldController:
         estimator: Estimator,
         Kv: float | np.ndarray = 5.0,
         *,
-        damping: Damping | tuple[float, float] = Damping(),
+        damping: Damping | tuple[float, float] = DEFAULT_DAMPING,
         torque_path: TorquePath = "rnea",
         jdot_pinv: JdotPinv = "analytic",
         friction: float | np.ndarray | None = None,

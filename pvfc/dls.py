@@ -57,6 +57,10 @@ class Damping(NamedTuple):
         return Damping(eps, lam)
 
 
+#: the default schedule: damping below sigma_min = 0.02 m, up to lambda = 0.02 m
+DEFAULT_DAMPING = Damping()
+
+
 class Gram(NamedTuple):
     """The damped inverse Gram matrix of J at one configuration.
 
@@ -215,6 +219,6 @@ def _gram3_undamped(JJt: np.ndarray, eps: float) -> Gram | None:
 _TWO_PI_3 = 2.0 * math.pi / 3.0
 
 
-def pinv(J: np.ndarray, damping: Damping = Damping()) -> np.ndarray:
+def pinv(J: np.ndarray, damping: Damping = DEFAULT_DAMPING) -> np.ndarray:
     """Damped right pseudoinverse J^+ = J^T (J J^T + lambda^2 I)^-1, shape (n, m)."""
     return J.T @ damped_gram(J, damping.validated()).G

@@ -1,4 +1,4 @@
-"""Is the field's curve inside the robot's reachable, non-singular workspace?
+"""Reachability: is the field's curve inside the robot's reachable, non-singular workspace.
 
 Before a run, :func:`check_reach` solves the inverse kinematics of points along the desired
 curve (continuation from the initial configuration, damped least squares, joint limits

@@ -102,6 +102,7 @@ from typing import Any
 
 import yaml
 
+from pvfc.config import set_key
 from pvfc.exceptions import ConfigError, DivergenceError, PvfcError, SweepError
 
 log = logging.getLogger(__name__)
@@ -297,16 +298,7 @@ def cell_id(overrides: Mapping[str, Any], sample: int | None, seed: int = 0,
 
 def _set_key(data: dict[str, Any], key: str, value: Any) -> None:
     """Set a dotted key in a scenario mapping, creating sections (like ``--set``)."""
-    node = data
-    parts = key.split(".")
-    for part in parts[:-1]:
-        child = node.get(part)
-        if child is None:
-            child = node[part] = {}
-        elif not isinstance(child, dict):
-            raise ConfigError(f"--grid {key}: '{part}' is not a section")
-        node = child
-    node[parts[-1]] = copy.deepcopy(value)
+    set_key(data, key, copy.deepcopy(value), option="--grid")
 
 
 def _cell_mapping(spec: CellSpec) -> dict[str, Any]:

@@ -10,7 +10,7 @@ import pytest
 CATALOG_ARMS = ("paper_2link", "double_pendulum", "panda", "ur5", "xarm7", "z1", "kinova", "so101")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def robot(name: str, task: str | None = None):
     """A catalog robot (cached: Robot objects are immutable)."""
     from pvfc.robot import load_robot

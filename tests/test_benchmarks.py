@@ -1,10 +1,7 @@
-"""Benchmarks smoke tests, and the fast paths written for them against their references.
+"""Benchmarks smoke tests: each script at its ``--tiny`` size, in a subprocess.
 
-Each benchmark script runs at its ``--tiny`` size in a subprocess and must write JSON with
-machine info and per-row ``robot``, ``dof`` and its named figures. No timing is asserted.
-The hot-path specialisations (the scalar 2 x 2 controller step, the row-slice selection of the
-workspace, the blocked torque statistics of the simulation loop) are checked against the
-general code they replace.
+Each must write JSON with machine info and per-row ``robot``, ``dof`` and its named figures.
+No timing is asserted (the fast paths themselves are checked in test_fast_paths.py).
 """
 
 from __future__ import annotations
@@ -12,10 +9,8 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from itertools import combinations, permutations
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -84,128 +79,3 @@ def test_run_all_regenerates_results(tmp_path):
     text = out.read_text()
     for part in ("## Targets", "## Machine", "## Scaling", "not representative"):
         assert part in text, part
-
-
-# ------------------------------------------------------------------ fast paths vs references
-def _pair(**kw):
-    from conftest import robot
-
-    from pvfc import fields
-    from pvfc.controller import VelocityFieldController
-    from pvfc.estimators import BackwardDifference, PositionFilter
-
-    r = robot("paper_2link")
-    f = fields.make({"type": "paper_circle"})
-    est = kw.pop("est", "filter")
-
-    def make():
-        e = PositionFilter(2, 1000.0) if est == "filter" else BackwardDifference(2)
-        return VelocityFieldController(r, f, e, 5.0, **kw)
-
-    fast, ref = make(), make()
-    ref._scalar2 = False  # the general NumPy path
-    return fast, ref
-
-
-@pytest.mark.parametrize(
-    "kw",
-    [{}, {"est": "difference"}, {"torque_limit": [0.5, 0.2]},
-     {"damping": (1.0, 0.05)}, {"friction": 0.0}],
-    ids=["filter", "difference", "saturated", "damped", "no-friction"],
-)
-def test_scalar_2x2_step_equals_general_path(kw):
-    from pvfc.dls import Damping
-
-    if "damping" in kw:
-        kw["damping"] = Damping(*kw["damping"])
-    fast, ref = _pair(**kw)
-    assert fast._scalar2
-    rng = np.random.default_rng(11)
-    q = np.array([0.5, 1.2])
-    fast.reset(q)
-    ref.reset(q)
-    saturated = damped = 0
-    for _ in range(300):
-        q = q + rng.normal(size=2) * 2e-3
-        a, b = fast.step(q, 1e-3), ref.step(q, 1e-3)
-        saturated += b.saturated
-        damped += b.lambda2 > 0
-        for name in a._fields:
-            x, y = getattr(a, name), getattr(b, name)
-            if isinstance(y, np.ndarray):
-                # the same formulas in another order: rounding ~1e-16 relative, amplified by
-                # the Gram inverse's condition number (< 1e3 here)
-                np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-11 * np.abs(y).max(),
-                                           err_msg=name)
-            else:
-                assert x == pytest.approx(y, rel=1e-12, abs=1e-15), name
-    if "torque_limit" in kw:
-        assert saturated > 0
-    if "damping" in kw:
-        assert damped > 0
-
-
-def test_workspace_row_slices_select_the_task_rows():
-    from pvfc.robot.model import _as_slice
-
-    J6 = np.arange(6 * 4, dtype=float).reshape(6, 4)
-    for k in (1, 2, 3, 6):
-        for rows in permutations(range(6), k):
-            if k > 3 and rows != tuple(range(6)):
-                continue
-            np.testing.assert_array_equal(J6[_as_slice(rows)], J6[list(rows)])
-    for rows in combinations(range(6), 3):
-        np.testing.assert_array_equal(J6[_as_slice(rows)], J6[list(rows)])
-
-
-@pytest.mark.parametrize("samples,start", [(10, 3), (2500, 1300), (3000, 0), (1025, 1024)])
-def test_blocked_torque_stats_equal_per_sample_reference(samples, start):
-    from pvfc.sim.loop import _TorqueStats
-
-    class Out:
-        def __init__(self, tau, sat):
-            self.tau, self.saturated = tau, sat
-
-    rng = np.random.default_rng(5)
-    taus = rng.normal(size=(samples, 3)) * [1.0, 10.0, 0.1]
-    stats = _TorqueStats(3, start)
-    for k, tau in enumerate(taus):
-        stats.add(k, Out(tau, k % 7 == 0))
-    stats.flush()
-    d = np.diff(taus[start:], axis=0)
-    assert stats.count == d.shape[0]
-    np.testing.assert_allclose(stats.peak, np.abs(taus).max(axis=0), rtol=0, atol=0)
-    if d.shape[0] >= 2:
-        # population std of the differences; the running-sum formula loses ~1e-12 relative
-        np.testing.assert_allclose(stats.chatter(), d.std(axis=0), rtol=1e-9)
-    assert stats.saturated == len(range(0, samples, 7)) and stats.samples == samples
-
-
-@pytest.mark.parametrize("name", ["paper_2link", "double_pendulum", "panda"])
-def test_plant_rk4_fast_paths_equal_the_array_formula(name):
-    from conftest import robot
-
-    from pvfc.sim import Plant
-
-    r = robot(name)
-    rng = np.random.default_rng(3)
-    q = np.asarray(r.q_ref) + rng.uniform(-0.2, 0.2, r.n)
-    qd, tau = rng.normal(size=r.n), rng.normal(size=r.n)
-    for coulomb in (None, 0.3):
-        p = Plant(r, friction_coulomb=coulomb)
-        ref_q, ref_qd = q, qd
-        for _ in range(3):  # the NumPy formula, written as the module's fallback
-            a1 = p.acceleration(ref_q, ref_qd, tau)
-            v2 = ref_qd + 5e-4 * a1
-            a2 = p.acceleration(ref_q + 5e-4 * ref_qd, v2, tau)
-            v3 = ref_qd + 5e-4 * a2
-            a3 = p.acceleration(ref_q + 5e-4 * v2, v3, tau)
-            v4 = ref_qd + 1e-3 * a3
-            a4 = p.acceleration(ref_q + 1e-3 * v3, v4, tau)
-            ref_q = ref_q + (1e-3 / 6) * (ref_qd + 2.0 * (v2 + v3) + v4)
-            ref_qd = ref_qd + (1e-3 / 6) * (a1 + 2.0 * (a2 + a3) + a4)
-        got_q, got_qd = p.rk4(q, qd, tau, 1e-3, 3)
-        # same operations in the same order on IEEE doubles; only np.tanh vs math.tanh in the
-        # Coulomb term may differ in the last bit
-        np.testing.assert_allclose(got_q, ref_q, rtol=1e-15, atol=1e-15)
-        np.testing.assert_allclose(got_qd, ref_qd, rtol=1e-13, atol=1e-13)

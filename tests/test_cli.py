@@ -9,6 +9,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from conftest import CATALOG_ARMS
 
 from pvfc.cli import main
 
@@ -36,7 +37,8 @@ output: {plots: false, animation: false}
 """
 
 BAD_SCENARIOS = {
-    "unknown key": (GOOD + "controler: {Kv: 5}\n", "controler: unknown key; did you mean 'controller'"),
+    "unknown key": (GOOD + "controler: {Kv: 5}\n",
+                    "controler: unknown key; did you mean 'controller'"),
     "unknown nested key": (GOOD.replace("duration: 0.1", "duration: 0.1, periode: 1"),
                            "simulation.periode: unknown key"),
     "wrong type": (GOOD + "controller: {Kv: fast}\n", "controller.Kv"),
@@ -49,7 +51,8 @@ BAD_SCENARIOS = {
                      "/nonexistent/arm.urdf"),
     "malformed yaml": ("robot: {name: paper_2link\nfield: [1, 2\n", "malformed YAML"),
     "wrong q0 length": (GOOD.replace("q0: [0.5, 1.2]", "q0: [0.5, 1.2, 3]"), "robot.q0"),
-    "bad field parameter": (GOOD.replace("{type: paper_circle}", "{type: paper_circle, radius: -1}"),
+    "bad field parameter": (GOOD.replace("{type: paper_circle}",
+                                         "{type: paper_circle, radius: -1}"),
                             "radius"),
     "unknown estimator": (GOOD + "estimator: {type: kalman}\n", "estimator.type"),
 }
@@ -82,7 +85,7 @@ def test_validate_and_listings(tmp_path, capsys):
     assert code == 0 and "ok" in out and "paper_2link" in out
     code, out, _ = run_cli(capsys, "robots")
     assert code == 0
-    for name in ("paper_2link", "panda", "ur5", "xarm7", "z1", "kinova", "so101", "double_pendulum"):
+    for name in CATALOG_ARMS:
         assert name in out
     code, out, _ = run_cli(capsys, "fields")
     assert code == 0 and "paper_circle" in out and "radius" in out

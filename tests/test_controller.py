@@ -136,7 +136,7 @@ def test_desired_acceleration_is_time_derivative_of_omega_d(make):
 
 
 def test_paper_formula_equals_derivative_away_from_singularities():
-    """With J^+ undamped, J omega_d = v, so the paper's J^+ (dv/dy) v is our J^+ (dv/dy) J omega_d."""
+    """Undamped, J omega_d = v: the paper's J^+ (dv/dy) v is our J^+ (dv/dy) J omega_d."""
     ctrl = paper_controller()
     for q in paper_samples(np.random.default_rng(4), 10):
         k = ctrl.resolve(q)

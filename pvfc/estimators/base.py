@@ -1,4 +1,4 @@
-"""The estimator interface: what supplies xi = omega_d - vartheta to the joint velocity loop (19)-(20).
+"""The estimator interface: the source of xi = omega_d - vartheta for the joint loop (19)-(20).
 
 An estimator turns joint position measurements (and, for the ideal reference only, measured
 velocities) into the velocity-error signal xi of (20). Every estimator works in two forms:

@@ -213,32 +213,6 @@ class ImplicitContourField(ContourField):
         )
         return v, jac
 
-    def velocity(self, y: Any) -> np.ndarray:
-        """Desired velocity v(y), shape (2,) [m/s].
-
-        Args:
-            y: task position [m].
-
-        Raises:
-            FieldDomainError: where grad f = 0.
-        """
-        return self._eval(y, False)[0]
-
-    def jacobian(self, y: Any) -> np.ndarray:
-        """Analytic dv/dy, shape (2, 2) [1/s] (uses the Hessian of f).
-
-        Args:
-            y: task position [m].
-        """
-        return self._eval(y, True)[1]  # type: ignore[return-value]
-
-    def velocity_and_jacobian(self, y: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Return v(y) [m/s] and dv/dy [1/s] with shared work.
-
-        Args:
-            y: task position [m].
-        """
-        return self._eval(y, True)  # type: ignore[return-value]
 
     def signed_distance_estimate(self, y: Any) -> float:
         """Return the first-order signed distance d = f / ||grad f|| used by the field [m].

@@ -126,32 +126,6 @@ class ImplicitCurve3DField(ContourField):
         jac = -(s * dw + s_r * np.outer(w, wdw)) + np.outer(t, db) + b * dt
         return v, jac
 
-    def velocity(self, y: Any) -> np.ndarray:
-        """Desired velocity v(y), shape (3,) [m/s] (world frame).
-
-        Args:
-            y: task position [m].
-
-        Raises:
-            FieldDomainError: where grad f1 x grad f2 = 0.
-        """
-        return self._eval(y, False)[0]
-
-    def jacobian(self, y: Any) -> np.ndarray:
-        """Analytic dv/dy, shape (3, 3) [1/s] (uses the surfaces' Hessians).
-
-        Args:
-            y: task position [m].
-        """
-        return self._eval(y, True)[1]  # type: ignore[return-value]
-
-    def velocity_and_jacobian(self, y: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Return v(y) [m/s] and dv/dy [1/s] with shared work.
-
-        Args:
-            y: task position [m].
-        """
-        return self._eval(y, True)  # type: ignore[return-value]
 
     # ------------------------------------------------------------------ geometry
     def distance(self, y: Any) -> float:

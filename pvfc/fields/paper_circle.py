@@ -8,14 +8,14 @@ from typing import Any
 import numpy as np
 
 from pvfc.exceptions import FieldDomainError
-from pvfc.fields.base import Field, Region, check_direction, check_float, check_vector
+from pvfc.fields.base import EvaluatedField, Region, check_direction, check_float, check_vector
 from pvfc.fields.registry import register
 
 __all__ = ["PaperCircleField"]
 
 
 @register("paper_circle")
-class PaperCircleField(Field):
+class PaperCircleField(EvaluatedField):
     r"""The circle field of the paper's Section 5 (2-D, exact formula).
 
     With :math:`f(y) = |y - y_c|^2 - r_0^2` and :math:`\nabla f = 2 (y - y_c)`:
@@ -133,32 +133,6 @@ class PaperCircleField(Field):
         j22 += sg * (gx * dcy)
         return v, np.array([[j11, j12], [j21, j22]])
 
-    def velocity(self, y: Any) -> np.ndarray:
-        """Desired velocity v(y) of Section 5, shape (2,) [m/s].
-
-        Args:
-            y: task position (y1, y2) [m].
-
-        Raises:
-            FieldDomainError: at the centre.
-        """
-        return self._eval(y, False)[0]
-
-    def jacobian(self, y: Any) -> np.ndarray:
-        """Analytic dv/dy, shape (2, 2) [1/s] (one-sided from outside on the circle).
-
-        Args:
-            y: task position (y1, y2) [m].
-        """
-        return self._eval(y, True)[1]  # type: ignore[return-value]
-
-    def velocity_and_jacobian(self, y: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Return v(y) [m/s] and dv/dy [1/s] with shared work.
-
-        Args:
-            y: task position (y1, y2) [m].
-        """
-        return self._eval(y, True)  # type: ignore[return-value]
 
     # ------------------------------------------------------------------ geometry
     def distance(self, y: Any) -> float:

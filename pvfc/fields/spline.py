@@ -241,32 +241,6 @@ class SplineField(ContourField):
         )
         return v, jac
 
-    def velocity(self, y: Any) -> np.ndarray:
-        """Desired velocity v(y), shape (2,) [m/s].
-
-        Args:
-            y: task position [m].
-        """
-        return self._eval(y, False)[0]
-
-    def jacobian(self, y: Any) -> np.ndarray:
-        """Analytic dv/dy through the closest-point derivative, shape (2, 2) [1/s].
-
-        Args:
-            y: task position [m].
-
-        Raises:
-            FieldDomainError: at a centre of curvature.
-        """
-        return self._eval(y, True)[1]  # type: ignore[return-value]
-
-    def velocity_and_jacobian(self, y: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Return v(y) [m/s] and dv/dy [1/s] with one nearest-point search.
-
-        Args:
-            y: task position [m].
-        """
-        return self._eval(y, True)  # type: ignore[return-value]
 
     def signed_distance(self, y: Any) -> float:
         """Signed distance to the contour, positive outside [m].

@@ -177,7 +177,9 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
         z = sensor.read(q)
         out = controller.reset(z, qdot0)
     except PvfcError as exc:
-        raise ConfigError(f"the controller cannot start at robot.q0 = {q0.tolist()}: {exc}") from exc
+        raise ConfigError(
+            f"the controller cannot start at robot.q0 = {q0.tolist()}: {exc}"
+        ) from exc
     log.add(0.0, q, qd, z, out)
     stats.add(0, out)
     report = max(1, steps // 100)
