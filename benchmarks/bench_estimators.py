@@ -156,7 +156,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     info = C.machine_info()
     if args.tiny:
         jobs = [(VARIANTS[i][0], VARIANTS[i][1], p, c, 0.02)
-                for i in (3, 6, 8, 9) for p in (1e-3,) for c in (4096, None)]
+                for i in (3, 6, 7, 8) for p in (1e-3,) for c in (4096, None)]
     else:
         jobs = [(name, over, p, c, 2.0) for p in PERIODS for c in COUNTS
                 for name, over in VARIANTS]
