@@ -409,7 +409,27 @@ The measured-velocity row is the ideal reference."""
 def sweep_section(d: dict[str, Any]) -> list[str]:
     """The sweep benchmark (another module's), if it saved its JSON."""
     cols = d.get("columns") or (list(d["rows"][0]) if d.get("rows") else [])
-    return ["## Sweep (`bench_sweep.py`)", "", C.markdown_table(d.get("rows", []), cols), ""]
+    out = ["## Sweep (`bench_sweep.py`)", "",
+           f"A {d.get('config', {}).get('cells', '?')}-cell sweep of the paper example "
+           f"(measured {d.get('date', '?')}), each mode best of "
+           f"{d.get('config', {}).get('repeat', 1)}:", "",
+           C.markdown_table(d.get("rows", []), cols), ""]
+    if "speedup" in d:
+        met = "met" if d.get("target_met") else "**not met**"
+        out += [
+            f"- Speed-up, 2 workers vs 1: **{d['speedup']:.2f}x** (median of the repetitions "
+            f"{d.get('speedup_median', float('nan')):.2f}x; target >= "
+            f"{d.get('target_speedup', 1.8):g}x: {met}); vs a plain in-process loop "
+            f"{d.get('speedup_vs_loop', float('nan')):.2f}x.",
+            f"- Engine overhead per cell (1 worker vs the plain loop): "
+            f"{1e3 * d.get('overhead_per_cell', float('nan')):.0f} ms, of which "
+            f"{1e3 * d.get('engine_overhead_per_cell', float('nan')):.0f} ms outside the cells "
+            "(scheduling, the CSV row, the plot); the rest is the cells running slower in a "
+            "worker process than in-process (the worker's event loop and monitors share the "
+            "interpreter), and run-to-run noise on this shared 2-core machine.",
+            "",
+        ]
+    return out
 
 
 def write_report(results: Path, out: Path) -> Path:

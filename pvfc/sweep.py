@@ -720,9 +720,15 @@ def _client(scheduler: str | None, n_workers: int):
         finally:
             client.close()
         return
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None,
-                           scheduler_kwargs=LOOPBACK_HTTP)
+    import dask
+
+    # The worker's statistical profiler samples the running task's stack every 10 ms from a
+    # second thread, competing with the simulation for the GIL; the sweep has no dashboard to
+    # show profiles, so it is off (the nannies pass the setting on to the workers).
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None,
+                               scheduler_kwargs=LOOPBACK_HTTP)
     try:
         client = Client(cluster)
         try:
