@@ -42,6 +42,33 @@ def tanh_ratio(r: float, amp: float, width: float) -> tuple[float, float]:
 
 
 # ------------------------------------------------------------------------------- rotations
+def golden_section_min(f, lo: float, hi: float, iterations: int) -> tuple[float, float]:
+    """Minimise a unimodal scalar function on [lo, hi] by golden-section search.
+
+    Args:
+        f: the function (float -> float).
+        lo: lower end of the bracket.
+        hi: upper end of the bracket.
+        iterations: number of bracket reductions (each by 0.618).
+
+    Returns:
+        (x, f(x)) at the better of the two final interior points.
+    """
+    gr = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = hi - gr * (hi - lo), lo + gr * (hi - lo)
+    fc, fd = f(c), f(d)
+    for _ in range(iterations):
+        if fc < fd:
+            hi, d, fd = d, c, fc
+            c = hi - gr * (hi - lo)
+            fc = f(c)
+        else:
+            lo, c, fc = c, d, fd
+            d = lo + gr * (hi - lo)
+            fd = f(d)
+    return (c, fc) if fc < fd else (d, fd)
+
+
 def skew(w: np.ndarray) -> np.ndarray:
     """Return the cross-product matrix [w]x, shape (3, 3)."""
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from pvfc.exceptions import FieldDomainError, FieldParameterError
+from pvfc.fields._math import golden_section_min
 from pvfc.fields.base import ContourField, Region, check_float, check_vector
 from pvfc.fields.registry import register
 
@@ -287,19 +288,7 @@ class ImplicitContourField(ContourField):
             bu, bv = self._local_boundary(np.array([p]))
             return float((bu[0] - qu) ** 2 + (bv[0] - qv) ** 2)
 
-        gr = (math.sqrt(5.0) - 1.0) / 2.0
-        c, d = hi - gr * (hi - lo), lo + gr * (hi - lo)
-        fc, fd = dist2(c), dist2(d)
-        for _ in range(90):
-            if fc < fd:
-                hi, d, fd = d, c, fc
-                c = hi - gr * (hi - lo)
-                fc = dist2(c)
-            else:
-                lo, c, fc = c, d, fd
-                d = lo + gr * (hi - lo)
-                fd = dist2(d)
-        return min(fc, fd)
+        return golden_section_min(dist2, lo, hi, 90)[1]
 
     def curve_points(self, n: int = 256) -> np.ndarray:
         """``n`` points on the curve, equally spaced in polar angle about the centre [m].

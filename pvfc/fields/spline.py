@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from pvfc.exceptions import FieldDomainError, FieldError, FieldParameterError
-from pvfc.fields._math import polyline_self_intersects
+from pvfc.fields._math import golden_section_min, polyline_self_intersects
 from pvfc.fields.base import ContourField, Region
 from pvfc.fields.registry import register
 
@@ -190,20 +190,8 @@ class SplineField(ContourField):
             px, py, *_ = self._eval_s(s)
             return (px - y0) ** 2 + (py - y1) ** 2
 
-        lo, hi = s0 - self._ds, s0 + self._ds
-        gr = (math.sqrt(5.0) - 1.0) / 2.0
-        c, d = hi - gr * (hi - lo), lo + gr * (hi - lo)
-        fc, fd = dist2(c), dist2(d)
-        for _ in range(80):
-            if fc < fd:
-                hi, d, fd = d, c, fc
-                c = hi - gr * (hi - lo)
-                fc = dist2(c)
-            else:
-                lo, c, fc = c, d, fd
-                d = lo + gr * (hi - lo)
-                fd = dist2(d)
-        return (0.5 * (lo + hi)) % self._L
+        s, _ = golden_section_min(dist2, s0 - self._ds, s0 + self._ds, 80)
+        return s % self._L
 
     # ------------------------------------------------------------------ evaluation
     def _eval(self, y: Any, want_jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
