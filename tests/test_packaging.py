@@ -40,8 +40,10 @@ def test_bundled_data_from_the_installed_package(tmp_path):
     import json
 
     info = json.loads(proc.stdout.strip().splitlines()[-1])
-    if Path(info["file"]).resolve().is_relative_to(ROOT):
+    # (the environment itself may live inside the checkout, as CI's .venv-ci does)
+    if Path(info["file"]).resolve().is_relative_to(ROOT / "pvfc"):
         pytest.skip("pvfc is installed in editable mode here; CI installs it with `pip install .`")
     assert "paper_circle.yaml" in info["scenarios"]
-    assert not Path(info["urdf"]).resolve().is_relative_to(ROOT)
+    assert not Path(info["urdf"]).resolve().is_relative_to(ROOT / "robots")
+    assert Path(info["robots"]).resolve().parent.name == "pvfc"
     assert Path(info["urdf"]).name == "paper_2link.urdf"
