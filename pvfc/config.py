@@ -317,8 +317,28 @@ def load_scenario(path: str | Path | None, overrides: Sequence[str] = ()) -> Sce
 
         path = data_dir("fields") / "paper_circle.yaml"
     data = read_yaml(path)
+    _resolve_paths(data, Path(path).resolve().parent)
     apply_overrides(data, overrides)
     return parse_scenario(data, source=str(Path(path).name))
+
+
+def _resolve_paths(data: dict[str, Any], base: Path) -> None:
+    """Make the file's relative ``robot.urdf`` and ``robot.package_dirs`` relative to ``base``.
+
+    A scenario that ships its own URDF beside it then runs from any working directory;
+    ``--set`` overrides stay relative to the working directory.
+    """
+    robot = data.get("robot")
+    if not isinstance(robot, dict):
+        return
+    urdf = robot.get("urdf")
+    if isinstance(urdf, str) and urdf and not Path(urdf).is_absolute():
+        robot["urdf"] = str(base / urdf)
+    dirs = robot.get("package_dirs")
+    if isinstance(dirs, list):
+        robot["package_dirs"] = [
+            str(base / d) if isinstance(d, str) and not Path(d).is_absolute() else d for d in dirs
+        ]
 
 
 def bundled_scenarios() -> list[Path]:

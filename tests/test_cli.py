@@ -132,3 +132,18 @@ def test_module_entry_point_runs(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "field error RMS" in proc.stdout
     assert (out_dir / "summary.json").exists()
+
+
+def test_relative_urdf_in_a_scenario_is_relative_to_the_file(tmp_path, capsys, monkeypatch):
+    """A scenario folder with its own URDF runs from any working directory."""
+    import shutil
+
+    from pvfc._resources import data_dir
+
+    folder = tmp_path / "task"
+    folder.mkdir()
+    shutil.copy(data_dir("robots") / "paper_2link.urdf", folder / "arm.urdf")
+    path = scenario(folder, GOOD.replace("name: paper_2link", "urdf: arm.urdf, ee_frame: tip"))
+    monkeypatch.chdir(tmp_path)
+    code, out, _ = run_cli(capsys, "validate", path)
+    assert code == 0 and "2 DOF" in out

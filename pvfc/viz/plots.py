@@ -740,6 +740,9 @@ def _field_path_3d(
     lo, hi, cut = _plot_box(region, curve, path)
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
     axp = fig.add_subplot(1, 2, 2)
+    engine = fig.get_layout_engine()
+    if engine is not None:  # room for the 3-D view's z label, which the layout does not see
+        engine.set(wspace=0.12)
 
     # --- 3-D view: curve, path, sparse quiver.
     if field is not None:
