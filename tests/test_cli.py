@@ -147,3 +147,19 @@ def test_relative_urdf_in_a_scenario_is_relative_to_the_file(tmp_path, capsys, m
     monkeypatch.chdir(tmp_path)
     code, out, _ = run_cli(capsys, "validate", path)
     assert code == 0 and "2 DOF" in out
+
+
+@pytest.mark.parametrize(
+    "override,expected",
+    [("simulation.duration=.inf", "simulation.duration: Input should be a finite number"),
+     ("controller.Kv=.nan", "controller.Kv: Input should be a finite number"),
+     ("robot.q0=[.nan, 1.0]", "robot.q0.0"),
+     ("field.radius=.nan", "radius"),
+     ("simulation.control_period=1e-9", "raise output.log_every")],
+)
+def test_non_finite_and_oversized_settings_are_bad_input(tmp_path, capsys, override, expected):
+    out = tmp_path / "o"
+    code, _, err = run_cli(capsys, "run", "--out", str(out), "--set", "simulation.mode=sampled",
+                           "--set", override)
+    assert code == 2 and expected in err and err.count("\n") == 1
+    assert not out.exists()

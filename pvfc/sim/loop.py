@@ -84,6 +84,10 @@ class SimulationConfig:
         return self
 
 
+#: largest time-series memory a run may allocate [bytes]
+LOG_MEMORY_LIMIT = 4 * 2**30
+
+
 class _Log:
     """Preallocated storage for the raw series of a run.
 
@@ -93,6 +97,14 @@ class _Log:
     """
 
     def __init__(self, size: int, n: int, m: int) -> None:
+        # the series kept here plus those _finish derives (y, ydot, v, distance, p_world)
+        need = size * 8 * (1 + 6 * n + m + (12 + 2 * m + 4) + 3)
+        if need > LOG_MEMORY_LIMIT:
+            raise ConfigError(
+                f"the run would log {size} samples ({need / 2**30:.1f} GiB of time series, "
+                f"limit {LOG_MEMORY_LIMIT / 2**30:.0f} GiB): raise output.log_every, or shorten "
+                "simulation.duration / lengthen simulation.control_period"
+            )
         self.t = np.empty(size)
         self.q = np.empty((size, n))
         self.qd = np.empty((size, n))
