@@ -39,6 +39,9 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import cpu_model  # noqa: E402
+
 GRID_FULL = {"controller.Kv": [3.0, 5.0, 8.0, 12.0],
              "estimator.type": ["filter", "difference", "dirty_derivative", "velocity"]}
 GRID_TINY = {"controller.Kv": [3.0, 5.0], "estimator.type": ["filter", "velocity"]}
@@ -75,14 +78,7 @@ def machine() -> dict:
 
     import pvfc
 
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     try:
         import psutil
 

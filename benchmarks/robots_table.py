@@ -43,6 +43,9 @@ from typing import Any
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import cpu_model  # noqa: E402
+
 
 def generality_scenarios() -> list[Path]:
     """The bundled scenarios on robots other than the paper's 2-link arm, sorted by name."""
@@ -139,14 +142,7 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
 
 def machine() -> dict[str, Any]:
     """Where the table was made (timings depend on it)."""
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     try:
         load = list(os.getloadavg())
     except OSError:  # pragma: no cover - not on Linux
