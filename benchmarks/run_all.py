@@ -120,7 +120,7 @@ def step_section(d: dict[str, Any]) -> list[str]:
             f"Pinocchio {f(r['floor_us'])} + field {f(r['field_us'])} "
             f"({100 * r['field_us'] / med:.0f} %) + estimator {f(r['estimator_us'])} + "
             f"controller glue {f(r['rest_us'])} us.")
-    out += ["", STEP_NOTES.strip(), "", "### Why the targets are not met", ""]
+    out += ["", STEP_NOTES.strip(), "", "### Where the step targets stand", ""]
     targets = {"paper_2link": 10.0, "panda": 15.0}
     for r in main:
         base = r["robot"].split(" ")[0]
@@ -154,7 +154,13 @@ robot tests pass unchanged):
   (omega_d*' = r + J^T G (Jv ydot_d - Jdot omega_d - J r - lambda2' u), r = Jdot^T u, using
   J^T u = omega_d): 10 small NumPy calls instead of ~16, no closure per step.
 - Planar two-joint arms (n = m = 2, RNEA, analytic) take a scalar path: every 2 x 2 product
-  written out in plain floats; only Pinocchio, the field and the estimator see arrays.
+  written out in plain floats; the workspace hands Pinocchio's results over as lists
+  (`kinematics_lists`, `jacobian_dot_list`), the field and the filter take and return floats
+  where they offer it (`_eval_floats`, `_update_floats`; others fall back to their array
+  calls), the bound methods and gains are looked up once per `reset`, and each output array is
+  built once.
+- `Field._check_y` tests finiteness with `math.isfinite(sum(y.tolist()))` (~0.4 us) instead of
+  `np.isfinite(y).all()` (~2-3 us).
 - The filter keeps its state as Python floats (one list pass for the implicit Newton solve);
   the torque is assembled in place; finiteness checks are `math.isfinite(sum(x.tolist()))`
   (~0.4 us) instead of `ndarray.sum()` / `np.isfinite(x).all()` (~1.5-3 us); no defensive
@@ -163,21 +169,18 @@ robot tests pass unchanged):
 """
 
 
-STEP_WHY = """The rest is interpreter work, not arithmetic. In the scalar 2 x 2 path it is ~25
-Python-level calls and conversions (the workspace and estimator calls, 4 `tolist` and 3
-`np.array` of 2 numbers, the `StepOutput` tuple, the input and output checks) at 0.1-0.5 us
-each; the 2 x 2 arithmetic itself is ~100 float operations (~2 us). In the general path it is
-~25 NumPy calls on 3- to 7-element arrays (matrix-vector products, the torque assembly,
-slicing) at 0.5-1 us each, the NumPy dispatch cost, not the flops. The estimator is the
-implicit filter's per-joint safeguarded Newton solve in Python (~0.7 us per joint). The field
-classes (`pvfc/fields/*`, another module) spend most of their time in input checks and array
-construction: `Field._check_y` calls `np.isfinite(y).all()` (~2-3 us, about 40 % of
-`paper_circle.velocity_and_jacobian`), and the two results are built with `np.array` (~1 us);
-`circle3d._eval` is ~2/3 scalar Python (two implicit surfaces with gradients and Hessians);
-`pose` adds an SO(3) log, its left-Jacobian inverse and its own arrays on top of `circle3d`.
-Meeting 10 us (paper arm) and 15 us (panda) in this design needs the field under ~2-3 us and
-the control law compiled (a C++/Numba kernel for resolve + acceleration + torque): a Python
-step cannot issue its ~25 calls in less than ~8-10 us."""
+STEP_WHY = """The rest is interpreter work, not arithmetic. In the scalar 2 x 2 path it is about
+20 Python-level calls and conversions (the workspace, field and estimator calls, list/array
+conversions, the `StepOutput` tuple, the input and output checks) at 0.1-0.5 us each; the 2 x 2
+arithmetic itself is ~100 float operations (~2 us). The paper arm meets its 10 us target by a
+small margin (repeated runs on this shared machine gave 9.8-10.3 us). In the general path the
+rest is ~25 NumPy calls on 3- to 7-element arrays (matrix-vector products, the torque
+assembly, slicing) at 0.5-1 us each: the NumPy dispatch cost, not the flops. The estimator is the
+implicit filter's per-joint safeguarded Newton solve in Python (~0.7 us per joint).
+`circle3d._eval` (the Panda's field) is scalar Python over two implicit surfaces with gradients
+and Hessians (~10 us); `pose` adds an SO(3) log and its left-Jacobian inverse. For the Panda,
+Pinocchio + field + filter alone exceed 15 us: meeting that target needs the field and the
+control law compiled (a C++/Numba kernel for resolve + acceleration + torque)."""
 
 
 def scaling_section(d: dict[str, Any]) -> list[str]:

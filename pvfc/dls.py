@@ -167,9 +167,14 @@ def gram2_scalar(
     """
     mean = 0.5 * (a + c)
     rad = math.hypot(0.5 * (a - c), b)
-    s2 = max(mean - rad, 0.0)
+    s2 = mean - rad
+    if s2 < 0.0:  # max(mean - rad, 0.0) without the builtin call
+        s2 = 0.0
     sigma = math.sqrt(s2)
-    lam2, coef = _schedule(s2, sigma, a + c, eps, lam_max)
+    if sigma >= eps > 0.0:  # undamped, the common case: what _schedule returns, inlined
+        lam2 = coef = 0.0
+    else:
+        lam2, coef = _schedule(s2, sigma, a + c, eps, lam_max)
     a2, c2 = a + lam2, c + lam2
     det = a2 * c2 - b * b
     u1 = u2 = 0.0

@@ -39,9 +39,10 @@ from typing import ClassVar, Literal
 import numpy as np
 
 from pvfc.estimators.base import Estimator, positive_gain
-from pvfc.exceptions import ConfigError
+from pvfc.exceptions import ConfigError, NotResetError
 
 Discretization = Literal["euler", "implicit"]
+_tanh = math.tanh
 
 
 class PositionFilter(Estimator):
@@ -97,58 +98,61 @@ class PositionFilter(Estimator):
     def _update(
         self, q: np.ndarray, omega_d: np.ndarray, dt: float, qdot: np.ndarray | None
     ) -> np.ndarray:
+        return np.array(self._update_floats(q.tolist(), omega_d.tolist(), dt))
+
+    def _update_floats(self, ql: list[float], wl: list[float], dt: float) -> list[float]:
+        """:meth:`update` on plain Python lists: q_k [rad] and omega_d,k [rad/s] in, xi out.
+
+        The one implementation of the discrete update (``update`` converts and calls it); the
+        scalar controller step calls it directly. Returns xi_k as a list of floats [rad/s] (the
+        filter's own state list: do not modify it).
+
+        Raises:
+            NotResetError: :meth:`reset` was not called first.
+        """
+        if not self._ready:
+            raise NotResetError(f"estimator '{self.name}': call reset(q0, omega_d0) before update")
         # omega_d,k is known when the k-th measurement arrives (it is computed from q_k): the
         # update over [t_{k-1}, t_k] uses it (see the module docstring)
-        self._wd = omega_d.tolist()
+        self._wd = wl
         if dt > 0.0:
-            ql = q.tolist()
             if self.discretization == "euler":
                 # x_k = x_{k-1} + T (tanh xi_{k-1} - omega_d,k), xi_k = -A (x_k + q_k)
                 tanh = math.tanh
                 self._xi = [
                     z - a * (dt * (tanh(z) - w) + (qk - qp))
-                    for z, a, w, qk, qp in zip(
-                        self._xi, self._a, self._wd, ql, self._q, strict=True
-                    )
+                    for z, a, w, qk, qp in zip(self._xi, self._a, wl, ql, self._q, strict=True)
                 ]
             else:
                 if dt != self._dt:
                     self._dt = dt
                     self._c = [a * dt for a in self._a]
-                self._xi = self._solve_implicit(ql, dt)
+                if self.n == 2:  # the paper's arm: _solve_implicit unrolled, one call less
+                    (z1, z2), (a1, a2), (c1, c2) = self._xi, self._a, self._c
+                    (w1, w2), (q1, q2), (p1, p2) = wl, ql, self._q
+                    tol = self.newton_tol
+                    self._xi = [
+                        _implicit_root(z1, z1 + a1 * (dt * w1 - (q1 - p1)), c1, tol),
+                        _implicit_root(z2, z2 + a2 * (dt * w2 - (q2 - p2)), c2, tol),
+                    ]
+                else:
+                    self._xi = self._solve_implicit(ql, dt)
             self._q = ql
-        return np.array(self._xi)
+        return self._xi
 
     def _solve_implicit(self, ql: list[float], dt: float) -> list[float]:
-        """Solve z + c tanh(z) = b per joint (c = a T > 0) by safeguarded Newton.
+        """Solve z + c tanh(z) = b per joint (c = a T > 0) by :func:`_implicit_root`.
 
-        b = xi_{k-1} + a (T omega_d,k - (q_k - q_{k-1})) is formed per joint in the same pass. The
-        root lies between b/(1 + c) and b (tanh(z)/z is in (0, 1]). The first iterate is the
-        solution of the equation linearised at the previous xi, which in steady operation is
-        already within rounding of the root, so one or two corrections suffice. Scalar math:
-        for the handful of joints of an arm it is several times faster than NumPy here.
+        b = xi_{k-1} + a (T omega_d,k - (q_k - q_{k-1})) per joint; the previous xi is the
+        Newton start. Scalar math: for the handful of joints of an arm it is several times
+        faster than NumPy here.
         """
-        out = []
-        tanh = math.tanh
         tol = self.newton_tol
         state = zip(self._xi, self._a, self._c, self._wd, ql, self._q, strict=True)
-        for z, a, ci, w, qk, qp in state:
-            bi = z + a * (dt * w - (qk - qp))
-            lo, hi = bi / (1.0 + ci), bi
-            if lo > hi:
-                lo, hi = hi, lo
-            t = tanh(z)
-            s = 1.0 - t * t
-            z = (bi - ci * (t - s * z)) / (1.0 + ci * s)
-            for _ in range(60):
-                z = lo if z < lo else hi if z > hi else z
-                t = tanh(z)
-                dz = (z + ci * t - bi) / (1.0 + ci * (1.0 - t * t))
-                z -= dz
-                if abs(dz) <= tol * (1.0 + abs(z)):
-                    break
-            out.append(lo if z < lo else hi if z > hi else z)
-        return out
+        return [
+            _implicit_root(z, z + a * (dt * w - (qk - qp)), ci, tol)
+            for z, a, ci, w, qk, qp in state
+        ]
 
     # ----- continuous -----------------------------------------------------------------------
     def initial_state(
@@ -167,3 +171,32 @@ class PositionFilter(Estimator):
     ) -> np.ndarray:
         """x' = tanh(xi) - omega_d, eq. (23)."""
         return np.tanh(xi) - omega_d
+
+
+def _implicit_root(z: float, b: float, c: float, tol: float) -> float:
+    """The root of z + c tanh(z) = b (c > 0) by safeguarded Newton from the start z.
+
+    The root lies between b/(1 + c) and b (tanh(z)/z is in (0, 1]). The first iterate is the
+    solution of the equation linearised at the start (the previous xi), which in steady
+    operation is already within rounding of the root, so one or two corrections suffice;
+    each iterate is clamped to the bracket. Stops when the last correction is below
+    ``tol (1 + |z|)`` (quadratic convergence: the error is then ~ its square), at most 60.
+    """
+    lo = b / (1.0 + c)
+    if lo > b:
+        lo, hi = b, lo
+    else:
+        hi = b
+    t = _tanh(z)
+    s = 1.0 - t * t
+    z = (b - c * (t - s * z)) / (1.0 + c * s)
+    left = 60  # iteration cap (a while loop: cheaper than a range)
+    while left:
+        left -= 1
+        z = lo if z < lo else hi if z > hi else z
+        t = _tanh(z)
+        dz = (z + c * t - b) / (1.0 + c * (1.0 - t * t))
+        z -= dz
+        if abs(dz) <= tol * (1.0 + abs(z)):
+            break
+    return lo if z < lo else hi if z > hi else z

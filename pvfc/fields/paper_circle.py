@@ -13,6 +13,8 @@ from pvfc.fields.registry import register
 
 __all__ = ["PaperCircleField"]
 
+_sqrt, _exp = math.sqrt, math.exp  # global names for the hot _eval_floats
+
 
 @register("paper_circle")
 class PaperCircleField(EvaluatedField):
@@ -68,6 +70,10 @@ class PaperCircleField(EvaluatedField):
         self._C = check_float(t, "C", C, unit="m^-2", nonnegative=True)
         self._eps = check_float(t, "eps", eps, unit="m^3", positive=True)
         self._sigma = check_direction(t, "direction", direction)
+        # the parameters in one tuple: one attribute lookup in the hot _eval_floats
+        self._consts = (
+            self._yc1, self._yc2, self._r0, self._k0, self._v0, self._C, self._eps, self._sigma
+        )
         super().__init__(
             dim=2,
             nominal_speed=self._v0,
@@ -86,30 +92,52 @@ class PaperCircleField(EvaluatedField):
     # ------------------------------------------------------------------ evaluation
     def _eval(self, y: Any, want_jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
         y1, y2 = self._check_y(y).tolist()
-        e1 = y1 - self._yc1
-        e2 = y2 - self._yc2
+        r = self._eval_floats(y1, y2, want_jac)
+        if not want_jac:
+            return np.array(r), None
+        v1, v2, j11, j12, j21, j22 = r
+        return np.array((v1, v2)), np.array(((j11, j12), (j21, j22)))
+
+    def _eval_floats(self, y1: float, y2: float, want_jac: bool = True) -> tuple[float, ...]:
+        """The evaluation of :meth:`_eval` on plain floats, unchecked (y must be finite).
+
+        The scalar controller step (``VelocityFieldController._step2``) calls it directly with
+        the task position it got from Pinocchio, saving the array round trips of the public
+        methods (which check y, then call this).
+
+        Returns:
+            ``(v1, v2)`` [m/s], then, if ``want_jac``, ``j11, j12, j21, j22`` of dv/dy [1/s]
+            (row-major).
+
+        Raises:
+            FieldDomainError: y within 1e-9 r0 of the centre.
+        """
+        yc1, yc2, r0, k0, v0, C, eps, sg = self._consts
+        e1 = y1 - yc1
+        e2 = y2 - yc2
         r2 = e1 * e1 + e2 * e2
-        rr = math.sqrt(r2)
-        if rr <= 1e-9 * self._r0:
+        rr = _sqrt(r2)
+        if rr <= 1e-9 * r0:
             raise FieldDomainError(
                 f"field 'paper_circle' is undefined at the circle's centre "
-                f"({self._yc1}, {self._yc2}) m, where grad f = 0; got y = ({y1}, {y2})"
+                f"({yc1}, {yc2}) m, where grad f = 0; got y = ({y1}, {y2})"
             )
         g = 2.0 * rr  # ||grad f||
         gx, gy = 2.0 * e1, 2.0 * e2  # grad f
-        f = r2 - self._r0 * self._r0
+        f = r2 - r0 * r0
         s = 1.0 if f >= 0.0 else -1.0  # d|f|/df (one-sided from outside on the circle)
         af = s * f
-        den = af * g + self._eps
-        k = self._k0 / den
-        ex = math.exp(-self._C * af)
-        c = self._v0 * ex / g
-        sg = self._sigma
+        den = af * g + eps
+        k = k0 / den
+        ex = _exp(-C * af)
+        c = v0 * ex / g
         # v = -k f grad f + sigma c [-df/dy2, df/dy1]
         kf = k * f
-        v = np.array([-kf * gx - sg * c * gy, -kf * gy + sg * c * gx])
+        sc = sg * c
+        v1 = -kf * gx - sc * gy
+        v2 = -kf * gy + sc * gx
         if not want_jac:
-            return v, None
+            return v1, v2
         # gradients of the scalar factors
         dgx, dgy = gx / rr, gy / rr  # d||grad f||/dy = 2 e / |e|
         # dk = -k0/den^2 (g s grad f + |f| dg)
@@ -117,22 +145,20 @@ class PaperCircleField(EvaluatedField):
         dkx = kd * (g * s * gx + af * dgx)
         dky = kd * (g * s * gy + af * dgy)
         # dc = c (-C s grad f - dg / g)
-        dcx = c * (-self._C * s * gx - dgx / g)
-        dcy = c * (-self._C * s * gy - dgy / g)
+        dcx = c * (-C * s * gx - dgx / g)
+        dcy = c * (-C * s * gy - dgy / g)
         # d(-k f grad f) = -(grad f (f dk + k grad f)^T + k f 2 I)
         ax = f * dkx + k * gx
         ay = f * dky + k * gy
-        j11 = -(gx * ax + 2.0 * kf)
-        j12 = -(gx * ay)
-        j21 = -(gy * ax)
-        j22 = -(gy * ay + 2.0 * kf)
-        # d(sigma c J grad f) = sigma (J grad f dc^T + c J 2 I), J grad f = (-gy, gx)
-        j11 += sg * (-gy * dcx)
-        j12 += sg * (-gy * dcy - 2.0 * c)
-        j21 += sg * (gx * dcx + 2.0 * c)
-        j22 += sg * (gx * dcy)
-        return v, np.array([[j11, j12], [j21, j22]])
-
+        # + d(sigma c J grad f) = sigma (J grad f dc^T + c J 2 I), J grad f = (-gy, gx)
+        return (
+            v1,
+            v2,
+            -(gx * ax + 2.0 * kf) + sg * (-gy * dcx),
+            -(gx * ay) + sg * (-gy * dcy - 2.0 * c),
+            -(gy * ax) + sg * (gx * dcx + 2.0 * c),
+            -(gy * ay + 2.0 * kf) + sg * (gx * dcy),
+        )
 
     # ------------------------------------------------------------------ geometry
     def distance(self, y: Any) -> float:

@@ -594,6 +594,41 @@ class Workspace:
             y[:] = oMf.translation[self._sel]
         return y, J6[self._sel]
 
+    def kinematics_lists(self, q: np.ndarray) -> tuple[list[float], list[list[float]]]:
+        """:meth:`kinematics` with y and J returned as plain Python lists (scalar hot paths).
+
+        The same Pinocchio calls and the same stored q as :meth:`kinematics`, for callers that
+        do their algebra in plain floats (:meth:`pvfc.controller.VelocityFieldController
+        ._step2`): it saves the array round trips. The internal y buffer is not written.
+
+        Returns:
+            ``(y, J)``: y = h(q) as a list of ny floats, J(q) as m rows of n floats (world
+            frame, LOCAL_WORLD_ALIGNED rows), both fresh lists.
+        """
+        if self._identity:  # a fresh copy is ~2x cheaper than the in-place qp[:] = q
+            self._qp = qp = q.copy()
+        else:
+            qp = self._qp
+            self._cmap.to_config(q, out=qp)
+        model, data, fid = self._model, self._data, self._fid
+        J6 = pin.computeFrameJacobian(model, data, qp, fid, _LWA)
+        self._oMf = oMf = pin.updateFramePlacement(model, data, fid)
+        if self._n1:  # pinocchio returns a 1-D array when n = 1
+            J6 = J6.reshape(6, 1)
+        if self._pose:
+            y = oMf.translation.tolist() + oMf.rotation.reshape(-1).tolist()
+        else:
+            y = oMf.translation[self._sel].tolist()
+        return y, J6[self._sel].tolist()
+
+    def jacobian_dot_list(self, w: np.ndarray) -> list[list[float]]:
+        """:meth:`jacobian_dot` as m rows of n floats (for q' = w [rad/s]), a fresh list."""
+        pin.computeJointJacobiansTimeVariation(self._model, self._data, self._qp, w)
+        Jd6 = pin.getFrameJacobianTimeVariation(self._model, self._data, self._fid, _LWA)
+        if self._n1:
+            Jd6 = Jd6.reshape(6, 1)
+        return Jd6[self._sel].tolist()
+
     def ee_position(self) -> np.ndarray:
         """World position (3,) [m] of the end-effector frame at the last :meth:`kinematics` q.
 
