@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from pvfc._atomic import atomic_open
 from pvfc.config import Scenario
 from pvfc.exceptions import ConfigError, FieldError, PvfcError
 from pvfc.result import Result
@@ -224,18 +225,6 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
     return summary
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; outputs are ordinary files
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_timeseries(result: Result, folder: Path, csv: bool = True) -> list[Path]:
     """Write the time series as ``trajectory.csv`` (+ ``trajectory.npz`` when large)."""
     cols: list[str] = []
@@ -297,7 +286,8 @@ def write_outputs(setup: Setup, result: Result, out_dir: str | Path) -> tuple[di
             write_animation(result, setup.robot, setup.field, path, fps=opts.animation_fps)
             made.append(path)
         summary["files"] = sorted([p.name for p in made] + ["summary.json"])
-        _atomic_write_text(stage / "summary.json", json.dumps(summary, indent=2) + "\n")
+        with atomic_open(stage / "summary.json") as fh:
+            fh.write(json.dumps(summary, indent=2) + "\n")
         for name in OUTPUT_FILES:  # drop stale outputs of an earlier run
             if not (stage / name).exists():
                 (out / name).unlink(missing_ok=True)

@@ -92,7 +92,6 @@ import os
 import re
 import socket
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -102,6 +101,7 @@ from typing import Any
 
 import yaml
 
+from pvfc._atomic import atomic_open
 from pvfc.config import set_key
 from pvfc.exceptions import ConfigError, DivergenceError, PvfcError, SweepError
 
@@ -652,30 +652,16 @@ def _compact(path: Path) -> None:
         return
     last = {cid: i for i, cid in enumerate(ids)}
     keep = [f for i, f in enumerate(good) if last[f[0]] == i]
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            w = csv.writer(fh, lineterminator="\n")
-            w.writerow(header)
-            w.writerows(keep)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path, newline="", fsync=True) as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(header)
+        w.writerows(keep)
 
 
 def _atomic_json(path: Path, data: Mapping[str, Any]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=2)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path) as fh:
+        json.dump(data, fh, indent=2)
+        fh.write("\n")
 
 
 def _check_manifest(out: Path, manifest: dict[str, Any], resuming: bool) -> None:

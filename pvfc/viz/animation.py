@@ -43,13 +43,13 @@ import json
 import math
 import os
 import struct
-import tempfile
 import uuid
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pvfc._atomic import atomic_open
 from pvfc.exceptions import PvfcError, VizError
 from pvfc.viz._data import (
     POSITION_AXES,
@@ -1126,16 +1126,7 @@ def _write_atomic(target: Path, data: bytes) -> None:
     """Write ``data`` to ``target`` through a temporary file in the same folder."""
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    except OSError as exc:
-        raise VizError(f"cannot write the animation {target}: {exc}") from exc
-    try:
-        with os.fdopen(fd, "wb") as fh:
+        with atomic_open(target, "wb") as fh:
             fh.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; a page is meant to be shared
-        os.replace(tmp, target)
     except OSError as exc:
         raise VizError(f"cannot write the animation {target}: {exc}") from exc
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)

@@ -25,13 +25,13 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pvfc._atomic import atomic_open
 from pvfc.exceptions import VizError
 from pvfc.viz._data import (
     as_2d,
@@ -432,19 +432,10 @@ def _save_atomic(fig: Figure, target: Path, dpi: int) -> None:
     """Write the PNG through a temporary file in the same folder and ``os.replace``."""
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".png", dir=target.parent)
-    except OSError as exc:
-        raise VizError(f"cannot write the plot {target}: {exc}") from exc
-    try:
-        with os.fdopen(fd, "wb") as fh:
+        with atomic_open(target, "wb") as fh:
             fig.savefig(fh, format="png", dpi=dpi)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files
-        os.replace(tmp, target)
     except OSError as exc:
         raise VizError(f"cannot write the plot {target}: {exc}") from exc
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _title(text: str, result: Any) -> str:
