@@ -116,15 +116,12 @@ def run_loop(cells) -> dict:
 
 
 def run_engine(grid, base, n_workers: int, warm_cell) -> dict:
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
-    from pvfc.sweep import LOOPBACK_HTTP, read_results, run_cell, run_sweep
+    from pvfc.sweep import local_cluster, read_results, run_cell, run_sweep
 
     t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None,
-                           scheduler_kwargs=LOOPBACK_HTTP)
-    try:
+    with local_cluster(n_workers) as cluster:  # the cluster `pvfc sweep` itself starts
         client = Client(cluster)
         try:
             client.run(run_cell, warm_cell)  # every worker: imports and a first run
@@ -137,8 +134,6 @@ def run_engine(grid, base, n_workers: int, warm_cell) -> dict:
                 rows = read_results(Path(tmp) / "results.csv")
         finally:
             client.close()
-    finally:
-        cluster.close()
     if report.counts["ok"] != report.counts["total"]:
         raise SystemExit(f"bench: {n_workers} worker(s): {report.counts}")
     return {"wall": wall, "startup": startup, "workers": n_workers,

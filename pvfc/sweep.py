@@ -692,7 +692,7 @@ def default_workers() -> int:
 @contextlib.contextmanager
 def _client(scheduler: str | None, n_workers: int):
     """Yield a Dask client on ``scheduler``, or on a local loopback cluster closed on exit."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if scheduler is not None:
         try:
@@ -706,7 +706,19 @@ def _client(scheduler: str | None, n_workers: int):
         finally:
             client.close()
         return
+    with local_cluster(n_workers) as cluster:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+
+
+@contextlib.contextmanager
+def local_cluster(n_workers: int):
+    """Yield the sweep's local Dask cluster (loopback, one thread per worker); closed on exit."""
     import dask
+    from distributed import LocalCluster
 
     # The worker's statistical profiler samples the running task's stack every 10 ms from a
     # second thread, competing with the simulation for the GIL; the sweep has no dashboard to
@@ -716,11 +728,7 @@ def _client(scheduler: str | None, n_workers: int):
                                host="127.0.0.1", dashboard_address=None,
                                scheduler_kwargs=LOOPBACK_HTTP)
     try:
-        client = Client(cluster)
-        try:
-            yield client
-        finally:
-            client.close()
+        yield cluster
     finally:
         cluster.close()
 
