@@ -46,6 +46,13 @@ class FloatingBaseError(RobotError):
     """The model has a floating base; pvfc controls fixed-base arms only."""
 
 
+class UncontrollableModelError(RobotError):
+    """The model fails the controllable-model check (massless link, unphysical inertia, M singular).
+
+    See :func:`pvfc.robot.checks.check_controllable` and ``shared/DESIGN.md``.
+    """
+
+
 class TaskSpecError(RobotError):
     """Task coordinates that do not exist or do not fit the robot (axes, dimension)."""
 

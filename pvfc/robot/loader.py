@@ -23,6 +23,7 @@ from pvfc.exceptions import (
     URDFParseError,
 )
 from pvfc.robot.catalog import CatalogEntry, catalog_names, get_entry
+from pvfc.robot.checks import check_controllable
 from pvfc.robot.model import ConfigMap, Robot
 from pvfc.robot.task import POSITION_AXES, TaskSpec, parse_task
 from pvfc.robot.urdf import UrdfInfo, check_package_dirs, read_urdf
@@ -195,6 +196,9 @@ def load_robot(
             f"q_ref[{i}] (joint {joint_names[i]!r}) = {qr[i]:.6g} rad is outside its limits "
             f"[{lower[i]:.6g}, {upper[i]:.6g}]; give a reference posture within the limits"
         )
+
+    # -- the controllable-model check (DESIGN.md): valid bodies, M(q_ref) positive definite --
+    check_controllable(model, ConfigMap(model, label).to_config(qr), label=label)
 
     # -- task --------------------------------------------------------------------------------
     if task is None:

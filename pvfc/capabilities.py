@@ -1,0 +1,102 @@
+"""Declared capabilities of plug-ins: how the runner and the controller choose a path.
+
+A plug-in class (a field, an estimator, a plant) lists what it supports in the class attribute
+``capabilities`` (a ``frozenset`` of the names below). Code that has a special path asks this
+module, never ``hasattr`` or ``isinstance``:
+
+* :func:`supports` -- does the object declare the capability (e.g. an estimator's continuous-time
+  form, which ``simulation.mode: continuous`` needs)?
+* :func:`fast_entry` -- the object's fast entry point for a declared *kernel* capability, or
+  ``None`` when a subclass overrides one of the evaluations the kernel stands for without
+  declaring the capability again itself. Such a subclass then takes the general path, so the
+  kernel never silently bypasses the user's override.
+
+The contract is in ``shared/DESIGN.md`` ("Capabilities, not type checks").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from typing import Any
+
+__all__ = [
+    "CONTINUOUS",
+    "FLOATS2",
+    "KERNEL",
+    "declaring_class",
+    "fast_entry",
+    "supports",
+]
+
+#: An estimator with a continuous-time form (``initial_state``, ``xi``, ``derivative``), so it
+#: can run in ``simulation.mode: continuous``. A field or plant never needs it.
+CONTINUOUS = "continuous"
+#: A plain-float evaluation for n = m = 2 (the controller's 2 x 2 path): a field's
+#: ``_eval_floats(y1, y2, want_jac)`` or an estimator's ``_update_floats(q, omega_d, dt)``.
+FLOATS2 = "floats2"
+#: A compiled (Numba) kernel that evaluates the same as the class's NumPy methods.
+KERNEL = "kernel"
+
+
+def _caps(cls: type) -> frozenset[str]:
+    return frozenset(getattr(cls, "capabilities", frozenset()))
+
+
+def supports(obj: Any, capability: str) -> bool:
+    """True if ``obj`` (an instance or a class) declares ``capability``.
+
+    Args:
+        obj: a field, estimator or plant, or its class.
+        capability: one of the module's capability names.
+    """
+    cls = obj if isinstance(obj, type) else type(obj)
+    return capability in _caps(cls)
+
+
+def declaring_class(cls: type, capability: str) -> type | None:
+    """The most derived class in ``cls``'s MRO whose own body declares ``capability``."""
+    for klass in cls.__mro__:
+        own = klass.__dict__.get("capabilities")
+        if own is not None and capability in own:
+            return klass
+    return None
+
+
+def _owner(cls: type, name: str) -> type | None:
+    for klass in cls.__mro__:
+        if name in klass.__dict__:
+            return klass
+    return None
+
+
+def fast_entry(
+    obj: Any, capability: str, entry: str, evaluations: Iterable[str]
+) -> Callable[..., Any] | None:
+    """The bound fast entry ``entry`` of ``obj`` if it may stand for ``evaluations``, else None.
+
+    It is returned only when ``type(obj)`` declares ``capability`` and no class *below* the one
+    that declares it (re)defines any of ``evaluations`` (for a field: ``velocity``,
+    ``jacobian``, ...; for an estimator: ``update``). A subclass that overrides an evaluation
+    must declare the capability in its own class body (and provide a matching ``entry``) to
+    keep the fast path.
+
+    Args:
+        obj: the plug-in instance.
+        capability: the kernel capability (e.g. :data:`FLOATS2`).
+        entry: the name of the fast method (e.g. ``"_eval_floats"``).
+        evaluations: names of the public methods the fast method is equivalent to.
+    """
+    cls = type(obj)
+    if capability not in _caps(cls):
+        return None
+    decl = declaring_class(cls, capability)
+    if decl is None:
+        return None
+    mro = cls.__mro__
+    below = set(mro[: mro.index(decl)])
+    for name in (*evaluations, entry):
+        owner = _owner(cls, name)
+        if owner is None or (owner in below and name != entry):
+            return None
+    fn = getattr(obj, entry, None)
+    return fn if callable(fn) else None
