@@ -39,6 +39,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
+from pvfc.capabilities import FLOATS2, fast_entry
 from pvfc.dls import DEFAULT_DAMPING, Damping, damped_gram, gram2_scalar
 from pvfc.estimators import Estimator, positive_gain
 from pvfc.exceptions import (
@@ -57,6 +58,10 @@ JdotPinv = Literal["analytic", "finite_difference"]
 #: step along omega_d for the finite-difference J^+ derivative [rad]; ~cbrt(machine eps), the
 #: optimum of truncation O(delta^2) against rounding O(eps/delta) for central differences.
 FD_STEP = 6e-6
+#: the public evaluations a field's ``floats2`` entry ``_eval_floats`` stands for
+FIELD_EVALUATIONS = ("velocity", "jacobian", "velocity_and_jacobian", "_eval")
+#: the evaluations an estimator's ``floats2`` entry ``_update_floats`` stands for
+ESTIMATOR_EVALUATIONS = ("update", "_update")
 
 
 class KinematicState(NamedTuple):
@@ -431,15 +436,18 @@ class VelocityFieldController:
         Bound methods, and plain-float copies of the gains (K_v, F_v, the torque limits, the
         damping schedule): one attribute lookup per step instead of a dozen. Taken at
         :meth:`reset`, so options changed between runs are picked up. The field's
-        ``_eval_floats`` and the estimator's ``_update_floats`` are private float entries (e.g.
+        ``_eval_floats`` and the estimator's ``_update_floats`` are the float entries of the
+        declared ``floats2`` capability (:func:`pvfc.capabilities.fast_entry`; e.g.
         :class:`pvfc.fields.PaperCircleField`, :class:`pvfc.estimators.PositionFilter`); other
-        fields and estimators (``None`` here) go through their public array methods.
+        fields and estimators, and subclasses that override an evaluation without declaring the
+        capability themselves (``None`` here), go through their public array methods.
         """
         ws, est, lim = self._ws, self.estimator, self.torque_limit
         self._fast2 = (
             ws.kinematics_lists,
-            getattr(self.field, "_eval_floats", None),
-            None if getattr(est, "needs_velocity", False) else getattr(est, "_update_floats", None),
+            fast_entry(self.field, FLOATS2, "_eval_floats", FIELD_EVALUATIONS),
+            None if getattr(est, "needs_velocity", False)
+            else fast_entry(est, FLOATS2, "_update_floats", ESTIMATOR_EVALUATIONS),
             ws.jacobian_dot_list,
             ws.rnea,
             float(self.damping[0]),

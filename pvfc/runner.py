@@ -121,6 +121,8 @@ def build(scn: Scenario) -> Setup:
     if e.type == "filter":
         est_spec["discretization"] = e.discretization
     estimator = estimators.make(est_spec, n)
+    if scn.simulation.mode == "continuous":
+        estimators.check_continuous(estimator)
     controller = VelocityFieldController(
         robot, field, estimator, c.Kv,
         damping=Damping(c.damping.epsilon, c.damping.lambda_max),

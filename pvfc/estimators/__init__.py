@@ -10,6 +10,7 @@ import difflib
 from collections.abc import Mapping
 from typing import Any
 
+from pvfc.capabilities import CONTINUOUS, supports
 from pvfc.estimators.base import Estimator, positive_gain
 from pvfc.estimators.filter import PositionFilter
 from pvfc.estimators.simple import BackwardDifference, DirtyDerivative, MeasuredVelocity
@@ -56,6 +57,26 @@ def make(spec: Mapping[str, Any], n: int) -> Estimator:
     return ESTIMATORS[kind](n, **params)
 
 
+def check_continuous(estimator: Estimator) -> None:
+    """Refuse an estimator without a continuous-time form for ``simulation.mode: continuous``.
+
+    Decided by the declared ``"continuous"`` capability (:mod:`pvfc.capabilities`), so a new
+    estimator takes part by declaring it.
+
+    Raises:
+        ConfigError: the estimator does not declare the capability (the message names the
+            estimators that do).
+    """
+    if supports(estimator, CONTINUOUS):
+        return
+    valid = [name for name, cls in ESTIMATORS.items() if supports(cls, CONTINUOUS)]
+    raise ConfigError(
+        f"simulation.mode: 'continuous' needs an estimator with a continuous-time form, and "
+        f"estimator.type {estimator.name!r} has none; valid in continuous mode: "
+        f"{', '.join(valid)} (or set simulation.mode: sampled)"
+    )
+
+
 __all__ = [
     "ESTIMATORS",
     "BackwardDifference",
@@ -63,6 +84,7 @@ __all__ = [
     "Estimator",
     "MeasuredVelocity",
     "PositionFilter",
+    "check_continuous",
     "make",
     "positive_gain",
 ]

@@ -67,10 +67,15 @@ class Estimator(abc.ABC):
         needs_velocity: True only for the ideal reference that reads measured joint velocities;
             every other estimator uses positions only.
         state_size: length of the continuous-time state (0 if the estimator is memoryless).
+        capabilities: what the class declares (:mod:`pvfc.capabilities`): ``"continuous"``
+            when it implements the continuous-time form (:meth:`initial_state`, :meth:`xi`,
+            :meth:`derivative`), which ``simulation.mode: continuous`` needs; ``"floats2"``
+            when it has the plain-float entry ``_update_floats`` of the 2 x 2 controller step.
     """
 
     name: ClassVar[str] = ""
     needs_velocity: ClassVar[bool] = False
+    capabilities: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(self, n: int) -> None:
         if int(n) < 1:
@@ -103,7 +108,6 @@ class Estimator(abc.ABC):
         qdot0 = np.zeros(self.n) if qdot0 is None else np.asarray(qdot0, dtype=float)
         self._reset(np.asarray(q0, dtype=float), np.asarray(omega_d0, dtype=float), qdot0)
         self._ready = True
-        self._first = True
 
     def update(
         self, q: np.ndarray, omega_d: np.ndarray, dt: float, qdot: np.ndarray | None = None
@@ -144,7 +148,9 @@ class Estimator(abc.ABC):
     def xi(self, s: np.ndarray, q: np.ndarray, omega_d: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """Continuous-time output xi = omega_d - vartheta for state s at positions q.
 
-        ``qdot`` (the true velocity) is read only by estimators with ``needs_velocity``.
+        ``qdot`` (the true velocity) is read only by estimators with ``needs_velocity``. Only
+        estimators that declare the ``"continuous"`` capability implement it; the runner
+        refuses ``simulation.mode: continuous`` for the others before a run starts.
         """
         raise NotImplementedError(f"estimator '{self.name}' has no continuous-time form")
 

@@ -38,6 +38,7 @@ from typing import ClassVar, Literal
 
 import numpy as np
 
+from pvfc.capabilities import CONTINUOUS, FLOATS2
 from pvfc.estimators.base import Estimator, positive_gain
 from pvfc.exceptions import ConfigError, NotResetError
 
@@ -58,6 +59,7 @@ class PositionFilter(Estimator):
     """
 
     name: ClassVar[str] = "filter"
+    capabilities: ClassVar[frozenset[str]] = frozenset({CONTINUOUS, FLOATS2})
 
     def __init__(
         self,

@@ -19,6 +19,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from pvfc.capabilities import CONTINUOUS
 from pvfc.estimators.base import Estimator, positive_gain
 from pvfc.exceptions import ConfigError, NonFiniteInputError
 
@@ -28,6 +29,7 @@ class MeasuredVelocity(Estimator):
 
     name: ClassVar[str] = "velocity"
     needs_velocity: ClassVar[bool] = True
+    capabilities: ClassVar[frozenset[str]] = frozenset({CONTINUOUS})
 
     def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:
         pass
@@ -53,7 +55,7 @@ class MeasuredVelocity(Estimator):
 
 
 class BackwardDifference(Estimator):
-    """vartheta_k = (q_k - q_{k-1}) / T (discrete only)."""
+    """vartheta_k = (q_k - q_{k-1}) / T (discrete only: no ``"continuous"`` capability)."""
 
     name: ClassVar[str] = "difference"
 
@@ -79,6 +81,7 @@ class DirtyDerivative(Estimator):
     """
 
     name: ClassVar[str] = "dirty_derivative"
+    capabilities: ClassVar[frozenset[str]] = frozenset({CONTINUOUS})
 
     def __init__(self, n: int, A: float | np.ndarray = 1000.0) -> None:
         super().__init__(n)

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
+from pvfc.capabilities import FLOATS2
 from pvfc.exceptions import FieldDomainError
 from pvfc.fields.base import EvaluatedField, Region, check_direction, check_float, check_vector
 from pvfc.fields.registry import register
@@ -50,6 +51,9 @@ class PaperCircleField(EvaluatedField):
         eps: regularisation of k(y), epsilon [m^3].
         direction: "ccw" (counter-clockwise, the paper's) or "cw".
     """
+
+    #: the plain-float entry ``_eval_floats`` for the controller's 2 x 2 step
+    capabilities: ClassVar[frozenset[str]] = frozenset({FLOATS2})
 
     def __init__(
         self,

@@ -161,6 +161,9 @@ def simulate(
             f"{q0.shape[0] if q0.ndim else 1} and {qdot0.shape[0] if qdot0.ndim else 1}"
         )
     if config.mode == "continuous":
+        from pvfc.estimators import check_continuous
+
+        check_continuous(controller.estimator)
         if sensor is not None and (
             sensor.resolution is not None or sensor._noisy or sensor.delay
         ):

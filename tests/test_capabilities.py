@@ -1,0 +1,134 @@
+"""Declared capabilities (pvfc/capabilities.py): continuous-time estimators and the 2 x 2 path.
+
+An estimator without a continuous-time form is refused in ``simulation.mode: continuous`` at
+validation (exit 2, one line); the controller's 2 x 2 step takes a plug-in's float entry only
+when the class declares ``floats2`` and no subclass overrides what the entry stands for.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import robot
+
+from pvfc import cli, estimators, fields
+from pvfc.capabilities import CONTINUOUS, FLOATS2, supports
+from pvfc.controller import VelocityFieldController
+from pvfc.estimators import BackwardDifference, PositionFilter
+from pvfc.exceptions import ConfigError
+from pvfc.fields.paper_circle import PaperCircleField
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+def test_continuous_mode_refuses_an_estimator_without_continuous_form(command, tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = [command, "fields/paper_circle.yaml", "--set", "estimator.type=difference",
+            "--set", "simulation.mode=continuous", "--set", "simulation.duration=0.01"]
+    if command == "run":
+        argv += ["--out", str(out), "--quiet"]
+    code = cli.main(argv)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1, err
+    assert "estimator.type 'difference'" in err and "simulation.mode" in err
+    assert "valid in continuous mode: filter, velocity, dirty_derivative" in err
+    assert not out.exists()
+
+
+def test_continuous_capability_is_declared_by_the_estimators_that_implement_it():
+    for name, cls in estimators.ESTIMATORS.items():
+        est = estimators.make({"type": name}, 2)
+        has = supports(cls, CONTINUOUS)
+        assert has == (name != "difference"), name
+        if has:  # the declared form really exists: xi at t = 0 from the initial state
+            q, wd = np.array([0.5, 1.2]), np.array([0.3, -0.2])
+            s = est.initial_state(q, wd)
+            xi = est.xi(s, q, wd, np.zeros(2))
+            np.testing.assert_allclose(xi, wd, rtol=0, atol=1e-12)  # vartheta(0) = 0
+            assert est.derivative(s, q, wd, xi).shape == s.shape
+    # the simulation loop refuses it too (API callers that bypass the runner)
+    from pvfc.sim import Plant, SimulationConfig, simulate
+
+    r = robot("paper_2link")
+    ctrl = VelocityFieldController(r, fields.make({"type": "paper_circle"}),
+                                   BackwardDifference(2), 5.0)
+    with pytest.raises(ConfigError, match="continuous-time form"):
+        simulate(ctrl, Plant(r), np.array([0.5, 1.2]), None,
+                 SimulationConfig(mode="continuous", duration=0.01))
+
+
+class _ScaledCircle(PaperCircleField):
+    """Overrides the field's evaluation without declaring floats2: must take the general path."""
+
+    def _eval(self, y, want_jac):
+        v, jac = super()._eval(y, want_jac)
+        return 0.5 * v, (None if jac is None else 0.5 * jac)
+
+
+class _ScaledCircleDeclared(_ScaledCircle):
+    """Declares floats2 again, with a float entry that matches its override."""
+
+    capabilities = frozenset({FLOATS2})
+    _eval = PaperCircleField._eval  # which evaluates through the (scaled) float entry
+
+    def _eval_floats(self, y1, y2, want_jac=True):
+        return tuple(0.5 * x for x in super()._eval_floats(y1, y2, want_jac))
+
+
+class _LaggingFilter(PositionFilter):
+    """Overrides update (adds a constant to xi) without declaring floats2."""
+
+    def _update(self, q, omega_d, dt, qdot):
+        return super()._update(q, omega_d, dt, qdot) + 0.01
+
+
+def _run(field, est, steps=50):
+    ctrl = VelocityFieldController(robot("paper_2link"), field, est, 5.0)
+    q = np.array([0.5, 1.2])
+    outs = [ctrl.reset(q)]
+    for k in range(steps):
+        q = q + 1e-3 * np.array([np.sin(k), np.cos(k)])
+        outs.append(ctrl.step(q, 1e-3))
+    return ctrl, outs
+
+
+def _general(field, est, steps=50):
+    ctrl = VelocityFieldController(robot("paper_2link"), field, est, 5.0)
+    ctrl._scalar2 = False  # the general NumPy path, the reference
+    q = np.array([0.5, 1.2])
+    outs = [ctrl.reset(q)]
+    for k in range(steps):
+        q = q + 1e-3 * np.array([np.sin(k), np.cos(k)])
+        outs.append(ctrl.step(q, 1e-3))
+    return outs
+
+
+@pytest.mark.parametrize("case", ["field-override", "estimator-override", "field-redeclared"])
+def test_an_overriding_subclass_takes_the_general_path(case):
+    field = {"field-override": _ScaledCircle, "estimator-override": PaperCircleField,
+             "field-redeclared": _ScaledCircleDeclared}[case]
+    est_cls = _LaggingFilter if case == "estimator-override" else PositionFilter
+    ctrl, fast = _run(field(), est_cls(2, 1000.0))
+    field_entry, est_entry = ctrl._fast2[1], ctrl._fast2[2]
+    if case == "field-override":
+        assert field_entry is None and est_entry is not None
+    elif case == "estimator-override":
+        assert field_entry is not None and est_entry is None
+    else:  # declared again in its own body: keeps its (own) float entry
+        assert field_entry.__func__ is _ScaledCircleDeclared._eval_floats
+    ref = _general(field(), est_cls(2, 1000.0))
+    for a, b in zip(fast, ref, strict=True):
+        # the same formulas in another order (tests/test_fast_paths.py): rounding only
+        np.testing.assert_allclose(a.tau, b.tau, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(a.v, b.v, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(a.xi, b.xi, rtol=1e-12, atol=1e-12)
+    # and the override really changed the run (the test can fail): half the field, lagged xi
+    plain = _general(PaperCircleField(), PositionFilter(2, 1000.0))
+    assert not np.allclose(fast[-1].tau, plain[-1].tau, rtol=1e-6)
+
+
+def test_the_plain_classes_keep_their_float_entries():
+    ctrl, _ = _run(PaperCircleField(), PositionFilter(2, 1000.0), steps=1)
+    assert ctrl._fast2[1] is not None and ctrl._fast2[2] is not None
+    ctrl, _ = _run(PaperCircleField(), BackwardDifference(2), steps=1)
+    assert ctrl._fast2[2] is None  # no floats2 declared
