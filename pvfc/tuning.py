@@ -526,16 +526,16 @@ def evaluate_conditions(b: dict[str, float], Kv: np.ndarray, A: np.ndarray, d: f
 def initial_condition(setup: Any, d: float) -> dict[str, Any]:
     """Whether the start lies in D (36): ||xi(0)|| <= d, xi(0) = omega_d(q0) - vartheta(0).
 
-    The filter starts at vartheta(0) = qdot(0) (zero by default), so xi(0) = omega_d(q0) -
-    qdot(0) [rad/s].
+    The filter (like every position-only estimator) starts at vartheta(0) = 0 whatever qdot(0)
+    is, so xi(0) = omega_d(q0) [rad/s].
     """
-    qd0 = np.zeros(setup.robot.n) if setup.qdot0 is None else np.asarray(setup.qdot0, float)
-    xi0 = float(np.linalg.norm(setup.controller.desired_velocity(setup.q0) - qd0))
+    xi0 = float(np.linalg.norm(setup.controller.desired_velocity(setup.q0)))
     return _cond(
         "(36)", "||xi(0)|| <= d (the start lies in D, so in the region of attraction R_A (40))",
         xi0, "<=", float(d), xi0 <= d,
         "not a gain condition: the guarantee of Section 3.4 covers starts with xi(0) in D; "
-        "xi(0) = omega_d(q0) - vartheta(0), vartheta(0) = qdot(0); a larger d needs larger gains",
+        "xi(0) = omega_d(q0) - vartheta(0), vartheta(0) = 0 (position-only start); a larger d "
+        "needs larger gains",
     )
 
 

@@ -8,9 +8,11 @@ T / substeps. This is exactly how the controller would run in a robot's 1 kHz lo
 **Continuous mode** (``mode="continuous"``): controller, estimator state and plant form one ODE,
 integrated by SciPy's ``solve_ivp`` as in the paper's simulations (ideal sensor only).
 
-**Initial state**: q(0) = q0, qdot(0) = qdot0 (default 0, at rest) and the estimator started with
-vartheta(0) = qdot0, i.e. for the paper's filter x(0) = -q(0) - A^-1 (omega_d(q(0)) - qdot0)
-(PAPER-NOTES item 5).
+**Initial state**: q(0) = q0, qdot(0) = qdot0 (default 0, at rest). Every position-only
+estimator starts from vartheta(0) = 0 whatever qdot0 is (one position sample carries no velocity,
+and a real controller cannot know the true one), i.e. for the paper's filter
+x(0) = -q(0) - A^-1 omega_d(q(0)) (PAPER-NOTES item 5); only the ideal ``velocity`` reference
+reads the true qdot(0).
 
 **Divergence**: a non-finite state, a joint speed above ``max_joint_speed``, or an error raised
 inside the loop (singular Jacobian without damping, a field queried where it is undefined) stops
@@ -190,7 +192,8 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
     q, qd = q0, qdot0
     try:
         z = sensor.read(q)
-        out = controller.reset(z, qdot0)
+        # vartheta(0) = 0 unless the estimator is the ideal reference that measures qdot
+        out = controller.reset(z, qdot0 if controller.estimator.needs_velocity else None)
     except PvfcError as exc:
         raise ConfigError(
             f"the controller cannot start at robot.q0 = {q0.tolist()}: {exc}"
@@ -239,7 +242,7 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
     n = plant.n
     est = controller.estimator
     k0 = controller.resolve(q0)
-    s0 = est.initial_state(q0, k0.omega_d, qdot0)
+    s0 = est.initial_state(q0, k0.omega_d, qdot0 if est.needs_velocity else None)
     ns = s0.size
     vmax = config.max_joint_speed
     failure: list[str] = []
