@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from pvfc.config import load_scenario
+from pvfc.exceptions import ConfigError
 from pvfc.runner import run
 from pvfc.sim import Encoder
 
@@ -143,3 +144,27 @@ def test_auto_substeps_follow_the_stiffest_friction_rate():
     # joint 7: F_v / M77 = 2 / 1.4e-4 ~ 1.4e4 1/s -> h <= 1.5 / 1.4e4 s: ~10 substeps of 1 ms
     assert 8 <= xarm.sim.substeps <= 14
     assert auto_substeps(xarm.plant, xarm.q0, 1e-3) == xarm.sim.substeps
+
+
+@pytest.mark.parametrize("duration, period, nearest", [
+    (0.5, 0.3, "0.3 s or 0.6 s"), (0.1, 0.3, "0.3 s"), (1.0005, 0.001, "1 s or 1.001 s"),
+])
+def test_duration_off_a_whole_number_of_periods_is_refused(duration, period, nearest, capsys):
+    from pvfc import cli
+
+    code = cli.main(["validate", "fields/attractor.yaml", "--set",
+                     f"simulation.duration={duration}", "--set",
+                     f"simulation.control_period={period}"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert "simulation.duration" in err and f"nearest valid durations: {nearest}" in err
+
+
+def test_durations_within_rounding_of_whole_periods_are_accepted():
+    from pvfc.sim.loop import PERIODS_RTOL, check_whole_periods
+
+    assert check_whole_periods(0.3, 0.001) == 300  # 0.3 / 0.001 = 299.99999999999994
+    assert check_whole_periods(3.0, 1e-3 / 3) == 9000
+    assert check_whole_periods(1.0 + 0.5 * PERIODS_RTOL, 0.001) == 1000
+    with pytest.raises(ConfigError, match="nearest valid"):
+        check_whole_periods(1.0 + 3 * PERIODS_RTOL, 0.001)

@@ -83,7 +83,43 @@ class SimulationConfig:
             raise ConfigError(
                 f"simulation.mode: unknown {self.mode!r}; valid: 'sampled', 'continuous'"
             )
+        if self.mode == "sampled":
+            check_whole_periods(self.duration, self.control_period)
         return self
+
+
+#: relative tolerance on duration / control_period being a whole number (sampled mode)
+PERIODS_RTOL = 1e-9
+
+
+def check_whole_periods(duration: float, period: float) -> int:
+    """The number of control periods in ``duration``, which must be whole (sampled mode).
+
+    A sampled run is a whole number of periods; rather than silently round (0.5 s at T = 0.3 s
+    would run 0.6 s), a duration off a multiple of T by more than ``PERIODS_RTOL`` relative is
+    refused.
+
+    Args:
+        duration: simulated time [s] (> 0).
+        period: control period T [s] (> 0).
+
+    Returns:
+        The number of periods, duration / T rounded.
+
+    Raises:
+        ConfigError: naming the key and the nearest valid durations.
+    """
+    ratio = duration / period
+    k = round(ratio)
+    if k >= 1 and abs(ratio - k) <= PERIODS_RTOL * ratio:
+        return int(k)
+    lo, hi = math.floor(ratio), math.floor(ratio) + 1
+    near = [f"{j * period:.10g} s" for j in (lo, hi) if j >= 1]
+    raise ConfigError(
+        f"simulation.duration: {duration:g} s is not a whole number of control periods "
+        f"(simulation.control_period = {period:g} s gives {ratio:.6g}); nearest valid "
+        f"durations: {' or '.join(near)}"
+    )
 
 
 #: largest time-series memory a run may allocate [bytes]
@@ -179,7 +215,7 @@ def simulate(
 
 def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
     T = config.control_period
-    steps = int(round(config.duration / T))
+    steps = check_whole_periods(config.duration, T)
     log_every = config.log_every
     n = plant.n
     log = _Log(steps // log_every + 2, n, controller.robot.m)
