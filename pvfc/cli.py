@@ -15,7 +15,7 @@ from pathlib import Path
 
 from pvfc.exceptions import PvfcError
 
-EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VERDICT = 0, 1, 2, 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -109,6 +109,8 @@ def print_summary(summary: dict, out: Path | None) -> None:
         ("diverged", str(summary["diverged"]) + (f": {summary['message']}"
                                                  if summary["message"] else "")),
     ]
+    if summary.get("undefined_samples"):
+        rows.append(("undefined field samples", str(summary["undefined_samples"])))
     if summary.get("joint_limits_violated"):
         rows.append(("joint limits left", ", ".join(summary["joint_limits_violated"])))
     if out is not None:
@@ -138,6 +140,11 @@ def cmd_run(args) -> int:
         print(f"pvfc: run diverged: {outcome.result.message} (outputs kept in {out})",
               file=sys.stderr)
         return EXIT_DIVERGED
+    verdict = outcome.summary.get("verdict", {"passed": True})
+    if not verdict["passed"]:
+        print(f"pvfc: verdict failed: {'; '.join(verdict['reasons'])} (outputs kept in {out})",
+              file=sys.stderr)
+        return EXIT_VERDICT
     return EXIT_OK
 
 

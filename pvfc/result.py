@@ -38,6 +38,9 @@ class Metrics:
         wall_time: wall-clock duration of the simulation [s].
         real_time_factor: simulated time / wall time (> 1 is faster than real time).
         diverged: whether the run was stopped by the divergence monitor.
+        undefined_samples: logged samples at which the field (its velocity or its distance) is
+            undefined at the true task position; the field and contour figures above leave
+            them out, and the run's verdict fails when they exceed 1 % of the samples.
     """
 
     field_error_rms: float
@@ -54,6 +57,7 @@ class Metrics:
     wall_time: float
     real_time_factor: float
     diverged: bool
+    undefined_samples: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         """Return the metrics as a JSON-ready mapping."""

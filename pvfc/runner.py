@@ -224,7 +224,30 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
         versions=versions(),
         scenario=result.scenario,
     )
+    summary["verdict"] = verdict(summary)
     return summary
+
+
+#: the verdict fails when the field is undefined at more than this fraction of the samples
+UNDEFINED_LIMIT = 0.01
+
+
+def verdict(summary: dict[str, Any]) -> dict[str, Any]:
+    """The run's verdict from its summary: ``{"passed": bool, "reasons": [str, ...]}``.
+
+    Each failed criterion adds one reason that says by how much (docs/CONTRACTS.md); a run
+    that did not diverge exits 3 when ``passed`` is false. Criteria: the field undefined at more
+    than :data:`UNDEFINED_LIMIT` of the logged samples (``undefined_samples``).
+    """
+    reasons: list[str] = []
+    samples = int(summary["simulation"]["samples"])
+    undefined = int(summary.get("undefined_samples", 0))
+    if undefined > UNDEFINED_LIMIT * samples:
+        reasons.append(
+            f"the field is undefined at {undefined} of {samples} samples "
+            f"({100.0 * undefined / max(samples, 1):.3g} %, limit {100 * UNDEFINED_LIMIT:g} %)"
+        )
+    return {"passed": not reasons, "reasons": reasons}
 
 
 def write_timeseries(result: Result, folder: Path, csv: bool = True) -> list[Path]:

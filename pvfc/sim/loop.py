@@ -506,4 +506,5 @@ def compute_metrics(result: Result, robot, field, stats, wall: float, config) ->
         wall_time=float(wall),
         real_time_factor=float(sim_time / wall) if wall > 0 else float("inf"),
         diverged=bool(result.diverged),
+        undefined_samples=int(np.count_nonzero(~(np.isfinite(err) & np.isfinite(result.distance)))),
     )
