@@ -221,7 +221,14 @@ def test_zero_velocity_error_keeps_xi_zero_and_torque_feedforward():
         # xi = -A (x + q) with |x|, |q| ~ 1 and A = 1e3: rounding of the integration ~1e-12 * A
         assert np.max(np.abs(xi)) < 1e-7
         tau = ctrl.torque(q, k, np.zeros(2))[0]
-        np.testing.assert_allclose(tau, ctrl.feedforward(q), rtol=1e-12, atol=1e-12)
+        # the model part of (19) built independently: M and C, g from the robot, omega_d*' by
+        # a central difference of omega_d(q) along omega_d (error ~1e-9 relative)
+        r, wd = ctrl.robot, k.omega_d
+        a = omega_d_time_derivative_fd(ctrl, q)
+        want = r.mass(q) @ a + r.coriolis(q, wd) @ wd + r.gravity(q) + r.F_v * wd
+        np.testing.assert_allclose(tau, want, rtol=1e-7, atol=1e-7 * np.abs(want).max())
+        np.testing.assert_allclose(ctrl.feedforward(q), want, rtol=1e-7,
+                                   atol=1e-7 * np.abs(want).max())
 
 
 def _steps(ctrl, qs, dt, qdots):

@@ -1,8 +1,9 @@
 """The hot-path specialisations checked against the general code they replace.
 
-The scalar 2 x 2 controller step, the row-slice selection of the workspace, the blocked torque
-statistics of the simulation loop and the plant's plain-float RK4 must equal the general NumPy
-formulas to rounding.
+The scalar 2 x 2 controller step, the row-slice selection of the workspace and the blocked torque
+statistics of the simulation loop must equal the general NumPy formulas to rounding; the plant's
+RK4 (all three of its paths) must equal an independent RK4 (Butcher tableau on the CRBA
+dynamics) to rounding and converge at fourth order against SciPy's DOP853.
 """
 
 from __future__ import annotations
@@ -107,31 +108,82 @@ def test_blocked_torque_stats_equal_per_sample_reference(samples, start):
     assert stats.saturated == len(range(0, samples, 7)) and stats.samples == samples
 
 
-@pytest.mark.parametrize("name", ["paper_2link", "double_pendulum", "panda"])
-def test_plant_rk4_fast_paths_equal_the_array_formula(name):
+def _acceleration_crba(r, fv, fc, v_eps):
+    """qddot of (2) by M(q)^-1 (tau - C(q, qd) qd - g(q) - friction): CRBA + Coriolis matrix,
+    independent of the plant's ABA path."""
+
+    def acc(q, qd, tau):
+        t = tau - fv * qd - fc * np.tanh(qd / v_eps)
+        return np.linalg.solve(r.mass(q), t - r.coriolis(q, qd) @ qd - r.gravity(q))
+
+    return acc
+
+
+def _rk4_tableau(f, x, h, steps):
+    """Classical RK4 from its Butcher tableau on the stacked state x = (q, qd)."""
+    A = [[], [0.5], [0.0, 0.5], [0.0, 0.0, 1.0]]
+    b = [1 / 6, 1 / 3, 1 / 3, 1 / 6]
+    for _ in range(steps):
+        ks = []
+        for row in A:
+            ks.append(f(x + h * sum((a * k for a, k in zip(row, ks, strict=False)),
+                                    np.zeros_like(x))))
+        x = x + h * sum(bi * k for bi, k in zip(b, ks, strict=True))
+    return x
+
+
+@pytest.mark.parametrize("name", ["paper_2link", "double_pendulum", "z1", "ur5", "panda"])
+def test_plant_rk4_equals_an_independent_rk4(name):
+    """Plant.rk4 (its 2-joint, <= 4-joint scalar and n > 4 NumPy paths) against RK4 from the
+    Butcher tableau on M^-1 (tau - C qd - g - friction)."""
     from conftest import robot
 
     from pvfc.sim import Plant
 
     r = robot(name)
+    n = r.n
     rng = np.random.default_rng(3)
-    q = np.asarray(r.q_ref) + rng.uniform(-0.2, 0.2, r.n)
-    qd, tau = rng.normal(size=r.n), rng.normal(size=r.n)
+    q = np.asarray(r.q_ref) + rng.uniform(-0.2, 0.2, n)
+    qd, tau = rng.normal(size=n), rng.normal(size=n)
     for coulomb in (None, 0.3):
         p = Plant(r, friction_coulomb=coulomb)
-        ref_q, ref_qd = q, qd
-        for _ in range(3):  # the NumPy formula, written as the module's fallback
-            a1 = p.acceleration(ref_q, ref_qd, tau)
-            v2 = ref_qd + 5e-4 * a1
-            a2 = p.acceleration(ref_q + 5e-4 * ref_qd, v2, tau)
-            v3 = ref_qd + 5e-4 * a2
-            a3 = p.acceleration(ref_q + 5e-4 * v2, v3, tau)
-            v4 = ref_qd + 1e-3 * a3
-            a4 = p.acceleration(ref_q + 1e-3 * v3, v4, tau)
-            ref_q = ref_q + (1e-3 / 6) * (ref_qd + 2.0 * (v2 + v3) + v4)
-            ref_qd = ref_qd + (1e-3 / 6) * (a1 + 2.0 * (a2 + a3) + a4)
+        acc = _acceleration_crba(r, p.F_v, p.F_c, p.v_eps)
+
+        def f(x, acc=acc):
+            return np.concatenate([x[n:], acc(x[:n], x[n:], tau)])
+
+        ref = _rk4_tableau(f, np.concatenate([q, qd]), 1e-3, 3)
         got_q, got_qd = p.rk4(q, qd, tau, 1e-3, 3)
-        # same operations in the same order on IEEE doubles; only np.tanh vs math.tanh in the
-        # Coulomb term may differ in the last bit
-        np.testing.assert_allclose(got_q, ref_q, rtol=1e-15, atol=1e-15)
-        np.testing.assert_allclose(got_qd, ref_qd, rtol=1e-13, atol=1e-13)
+        # ABA against a CRBA solve: rounding ~1e-13 relative on the accelerations (the
+        # light wrist links of an arm make M ill-conditioned, cond ~1e4), times h
+        np.testing.assert_allclose(got_q, ref[:n], rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(got_qd, ref[n:], rtol=1e-9, atol=1e-10)
+
+
+def test_plant_rk4_converges_at_fourth_order_on_a_7_joint_arm():
+    """n > 4 (the NumPy path) against SciPy's DOP853 at tight tolerance: error ~ h^4."""
+    from conftest import robot
+    from scipy.integrate import solve_ivp
+
+    from pvfc.sim import Plant
+
+    r = robot("panda")
+    n = r.n
+    rng = np.random.default_rng(4)
+    q, qd = np.asarray(r.q_ref) + rng.uniform(-0.2, 0.2, n), rng.normal(size=n)
+    tau = rng.normal(size=n)
+    # viscous friction only: the smoothed Coulomb term (rate F_c / v_eps) is stiff at this h
+    p = Plant(r, friction_coulomb=0.0)
+    acc = _acceleration_crba(r, p.F_v, p.F_c, p.v_eps)
+    span = 0.02
+    sol = solve_ivp(lambda t, x: np.concatenate([x[n:], acc(x[:n], x[n:], tau)]),
+                    (0.0, span), np.concatenate([q, qd]), method="DOP853", rtol=1e-12,
+                    atol=1e-12)
+    exact = sol.y[:, -1]
+    errs = []
+    for steps in (10, 20):  # errors ~1e-10 and ~7e-12, far above DOP853's ~1e-15 here
+        got_q, got_qd = p.rk4(q, qd, tau, span / steps, steps)
+        errs.append(np.abs(np.concatenate([got_q, got_qd]) - exact).max())
+    # halving h divides the global error by ~2^4 = 16 (12-20 allows for the next order term)
+    assert 12.0 < errs[0] / errs[1] < 20.0, errs
+    assert errs[1] < 1e-10

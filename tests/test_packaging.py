@@ -1,7 +1,12 @@
-"""Packaging: every subpackage is listed, and bundled data is found from an installed copy."""
+"""Packaging: every subpackage is listed, and bundled data is found from an installed copy.
+
+The installed-copy test skips in an editable install (a developer's checkout) unless
+``PVFC_REQUIRE_PACKAGING=1`` (set by ``.ci/run``), which turns that skip into a failure.
+"""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import tomllib
@@ -42,7 +47,10 @@ def test_bundled_data_from_the_installed_package(tmp_path):
     info = json.loads(proc.stdout.strip().splitlines()[-1])
     # (the environment itself may live inside the checkout, as CI's .venv-ci does)
     if Path(info["file"]).resolve().is_relative_to(ROOT / "pvfc"):
-        pytest.skip("pvfc is installed in editable mode here; CI installs it with `pip install .`")
+        msg = "pvfc is installed in editable mode here; CI installs it with `pip install .`"
+        if os.environ.get("PVFC_REQUIRE_PACKAGING") == "1":  # .ci/run: this test must run
+            pytest.fail(f"{msg}, but PVFC_REQUIRE_PACKAGING=1 requires the installed copy")
+        pytest.skip(msg)
     assert "paper_circle.yaml" in info["scenarios"]
     assert not Path(info["urdf"]).resolve().is_relative_to(ROOT / "robots")
     assert Path(info["robots"]).resolve().parent.name == "pvfc"

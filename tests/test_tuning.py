@@ -63,6 +63,45 @@ def appendix_b_kappa() -> float:
     return float(np.sqrt(g.max()))
 
 
+def paper_conditions(b, Kv, A, d):
+    """Section 3.4's conditions written afresh from the paper (not from pvfc.tuning).
+
+    Returns ``{equation: holds}`` for (37), (31), (34), (35), (38) as ``pvfc tune`` reports
+    them (each upper bound on alpha against the (38) lower bound), and that lower bound
+    (None when (37) fails) and the upper bounds.
+    """
+    n = b["n"]
+    kv_min, kv_max, a_min, a_max = min(Kv), max(Kv), min(A), max(A)
+    m_min, m_max, k_c = b["lambda_min_M"], b["lambda_max_M"], b["k_C"]
+    sech2 = 1.0 / math.cosh(d) ** 2
+    gamma_1 = 2 * k_c * b["omega_d_M"] + b["lambda_max_Fv"] + b["k"] * m_max  # (32)
+    gamma_2 = k_c * b["omega_d_M"] + b["k"] * m_max  # (33)
+    upper = {
+        "(31)": math.sqrt(kv_min * m_min) / math.sqrt(a_max * m_max),
+        "(34)": kv_min / (2 * kv_max),
+        "(35)": math.sqrt(kv_min * b["lambda_min_Fv"]) / (gamma_1 + a_max * m_max),
+    }
+    ok37 = bool(a_min > k_c * math.sqrt(n) / (m_min * sech2))
+    lower = gamma_2 / (m_min * a_min * sech2 - k_c * math.sqrt(n)) if ok37 else None
+    holds = {"(37)": ok37}
+    for eq, hi in upper.items():
+        holds[eq] = ok37 and bool(lower < hi)
+    holds["(38)"] = ok37 and bool(lower < min(upper.values()))
+    return holds, lower, upper
+
+
+def lyapunov_margins(b, Kv, A, d, alpha):
+    """The smallest eigenvalue of Q and phi's lower bound on D at alpha (Section 3.4)."""
+    n = b["n"]
+    m_min, m_max, k_c = b["lambda_min_M"], b["lambda_max_M"], b["k_C"]
+    gamma_1 = 2 * k_c * b["omega_d_M"] + b["lambda_max_Fv"] + b["k"] * m_max
+    gamma_2 = k_c * b["omega_d_M"] + b["k"] * m_max
+    q12 = -0.5 * alpha * (gamma_1 + max(A) * m_max)
+    Q = np.array([[min(Kv) - alpha * max(Kv), q12], [q12, b["lambda_min_Fv"]]])
+    phi = alpha * (m_min / math.cosh(d) ** 2 * min(A) - k_c * math.sqrt(n)) - gamma_2
+    return float(np.linalg.eigvalsh(Q)[0]), phi
+
+
 @pytest.fixture(scope="module")
 def paper_scenario():
     return load_scenario(None, SHORT)
@@ -151,8 +190,14 @@ def test_recommendation_satisfies_every_condition(paper_report, gentle_report):
         r = rep.recommendation
         assert r["conditions_hold"] is True
         n = rep.robot["dof"]
-        conds = evaluate_conditions(rep.bounds, np.full(n, r["k_v"]), np.full(n, r["A"]), rep.d)
-        assert all(c["holds"] for c in conds)
+        Kv, A = [r["k_v"]] * n, [r["A"]] * n
+        holds, lower, upper = paper_conditions(rep.bounds, Kv, A, rep.d)
+        assert all(holds.values()), holds
+        # an alpha of the interval makes Q positive definite and phi >= 0 on D (the point of
+        # the conditions), with the margins of the safety factor
+        alpha = 0.5 * (lower + min(upper.values()))
+        q_min, phi = lyapunov_margins(rep.bounds, Kv, A, rep.d, alpha)
+        assert q_min > 0 and phi > 0
         assert r["k_v"] == pytest.approx(SAFETY * r["thresholds"]["(45) k_v"])
         eps2 = max(v for k, v in r["thresholds"].items() if "eps_a" in k)
         assert r["A"] == pytest.approx(SAFETY * eps2) and r["eps_a"] ** 2 == pytest.approx(r["A"])
@@ -176,8 +221,7 @@ def test_each_threshold_is_its_condition(paper_report, key, equation):
     rel = 1e-6  # far above rounding (~1e-15), far below the distance between thresholds
 
     def holds(A: float) -> bool:
-        conds = evaluate_conditions(b, np.full(n, kv), np.full(n, A), d)
-        return next(c for c in conds if c["equation"] == equation)["holds"]
+        return paper_conditions(b, [kv] * n, [A] * n, d)[0][equation]
 
     assert holds(th * (1 + rel))
     assert not holds(th * (1 - rel))
@@ -187,10 +231,31 @@ def test_45_bounds_k_v_for_every_A(paper_report):
     b, d, n = paper_report.bounds, paper_report.d, 2
     kv45 = recommend(b, d)["thresholds"]["(45) k_v"]
     for A in (1e6, 1e9, 1e12):  # (35) against (38) tends to (45) as A grows
-        c = evaluate_conditions(b, np.full(n, kv45 * 0.99), np.full(n, A), d)
-        assert not next(x for x in c if x["equation"] == "(35)")["holds"]
-    c = evaluate_conditions(b, np.full(n, kv45 * 1.01), np.full(n, 1e12), d)
-    assert next(x for x in c if x["equation"] == "(35)")["holds"]
+        assert not paper_conditions(b, [kv45 * 0.99] * n, [A] * n, d)[0]["(35)"]
+    assert paper_conditions(b, [kv45 * 1.01] * n, [1e12] * n, d)[0]["(35)"]
+
+
+def test_evaluate_conditions_agrees_with_the_paper(paper_report, gentle_report):
+    """pvfc.tuning.evaluate_conditions against the conditions written from Section 3.4."""
+    rng = np.random.default_rng(8)
+    seen = {True: 0, False: 0}
+    for rep in (paper_report, gentle_report):
+        b, d, n = rep.bounds, rep.d, rep.robot["dof"]
+        r = rep.recommendation
+        for _ in range(200):  # gains spread over decades around the recommendation
+            Kv = r["k_v"] * 10.0 ** rng.uniform(-3, 1, n)
+            A = r["A"] * 10.0 ** rng.uniform(-3, 1, n)
+            want, lower, upper = paper_conditions(b, Kv, A, d)
+            got = {c["equation"]: c for c in evaluate_conditions(b, Kv, A, d)}
+            for eq, h in want.items():
+                assert got[eq]["holds"] is h, (eq, Kv, A)
+                seen[h] += 1
+            assert got["(39)"]["holds"] is all(want.values())
+            if lower is not None:
+                assert got["(38)"]["lhs"] == pytest.approx(lower, rel=1e-12)
+            for eq, hi in upper.items():
+                assert got[eq]["rhs"] == pytest.approx(hi, rel=1e-12)
+    assert seen[True] > 100 and seen[False] > 100  # both outcomes exercised
 
 
 def test_tiny_gains_are_reported_as_violations(paper_report):

@@ -683,13 +683,11 @@ def test_panda_animation_inlines_meshes(panda, tmp_path):
     assert 3e6 < path.stat().st_size < 8e6  # ~10.5 MB of Collada, gzip + base64: ~5.3 MB
 
 
-def test_real_paper_robot_if_available(tmp_path):
-    robot_mod = pytest.importorskip("pvfc.robot")
-    try:
-        robot = robot_mod.load_robot("paper_2link")
-    except Exception as exc:  # the robot layer is developed in parallel
-        pytest.skip(f"pvfc.robot.load_robot('paper_2link') unavailable: {exc}")
+def test_real_paper_robot(tmp_path):
+    from pvfc.robot import load_robot
     from pvfc.viz import write_animation
+
+    robot = load_robot("paper_2link")  # a failure here is a failure, not a skip
 
     res = planar_result(StandinRobot(robot.name, robot.model, None, robot.ee_frame, ("x", "z")))
     path = write_animation(res, robot, PaperCircleField(), tmp_path / "animation.html")
