@@ -2,8 +2,9 @@
 
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc tune`` and
-``pvfc sweep`` are the other subcommands. Exit codes: 0 success, 1 a run that diverged (its
-outputs are still written), 2 bad input (one line on stderr, nothing written).
+``pvfc sweep`` are the other subcommands. Exit codes: :data:`EXIT_CODES` (DESIGN.md's table,
+also printed by ``pvfc --help`` and in the README). The help texts are plain text (what a
+terminal shows), not reStructuredText.
 """
 
 from __future__ import annotations
@@ -16,6 +17,23 @@ from pathlib import Path
 from pvfc.exceptions import PvfcError
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VERDICT = 0, 1, 2, 3
+
+#: the exit codes of ``pvfc run`` (and of the other commands where they apply)
+EXIT_CODES = (
+    (0, "ran; verdict passed"),
+    (1, "diverged (stopped early); outputs written, diverged: true"),
+    (2, "bad input, found before the run; one line on stderr, nothing written"),
+    (3, "ran to the end, verdict failed; outputs written, reasons on stderr"),
+    (4, "I/O or internal error after the run started; one line on stderr"),
+    (130, "interrupted (Ctrl-C)"),
+)
+DESCRIPTION = ("Velocity field control of robot arms from joint position measurements only: "
+               "run, check and tune scenarios.")
+
+
+def exit_code_table() -> str:
+    """The exit codes as plain text, one per line (the epilog of ``pvfc --help``)."""
+    return "exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -32,9 +50,13 @@ def _add_scenario_args(p: argparse.ArgumentParser, optional: bool) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``pvfc`` command."""
-    parser = _Parser(prog="pvfc", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="pvfc", description=DESCRIPTION, epilog=exit_code_table(),
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    p = sub.add_parser("run", help="run a scenario and write its outputs")
+    p = sub.add_parser("run", help="run a scenario and write its outputs",
+                       description="Run a scenario (default: the paper's example) and write "
+                       "its outputs.", epilog=exit_code_table(),
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_scenario_args(p, optional=True)
     p.add_argument("--out", default=None, help="output folder (default out/<scenario name>)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary table")

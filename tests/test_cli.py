@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 from conftest import CATALOG_ARMS
 
+from pvfc import cli
 from pvfc.cli import main
 
 QUICK = ["--set", "simulation.duration=0.2", "--set", "simulation.mode=sampled"]
@@ -163,3 +164,34 @@ def test_non_finite_and_oversized_settings_are_bad_input(tmp_path, capsys, overr
                            "--set", override)
     assert code == 2 and expected in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def _all_parsers():
+    import argparse
+
+    parser = cli.build_parser()
+    yield "pvfc", parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield f"pvfc {name}", sub
+
+
+def test_help_texts_are_plain_text():
+    import re
+
+    markup = re.compile(r"``|:(class|func|meth|mod|data|attr):|^\s*\.\. ", re.M)
+    for name, parser in _all_parsers():
+        text = parser.format_help()
+        assert not markup.search(text), (name, markup.search(text).group(0))
+
+
+def test_exit_code_table_in_help_and_readme():
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    top = cli.build_parser().format_help()
+    run_help = dict(_all_parsers())["pvfc run"].format_help()
+    assert [c for c, _ in cli.EXIT_CODES] == [0, 1, 2, 3, 4, 130]
+    for code, text in cli.EXIT_CODES:
+        line = f"  {code:<4} {text}"
+        assert line in top and line in run_help, line
+        assert f"| {code} | {text} |" in readme, code
