@@ -121,7 +121,11 @@ class Result:
 
     @property
     def task_position(self) -> np.ndarray:
-        """The position part of y, shape (N, min(ny, 3)) [m]."""
+        """The position part of y, shape (N, min(ny, 3)) [m] (public API).
+
+        The task position in the world frame of the robot's base: all of y for a position
+        task (e.g. (x, z) of a planar arm), the first three entries (p) of a pose task's y.
+        """
         return self.y[:, : min(self.y.shape[1], 3)]
 
     SERIES = (

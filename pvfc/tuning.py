@@ -312,14 +312,13 @@ def pinv_dq(robot: Any, damping: Any, q: np.ndarray, step: float = FD_STEP) -> n
     Returns:
         D of shape (n, n, m), D[:, i, :] = dJ^+/dq_i [rad/m per rad].
     """
-    from pvfc.dls import damped_gram
+    from pvfc.dls import pinv
 
-    def pinv(qq: np.ndarray) -> np.ndarray:
-        J = robot.jacobian(qq)
-        return J.T @ damped_gram(J, damping).G
+    def pinv_at(qq: np.ndarray) -> np.ndarray:
+        return pinv(robot.jacobian(qq), damping)
 
     eye = np.eye(robot.n)
-    return np.stack([(pinv(q + step * eye[i]) - pinv(q - step * eye[i])) / (2.0 * step)
+    return np.stack([(pinv_at(q + step * eye[i]) - pinv_at(q - step * eye[i])) / (2.0 * step)
                      for i in range(robot.n)], axis=1)
 
 
@@ -339,7 +338,7 @@ def sampled_bounds(setup: Any, q_samples: np.ndarray, rng: np.random.Generator
     Raises:
         ConfigError: no sample is usable.
     """
-    from pvfc.dls import damped_gram
+    from pvfc.dls import pinv
     from pvfc.fields.bounds import estimate_bounds as field_bounds
 
     robot, ctl = setup.robot, setup.controller
@@ -370,7 +369,7 @@ def sampled_bounds(setup: Any, q_samples: np.ndarray, rng: np.random.Generator
         k_C = max(k_C, bilinear_norm(T, rng))
         J = robot.jacobian(q)
         k_J = max(k_J, float(np.linalg.norm(J, 2)))
-        k_Jp = max(k_Jp, float(np.linalg.norm(J.T @ damped_gram(J, damping).G, 2)))
+        k_Jp = max(k_Jp, float(np.linalg.norm(pinv(J, damping), 2)))
         # (12): d/dt J^+ = sum_i qdot_i dJ^+/dq_i; T[:, i, j] = (dJ^+/dq_i)[:, j]
         k_J1 = max(k_J1, bilinear_norm(pinv_dq(robot, damping, q), rng))
     if not used:

@@ -95,7 +95,13 @@ class PoseField(Field):
 
     @property
     def position_field(self) -> Field:
-        """The 3-D position field."""
+        """The 3-D position field v_p of the translational part (public API).
+
+        The field built from the ``position`` parameter: its ``velocity(p)`` is the linear
+        part of :meth:`velocity` [m/s] at the position p [m] (world frame), its ``distance``
+        and ``curve_points`` are this field's. E.g. to plot or evaluate the path of a pose task
+        on its own.
+        """
         return self._pos
 
     @property

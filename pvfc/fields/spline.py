@@ -155,7 +155,13 @@ class SplineField(ContourField):
         )
 
     def closest_parameter(self, y: Any) -> float:
-        """Return the arc parameter s* in [0, L) of the nearest curve point [m].
+        """Return the spline parameter s* in [0, L] of the nearest curve point [m] (public API).
+
+        s is the spline's chord-length parameter (L = the length of the closed polygon of
+        ``points``, not the arc length), starting at the first of ``points`` and periodic
+        (s = L is s = 0); ``curve_points(n)[k]`` lies at s = k L / n. s* locates the curve
+        point nearest to y (the foot of the signed distance), e.g. to follow a run's progress
+        along the contour. Accurate to ~1e-13 L inside the tube (see the class docstring).
 
         Args:
             y: task position [m].
