@@ -55,3 +55,27 @@ def test_bundled_data_from_the_installed_package(tmp_path):
     assert not Path(info["urdf"]).resolve().is_relative_to(ROOT / "robots")
     assert Path(info["robots"]).resolve().parent.name == "pvfc"
     assert Path(info["urdf"]).name == "paper_2link.urdf"
+
+
+def test_constraints_pin_every_dependency_within_its_range():
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    pins = {}
+    for line in (ROOT / "constraints.txt").read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, sep, version = line.partition("==")
+            assert sep and version, f"constraints.txt: {line!r} is not an exact pin"
+            pins[canonicalize_name(name)] = version
+    project = cfg["project"]
+    reqs = [*project["dependencies"]]
+    for extra in project.get("optional-dependencies", {}).values():
+        reqs += [r for r in extra if not r.startswith("pvfc")]
+    for text in reqs:
+        req = Requirement(text)
+        name = canonicalize_name(req.name)
+        assert name in pins, f"constraints.txt has no pin for {req.name}"
+        assert req.specifier.contains(pins[name], prereleases=True), (text, pins[name])
+    assert "pvfc" not in pins
