@@ -15,13 +15,13 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import example_robot_data as erd  # runtime dependencies: missing means failing, not skipping
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from pvfc.exceptions import VizError
 from pvfc.result import Result
-
-pin = pytest.importorskip("pinocchio")
 
 L1 = L2 = 0.26  # [m], paper Section 5
 
@@ -215,7 +215,6 @@ def planar_result(robot: StandinRobot, duration=1.2, dt=0.002, lag=0.01) -> Resu
 
 @pytest.fixture(scope="module")
 def panda():
-    erd = pytest.importorskip("example_robot_data")
     full = erd.load("panda")
     lock = [full.model.getJointId(n) for n in ("panda_finger_joint1", "panda_finger_joint2")]
     model, (visual,) = pin.buildReducedModel(full.model, [full.visual_model], lock, full.q0)
