@@ -75,6 +75,22 @@ class _ScaledCircleDeclared(_ScaledCircle):
         return tuple(0.5 * x for x in super()._eval_floats(y1, y2, want_jac))
 
 
+class _TiltedCircle(PaperCircleField):
+    """Overrides the public velocity_and_jacobian (a rotated field), without declaring."""
+
+    def velocity_and_jacobian(self, y):
+        v, jac = super().velocity_and_jacobian(y)
+        R = np.array([[0.8, -0.6], [0.6, 0.8]])
+        return R @ v, R @ jac
+
+
+class _OffsetUpdate(PositionFilter):
+    """Overrides the public update, without declaring."""
+
+    def update(self, q, omega_d, dt, qdot=None):
+        return super().update(q, omega_d, dt, qdot) - 0.02
+
+
 class _LaggingFilter(PositionFilter):
     """Overrides update (adds a constant to xi) without declaring floats2."""
 
@@ -103,16 +119,23 @@ def _general(field, est, steps=50):
     return outs
 
 
-@pytest.mark.parametrize("case", ["field-override", "estimator-override", "field-redeclared"])
+CASES = {  # case: (field class, estimator class)
+    "field-override": (_ScaledCircle, PositionFilter),
+    "field-public-override": (_TiltedCircle, PositionFilter),
+    "estimator-override": (PaperCircleField, _LaggingFilter),
+    "estimator-public-override": (PaperCircleField, _OffsetUpdate),
+    "field-redeclared": (_ScaledCircleDeclared, PositionFilter),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
 def test_an_overriding_subclass_takes_the_general_path(case):
-    field = {"field-override": _ScaledCircle, "estimator-override": PaperCircleField,
-             "field-redeclared": _ScaledCircleDeclared}[case]
-    est_cls = _LaggingFilter if case == "estimator-override" else PositionFilter
+    field, est_cls = CASES[case]
     ctrl, fast = _run(field(), est_cls(2, 1000.0))
     field_entry, est_entry = ctrl._fast2[1], ctrl._fast2[2]
-    if case == "field-override":
+    if case.startswith("field-") and case != "field-redeclared":
         assert field_entry is None and est_entry is not None
-    elif case == "estimator-override":
+    elif case.startswith("estimator-"):
         assert field_entry is not None and est_entry is None
     else:  # declared again in its own body: keeps its (own) float entry
         assert field_entry.__func__ is _ScaledCircleDeclared._eval_floats
