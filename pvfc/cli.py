@@ -3,7 +3,8 @@
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc tune`` and
 ``pvfc sweep`` are the other subcommands. Exit codes: 0 success, 1 a run that diverged (its
-outputs are still written), 2 bad input (one line on stderr, nothing written).
+outputs are still written), 2 bad input (one line on stderr, nothing written), 3 a run that
+reached its end without converging (outputs written; the last stderr line says why).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 
 from pvfc.exceptions import PvfcError
 
-EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_NOT_CONVERGED = 0, 1, 2, 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -103,12 +104,18 @@ def print_summary(summary: dict, out: Path | None) -> None:
         ("field error max, last half [m/s]", _fmt(summary["field_error_max"])),
         ("contour error RMS, last half [m]", _fmt(summary["contour_error_rms"])),
         ("convergence time [s]", _fmt(summary["convergence_time"])),
+        ("converged", str(summary.get("converged"))),
         ("torque peak [N m]", _fmt(summary["torque_peak"])),
         ("wall time [s]", _fmt(summary["wall_time"])),
         ("real-time factor", _fmt(summary["real_time_factor"])),
         ("diverged", str(summary["diverged"]) + (f": {summary['message']}"
                                                  if summary["message"] else "")),
     ]
+    for key, item in summary.get("chosen", {}).items():
+        if item.get("source") == "auto":
+            rows.append((f"chosen {key} (auto)", _fmt(item.get("value"))))
+    if summary.get("velocity_scaled_fraction"):
+        rows.append(("velocity-limited samples", f"{100 * summary['velocity_scaled_fraction']:.3g} %"))
     if summary.get("joint_limits_violated"):
         rows.append(("joint limits left", ", ".join(summary["joint_limits_violated"])))
     if out is not None:
@@ -138,6 +145,11 @@ def cmd_run(args) -> int:
         print(f"pvfc: run diverged: {outcome.result.message} (outputs kept in {out})",
               file=sys.stderr)
         return EXIT_DIVERGED
+    verdict = outcome.summary.get("verdict", {"passed": True, "reasons": []})
+    if not verdict["passed"]:
+        print(f"pvfc: verdict failed: {'; '.join(verdict['reasons'])} (outputs kept in {out})",
+              file=sys.stderr)
+        return EXIT_NOT_CONVERGED
     return EXIT_OK
 
 

@@ -47,7 +47,9 @@ class RobotSection(_Section):
         None, description="task coordinates: world position axes such as 'xz' or 'xyz', or 'pose'"
     )
     lock_joints: list[str] | None = Field(None, description="joints held fixed (fingers...)")
-    q0: list[float] | None = Field(None, description="initial joint positions [rad]")
+    q0: list[float] | None = Field(
+        None, description="initial joint positions [rad] (default: chosen, see pvfc.auto)"
+    )
     qdot0: list[float] | None = Field(None, description="initial joint velocities [rad/s]")
     friction_viscous: Gain | None = Field(None, description="override F_v [N m s/rad]")
 
@@ -62,8 +64,14 @@ class DampingSection(_Section):
 class ControllerSection(_Section):
     """``controller:``: gains of (19) and the kinematic control (15)."""
 
-    Kv: Gain = Field(5.0, description="velocity loop gain K_v [N m] (scalar or per joint)")
-    A: Gain = Field(1000.0, description="estimator gain A [1/s] (filter, dirty derivative)")
+    Kv: Gain | None = Field(
+        None, description="velocity loop gain K_v [N m] (scalar or per joint; default: "
+        "25 1/s x M_ii(q0), see pvfc.auto)"
+    )
+    A: Gain | None = Field(
+        None, description="estimator gain A [1/s] (filter, dirty derivative; default: 0.3 / T "
+        "sampled, 300 continuous, capped by the encoder, see pvfc.auto)"
+    )
     damping: DampingSection = Field(default_factory=DampingSection)
     torque_path: Literal["rnea", "explicit"] = "rnea"
     jdot_pinv: Literal["analytic", "finite_difference"] = "analytic"
@@ -73,10 +81,19 @@ class ControllerSection(_Section):
     )
     nullspace_gain: float | None = Field(None, gt=0, description="posture gain k_N [1/s]")
     posture: list[float] | None = Field(None, description="null-space posture [rad]")
+    velocity_limit: Literal["robot"] | Gain | None = Field(
+        "robot", description="'robot' (URDF/catalog joint speed limits), null (off) or per-joint "
+        "limits [rad/s]: omega_d is slowed down, keeping its direction"
+    )
+    joint_limit_gain: float | None = Field(
+        None, gt=0, description="null-space joint-limit avoidance gain k_L [1/s] (redundant arms)"
+    )
 
     @field_validator("Kv", "A")
     @classmethod
-    def _positive(cls, value: Gain) -> Gain:
+    def _positive(cls, value: Gain | None) -> Gain | None:
+        if value is None:
+            return None
         vals = value if isinstance(value, list) else [value]
         if not vals or any(not (math.isfinite(v) and v > 0) for v in vals):
             raise ValueError("must be > 0 (a scalar or one value per joint)")
@@ -129,6 +146,9 @@ class SimulationSection(_Section):
     atol: float = Field(1e-10, gt=0)
     method: str = "DOP853"
     max_joint_speed: float = Field(200.0, gt=0, description="divergence threshold [rad/s]")
+    convergence_window: float = Field(
+        0.1, gt=0, description="moving-RMS window of the convergence time [s] (pvfc.verdict)"
+    )
 
 
     @field_validator("substeps")

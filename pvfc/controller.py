@@ -75,6 +75,10 @@ class KinematicState(NamedTuple):
         lambda2: damping lambda^2 in use [m^2].
         dlambda2_coef: see :class:`pvfc.dls.Gram`.
         u_min: eigenvector of J J^T for sigma_min^2 (None when undamped).
+        scale: the velocity limit's factor s(q) in (0, 1] (:mod:`pvfc.limits`; 1: unscaled);
+            ``omega_d`` is already scaled.
+        omega_free: omega_d before the scaling, shape (n,) [rad/s] (None when s = 1).
+        scaling: the limit's :class:`pvfc.limits.Scaling` (None when s = 1).
     """
 
     y: np.ndarray
@@ -89,6 +93,9 @@ class KinematicState(NamedTuple):
     lambda2: float
     dlambda2_coef: float
     u_min: np.ndarray | None
+    scale: float = 1.0
+    omega_free: np.ndarray | None = None
+    scaling: object | None = None
 
 
 class StepOutput(NamedTuple):
@@ -105,6 +112,7 @@ class StepOutput(NamedTuple):
         saturated: whether any torque was clipped at its limit.
         sigma_min: smallest singular value of J [m] (distance to a singularity).
         lambda2: pseudoinverse damping in use [m^2] (0: the exact J^+).
+        velocity_scale: the velocity limit's factor s(q) (1: omega_d not slowed down).
     """
 
     tau: np.ndarray
@@ -117,6 +125,7 @@ class StepOutput(NamedTuple):
     saturated: bool
     sigma_min: float
     lambda2: float
+    velocity_scale: float = 1.0
 
 
 # module-level aliases for the scalar step (a global lookup instead of global + attribute)
@@ -144,6 +153,13 @@ class VelocityFieldController:
             per-joint limits (n,) [N m].
         nullspace_gain: k_N [1/s] of the posture term (redundant arms); ``None`` disables it.
         posture: the posture q_posture [rad] (default the robot's reference posture q_ref).
+        velocity_limit: ``"robot"`` (default: the URDF's or the catalog's joint speed limits;
+            none where the file gives none), ``None`` (off) or per-joint limits (n,) [rad/s]:
+            omega_d is scaled by a C^1 factor s(q) in (0, 1] that keeps its direction, and its
+            derivative enters omega_d*' (:class:`pvfc.limits.VelocityLimit`).
+        joint_limit_gain: k_L [1/s] of the null-space joint-limit avoidance (redundant arms;
+            ``None``: off): z += k_L (q_mid - q) on every joint with finite position limits, the
+            gradient of -(1/2) sum_i (q_i - q_mid,i)^2, projected like the posture term.
 
     Raises:
         InvalidGainError: non-positive or non-finite gains; TaskSpecError: field and robot task
@@ -164,6 +180,8 @@ class VelocityFieldController:
         torque_limit: str | float | np.ndarray | None = None,
         nullspace_gain: float | None = None,
         posture: np.ndarray | None = None,
+        velocity_limit: str | float | np.ndarray | None = "robot",
+        joint_limit_gain: float | None = None,
     ) -> None:
         self.robot = robot
         self.field = field
@@ -216,11 +234,14 @@ class VelocityFieldController:
         else:
             self.nullspace_gain = None
             self.posture = None
+        self._null_space_terms(joint_limit_gain)
+        self.velocity_limit = self._velocity_limit(velocity_limit)
         self._ws = robot.workspace()
         self._ws_fd = robot.workspace()  # the finite-difference J^+ derivative's evaluations
         # planar two-joint arms (the paper's): a scalar-arithmetic step, see _step2
         self._scalar2 = (
             n == 2 and self.m == 2 and jdot_pinv == "analytic" and torque_path == "rnea"
+            and self._z_gain is None
         )
         self._q_shape = (n,)
         self._ready = False
@@ -233,6 +254,57 @@ class VelocityFieldController:
         if not np.all(np.isfinite(arr)):
             raise NonFiniteInputError(f"{name} has non-finite entries: {arr.tolist()}")
         return arr
+
+    def _null_space_terms(self, joint_limit_gain: float | None) -> None:
+        """z = K_z (q_z - q): the posture term and the joint-limit avoidance in one gain.
+
+        k_N (q_p - q) + k_L w (q_mid - q) = (k_N + k_L w) (q_z - q) with q_z their weighted
+        mean (w_i = 1 on joints with finite limits): one expression for resolve's z and
+        desired_acceleration's zdot = -K_z omega_d.
+        """
+        kn = np.zeros(self.n) if self.nullspace_gain is None else np.full(self.n,
+                                                                         self.nullspace_gain)
+        target = np.zeros(self.n) if self.posture is None else self.posture.copy()
+        self.joint_limit_gain: float | None = None
+        if joint_limit_gain is not None:
+            k = float(joint_limit_gain)
+            if not math.isfinite(k) or k <= 0:
+                raise InvalidGainError(
+                    f"controller.joint_limit_gain must be > 0 [1/s] (or null to disable); got {k}"
+                )
+            if self.n <= self.m:
+                raise ConfigError(
+                    f"controller.joint_limit_gain: the robot has no redundancy (n = {self.n} "
+                    f"joints, task dimension m = {self.m}); remove joint_limit_gain"
+                )
+            lo = np.asarray(self.robot.position_lower, dtype=float)
+            hi = np.asarray(self.robot.position_upper, dtype=float)
+            w = (np.isfinite(lo) & np.isfinite(hi)).astype(float)
+            mid = np.where(w > 0, 0.5 * (np.where(w > 0, lo, 0) + np.where(w > 0, hi, 0)), 0.0)
+            kl = k * w
+            tot = kn + kl
+            target = np.where(tot > 0, (kn * target + kl * mid) / np.where(tot > 0, tot, 1), 0.0)
+            kn = tot
+            self.joint_limit_gain = k
+        self._z_gain = kn if np.any(kn > 0) else None
+        self._z_target = target
+
+    def _velocity_limit(self, spec):
+        from pvfc.limits import VelocityLimit
+
+        if spec is None:
+            return None
+        if isinstance(spec, str):
+            if spec != "robot":
+                raise ConfigError(
+                    f"controller.velocity_limit: unknown {spec!r}; valid: 'robot' (the URDF's), "
+                    "null (off) or per-joint limits [rad/s]"
+                )
+            lim = np.asarray(self.robot.velocity_limit, dtype=float)
+        else:
+            lim = np.broadcast_to(np.asarray(spec, dtype=float), (self.n,)).copy()
+        limit = VelocityLimit(lim)
+        return limit if limit.binds_anywhere else None
 
     def _torque_limit(self, spec) -> np.ndarray | None:
         if spec is None:
@@ -283,9 +355,15 @@ class VelocityFieldController:
         u = G @ v
         omega_d = J.T @ u
         z = None
-        if self.nullspace_gain is not None:
-            z = self.nullspace_gain * (self.posture - q)
+        if self._z_gain is not None:
+            z = self._z_gain * (self._z_target - q)
             omega_d = omega_d + z - J.T @ (G @ (J @ z))
+        lim = self.velocity_limit
+        if lim is not None:  # the law's limits act here, and only here (pvfc.limits)
+            sc = lim.scale(omega_d)
+            if sc.s < 1.0:
+                return KinematicState(y, J, v, Jv, G, u, z, sc.s * omega_d, sigma, lam2, coef,
+                                      u_min, sc.s, omega_d, sc)
         return KinematicState(y, J, v, Jv, G, u, z, omega_d, sigma, lam2, coef, u_min)
 
     def desired_acceleration(self, q: np.ndarray, k: KinematicState) -> np.ndarray:
@@ -300,11 +378,17 @@ class VelocityFieldController:
         omega_d*' fuse into omega_d*' = r + J^T G (Jv ydot_d - Jdot omega_d - J r - lambda2' u)
         with r = Jdot^T u, ydot_d = J omega_d.
 
-        Must follow :meth:`resolve` at the same q (uses the workspace's q).
+        Must follow :meth:`resolve` at the same q (uses the workspace's q). When the velocity
+        limit scaled omega_d (``k.scale`` < 1) the result is the scaled command's derivative
+        along qdot = s omega_d (:meth:`pvfc.limits.Limit.apply`).
 
         Returns:
             Desired joint acceleration, shape (n,) [rad/s^2].
         """
+        if k.omega_free is not None:
+            free = k._replace(omega_d=k.omega_free, scale=1.0, omega_free=None, scaling=None)
+            a = self.desired_acceleration(q, free)
+            return self.velocity_limit.apply(k.omega_free, a, k.scaling)[1]
         J, G, wd, u = k.J, k.G, k.omega_d, k.u
         analytic = self.jdot_pinv == "analytic"
         Jdot = self._ws.jacobian_dot(wd) if analytic or k.z is not None else None
@@ -326,7 +410,7 @@ class VelocityFieldController:
             a = Pdot @ k.v + J.T @ (G @ (k.Jv @ ydot_d))
         if k.z is not None:
             z = k.z
-            zdot = -self.nullspace_gain * wd
+            zdot = -self._z_gain * wd
             Jz = J @ z
             pz = Pdot @ Jz if Pdot is not None else _jdot_pinv(J, G, Jdot, lam2dot, Jz)
             # d/dt[(I - J^+ J) z] = -(Jdot^+ J + J^+ Jdot) z + (I - J^+ J) zdot
@@ -447,6 +531,8 @@ class VelocityFieldController:
             tuple(self.Kv.tolist()),
             tuple(self.F_v.tolist()) if self._use_friction else (0.0, 0.0),
             None if lim is None else tuple(lim.tolist()),
+            None if self.velocity_limit is None
+            else tuple((self.velocity_limit.pass_ratio * self.velocity_limit.limits).tolist()),
         )
 
     def _step2(self, q: np.ndarray, dt: float, qdot) -> StepOutput:
@@ -469,7 +555,7 @@ class VelocityFieldController:
             self._check_q(q)  # raises NonFiniteInputError
         if not (dt >= 0.0 and _isfinite(dt)):
             raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
-        kin_lists, field_floats, est_floats, jdot_list, rnea, eps, lam_max, kv, fv, lim = (
+        kin_lists, field_floats, est_floats, jdot_list, rnea, eps, lam_max, kv, fv, lim, vlim = (
             self._fast2
         )
         # resolve (15): y, J, v, Jv, G
@@ -490,6 +576,9 @@ class VelocityFieldController:
         u2 = g12 * v1 + g22 * v2
         w1 = j11 * u1 + j21 * u2
         w2 = j12 * u1 + j22 * u2
+        if vlim is not None and (abs(w1) > vlim[0] or abs(w2) > vlim[1]):
+            # the velocity limit may act: the general path (before the estimator's update)
+            return self._finish(q, self.resolve(q), dt, qdot)
         wd = _array((w1, w2))
         # _finish: the estimator's xi (20) at this sample's omega_d
         if est_floats is not None:
@@ -536,14 +625,14 @@ class VelocityFieldController:
         # StepOutput(...) without the generated __new__'s argument handling (~0.15 us)
         return _tuple_new(
             StepOutput,
-            (_array((tau1, tau2)), wd, acc, v, y, xi, tau_ff, saturated, sigma, lam2),
+            (_array((tau1, tau2)), wd, acc, v, y, xi, tau_ff, saturated, sigma, lam2, 1.0),
         )
 
     def _finish(self, q, k: KinematicState, dt: float, qdot) -> StepOutput:
         xi = self.estimator.update(q, k.omega_d, dt, qdot)
         tau, tau_ff, a, sat = self.torque(q, k, xi)
         return StepOutput(
-            tau, k.omega_d, a, k.v, k.y.copy(), xi, tau_ff, sat, k.sigma_min, k.lambda2
+            tau, k.omega_d, a, k.v, k.y.copy(), xi, tau_ff, sat, k.sigma_min, k.lambda2, k.scale
         )
 
     # ------------------------------------------------------------------ offline helpers

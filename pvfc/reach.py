@@ -20,6 +20,10 @@ import numpy as np
 
 from pvfc.exceptions import SingularRegionError, UnreachableRegionError
 
+
+class JointLimitRegionError(UnreachableRegionError):
+    """The curve is reachable only at (or next to) a joint limit."""
+
 #: residual [m] below which a curve point counts as reached
 REACH_TOL = 1e-4
 
@@ -59,7 +63,7 @@ def _solve(robot, rows, target, q, iters=200, lam=1e-3):
 
 
 def check_reach(robot, field, q0: np.ndarray, damping_epsilon: float, points: int = 24,
-                seed: int = 0) -> ReachReport:
+                seed: int = 0, joint_margin: float = 0.0) -> ReachReport:
     """Check that the field's curve can be reached, away from singularities.
 
     Args:
@@ -70,6 +74,8 @@ def check_reach(robot, field, q0: np.ndarray, damping_epsilon: float, points: in
             damped and the field cannot be followed exactly.
         points: how many curve points to check.
         seed: seed of the random restarts for points the continuation misses.
+        joint_margin: the configurations found must stay this fraction of each joint range
+            inside the position limits (0: at the limits is allowed).
 
     Returns:
         The :class:`ReachReport`.
@@ -78,6 +84,8 @@ def check_reach(robot, field, q0: np.ndarray, damping_epsilon: float, points: in
         UnreachableRegionError: a curve point is farther than REACH_TOL from every pose found.
         SingularRegionError: a non-redundant arm reaches a curve point only with
             sigma_min(J) < epsilon.
+        JointLimitRegionError: with ``joint_margin`` > 0, a curve point is reached only within
+            the margin of a joint limit.
     """
     curve = np.asarray(field.curve_points(points), dtype=float)
     if curve.ndim != 2 or curve.shape[0] == 0:
@@ -122,4 +130,17 @@ def check_reach(robot, field, q0: np.ndarray, damping_epsilon: float, points: in
             f"controller.damping.epsilon = {damping_epsilon:g} m); keep the curve away from the "
             "workspace boundary and from singular postures"
         )
+    if joint_margin > 0:
+        lo, hi = np.asarray(robot.position_lower), np.asarray(robot.position_upper)
+        fin = np.isfinite(lo) & np.isfinite(hi)
+        span = np.where(fin, hi - lo, 0.0)
+        near = fin & ((qs < lo + joint_margin * span) | (qs > hi - joint_margin * span))
+        if np.any(near):
+            k, j = (int(x[0]) for x in np.nonzero(near))
+            raise JointLimitRegionError(
+                f"field: robot '{robot.name}' reaches curve point "
+                f"{np.round(curve[k], 4).tolist()} m only with joint "
+                f"{robot.joint_names[j]!r} within {100 * joint_margin:g} % of its range from a "
+                "limit; move or shrink the curve"
+            )
     return report

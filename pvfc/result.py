@@ -28,8 +28,10 @@ class Metrics:
         field_error_initial: ||v(y) - ydot|| at t = 0 [m/s].
         contour_error_rms: RMS of the distance from y to the desired curve over the last half [m].
         contour_error_max: maximum of that distance over the last half [m].
-        convergence_time: first time after which the field error stays below the convergence
-            threshold (5 % of the field's nominal speed) until the end [s]; ``None`` if never.
+        convergence_time: first time after which the field error's moving RMS (window
+            ``convergence_window``, every control sample) stays below the convergence threshold
+            (5 % of the field's nominal speed) until the end [s]; ``None`` if never
+            (:mod:`pvfc.verdict`).
         torque_peak: max |tau_i| over the run, per joint [N m] (or [N] for prismatic joints).
         torque_chatter: standard deviation of the sample-to-sample torque change, per joint [N m].
         joint_drift: max |q_i(t) - q_i(0)| over the run, per joint [rad] (self-motion indicator).
@@ -38,6 +40,12 @@ class Metrics:
         wall_time: wall-clock duration of the simulation [s].
         real_time_factor: simulated time / wall time (> 1 is faster than real time).
         diverged: whether the run was stopped by the divergence monitor.
+        velocity_scaled_fraction: fraction of control samples in which the joint velocity limits
+            slowed omega_d down (s(q) < 1, :mod:`pvfc.limits`).
+        converged: the verdict's convergence (:func:`pvfc.verdict.is_converged`).
+        contour_error_final: mean distance to the curve over the last window [m].
+        contour_tolerance: the distance ``contour_error_final`` must stay below [m].
+        convergence_window: the moving-RMS window of ``convergence_time`` [s].
     """
 
     field_error_rms: float
@@ -54,6 +62,11 @@ class Metrics:
     wall_time: float
     real_time_factor: float
     diverged: bool
+    velocity_scaled_fraction: float = 0.0
+    converged: bool = False
+    contour_error_final: float = float("nan")
+    contour_tolerance: float = float("nan")
+    convergence_window: float = 0.1
 
     def as_dict(self) -> dict[str, Any]:
         """Return the metrics as a JSON-ready mapping."""

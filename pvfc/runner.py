@@ -15,7 +15,7 @@ import platform
 import shutil
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +48,8 @@ class Setup:
     sim: Any
     q0: np.ndarray
     qdot0: np.ndarray | None
+    #: what the tool chose for the user (``summary["chosen"]``, docs/CONTRACTS.md)
+    chosen: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -111,22 +113,53 @@ def build(scn: Scenario) -> Setup:
     from pvfc.dls import Damping
     from pvfc.sim import Encoder, Plant, SimulationConfig
 
+    from pvfc import auto
+
     robot = load_robot_from(scn.robot)
     n = robot.n
-    field = make_field(scn.field)
-    c, e = scn.controller, scn.estimator
+    c, e, sim = scn.controller, scn.estimator, scn.simulation
+    eps = c.damping.epsilon
+    chosen: dict[str, Any] = {}
+    # -- start posture: given (checked) or chosen (pvfc.auto) --------------------------------
+    q0 = _joint_vector(scn.robot.q0, n, "robot.q0")
+    if q0 is None:
+        q0 = auto.start_posture(robot, eps)
+        chosen["q0"] = {"value": q0.tolist(), "source": "auto"}
+    else:
+        auto.check_start(robot, q0, eps)
+        chosen["q0"] = {"value": q0.tolist(), "source": "scenario"}
+    # -- field, with center: auto resolved ---------------------------------------------------
+    spec = scn.field
+    if auto.wants_auto_center(spec):
+        spec, center = auto.place_field(spec, robot, q0, eps)
+        chosen["field_center"] = {"value": center, "source": "auto"}
+    else:
+        holder = spec.get("position") if isinstance(spec.get("position"), dict) else spec
+        center = holder.get("center")
+        chosen["field_center"] = {"value": center, "source": "scenario"}
+    field = make_field(spec)
+    # -- gains: given or from the model and the sample period (pvfc.auto) --------------------
+    Kv_auto, A_auto = auto.auto_gains(robot, q0, sim.mode, sim.control_period,
+                                      scn.sensor.encoder_counts)
+    Kv = Kv_auto if c.Kv is None else c.Kv
+    A = A_auto if c.A is None else c.A
+    chosen["Kv"] = {"value": np.atleast_1d(np.asarray(Kv, float)).tolist(),
+                    "source": "auto" if c.Kv is None else "scenario"}
+    chosen["A"] = {"value": np.atleast_1d(np.asarray(A, float)).tolist(),
+                   "source": "auto" if c.A is None else "scenario"}
     est_spec: dict[str, Any] = {"type": e.type}
     if e.type in ("filter", "dirty_derivative"):
-        est_spec["A"] = c.A
+        est_spec["A"] = A
     if e.type == "filter":
         est_spec["discretization"] = e.discretization
     estimator = estimators.make(est_spec, n)
     controller = VelocityFieldController(
-        robot, field, estimator, c.Kv,
+        robot, field, estimator, Kv,
         damping=Damping(c.damping.epsilon, c.damping.lambda_max),
         torque_path=c.torque_path, jdot_pinv=c.jdot_pinv, friction=c.friction,
         torque_limit=c.torque_limit, nullspace_gain=c.nullspace_gain,
         posture=_joint_vector(c.posture, n, "controller.posture"),
+        velocity_limit=c.velocity_limit, joint_limit_gain=c.joint_limit_gain,
     )
     p = scn.plant
     plant_robot = robot
@@ -135,9 +168,6 @@ def build(scn: Scenario) -> Setup:
     plant = Plant(plant_robot, p.friction_viscous, p.friction_coulomb)
     s = scn.sensor
     sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
-    sim = scn.simulation
-    q0 = _joint_vector(scn.robot.q0, n, "robot.q0")
-    q0 = np.asarray(robot.q_ref, dtype=float).copy() if q0 is None else q0
     substeps = sim.substeps
     if substeps == "auto":
         substeps = auto_substeps(plant, q0, sim.control_period)
@@ -145,6 +175,7 @@ def build(scn: Scenario) -> Setup:
         mode=sim.mode, duration=sim.duration, control_period=sim.control_period,
         substeps=substeps, log_every=scn.output.log_every, rtol=sim.rtol, atol=sim.atol,
         method=sim.method, max_joint_speed=sim.max_joint_speed,
+        convergence_window=sim.convergence_window,
     ).validated()
     qdot0 = _joint_vector(scn.robot.qdot0, n, "robot.qdot0")
     try:
@@ -152,11 +183,11 @@ def build(scn: Scenario) -> Setup:
     except PvfcError as exc:
         raise type(exc)(f"robot.q0 = {q0.tolist()}: the controller cannot start there: {exc}") \
             from None
-    if sim.check_reach:
+    if sim.check_reach and chosen["field_center"]["source"] != "auto":  # auto: checked there
         from pvfc.reach import check_reach
 
         check_reach(robot, field, q0, controller.damping.epsilon)
-    return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0)
+    return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0, chosen)
 
 
 #: RK4 is stable on the negative real axis up to h * lambda ~ 2.785; 1.5 leaves room for the
@@ -219,9 +250,13 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
                     "control_period": setup.sim.control_period, "samples": int(result.t.size),
                     "simulated_time": float(result.t[-1]) if result.t.size else 0.0},
         q0=setup.q0.tolist(),
+        chosen=setup.chosen,
         versions=versions(),
         scenario=result.scenario,
     )
+    from pvfc.verdict import verdict
+
+    summary["verdict"] = verdict(summary)
     return summary
 
 

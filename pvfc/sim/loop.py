@@ -27,6 +27,7 @@ from typing import Literal
 
 import numpy as np
 
+from pvfc import verdict
 from pvfc.exceptions import ConfigError, PvfcError
 from pvfc.result import Metrics, Result
 from pvfc.sim.plant import Plant
@@ -52,6 +53,7 @@ class SimulationConfig:
         max_joint_speed: divergence threshold on |qdot_i| [rad/s].
         convergence_fraction: field error threshold for ``convergence_time``, as a fraction of the
             field's nominal speed.
+        convergence_window: moving-RMS window of ``convergence_time`` [s] (:mod:`pvfc.verdict`).
     """
 
     mode: Mode = "sampled"
@@ -64,6 +66,7 @@ class SimulationConfig:
     method: str = "DOP853"
     max_joint_speed: float = 200.0
     convergence_fraction: float = 0.05
+    convergence_window: float = 0.1
 
     def validated(self) -> SimulationConfig:
         """Return self after range checks (ConfigError naming the key otherwise)."""
@@ -73,6 +76,7 @@ class SimulationConfig:
             "simulation.substeps": self.substeps >= 1,
             "simulation.log_every": self.log_every >= 1,
             "simulation.max_joint_speed": self.max_joint_speed > 0,
+            "simulation.convergence_window": self.convergence_window > 0,
         }
         for key, ok in checks.items():
             if not ok:
@@ -179,6 +183,7 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
     n = plant.n
     log = _Log(steps // log_every + 2, n, controller.robot.m)
     stats = _TorqueStats(n, start=steps // 2)
+    trace = _ErrorTrace(controller, steps + 1) if log_every > 1 else None
     h = T / config.substeps
     vmax = config.max_joint_speed
     message = ""
@@ -194,6 +199,8 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
         ) from exc
     log.add(0.0, q, qd, z, out)
     stats.add(0, out)
+    if trace is not None:
+        trace.add(q, qd)
     report = max(1, steps // 100)
     # bound methods looked up once: the loop body is a few microseconds
     rk4, read, step = plant.rk4, sensor.read, controller.step
@@ -221,13 +228,42 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
             message = f"stopped at t = {k * T:.6g} s: {exc}"
             break
         add_stats(k, out)
+        if trace is not None:
+            trace.add(q, qd)
         if k % log_every == 0:
             add_log(k * T, q, qd, z, out)
         if progress is not None and k % report == 0:
             progress(k / steps)
     stats.flush()
     wall = time.perf_counter() - wall0
+    stats.errors = None if trace is None else trace.series(T)
     return _finish(controller, plant, log, stats, wall, config, message)
+
+
+class _ErrorTrace:
+    """The field error ||v(h(q)) - J(q) qdot|| of every control sample (decimated logs only).
+
+    With ``log_every`` = 1 the log holds every sample and the metrics read it there.
+    """
+
+    def __init__(self, controller, size: int) -> None:
+        self.ws = controller.robot.workspace()
+        self.field = controller.field
+        self.e = np.empty(size)
+        self.k = 0
+
+    def add(self, q: np.ndarray, qd: np.ndarray) -> None:
+        y, J = self.ws.kinematics(q)
+        try:
+            d = self.field.velocity(y) - J @ qd
+            self.e[self.k] = math.sqrt(float(d @ d))
+        except PvfcError:
+            self.e[self.k] = math.nan
+        self.k += 1
+
+    def series(self, T: float) -> tuple[np.ndarray, np.ndarray]:
+        """(t, error) of the samples recorded, shapes (k,)."""
+        return np.arange(self.k) * T, self.e[: self.k].copy()
 
 
 def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
@@ -299,7 +335,7 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
             q, qd, s, k, xi, tau, sat = evaluate(x)
         except PvfcError:
             break
-        out = _Out(k.omega_d, xi, tau, sat, k.v)
+        out = _Out(k.omega_d, xi, tau, sat, k.v, getattr(k, "scale", 1.0))
         log.add(sol.t[i], q, qd, q, out)
         stats.add(i, out)
     stats.flush()
@@ -311,11 +347,12 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
 class _Out:
     """Minimal stand-in for a StepOutput in continuous-mode logging."""
 
-    __slots__ = ("omega_d", "xi", "tau", "saturated", "v")
+    __slots__ = ("omega_d", "xi", "tau", "saturated", "v", "velocity_scale")
 
-    def __init__(self, omega_d, xi, tau, saturated, v) -> None:
+    def __init__(self, omega_d, xi, tau, saturated, v, velocity_scale=1.0) -> None:
         self.omega_d, self.xi, self.tau, self.saturated = omega_d, xi, tau, saturated
         self.v = v
+        self.velocity_scale = velocity_scale
 
 
 class _TorqueStats:
@@ -336,7 +373,9 @@ class _TorqueStats:
         self.s2 = np.zeros(n)
         self.count = 0
         self.saturated = 0
+        self.scaled = 0
         self.samples = 0
+        self.errors: tuple[np.ndarray, np.ndarray] | None = None
         self._buf = np.empty((self.BLOCK, n))
         self._i = 0
         self._k0 = 0  # sample index of the block's first row
@@ -348,6 +387,8 @@ class _TorqueStats:
         self.samples += 1
         if out.saturated:
             self.saturated += 1
+        if out.velocity_scale < 1.0:
+            self.scaled += 1
         self._i = i + 1
         if i + 1 == self.BLOCK:
             self.flush()
@@ -425,6 +466,11 @@ def _nan_rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
 
 
+def _nan_mean(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.mean(x)) if x.size else float("nan")
+
+
 def _nan_max(x: np.ndarray) -> float:
     x = x[np.isfinite(x)]
     return float(np.max(x)) if x.size else float("nan")
@@ -438,13 +484,15 @@ def compute_metrics(result: Result, robot, field, stats, wall: float, config) ->
         raise ConfigError("the run produced no sample")
     half = t >= 0.5 * t[-1]
     threshold = config.convergence_fraction * float(field.nominal_speed)
-    above = np.nonzero(~(err <= threshold))[0]
-    if above.size == 0:
-        conv: float | None = float(t[0])
-    elif above[-1] + 1 < t.size and not result.diverged:
-        conv = float(t[above[-1] + 1])
-    else:
-        conv = None
+    te, ee = (t, err) if stats.errors is None else stats.errors
+    conv = None if result.diverged else verdict.convergence_time(
+        te, ee, threshold, config.convergence_window
+    )
+    last = t >= t[-1] - config.convergence_window
+    final = _nan_mean(result.distance[last]) if np.any(np.isfinite(result.distance[last])) \
+        else float("nan")
+    tol = verdict.contour_tolerance(field)
+    converged = verdict.is_converged(result.diverged, conv, config.duration, final, tol)
     lo, hi = np.asarray(robot.position_lower), np.asarray(robot.position_upper)
     out = np.any((result.q < lo - 1e-9) | (result.q > hi + 1e-9), axis=0)
     names = [robot.joint_names[i] for i in np.nonzero(out)[0]]
@@ -461,6 +509,11 @@ def compute_metrics(result: Result, robot, field, stats, wall: float, config) ->
         joint_drift=np.max(np.abs(result.q - result.q[0]), axis=0).tolist(),
         joint_limits_violated=names,
         saturated_fraction=stats.saturated / max(stats.samples, 1),
+        velocity_scaled_fraction=stats.scaled / max(stats.samples, 1),
+        converged=converged,
+        contour_error_final=final,
+        contour_tolerance=tol,
+        convergence_window=float(config.convergence_window),
         wall_time=float(wall),
         real_time_factor=float(sim_time / wall) if wall > 0 else float("inf"),
         diverged=bool(result.diverged),

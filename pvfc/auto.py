@@ -1,0 +1,255 @@
+"""What pvfc chooses when a scenario leaves it open: gains, start posture, field placement.
+
+Every choice is deterministic and recorded in ``summary["chosen"]`` (``source: "auto"``).
+
+**Gains** (:func:`auto_gains`), when ``controller.Kv`` / ``controller.A`` are not given:
+
+- K_v,i = kappa M_ii(q0), kappa = :data:`KAPPA` = 25 1/s. For small xi, K_v tanh(xi) ~ K_v xi,
+  so joint i's velocity loop M_ii xi' ~ -K_v,i xi has the bandwidth K_v,i / M_ii = kappa on
+  every joint, five times a field's usual convergence rate (approach_speed / width = 5 1/s);
+  K_v T / M = kappa T = 0.025 << 1 at T = 1 ms keeps the sampled loop far from instability.
+- A = alpha / T, alpha = :data:`ALPHA` = 0.3 in sampled mode (A T < 1: the filter stays a
+  filter, not a backward difference), A = :data:`A_CONTINUOUS` = 300 1/s in continuous mode;
+  with an encoder of c counts per revolution, one count Delta = 2 pi / c moves the filter's
+  estimate by ~A Delta [rad/s], so A is capped at :data:`XI_PER_COUNT` / Delta: a single count
+  then keeps xi within tanh's linear range (tanh(0.25) = 0.98 x 0.25).
+
+**Start posture** (:func:`start_posture`), when ``robot.q0`` is not given: the robot's reference
+posture q_ref (the catalog's, or the middle of each joint range) if it is at least
+:data:`LIMIT_MARGIN` of each range away from the limits and sigma_min(J(q_ref)) >= 2 epsilon;
+otherwise the best of :data:`POSTURE_SAMPLES` postures drawn with a fixed seed from the middle
+half of each range ([-pi/2, pi/2] for unlimited joints): the largest sigma_min(J), preferring
+postures with the end effector above its base. A given q0 is checked (:func:`check_start`):
+inside the limits, and sigma_min(J(q0)) >= epsilon.
+
+**Field placement** (:func:`place_field`), for ``center: auto`` (any curve field with a centre,
+and the ``position`` part of a pose field): in the curve's plane (the task plane of a 2-D task;
+the plane through the start end-effector position p0 normal to ``normal`` for a 3-D curve), the
+centre lies 1.5 x the curve's size (radius, largest semi-axis) from p0, towards the arm's base
+(the first moving joint's origin), so the arm starts half a size outside the curve. If that
+curve fails the reach check (reachable, undamped for non-redundant arms, every IK solution at
+least :data:`PLACEMENT_JOINT_MARGIN` of each range inside the joint limits), the direction turns
+in the plane by +90, -90, 180, +45, -45, +135, -135 degrees, in that order; if none fits the
+placement is refused (:class:`pvfc.exceptions.UnreachableRegionError`, exit 2).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import numpy as np
+
+from pvfc.exceptions import FieldRegionError, RobotError, UnreachableRegionError
+
+#: joint velocity loop bandwidth K_v,i / M_ii [1/s]
+KAPPA = 25.0
+#: A T of the filter in sampled mode
+ALPHA = 0.3
+#: A in continuous mode [1/s]
+A_CONTINUOUS = 300.0
+#: the filter's jump per encoder count, A Delta, is capped at this [rad/s]
+XI_PER_COUNT = 0.25
+#: the reference posture is used when it is this fraction of each range inside the limits
+LIMIT_MARGIN = 0.1
+#: postures sampled when q_ref does not qualify
+POSTURE_SAMPLES = 256
+#: the centre's distance from p0, in curve sizes
+PLACEMENT_DISTANCE = 1.5
+#: directions tried, degrees from "towards the base", in order
+PLACEMENT_TURNS = (0.0, 90.0, -90.0, 180.0, 45.0, -45.0, 135.0, -135.0)
+#: IK solutions of an automatic placement stay this fraction of each range inside the limits
+PLACEMENT_JOINT_MARGIN = 0.02
+#: field types whose ``center`` may be ``auto``
+CENTER_TYPES = ("circle", "ellipse", "superellipse", "cassini", "paper_circle", "circle3d",
+                "ellipse3d")
+
+
+def auto_gains(robot, q0: np.ndarray, mode: str, period: float,
+               encoder_counts: int | list[int] | None) -> tuple[np.ndarray, float]:
+    """The automatic (K_v [N m], A [1/s]) of the module docstring.
+
+    Args:
+        robot: the :class:`pvfc.robot.Robot`.
+        q0: start posture [rad].
+        mode: ``"sampled"`` or ``"continuous"``.
+        period: control period T [s].
+        encoder_counts: counts per revolution (None: ideal; a list: the coarsest is used).
+    """
+    M = robot.mass(q0)
+    Kv = KAPPA * np.diag(M).copy()
+    A = A_CONTINUOUS if mode == "continuous" else ALPHA / period
+    if encoder_counts is not None:
+        counts = min(encoder_counts) if isinstance(encoder_counts, list) else encoder_counts
+        A = min(A, XI_PER_COUNT * counts / (2.0 * math.pi))
+    return Kv, float(A)
+
+
+def sigma_min(robot, q: np.ndarray) -> float:
+    """Smallest singular value of the task Jacobian J(q) [m] (pose tasks: mixed units)."""
+    return float(np.linalg.svd(robot.jacobian(q), compute_uv=False)[-1])
+
+
+def _margins_ok(robot, q: np.ndarray, margin: float) -> bool:
+    lo, hi = np.asarray(robot.position_lower), np.asarray(robot.position_upper)
+    fin = np.isfinite(lo) & np.isfinite(hi)
+    span = np.where(fin, hi - lo, 0.0)
+    return bool(np.all(~fin | ((q >= lo + margin * span) & (q <= hi - margin * span))))
+
+
+def start_posture(robot, epsilon: float) -> np.ndarray:
+    """The automatic start posture (module docstring), shape (n,) [rad].
+
+    Raises:
+        RobotError: no sampled posture has sigma_min(J) >= 2 epsilon.
+    """
+    need = 2.0 * max(epsilon, 1e-6)
+    qr = np.asarray(robot.q_ref, dtype=float)
+    if _margins_ok(robot, qr, LIMIT_MARGIN) and sigma_min(robot, qr) >= need:
+        return qr.copy()
+    lo, hi = np.asarray(robot.position_lower), np.asarray(robot.position_upper)
+    fin = np.isfinite(lo) & np.isfinite(hi)
+    mid = np.where(fin, 0.5 * (np.where(fin, lo, 0) + np.where(fin, hi, 0)), 0.0)
+    half = np.where(fin, 0.25 * (np.where(fin, hi, 0) - np.where(fin, lo, 0)), 0.5 * math.pi)
+    rng = np.random.default_rng(0)
+    base_z = float(base_position(robot)[2])
+    best, best_score = None, -1.0
+    for _ in range(POSTURE_SAMPLES):
+        q = mid + rng.uniform(-1.0, 1.0, robot.n) * half
+        s = sigma_min(robot, q)
+        score = s if robot.ee_position(q)[2] >= base_z else 0.5 * s
+        if score > best_score:
+            best, best_score = q, score
+    if best is None or sigma_min(robot, best) < need:
+        raise RobotError(
+            f"robot {robot.name!r}: no start posture with sigma_min(J) >= {need:g} m found among "
+            f"{POSTURE_SAMPLES} postures inside the joint limits; give robot.q0"
+        )
+    return best
+
+
+def check_start(robot, q0: np.ndarray, epsilon: float) -> None:
+    """Refuse a given q0 outside the joint limits or singular for the task (exit 2).
+
+    Raises:
+        RobotError: q0 outside [lower, upper], or sigma_min(J(q0)) < epsilon (damping on) or
+            J(q0) rank deficient (damping off).
+    """
+    lo, hi = np.asarray(robot.position_lower), np.asarray(robot.position_upper)
+    bad = np.flatnonzero((q0 < lo - 1e-9) | (q0 > hi + 1e-9))
+    if bad.size:
+        i = int(bad[0])
+        raise RobotError(
+            f"robot.q0[{i}] (joint {robot.joint_names[i]!r}) = {q0[i]:.6g} rad is outside its "
+            f"limits [{lo[i]:.6g}, {hi[i]:.6g}] rad; give a q0 inside the limits (`pvfc inspect` "
+            "lists them) or omit robot.q0 to let pvfc choose one"
+        )
+    s = sigma_min(robot, q0)
+    tol = epsilon if epsilon > 0 else 1e-9
+    if s < tol:
+        raise RobotError(
+            f"robot.q0 = {np.round(q0, 6).tolist()} is singular for the task: sigma_min(J(q0)) = "
+            f"{s:.3g} m < controller.damping.epsilon = {epsilon:g} m; move q0 away from the "
+            "singularity (bend the elbow, turn the wrist) or omit robot.q0 to let pvfc choose"
+        )
+
+
+def base_position(robot) -> np.ndarray:
+    """World position of the first moving joint's origin (the arm's base), shape (3,) [m]."""
+    import pinocchio as pin
+
+    model = robot.model
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    return np.asarray(data.oMi[1].translation, dtype=float).copy()
+
+
+def arm_reach(robot, samples: int = 64) -> float:
+    """Largest distance from the base (first joint origin) to the end effector [m] (sampled)."""
+    rng = np.random.default_rng(0)
+    base = base_position(robot)
+    qs = [np.asarray(robot.q_ref, float)] + [robot.random_q(rng) for _ in range(samples)]
+    return float(max(np.linalg.norm(robot.ee_position(q) - base) for q in qs))
+
+
+# ---------------------------------------------------------------------------- field placement
+def wants_auto_center(spec: dict[str, Any]) -> bool:
+    """Whether a field mapping asks for ``center: auto`` (itself or its pose ``position``)."""
+    if spec.get("center") == "auto":
+        return True
+    pos = spec.get("position")
+    return isinstance(pos, dict) and pos.get("center") == "auto"
+
+
+def _plane(robot, spec: dict[str, Any], p0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two orthonormal in-plane directions (e1 towards the base, e2), in task position coords."""
+    base = base_position(robot)
+    if p0.size == 2:
+        rows = list(robot.task.rows)[:2]
+        b = base[rows]
+        d = b - p0
+        e1 = d / np.linalg.norm(d) if np.linalg.norm(d) > 1e-9 else np.array([1.0, 0.0])
+        return e1, np.array([-e1[1], e1[0]])
+    n = np.asarray(spec.get("normal", (0.0, 0.0, 1.0)), dtype=float)
+    n = n / np.linalg.norm(n)
+    d = base - p0
+    d = d - (d @ n) * n
+    if np.linalg.norm(d) < 1e-9:
+        d = np.cross(n, [1.0, 0.0, 0.0])
+        if np.linalg.norm(d) < 1e-9:
+            d = np.cross(n, [0.0, 1.0, 0.0])
+    e1 = d / np.linalg.norm(d)
+    return e1, np.cross(n, e1)
+
+
+def place_field(spec: dict[str, Any], robot, q0: np.ndarray, epsilon: float
+                ) -> tuple[dict[str, Any], list[float]]:
+    """Resolve ``center: auto`` (module docstring).
+
+    Returns:
+        (the field mapping with the centre filled in, the centre [m]).
+
+    Raises:
+        FieldParameterError: ``center: auto`` on a field type without a centre.
+        UnreachableRegionError: no direction gives a curve inside the workspace.
+    """
+    from pvfc.exceptions import FieldParameterError
+    from pvfc.reach import check_reach
+    from pvfc.runner import make_field
+
+    spec = copy.deepcopy(spec)
+    holder, key = (spec, "field") if spec.get("center") == "auto" else (spec["position"],
+                                                                         "field.position")
+    t = holder.get("type")
+    if t not in CENTER_TYPES:
+        raise FieldParameterError(
+            f"{key}.center: 'auto' places curve fields with a centre ({', '.join(CENTER_TYPES)});"
+            f" field type {t!r} needs an explicit centre"
+        )
+    y0 = robot.h(q0)
+    dim = 2 if t in ("circle", "ellipse", "superellipse", "cassini", "paper_circle") else 3
+    p0 = y0[:dim]
+    holder["center"] = p0.tolist()
+    size = float(make_field(spec).size)
+    e1, e2 = _plane(robot, holder, p0)
+    tried = []
+    for turn in PLACEMENT_TURNS:
+        a = math.radians(turn)
+        d = math.cos(a) * e1 + math.sin(a) * e2
+        c = p0 + PLACEMENT_DISTANCE * size * d
+        holder["center"] = [float(x) for x in c]
+        field = make_field(spec)
+        try:
+            check_reach(robot, field, q0, epsilon, joint_margin=PLACEMENT_JOINT_MARGIN)
+        except FieldRegionError as exc:
+            tried.append(f"{turn:+g} deg: {str(exc).split(';')[0]}")
+            continue
+        return spec, holder["center"]
+    raise UnreachableRegionError(
+        f"{key}.center: auto: no placement of the curve (size {size:g} m, centre "
+        f"{PLACEMENT_DISTANCE:g} sizes from the start end-effector position "
+        f"{np.round(p0, 4).tolist()} m) is reachable inside the joint limits from robot.q0 "
+        f"({len(tried)} directions tried; first: {tried[0] if tried else '-'}); shrink the "
+        "curve, give robot.q0, or give an explicit centre"
+    )
