@@ -129,7 +129,10 @@ def test_module_entry_point_runs(tmp_path):
         [sys.executable, "-m", "pvfc", "run", "--out", str(out_dir), *QUICK, *NO_FILES],
         capture_output=True, text=True, timeout=120,
     )
-    assert proc.returncode == 0, proc.stderr
+    # 0.2 s is too short to converge: exit 3, the table and the outputs written, the last
+    # stderr line says why
+    assert proc.returncode == 3, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].startswith("pvfc: verdict failed: not converged")
     assert "field error RMS" in proc.stdout
     assert (out_dir / "summary.json").exists()
 

@@ -28,6 +28,7 @@ def paper_controller(**kw):
     r = robot("paper_2link")
     f = fields.make({"type": "paper_circle"})
     est = kw.pop("estimator", None) or PositionFilter(2, 1000.0)
+    kw.setdefault("velocity_limit", None)  # the unscaled law (15), (19); limits: test_limits.py
     return VelocityFieldController(r, f, est, 5.0, **kw)
 
 

@@ -84,9 +84,10 @@ def test_rerun_replaces_stale_outputs(tmp_path):
     out = tmp_path / "o"
     base = ["run", "--out", str(out), "--quiet", "--set", "simulation.duration=0.1",
             "--set", "simulation.mode=sampled"]
-    assert main(base + ["--set", "output.animation=false"]) == 0
+    # 0.1 s ends before convergence: exit 3, outputs written all the same
+    assert main(base + ["--set", "output.animation=false"]) == 3
     assert not (out / "animation.html").exists()
     (out / "animation.html").write_text("stale")
-    assert main(base + ["--set", "output.animation=false", "--set", "output.plots=false"]) == 0
+    assert main(base + ["--set", "output.animation=false", "--set", "output.plots=false"]) == 3
     names = {p.name for p in out.iterdir()}
     assert names == {"summary.json", "trajectory.csv"}

@@ -84,6 +84,10 @@ def test_scenario_validates(path: Path, capsys):
     assert out.startswith(f"{path}: ok")
 
 
+#: the scenarios whose 0.3 s run already passes the verdict
+CONVERGED_IN_SHORT_RUN = {"double_pendulum_paper", "xarm7_circle3d"}
+
+
 @pytest.mark.parametrize("path", SCENARIOS, ids=IDS)
 def test_scenario_runs_shortened(path: Path, tmp_path: Path, capsys):
     args = ["run", str(path), "--out", str(tmp_path), "--quiet"]
@@ -91,8 +95,14 @@ def test_scenario_runs_shortened(path: Path, tmp_path: Path, capsys):
         args += ["--set", item]
     code = main(args)
     _, err = capsys.readouterr()
-    assert code == 0, err
+    # 0.3 s is too short for the verdict (convergence within half the run, on the curve at the
+    # end) of every scenario but the double pendulum's: they end with exit 3, outputs written
+    expected = 0 if path.stem in CONVERGED_IN_SHORT_RUN else 3
+    assert code == expected, err
     summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["verdict"]["passed"] is (expected == 0)
+    if expected == 3:
+        assert err.strip().splitlines()[-1].startswith("pvfc: verdict failed: not converged")
     assert not summary["diverged"]
     assert summary["simulation"]["simulated_time"] == pytest.approx(0.3, abs=1e-9)
     for key in ("field_error_rms", "field_error_initial", "contour_error_rms"):

@@ -387,7 +387,7 @@ class _TorqueStats:
         self.samples += 1
         if out.saturated:
             self.saturated += 1
-        if out.velocity_scale < 1.0:
+        if getattr(out, "velocity_scale", 1.0) < 1.0:
             self.scaled += 1
         self._i = i + 1
         if i + 1 == self.BLOCK:
