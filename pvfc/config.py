@@ -147,7 +147,7 @@ class SimulationSection(_Section):
     method: str = "DOP853"
     max_joint_speed: float = Field(200.0, gt=0, description="divergence threshold [rad/s]")
     convergence_window: float = Field(
-        0.1, gt=0, description="moving-RMS window of the convergence time [s] (pvfc.verdict)"
+        0.5, gt=0, description="moving-RMS window of the convergence time [s] (pvfc.verdict)"
     )
 
 

@@ -66,7 +66,7 @@ class Metrics:
     converged: bool = False
     contour_error_final: float = float("nan")
     contour_tolerance: float = float("nan")
-    convergence_window: float = 0.1
+    convergence_window: float = 0.5
 
     def as_dict(self) -> dict[str, Any]:
         """Return the metrics as a JSON-ready mapping."""

@@ -2,16 +2,20 @@
 
 **Convergence time** (``convergence_time`` [s]): the field error e(t) = ||v(y) - ydot|| is
 taken on every control sample (sampled mode; the solver's output instants in continuous mode)
-and smoothed as a moving RMS over a window of ``window`` seconds (``simulation.
-convergence_window``, default :data:`DEFAULT_WINDOW` = 0.1 s)::
+and smoothed as a moving RMS over windows of W seconds (``simulation.convergence_window``,
+default W = :data:`DEFAULT_WINDOW`)::
 
-    rms(t) = sqrt(mean of e^2 over the samples in [t, t + window])
+    rms(t') = sqrt(mean of e^2 over the samples in [t', t' + W])
 
-The convergence time is the first window start t after which every window that lies inside the
-run has rms < ``fraction`` x the field's nominal speed (5 %); ``None`` if the last window is
-above (or the run diverged). An isolated sample above the threshold therefore moves it only if
-it lifts a whole window's RMS above it: one sample of e = k x threshold in a window of N
-samples adds k^2 / N to the window's mean square (N = 100 at 1 kHz).
+The convergence time is the first sample time t with e(t) below the threshold (5 % of the
+field's nominal speed) after which every W-second stretch of the run, [t', t' + W] with
+t <= t' <= end - W, has rms below it; ``None`` if there is none (or the run diverged). An
+isolated sample above the threshold after t does not restart the clock: it lifts a window's
+mean square by only k^2 / N (a sample of k x the threshold in a window of N samples; N = 500
+at 1 kHz). W = 0.5 s: the steady error of the paper's arm at T = 1 ms with a 4096-count encoder
+has a moving RMS of 0.89-0.95 x the threshold over 0.5 s windows but up to 1.1 x over 0.1 s
+windows (quantization bursts), so shorter windows would call that run "never converged" while
+its contour error RMS is 0.4 mm.
 
 **Converged** (``converged``): the run did not diverge, the convergence time exists and is at
 most half the duration, and at the end the task is on the curve: the distance to the desired
@@ -34,7 +38,7 @@ from typing import Any
 import numpy as np
 
 #: moving-RMS window of the convergence time [s]
-DEFAULT_WINDOW = 0.1
+DEFAULT_WINDOW = 0.5
 #: the field-error threshold, as a fraction of the field's nominal speed
 CONVERGENCE_FRACTION = 0.05
 #: contour distance at the end must be below this fraction of the field's size ...
@@ -44,20 +48,27 @@ CONTOUR_TOLERANCE_MIN = 1e-3
 
 
 def moving_rms(err: np.ndarray, width: int) -> np.ndarray:
-    """RMS of ``err`` over every window of ``width`` consecutive samples, shape (N - width + 1,).
+    """Leading moving RMS: entry i is the RMS of ``err`` over samples [i, i + width) (clipped).
 
     Non-finite samples (a field undefined there) count as +inf: a window holding one is above
-    any threshold. ``width`` is clipped to [1, N].
+    any threshold.
+
+    Args:
+        err: the samples, shape (N,).
+        width: window length [samples], >= 1.
+
+    Returns:
+        Shape (N,); the last width - 1 entries are over the shorter windows up to the end.
     """
     e = np.asarray(err, dtype=float)
-    e2 = np.where(np.isfinite(e), e * e, np.inf)
-    n = e2.size
-    width = max(1, min(int(width), n))
-    bad = np.concatenate([[0], np.cumsum(~np.isfinite(e2))])
-    c = np.concatenate([[0.0], np.cumsum(np.where(np.isfinite(e2), e2, 0.0))])
-    ms = (c[width:] - c[:-width]) / width
-    ms = np.maximum(ms, 0.0)  # rounding of the cumulative sum
-    ms[(bad[width:] - bad[:-width]) > 0] = np.inf
+    n = e.size
+    fin = np.isfinite(e)
+    c = np.concatenate([[0.0], np.cumsum(np.where(fin, e * e, 0.0))])
+    bad = np.concatenate([[0], np.cumsum(~fin)])
+    lo = np.arange(n)
+    hi = np.minimum(lo + max(int(width), 1), n)
+    ms = np.maximum((c[hi] - c[lo]) / (hi - lo), 0.0)  # max: rounding of the cumulative sum
+    ms[(bad[hi] - bad[lo]) > 0] = np.inf
     return np.sqrt(ms)
 
 
@@ -70,21 +81,22 @@ def convergence_time(
         t: sample times, shape (N,), increasing, evenly spaced [s].
         err: field error at those times, shape (N,) [m/s].
         threshold: the field-error threshold [m/s].
-        window: moving-RMS window [s] (at least one sample).
+        window: moving-RMS window [s].
     """
     t = np.asarray(t, dtype=float)
-    if t.size == 0:
+    e = np.asarray(err, dtype=float)
+    n = t.size
+    if n == 0:
         return None
-    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
-    width = max(1, int(round(window / dt)) + 1) if dt > 0 else 1
-    rms = moving_rms(err, width)
-    above = np.nonzero(~(rms < threshold))[0]
-    if above.size == 0:
-        return float(t[0])
-    last = int(above[-1])
-    if last + 1 >= rms.size:
-        return None
-    return float(t[last + 1])
+    dt = float(t[1] - t[0]) if n > 1 else 1.0
+    width = max(1, int(round(window / dt))) if dt > 0 else 1
+    below = moving_rms(e, width) < threshold
+    last_full = max(n - width, 0)  # windows starting later are inside the last full one
+    # ok[i]: every full window starting in [i, last_full] is below; later starts lie inside the
+    # last full window, and a convergence time leaves at least one full window after it
+    ok = np.flip(np.logical_and.accumulate(np.flip(below[: last_full + 1])))
+    cand = np.nonzero(ok & (e[: last_full + 1] < threshold))[0]
+    return float(t[cand[0]]) if cand.size else None
 
 
 def contour_tolerance(field) -> float:

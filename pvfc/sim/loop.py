@@ -66,7 +66,7 @@ class SimulationConfig:
     method: str = "DOP853"
     max_joint_speed: float = 200.0
     convergence_fraction: float = 0.05
-    convergence_window: float = 0.1
+    convergence_window: float = 0.5
 
     def validated(self) -> SimulationConfig:
         """Return self after range checks (ConfigError naming the key otherwise)."""
