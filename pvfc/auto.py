@@ -8,6 +8,12 @@ Every choice is deterministic and recorded in ``summary["chosen"]`` (``source: "
   so joint i's velocity loop M_ii xi' ~ -K_v,i xi has the bandwidth K_v,i / M_ii = kappa on
   every joint, five times a field's usual convergence rate (approach_speed / width = 5 1/s);
   K_v T / M = kappa T = 0.025 << 1 at T = 1 ms keeps the sampled loop far from instability.
+  One improvement, shown by the SO-100's jaw (M_ii = 2e-5 kg m^2 beside 0.018 at the shoulder,
+  ``tests/test_arms.py``): a very light joint is driven through M^-1 by the heavy joints' loop
+  torques, and with its own tiny gain its speed overshot its limit by 16 % at the start; its
+  M_ii is floored at :data:`INERTIA_FLOOR` x the heaviest joint's (the overshoot fell to 0.64 x
+  the limit), and in sampled mode K_v,i T / M_ii <= :data:`KT_OVER_M` keeps each joint's
+  sampled loop stable.
 - A = alpha / T, alpha = :data:`ALPHA` = 0.3 in sampled mode (A T < 1: the filter stays a
   filter, not a backward difference), A = :data:`A_CONTINUOUS` = 300 1/s in continuous mode;
   with an encoder of c counts per revolution, one count Delta = 2 pi / c moves the filter's
@@ -45,6 +51,10 @@ from pvfc.exceptions import FieldRegionError, RobotError, UnreachableRegionError
 
 #: joint velocity loop bandwidth K_v,i / M_ii [1/s]
 KAPPA = 25.0
+#: light joints get at least the gain of this fraction of the heaviest joint's inertia
+INERTIA_FLOOR = 0.01
+#: ... but K_v,i T / M_ii stays at most this (sampled mode)
+KT_OVER_M = 0.5
 #: A T of the filter in sampled mode
 ALPHA = 0.3
 #: A in continuous mode [1/s]
@@ -77,8 +87,10 @@ def auto_gains(robot, q0: np.ndarray, mode: str, period: float,
         period: control period T [s].
         encoder_counts: counts per revolution (None: ideal; a list: the coarsest is used).
     """
-    M = robot.mass(q0)
-    Kv = KAPPA * np.diag(M).copy()
+    M = np.diag(robot.mass(q0)).copy()
+    Kv = KAPPA * np.maximum(M, INERTIA_FLOOR * float(M.max()))
+    if mode != "continuous":
+        Kv = np.minimum(Kv, KT_OVER_M * M / period)
     A = A_CONTINUOUS if mode == "continuous" else ALPHA / period
     if encoder_counts is not None:
         counts = min(encoder_counts) if isinstance(encoder_counts, list) else encoder_counts
