@@ -14,6 +14,9 @@ P_NORM = 16
 #: below r = R_ONSET the command passes unchanged (s = 1); above, the speed ratio is squeezed
 #: smoothly towards 1
 R_ONSET = 0.8
+#: the scaled ratio's ceiling: omega_d stays below CEILING x the limit, leaving the joint
+#: velocity loop's tracking error room inside the limit
+CEILING = 0.95
 
 
 class VelocityLimit(Limit):
@@ -26,11 +29,12 @@ class VelocityLimit(Limit):
     .. math::
 
         \sigma(r) = r \;(r \le r_0), \qquad
-        \sigma(r) = r_0 + (1 - r_0) \tanh\frac{r - r_0}{1 - r_0} \;(r > r_0),
+        \sigma(r) = r_0 + (c - r_0) \tanh\frac{r - r_0}{c - r_0} \;(r > r_0),
 
-    with r_0 = :data:`R_ONSET`: sigma is C^1 (in fact C^2) at r_0, increasing, and below 1, so
-    s = sigma(r) / r is C^1 in omega_d, equal to 1 while r <= r_0, and the scaled command has
-    max_i |s x_i| <= s r = sigma(r) < 1: strictly inside every limit.
+    with r_0 = :data:`R_ONSET` and the ceiling c = :data:`CEILING`: sigma is C^1 (in fact C^2) at
+    r_0, increasing, and below c, so s = sigma(r) / r is C^1 in omega_d, equal to 1 while
+    r <= r_0, and the scaled command has max_i |s x_i| <= s r = sigma(r) < c: inside every limit
+    with a margin of 1 - c for the velocity loop's tracking error.
 
     Args:
         limits: omega_max, shape (n,) [rad/s] ([m/s] for prismatic joints); +inf: no limit on
@@ -76,7 +80,7 @@ class VelocityLimit(Limit):
         r, dr = self.ratio(omega)
         if r <= R_ONSET:
             return Scaling(1.0, None)
-        w = 1.0 - R_ONSET
+        w = CEILING - R_ONSET
         th = math.tanh((r - R_ONSET) / w)
         sig = R_ONSET + w * th
         dsig = 1.0 - th * th
