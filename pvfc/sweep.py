@@ -127,7 +127,10 @@ SCALAR_METRICS = (
 #: per-joint list metrics, stored as JSON lists
 LIST_METRICS = ("torque_peak", "torque_chatter", "joint_drift", "joint_limits_violated")
 #: columns after the grid keys
-TAIL_COLUMNS = ("q0", *SCALAR_METRICS, *LIST_METRICS, "diverged", "message")
+TAIL_COLUMNS = ("q0", *SCALAR_METRICS, *LIST_METRICS, "diverged", "converged", "message")
+#: columns added since the first version: a folder written without them resumes with its own
+#: header (their cells read as None)
+ADDED_COLUMNS = frozenset({"converged"})
 #: metrics that can be plotted (list metrics as their maximum over joints) and their units
 PLOTTABLE = {
     "field_error_rms": "m/s", "field_error_max": "m/s", "field_error_initial": "m/s",
@@ -394,8 +397,11 @@ def _perturbed_q0(scn, sample: int, seed: int, spread: float) -> list[float]:
 
     from pvfc.runner import load_robot_from
 
+    from pvfc.auto import start_posture
+
     robot = load_robot_from(scn.robot)
-    q0 = np.asarray(robot.q_ref if scn.robot.q0 is None else scn.robot.q0, dtype=float)
+    q0 = np.asarray(start_posture(robot, scn.controller.damping.epsilon) if scn.robot.q0 is None
+                    else scn.robot.q0, dtype=float)
     if q0.shape != (robot.n,):
         raise ConfigError(f"robot.q0: needs {robot.n} values (one per joint); got {q0.size}")
     rng = np.random.default_rng([int(seed), int(sample)])
@@ -427,7 +433,7 @@ def run_cell(spec: CellSpec) -> dict[str, Any]:
             scn.robot.q0 = row["q0"] = _perturbed_q0(scn, spec.sample, spec.seed, spec.q0_spread)
         outcome = run(scn, out_dir=None)
         summary = outcome.summary
-        for key in (*SCALAR_METRICS, *LIST_METRICS, "diverged", "message", "q0"):
+        for key in (*SCALAR_METRICS, *LIST_METRICS, "diverged", "converged", "message", "q0"):
             row[key] = summary.get(key)
         row["status"] = "diverged" if summary.get("diverged") else "ok"
     except DivergenceError as exc:  # runner.run returns diverged runs; this is in case
@@ -512,7 +518,7 @@ def _decode_cell(column: str, text: str, grid_keys: set[str]) -> Any:
             return float(text)
         if column in _JSON_COLUMNS:
             return json.loads(text)
-        if column == "diverged":
+        if column in ("diverged", "converged"):
             return text == "true"
     except (ValueError, json.JSONDecodeError):
         return text
@@ -595,7 +601,8 @@ class _ResultsFile:
         if header is not None and not lines and header != wanted:
             header, end = None, 0  # a header without rows: start the file afresh
         if header is not None and header != wanted:
-            if set(header) != set(wanted):
+            old = set(header) < set(wanted) and set(wanted) - set(header) <= ADDED_COLUMNS
+            if set(header) != set(wanted) and not old:
                 raise SweepError(
                     f"{self.path}: holds a sweep over the grid keys "
                     f"{', '.join(_grid_columns(header)) or '(none)'}, not "
