@@ -41,8 +41,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
     p = sub.add_parser("validate", help="check a scenario without running it")
     _add_scenario_args(p, optional=False)
-    sub.add_parser("robots", help="list the robot catalog")
-    sub.add_parser("fields", help="list the field types and their parameters")
+    p = sub.add_parser("robots", help="list the robot catalog")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p = sub.add_parser("fields", help="list the field types and their parameters")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a list")
+    p = sub.add_parser("inspect", help="joints, limits, start posture, sigma_min, M, g, "
+                       "workspace, automatic gains and a field placement of an arm")
+    p.add_argument("target", help="catalog name, URDF file or scenario YAML")
+    p.add_argument("--ee-frame", default=None, help="end-effector frame (robot or URDF)")
+    p.add_argument("--task", default=None, help="task axes, e.g. xyz (robot or URDF)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key (scenario targets)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p = sub.add_parser("tune", help="the paper's gain conditions (Appendix A) for a scenario")
     _add_scenario_args(p, optional=True)
     p.add_argument("--json", default=None, help="write the report as JSON here")
@@ -171,6 +181,11 @@ def cmd_robots(args) -> int:
     from pvfc.robot import describe_catalog
 
     rows = [info._asdict() for info in describe_catalog()]
+    if getattr(args, "json", False):
+        import json
+
+        print(json.dumps(rows, indent=2))
+        return EXIT_OK
     keys = ("name", "dof", "ee_frame", "task", "description")
     widths = {k: max(len(k), *(len(str(r.get(k, ""))) for r in rows)) for k in keys}
     print("  ".join(f"{k:<{widths[k]}}" for k in keys))
@@ -183,12 +198,28 @@ def cmd_fields(args) -> int:
     """``pvfc fields``: field types and their parameters."""
     from pvfc.fields import field_types
 
+    if getattr(args, "json", False):
+        import json
+
+        print(json.dumps(field_types(), indent=2, default=str))
+        return EXIT_OK
     for name, info in field_types().items():
         print(f"{name}: {info.get('description', '')}")
         for pname, p in info.get("params", {}).items():
             unit = f" [{p['unit']}]" if p.get("unit") else ""
             default = "(required)" if p.get("required") else f"= {p.get('default')!r}"
             print(f"    {pname}{unit} {default}  {p.get('description', '')}")
+    return EXIT_OK
+
+
+def cmd_inspect(args) -> int:
+    """``pvfc inspect``: see :mod:`pvfc.inspection`."""
+    import json
+
+    from pvfc.inspection import format_report, inspect_target
+
+    rep = inspect_target(args.target, args.ee_frame, args.task, args.overrides)
+    print(json.dumps(rep, indent=2) if args.json else format_report(rep))
     return EXIT_OK
 
 
@@ -207,7 +238,7 @@ def cmd_sweep(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
-            "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep}
+            "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep, "inspect": cmd_inspect}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,189 @@
+"""``pvfc inspect ROBOT_OR_URDF_OR_SCENARIO``: what pvfc knows about an arm before a run.
+
+For a catalog name, a URDF file or a scenario file: the joints (type; position, velocity and
+effort limits), the frames, the start posture (the scenario's ``robot.q0``, else the one pvfc
+would choose, :func:`pvfc.auto.start_posture`), the end-effector pose and sigma_min(J) there,
+diag M(q0) and g(q0), the reachable workspace's extent (end-effector positions over
+:data:`WORKSPACE_SAMPLES` seeded postures inside the limits), the automatic gains
+(:func:`pvfc.auto.auto_gains`) and a suggested field placement (a circle of radius 0.08 x the
+reach, ``center: auto``). The model passes the controllable-model check on the way
+(:func:`pvfc.robot.checks.check_controllable`, called by the loader): a model that fails it
+exits 2 with the reason.
+
+Units: [rad], [m], [rad/s], [N m], [kg m^2]; positions in the robot's world frame.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: postures sampled for the workspace extent
+WORKSPACE_SAMPLES = 512
+
+
+def _joint_types(robot) -> list[str]:
+    model = robot.model
+    out = []
+    for j in range(1, model.njoints):
+        short = model.joints[j].shortname()
+        if "RUBX" in short or "RUBY" in short or "RUBZ" in short or "RevoluteUnbounded" in short:
+            out.append("continuous")
+        elif short.startswith("JointModelP"):
+            out.append("prismatic")
+        else:
+            out.append("revolute")
+    return out
+
+
+def _num(x: float) -> float | None:
+    return float(x) if math.isfinite(float(x)) else None
+
+
+def inspect_target(target: str, ee_frame: str | None = None, task: str | None = None,
+                   overrides: list[str] | None = None) -> dict[str, Any]:
+    """The report of ``pvfc inspect`` as a JSON-ready mapping (module docstring).
+
+    Args:
+        target: a catalog name, a ``.urdf`` path or a scenario ``.yaml`` path.
+        ee_frame: end-effector frame (URDF or catalog robot; a scenario gives its own).
+        task: task axes (URDF or catalog robot).
+        overrides: ``--set`` overrides of a scenario.
+
+    Raises:
+        PvfcError: unknown robot, unreadable file, a model that fails the controllable check.
+    """
+    import pinocchio as pin
+
+    from pvfc import auto
+    from pvfc.robot import load_robot
+
+    mode, period, counts, eps, q0 = "sampled", 1e-3, None, 0.02, None
+    p = Path(target)
+    if p.suffix in (".yaml", ".yml"):
+        from pvfc.config import load_scenario
+        from pvfc.runner import _joint_vector, load_robot_from
+
+        scn = load_scenario(p, overrides or [])
+        robot = load_robot_from(scn.robot)
+        mode, period = scn.simulation.mode, scn.simulation.control_period
+        counts, eps = scn.sensor.encoder_counts, scn.controller.damping.epsilon
+        q0 = _joint_vector(scn.robot.q0, robot.n, "robot.q0")
+        kind = "scenario"
+    elif p.suffix == ".urdf" or p.is_file():
+        robot = load_robot(urdf=p, ee_frame=ee_frame, task=task)
+        kind = "urdf"
+    else:
+        robot = load_robot(target, ee_frame=ee_frame, task=task)
+        kind = "catalog"
+    source = "scenario"
+    if q0 is None:
+        q0, source = auto.start_posture(robot, eps), "auto"
+    else:
+        auto.check_start(robot, q0, eps)
+    types = _joint_types(robot)
+    joints = [
+        {"name": n, "type": t, "lower": _num(lo), "upper": _num(hi), "velocity": _num(v),
+         "effort": _num(e)}
+        for n, t, lo, hi, v, e in zip(robot.joint_names, types, robot.position_lower,
+                                      robot.position_upper, robot.velocity_limit,
+                                      robot.effort_limit, strict=True)
+    ]
+    frames = [f.name for f in robot.model.frames
+              if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)]
+    # end-effector pose at q0
+    data = robot.model.createData()
+    from pvfc.robot.model import ConfigMap
+
+    qc = ConfigMap(robot.model).to_config(q0)
+    pin.framesForwardKinematics(robot.model, data, qc)
+    pose = data.oMf[robot.ee_frame_id]
+    rpy = pin.rpy.matrixToRpy(pose.rotation)
+    rng = np.random.default_rng(0)
+    pts = np.array([robot.ee_position(robot.random_q(rng)) for _ in range(WORKSPACE_SAMPLES)]
+                   + [robot.ee_position(q0)])
+    base = auto.base_position(robot)
+    reach = float(np.max(np.linalg.norm(pts - base, axis=1)))
+    Kv, A = auto.auto_gains(robot, q0, mode, period, counts)
+    # a suggested placement: a circle of radius 0.08 R with center: auto
+    r = round(0.08 * reach, 3)
+    spec = ({"type": "circle3d", "center": "auto", "normal": [0.0, 0.0, 1.0], "radius": r}
+            if robot.m == 3 and robot.task.kind == "position"
+            else {"type": "circle", "center": "auto", "radius": r} if robot.m == 2 else None)
+    placement: dict[str, Any] | None = None
+    if spec is not None:
+        from pvfc.exceptions import PvfcError
+
+        try:
+            resolved, center = auto.place_field(spec, robot, q0, eps)
+            placement = {"field": {**resolved, "center": [round(c, 4) for c in center]}}
+        except PvfcError as exc:
+            placement = {"field": spec, "error": " ".join(str(exc).split())}
+    return {
+        "robot": {"name": robot.name, "input": kind, "dof": robot.n, "ee_frame": robot.ee_frame,
+                  "task": "pose" if robot.task.kind == "pose" else "".join(robot.task.axes),
+                  "source": robot.source},
+        "joints": joints,
+        "frames": frames,
+        "q0": {"value": q0.tolist(), "source": source},
+        "ee_position": np.asarray(pose.translation).tolist(),
+        "ee_rpy": np.asarray(rpy).tolist(),
+        "sigma_min": auto.sigma_min(robot, q0),
+        "damping_epsilon": eps,
+        "mass_diagonal": np.diag(robot.mass(q0)).tolist(),
+        "gravity": np.asarray(robot.gravity(q0)).tolist(),
+        "workspace": {"min": pts.min(axis=0).tolist(), "max": pts.max(axis=0).tolist(),
+                      "reach": reach, "base": base.tolist(), "samples": WORKSPACE_SAMPLES},
+        "auto_gains": {"Kv": Kv.tolist(), "A": A, "mode": mode, "control_period": period,
+                       "encoder_counts": counts},
+        "suggested_placement": placement,
+    }
+
+
+def _f(x: Any, fmt: str = ".4g") -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, list):
+        return "[" + ", ".join(_f(v, fmt) for v in x) + "]"
+    if isinstance(x, float):
+        return format(x, fmt)
+    return str(x)
+
+
+def format_report(rep: dict[str, Any]) -> str:
+    """The report as a human-readable table."""
+    r = rep["robot"]
+    lines = [f"robot {r['name']} ({r['input']}): {r['dof']} DOF, end effector {r['ee_frame']}, "
+             f"task {r['task']}", f"  source: {r['source']}", "",
+             "joint                           type        lower [rad]  upper [rad]  "
+             "velocity [rad/s]  effort [N m]"]
+    for j in rep["joints"]:
+        lines.append(f"  {j['name']:<30}{j['type']:<12}{_f(j['lower']):>11}  {_f(j['upper']):>11}"
+                     f"  {_f(j['velocity']):>16}  {_f(j['effort']):>12}")
+    fr = rep["frames"]
+    lines += ["", f"frames ({len(fr)}): " + ", ".join(fr[-12:]) + (" ..." if len(fr) > 12 else "")]
+    w = rep["workspace"]
+    g = rep["auto_gains"]
+    lines += [
+        "",
+        f"start posture q0 ({rep['q0']['source']}) [rad]: {_f(rep['q0']['value'])}",
+        f"end effector at q0: position {_f(rep['ee_position'])} m, rpy {_f(rep['ee_rpy'])} rad",
+        f"sigma_min(J(q0)) = {rep['sigma_min']:.4g} m (damping threshold epsilon = "
+        f"{rep['damping_epsilon']:g} m)",
+        f"diag M(q0) [kg m^2]: {_f(rep['mass_diagonal'])}",
+        f"g(q0) [N m]: {_f(rep['gravity'])}",
+        f"workspace ({w['samples']} postures): x {_f(w['min'][0])}..{_f(w['max'][0])}, "
+        f"y {_f(w['min'][1])}..{_f(w['max'][1])}, z {_f(w['min'][2])}..{_f(w['max'][2])} m; "
+        f"reach {w['reach']:.4g} m from the base at {_f(w['base'])}",
+        f"automatic gains ({g['mode']}, T = {g['control_period']:g} s, encoder "
+        f"{g['encoder_counts'] or 'ideal'}): Kv = {_f(g['Kv'], '.3g')} N m, A = {g['A']:.4g} 1/s",
+    ]
+    pl = rep["suggested_placement"]
+    if pl is not None:
+        lines.append("suggested field: " + json.dumps(pl["field"])
+                     + (f"  (refused: {pl['error']})" if "error" in pl else ""))
+    return "\n".join(lines)

@@ -1,0 +1,64 @@
+"""``pvfc inspect`` and the ``--json`` listings."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from pvfc import auto
+from pvfc.cli import main
+from pvfc.robot import load_robot
+
+
+def test_inspect_json_of_a_catalog_arm(capsys):
+    assert main(["inspect", "panda", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    r = load_robot("panda")
+    assert [j["name"] for j in rep["joints"]] == list(r.joint_names)
+    assert rep["joints"][0]["velocity"] == pytest.approx(float(r.velocity_limit[0]))
+    assert rep["joints"][0]["lower"] == pytest.approx(float(r.position_lower[0]))
+    q0 = np.asarray(rep["q0"]["value"])
+    assert rep["q0"]["source"] == "auto"
+    np.testing.assert_allclose(rep["ee_position"], r.ee_position(q0), atol=1e-12)
+    assert rep["sigma_min"] == pytest.approx(auto.sigma_min(r, q0))
+    np.testing.assert_allclose(rep["mass_diagonal"], np.diag(r.mass(q0)))
+    np.testing.assert_allclose(rep["gravity"], r.gravity(q0))
+    np.testing.assert_allclose(rep["auto_gains"]["Kv"],
+                               auto.auto_gains(r, q0, "sampled", 1e-3, None)[0])
+    w = rep["workspace"]
+    assert all(lo < hi for lo, hi in zip(w["min"], w["max"], strict=True))
+    assert 0.7 < w["reach"] < 1.3  # the Panda reaches ~0.85 m (+ hand)
+    ctr = np.asarray(rep["suggested_placement"]["field"]["center"])
+    assert np.linalg.norm(ctr - r.ee_position(q0)) == pytest.approx(
+        1.5 * rep["suggested_placement"]["field"]["radius"], rel=1e-3)
+
+
+def test_inspect_table_of_a_scenario_and_of_a_urdf(capsys):
+    assert main(["inspect", "fields/paper_circle.yaml"]) == 0
+    out = capsys.readouterr().out
+    assert "start posture q0 (scenario)" in out and "sigma_min(J(q0))" in out
+    assert "automatic gains (continuous" in out
+    assert main(["inspect", "robots/paper_2link.urdf", "--ee-frame", "tip", "--task", "xz"]) == 0
+    out = capsys.readouterr().out
+    assert "robot paper_2link (urdf)" in out and "suggested field" in out
+
+
+def test_inspect_of_an_uncontrollable_model_exits_2(tmp_path, capsys):
+    from test_verdict import MASSLESS
+
+    urdf = tmp_path / "m.urdf"
+    urdf.write_text(MASSLESS)
+    assert main(["inspect", str(urdf), "--ee-frame", "tip", "--task", "xz"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no controllable model" in err[0]
+
+
+def test_robots_and_fields_json(capsys):
+    assert main(["robots", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert "panda" in {r["name"] for r in rows}
+    assert main(["fields", "--json"]) == 0
+    types = json.loads(capsys.readouterr().out)
+    assert "circle3d" in types and "radius" in types["circle3d"]["params"]
