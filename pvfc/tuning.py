@@ -738,7 +738,10 @@ def tune(
     return TuningReport(
         scenario=scn.name or "", robot={"name": setup.robot.name, "dof": n},
         d=d, seed=seed, sampling=sampling, bounds=b,
-        gains={"Kv": Kv.tolist(), "A": A.tolist(), "F_v": F_v.tolist()},
+        gains={"Kv": Kv.tolist(), "A": A.tolist(), "F_v": F_v.tolist(),
+               # "auto" (pvfc.auto: chosen from M(q0) and T) or "scenario"
+               "Kv_source": setup.chosen.get("Kv", {}).get("source", "scenario"),
+               "A_source": setup.chosen.get("A", {}).get("source", "scenario")},
         conditions=conditions, recommendation=rec, notes=notes, q_samples=used,
     )
 
@@ -805,8 +808,9 @@ def format_report(report: TuningReport) -> str:
     g = report.gains
     lines += [
         "",
-        f"Conditions at K_v = {_g_list(g['Kv'])} N m, A = {_g_list(g['A'])} 1/s "
-        "(alpha_(38) is the lower bound of alpha)",
+        f"Conditions at K_v = {_g_list(g['Kv'])} N m ({g.get('Kv_source', 'scenario')}), "
+        f"A = {_g_list(g['A'])} 1/s ({g.get('A_source', 'scenario')}) "
+        "(alpha_(38) is the lower bound of alpha; auto: K_v,i = 25 1/s x M_ii(q0), A = 0.3 / T)",
         f"  {'eq.':<5} {'holds':<7} {'lhs':>10}    {'rhs':>10}  condition",
     ]
     for c in report.conditions:

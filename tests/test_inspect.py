@@ -62,3 +62,12 @@ def test_robots_and_fields_json(capsys):
     assert main(["fields", "--json"]) == 0
     types = json.loads(capsys.readouterr().out)
     assert "circle3d" in types and "radius" in types["circle3d"]["params"]
+
+
+def test_tune_reports_the_automatic_gains_beside_the_conditions(capsys):
+    code = main(["tune", "fields/circle.yaml", "--samples", "20", "--set", "controller.Kv=null",
+                 "--set", "controller.A=null"])
+    out = capsys.readouterr().out
+    assert code == 0
+    line = next(ln for ln in out.splitlines() if ln.startswith("Conditions at"))
+    assert "(auto)" in line and "25 1/s x M_ii(q0)" in line
