@@ -19,6 +19,9 @@ R_ONSET = 0.8
 CEILING = 0.95
 
 
+_UNSCALED = Scaling(1.0, None)
+
+
 class VelocityLimit(Limit):
     r"""Scale omega_d so that |omega_i| < omega_max,i on every joint, keeping its direction.
 
@@ -57,6 +60,8 @@ class VelocityLimit(Limit):
         k = int(self.active.sum())
         #: max |x_i| below which r <= r_0 surely (no scaling): the fast paths' test
         self.pass_ratio = R_ONSET / k ** (1.0 / P_NORM) if k else math.inf
+        # per-joint speeds below which s = 1 surely, as floats for the per-step test
+        self._pass = (self.pass_ratio * lim).tolist()
 
     @property
     def binds_anywhere(self) -> bool:
@@ -77,9 +82,16 @@ class VelocityLimit(Limit):
 
     def scale(self, omega: np.ndarray) -> Scaling:
         """s(omega_d) in (0, 1] and ds/d omega_d (class docstring)."""
+        # the common case first, in plain floats (a control step's hot path): every joint below
+        # its pass speed, so r <= r_0 and s = 1
+        for w, p in zip(omega.tolist(), self._pass):
+            if w > p or w < -p:
+                break
+        else:
+            return _UNSCALED
         r, dr = self.ratio(omega)
         if r <= R_ONSET:
-            return Scaling(1.0, None)
+            return _UNSCALED
         w = CEILING - R_ONSET
         th = math.tanh((r - R_ONSET) / w)
         sig = R_ONSET + w * th
