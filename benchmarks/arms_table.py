@@ -73,7 +73,8 @@ def markdown(table: list[dict[str, Any]], meta: dict[str, Any]) -> str:
             f"| {', '.join(r['keys'])} | {r['dof']} | {r['task']} | {r['radius']:.3f} / "
             f"{r['speed']:.3f} | {r['convergence_time']:.3f} | "
             f"{100 * r['field_error_fraction']:.2f} % | {1e3 * r['contour_error_rms']:.2f} | "
-            f"{r['omega_ratio']:.2f} | {r['qdot_ratio']:.2f} | {'yes' if r['converged'] else 'NO'} |"
+            f"{r['omega_ratio']:.2f} | {r['qdot_ratio']:.2f} | "
+            f"{'yes' if r['converged'] else 'NO'} |"
         )
     lines += ["", "| excluded model | reason | detail |", "|---|---|---|"]
     for r in table:

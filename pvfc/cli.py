@@ -125,7 +125,8 @@ def print_summary(summary: dict, out: Path | None) -> None:
         if item.get("source") == "auto":
             rows.append((f"chosen {key} (auto)", _fmt(item.get("value"))))
     if summary.get("velocity_scaled_fraction"):
-        rows.append(("velocity-limited samples", f"{100 * summary['velocity_scaled_fraction']:.3g} %"))
+        rows.append(("velocity-limited samples",
+                     f"{100 * summary['velocity_scaled_fraction']:.3g} %"))
     if summary.get("joint_limits_violated"):
         rows.append(("joint limits left", ", ".join(summary["joint_limits_violated"])))
     if out is not None:

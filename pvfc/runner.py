@@ -108,12 +108,10 @@ def build(scn: Scenario) -> Setup:
             wrong dimension, bad gains, a q0 of the wrong length, a start where the field or
             the Jacobian is undefined.
     """
-    from pvfc import estimators
+    from pvfc import auto, estimators
     from pvfc.controller import VelocityFieldController
     from pvfc.dls import Damping
     from pvfc.sim import Encoder, Plant, SimulationConfig
-
-    from pvfc import auto
 
     robot = load_robot_from(scn.robot)
     n = robot.n

@@ -395,9 +395,8 @@ def _now() -> str:
 def _perturbed_q0(scn, sample: int, seed: int, spread: float) -> list[float]:
     import numpy as np
 
-    from pvfc.runner import load_robot_from
-
     from pvfc.auto import start_posture
+    from pvfc.runner import load_robot_from
 
     robot = load_robot_from(scn.robot)
     q0 = np.asarray(start_posture(robot, scn.controller.damping.epsilon) if scn.robot.q0 is None

@@ -84,7 +84,7 @@ class VelocityLimit(Limit):
         """s(omega_d) in (0, 1] and ds/d omega_d (class docstring)."""
         # the common case first, in plain floats (a control step's hot path): every joint below
         # its pass speed, so r <= r_0 and s = 1
-        for w, p in zip(omega.tolist(), self._pass):
+        for w, p in zip(omega.tolist(), self._pass, strict=True):
             if w > p or w < -p:
                 break
         else:

@@ -258,7 +258,12 @@ def _load(arm: ArmModel):
 
 
 def arm_scenario(arm: ArmModel, duration: float = 2.0) -> dict[str, Any]:
-    """The scenario mapping that runs ``arm`` (module docstring), for :func:`pvfc.config.parse_scenario`."""
+    """The scenario mapping that runs ``arm`` (module docstring).
+
+    Args:
+        arm: a kept model of :func:`enumerate_arms`.
+        duration: simulated time [s].
+    """
     from pvfc.auto import arm_reach
 
     robot = _load(arm)
@@ -321,8 +326,7 @@ __all__ = ["REASONS", "ArmModel", "arm_scenario", "enumerate_arms", "reach_of"]
 def run_arm(arm: ArmModel, duration: float = 2.0):
     """Build and run :func:`arm_scenario` (no files written); returns (RunOutcome, Setup)."""
     from pvfc.config import parse_scenario
-    from pvfc.runner import build, simulate_setup, summarize
-    from pvfc.runner import RunOutcome
+    from pvfc.runner import RunOutcome, build, simulate_setup, summarize
 
     scn = parse_scenario(arm_scenario(arm, duration), source=f"arm {arm.name}")
     setup = build(scn)
