@@ -174,6 +174,9 @@ def cmd_validate(args) -> int:
     print(f"{args.scenario}: ok ({setup.robot.name}, {setup.robot.n} DOF, task "
           f"{''.join(setup.robot.task.axes) if setup.robot.task.kind == 'position' else 'pose'}, "
           f"field {setup.field.type_name}, {scn.simulation.mode} mode)")
+    for key, item in setup.chosen.items():  # what pvfc chose for the scenario
+        if item.get("source") == "auto":
+            print(f"  chosen {key}: {_fmt(item.get('value'))}")
     return EXIT_OK
 
 
