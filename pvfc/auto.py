@@ -215,6 +215,11 @@ def _plane(robot, spec: dict[str, Any], p0: np.ndarray) -> tuple[np.ndarray, np.
     return e1, np.cross(n, e1)
 
 
+def _task_part(robot, p: np.ndarray, dim: int) -> np.ndarray:
+    """The task-position coordinates of a world point (the task's rows for a 2-D task)."""
+    return p[list(robot.task.rows)[:2]] if dim == 2 else p
+
+
 def place_field(spec: dict[str, Any], robot, q0: np.ndarray, epsilon: float
                 ) -> tuple[dict[str, Any], list[float]]:
     """Resolve ``center: auto`` (module docstring).
@@ -245,6 +250,8 @@ def place_field(spec: dict[str, Any], robot, q0: np.ndarray, epsilon: float
     holder["center"] = p0.tolist()
     size = float(make_field(spec).size)
     e1, e2 = _plane(robot, holder, p0)
+    base = base_position(robot)
+    reach = arm_reach(robot)
     tried = []
     for turn in PLACEMENT_TURNS:
         a = math.radians(turn)
@@ -252,6 +259,12 @@ def place_field(spec: dict[str, Any], robot, q0: np.ndarray, epsilon: float
         c = p0 + PLACEMENT_DISTANCE * size * d
         holder["center"] = [float(x) for x in c]
         field = make_field(spec)
+        pts = np.asarray(field.curve_points(64), dtype=float)[:, :dim]
+        far = float(np.max(np.linalg.norm(pts - _task_part(robot, base, dim), axis=1)))
+        if far > reach:  # cheaper than the inverse kinematics of the reach check
+            tried.append(f"{turn:+g} deg: a point {far:.3g} m from the base, beyond the sampled "
+                         f"reach {reach:.3g} m")
+            continue
         try:
             check_reach(robot, field, q0, epsilon, joint_margin=PLACEMENT_JOINT_MARGIN)
         except FieldRegionError as exc:

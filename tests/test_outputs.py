@@ -25,7 +25,9 @@ FILES = {"summary.json", "trajectory.csv", "field_path.png", "field_error.png", 
 def paper_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
     code = main(["run", "--out", str(out), "--quiet", "--set", "simulation.duration=0.6"])
-    assert code == 0
+    # 0.6 s is shorter than the convergence time plus one 0.5 s verdict window: exit 3, every
+    # output written
+    assert code == 3
     return out
 
 

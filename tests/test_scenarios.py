@@ -84,10 +84,6 @@ def test_scenario_validates(path: Path, capsys):
     assert out.startswith(f"{path}: ok")
 
 
-#: the scenarios whose 0.3 s run already passes the verdict
-CONVERGED_IN_SHORT_RUN = {"double_pendulum_paper", "xarm7_circle3d"}
-
-
 @pytest.mark.parametrize("path", SCENARIOS, ids=IDS)
 def test_scenario_runs_shortened(path: Path, tmp_path: Path, capsys):
     args = ["run", str(path), "--out", str(tmp_path), "--quiet"]
@@ -95,9 +91,9 @@ def test_scenario_runs_shortened(path: Path, tmp_path: Path, capsys):
         args += ["--set", item]
     code = main(args)
     _, err = capsys.readouterr()
-    # 0.3 s is too short for the verdict (convergence within half the run, on the curve at the
-    # end) of every scenario but the double pendulum's: they end with exit 3, outputs written
-    expected = 0 if path.stem in CONVERGED_IN_SHORT_RUN else 3
+    # 0.3 s is shorter than one 0.5 s verdict window: every shortened run ends with exit 3,
+    # outputs written (tests/test_generality.py and test_arms.py run long enough to pass)
+    expected = 3
     assert code == expected, err
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["verdict"]["passed"] is (expected == 0)
