@@ -197,3 +197,18 @@ def test_a_sweep_folder_without_the_converged_column_resumes(tmp_path):
     assert report.counts["skipped"] == 1 and report.counts["ran"] == 0
     (got,) = read_results(tmp_path)
     assert got.get("converged") is None and got["contour_error_rms"] == 0.001
+
+
+def test_center_auto_places_the_position_part_of_a_pose_field():
+    scn = parse_scenario({
+        "robot": {"name": "ur5", "task": "pose", "q0": [0.0, -1.2, 1.5, -1.9, -1.5707963, 0.0]},
+        "field": {"type": "pose", "k_R": 2.0, "rpy": [3.141592653589793, 0.0, -1.5707963],
+                  "position": {"type": "ellipse3d", "center": "auto", "normal": [0, 0, 1],
+                               "semi_axes": [0.06, 0.04]}},
+    })
+    s = build(scn)
+    c = np.asarray(s.chosen["field_center"]["value"])
+    p0 = s.robot.ee_position(s.q0)
+    assert s.chosen["field_center"]["source"] == "auto"
+    assert np.linalg.norm(c - p0) == pytest.approx(1.5 * 0.06)
+    np.testing.assert_allclose(s.field.params["position"]["center"], c)
