@@ -212,3 +212,11 @@ def test_center_auto_places_the_position_part_of_a_pose_field():
     assert s.chosen["field_center"]["source"] == "auto"
     assert np.linalg.norm(c - p0) == pytest.approx(1.5 * 0.06)
     np.testing.assert_allclose(s.field.params["position"]["center"], c)
+
+
+def test_convergence_time_uses_every_control_sample_not_the_decimated_log():
+    base = ["simulation.mode=sampled", "simulation.duration=1.2", "sensor.encoder_counts=4096"]
+    full = run(load_scenario(None, base)).result.metrics
+    sparse = run(load_scenario(None, [*base, "output.log_every=25"])).result
+    assert sparse.t.size < 60  # the log keeps 1 sample in 25
+    assert sparse.metrics.convergence_time == pytest.approx(full.convergence_time, abs=1e-12)
