@@ -220,3 +220,16 @@ def test_convergence_time_uses_every_control_sample_not_the_decimated_log():
     sparse = run(load_scenario(None, [*base, "output.log_every=25"])).result
     assert sparse.t.size < 60  # the log keeps 1 sample in 25
     assert sparse.metrics.convergence_time == pytest.approx(full.convergence_time, abs=1e-12)
+
+
+def test_a_sweep_cell_records_converged():
+    from pvfc.sweep import TAIL_COLUMNS, plan_cells, run_cell
+
+    assert "converged" in TAIL_COLUMNS
+    quick = ["simulation.mode=sampled", "output.plots=false", "output.animation=false"]
+    short, long_ = (
+        run_cell(plan_cells(None, {}, base_overrides=[*quick, f"simulation.duration={d}"])[0])
+        for d in (0.3, 1.2)
+    )
+    assert short["status"] == long_["status"] == "ok"
+    assert short["converged"] is False and long_["converged"] is True
