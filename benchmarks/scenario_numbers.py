@@ -74,7 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, row in rows.items():
         print(f"{name:24s} field {row['field_error_rms']:.3g} m/s, contour "
               f"{1e3 * row['contour_error_rms']:.3g} mm, convergence {row['convergence_time']} s, "
-              f"converged {row['converged']}, velocity-limited {row['velocity_scaled_fraction']:.3g}")
+              f"converged {row['converged']}, "
+              f"velocity-limited {row['velocity_scaled_fraction']:.3g}")
     return 1 if moved else 0
 
 
