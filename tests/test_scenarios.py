@@ -91,8 +91,14 @@ def test_scenario_runs_shortened(path: Path, tmp_path: Path, capsys):
         args += ["--set", item]
     code = main(args)
     _, err = capsys.readouterr()
-    assert code == 0, err
+    # 0.3 s is shorter than one 0.5 s verdict window: every shortened run ends with exit 3,
+    # outputs written (tests/test_generality.py and test_arms.py run long enough to pass)
+    expected = 3
+    assert code == expected, err
     summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["verdict"]["passed"] is (expected == 0)
+    if expected == 3:
+        assert err.strip().splitlines()[-1].startswith("pvfc: verdict failed: not converged")
     assert not summary["diverged"]
     assert summary["simulation"]["simulated_time"] == pytest.approx(0.3, abs=1e-9)
     for key in ("field_error_rms", "field_error_initial", "contour_error_rms"):
