@@ -6,7 +6,9 @@ smooth F_c tanh(qdot / v_eps) so that a fixed-step integrator stays accurate (v_
 ``coulomb_smoothing``, 0.01 rad/s by default).
 
 A plant can differ from the controller's model (model mismatch): it is built from its own robot
-object, e.g. ``robot.with_payload(...)``, and its own friction.
+object, e.g. ``robot.with_payload(...)`` or :func:`pvfc.sim.mismatch.mismatched_robot`, and its
+own friction. It implements the plant protocol of :mod:`pvfc.sim.plant_base` (engine
+``pinocchio``; the MuJoCo engine is :mod:`pvfc.sim.plant_mujoco`).
 """
 
 from __future__ import annotations
@@ -16,9 +18,10 @@ import math
 import numpy as np
 
 from pvfc.exceptions import ConfigError
+from pvfc.sim.plant_base import PlantBase
 
 
-class Plant:
+class Plant(PlantBase):
     """Rigid-body arm with viscous (and optional Coulomb) joint friction.
 
     Args:
@@ -26,7 +29,11 @@ class Plant:
         friction_viscous: F_v (n,) [N m s/rad]; default the robot's.
         friction_coulomb: F_c (n,) [N m]; default the robot's (often zero).
         coulomb_velocity: v_eps of the tanh smoothing [rad/s].
+        disturbance: a process force (:class:`pvfc.sim.disturbance.Disturbance`) or None.
     """
+
+    name = "pinocchio"
+    capabilities = frozenset({"continuous"})
 
     def __init__(
         self,
@@ -34,8 +41,10 @@ class Plant:
         friction_viscous: np.ndarray | float | None = None,
         friction_coulomb: np.ndarray | float | None = None,
         coulomb_velocity: float | None = None,
+        disturbance=None,
     ) -> None:
         n = robot.n
+        self.disturbance = disturbance
         self.robot = robot
         self.n = n
         fv = robot.F_v if friction_viscous is None else friction_viscous
@@ -62,6 +71,12 @@ class Plant:
         if self._coulomb:
             t = t - self.F_c * np.tanh(qd / self.v_eps)
         return self._ws.forward_dynamics_at(q, qd, t)
+
+    def integrate(
+        self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float, steps: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The protocol's integration step: :meth:`rk4`."""
+        return self.rk4(q, qd, tau, h, steps)
 
     def rk4(
         self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float, steps: int = 1

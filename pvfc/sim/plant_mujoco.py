@@ -1,0 +1,216 @@
+"""MuJoCo as the plant: an independent physics engine integrating the same arm (``simulation.plant:
+mujoco``; ``pip install .[mujoco]``, headless, no viewer).
+
+The MuJoCo model is built by the program from the robot's own URDF (:func:`mujoco_urdf` then
+:func:`build_mujoco_model`):
+
+* every ``<visual>``, ``<collision>``, ``<transmission>``, ``<gazebo>`` and ``<mimic>`` element
+  is dropped (meshes given as ``package://`` paths would not be found, and contacts are off);
+* every joint pvfc locks (fingers, grippers) becomes a ``fixed`` joint whose origin carries the
+  locked position (taken from the Pinocchio reduced model's frame of that joint, so MuJoCo and
+  pvfc fix the fingers at the same place);
+* inertias are used as given (``balanceinertia`` off, no inertia from geometry), static bodies
+  are fused into their moving parent as Pinocchio merges fixed joints;
+* joint damping is the plant's F_v, armature the Pinocchio model's, friction loss the plant's
+  F_c (MuJoCo's friction loss is a constraint, not pvfc's smooth F_c tanh(qdot / v_eps): the
+  two agree only where F_c = 0, the default);
+* RK4 with the time step T / substeps; joint limits and contacts off; gravity (0, 0, -9.81)
+  [m/s^2] in the world frame as Pinocchio's.
+
+MuJoCo's joints are mapped to pvfc's by name (``qpos`` / ``qvel`` addresses), so its order does
+not matter; a continuous joint is an unlimited hinge whose ``qpos`` is the angle itself.
+
+The torque enters as ``qfrc_applied`` (generalized force, held over the period); the controller
+still sees only what the sensor reads from the returned joint angles.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from pvfc.exceptions import ConfigError, RobotError
+from pvfc.sim.plant_base import PlantBase
+
+#: URDF elements MuJoCo does not need for the dynamics (and whose meshes it could not find)
+DROPPED_ELEMENTS = ("visual", "collision", "transmission", "gazebo", "mimic", "safety_controller")
+
+
+def _import_mujoco():
+    try:
+        import mujoco
+    except ImportError:  # pragma: no cover - the test extra installs it
+        raise ConfigError(
+            "simulation.plant: 'mujoco' needs the mujoco package: pip install 'pvfc[mujoco]' "
+            "(valid without it: 'pinocchio')"
+        ) from None
+    return mujoco
+
+
+def _origin_text(placement) -> tuple[str, str]:
+    import pinocchio as pin
+
+    xyz = " ".join(repr(float(x)) for x in placement.translation)
+    rpy = " ".join(repr(float(x)) for x in pin.rpy.matrixToRpy(placement.rotation))
+    return xyz, rpy
+
+
+def mujoco_urdf(robot) -> str:
+    """The robot's URDF text prepared for MuJoCo's URDF compiler (see the module docstring).
+
+    Args:
+        robot: a :class:`pvfc.robot.Robot`.
+
+    Returns:
+        URDF text with a ``<mujoco><compiler .../></mujoco>`` element.
+
+    Raises:
+        RobotError: a locked joint has no frame in the reduced model.
+    """
+    tree = ET.parse(robot.urdf_path)
+    root = tree.getroot()
+    for parent in list(root.iter()):
+        for child in list(parent):
+            if child.tag in DROPPED_ELEMENTS or child.tag == "mujoco":
+                parent.remove(child)
+    model = robot.model
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    for name in robot.locked_joints:
+        el = joints.get(name)
+        fids = [i for i, f in enumerate(model.frames) if f.name == name]
+        if el is None or not fids:
+            raise RobotError(f"locked joint {name!r} of {robot.name!r} has no frame to fix it at")
+        frame = model.frames[fids[0]]
+        parent_link = el.find("parent").get("link")
+        pids = [i for i, f in enumerate(model.frames) if f.name == parent_link]
+        parent_placement = model.frames[pids[0]].placement if pids else None
+        if parent_placement is None or model.frames[pids[0]].parentJoint != frame.parentJoint:
+            raise RobotError(f"locked joint {name!r}: its parent link {parent_link!r} is not "
+                             "a frame of the same body in the reduced model")
+        rel = parent_placement.inverse() * frame.placement  # parent link -> locked child link
+        el.set("type", "fixed")
+        for tag in ("axis", "limit", "dynamics", "calibration"):
+            for sub in el.findall(tag):
+                el.remove(sub)
+        origin = el.find("origin")
+        if origin is None:
+            origin = ET.SubElement(el, "origin")
+        origin.attrib["xyz"], origin.attrib["rpy"] = _origin_text(rel)
+    mj = ET.SubElement(root, "mujoco")
+    ET.SubElement(mj, "compiler", {
+        "discardvisual": "true", "balanceinertia": "false", "fusestatic": "true",
+        "strippath": "false", "inertiafromgeom": "false", "angle": "radian",
+    })
+    return ET.tostring(root, encoding="unicode")
+
+
+def build_mujoco_model(robot, F_v, F_c, timestep: float):
+    """Compile the MuJoCo model of ``robot`` (URDF prepared by :func:`mujoco_urdf`).
+
+    Args:
+        robot: the plant's robot (its URDF, locked joints, armature).
+        F_v: joint damping (n,) [N m s/rad] (pvfc joint order).
+        F_c: friction loss (n,) [N m] (pvfc joint order).
+        timestep: RK4 step [s].
+
+    Returns:
+        (mjModel, qpos addresses (n,), dof addresses (n,)) with the addresses in pvfc's order.
+    """
+    mujoco = _import_mujoco()
+    try:
+        spec = mujoco.MjSpec.from_string(mujoco_urdf(robot))
+    except Exception as exc:  # MuJoCo raises ValueError and its own types
+        raise RobotError(f"MuJoCo could not read the URDF of {robot.name!r}: {exc}") from None
+    armature = np.asarray(robot.model.armature, dtype=float)
+    by_name = {j.name: j for j in spec.joints}
+    for i, name in enumerate(robot.joint_names):
+        j = by_name.get(name)
+        if j is None:
+            raise RobotError(f"MuJoCo's model of {robot.name!r} has no joint {name!r}")
+        j.damping = [float(F_v[i]), 0.0, 0.0]  # MuJoCo 4: linear term first
+        j.frictionloss = float(F_c[i])
+        j.armature = float(armature[i]) if armature.size == robot.n else 0.0
+        j.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+        j.stiffness = [0.0, 0.0, 0.0]
+    if len(spec.joints) != robot.n:
+        extra = sorted(set(by_name) - set(robot.joint_names))
+        raise RobotError(f"MuJoCo's model of {robot.name!r} has joints pvfc does not control: "
+                         f"{extra}")
+    opt = spec.option
+    opt.timestep = float(timestep)
+    opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    opt.gravity = [0.0, 0.0, -9.81]
+    opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(
+        mujoco.mjtDisableBit.mjDSBL_LIMIT) | int(mujoco.mjtDisableBit.mjDSBL_EQUALITY)
+    if not np.any(F_c):
+        opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS)
+    try:
+        m = spec.compile()
+    except Exception as exc:
+        raise RobotError(f"MuJoCo could not compile {robot.name!r}: {exc}") from None
+    qadr = np.empty(robot.n, dtype=np.intp)
+    vadr = np.empty(robot.n, dtype=np.intp)
+    for i, name in enumerate(robot.joint_names):
+        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+        qadr[i] = m.jnt_qposadr[jid]
+        vadr[i] = m.jnt_dofadr[jid]
+    if m.nv != robot.n:
+        raise RobotError(f"MuJoCo's model of {robot.name!r} has {m.nv} dofs, pvfc {robot.n}")
+    return m, qadr, vadr
+
+
+class MujocoPlant(PlantBase):
+    """The arm integrated by MuJoCo (RK4, held generalized torque), same interface as Plant.
+
+    Args:
+        robot: the robot whose dynamics are simulated (possibly mismatched).
+        friction_viscous: F_v (n,) [N m s/rad]; default the robot's.
+        friction_coulomb: F_c (n,) [N m] as MuJoCo friction loss; default the robot's.
+        disturbance: a process force or None.
+        timestep: MuJoCo's step [s] before :meth:`reset` sets T / substeps.
+    """
+
+    name = "mujoco"
+    capabilities = frozenset()
+
+    def __init__(self, robot, friction_viscous=None, friction_coulomb=None, disturbance=None,
+                 timestep: float = 1e-3) -> None:
+        self._mujoco = _import_mujoco()
+        n = robot.n
+        self.robot = robot
+        self.n = n
+        fv = robot.F_v if friction_viscous is None else friction_viscous
+        fc = robot.F_c if friction_coulomb is None else friction_coulomb
+        self.F_v = np.broadcast_to(np.asarray(fv, dtype=float), (n,)).copy()
+        self.F_c = np.broadcast_to(np.asarray(fc, dtype=float), (n,)).copy()
+        # auto_substeps reads v_eps (MuJoCo's friction loss has no smoothing scale)
+        self.v_eps = float(getattr(robot, "coulomb_smoothing", 0.01))
+        if np.any(self.F_v < 0) or np.any(self.F_c < 0):
+            raise ConfigError(f"plant friction must be >= 0; got F_v={self.F_v}, F_c={self.F_c}")
+        self.disturbance = disturbance
+        self.model, self._qadr, self._vadr = build_mujoco_model(robot, self.F_v, self.F_c,
+                                                                timestep)
+        self.data = self._mujoco.MjData(self.model)
+
+    def _load(self, q, qd, tau) -> None:
+        d = self.data
+        d.qpos[self._qadr] = q
+        d.qvel[self._vadr] = qd
+        d.qfrc_applied[self._vadr] = tau
+
+    def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """MuJoCo's qddot (n,) [rad/s^2] at (q [rad], qd [rad/s]) under tau [N m] (pvfc order)."""
+        self._load(q, qd, tau)
+        self._mujoco.mj_forward(self.model, self.data)
+        return self.data.qacc[self._vadr].copy()
+
+    def integrate(self, q, qd, tau, h, steps):
+        """``steps`` MuJoCo RK4 steps of h [s] under the constant generalized torque tau [N m]."""
+        mj, m, d = self._mujoco, self.model, self.data
+        if m.opt.timestep != h:
+            m.opt.timestep = h
+        self._load(q, qd, tau)
+        for _ in range(steps):
+            mj.mj_step(m, d)
+        return d.qpos[self._qadr].copy(), d.qvel[self._vadr].copy()
