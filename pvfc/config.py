@@ -103,15 +103,80 @@ class SensorSection(_Section):
     seed: int = 0
 
 
+class MismatchSection(_Section):
+    """``plant.mismatch:``: relative model errors of the simulated arm (the controller keeps the
+    nominal model). Each kind is either a number (random: drawn per moving link, seeded by
+    ``seed``, uniform in +-value) or a mapping link name -> value (``"*"``: every moving link).
+    See :mod:`pvfc.sim.mismatch`."""
+
+    mass: float | dict[str, float] | None = Field(
+        None, description="relative mass error (inertia scaled with it) [1]"
+    )
+    inertia: float | dict[str, float] | None = Field(
+        None, description="relative rotational-inertia error (mass kept) [1]"
+    )
+    com: float | dict[str, list[float]] | None = Field(
+        None, description="centre-of-mass offset [m] (random: per axis, uniform +-value)"
+    )
+    friction: float | None = Field(None, ge=0, description="random relative friction error [1]")
+    seed: int = 0
+
+
+class DisturbanceSection(_Section):
+    """``plant.disturbance:``: a process wrench at the end effector, world frame
+    (:mod:`pvfc.sim.disturbance`)."""
+
+    type: Literal["none", "constant", "sinusoidal", "random"] = "none"
+    force: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0],
+                               description="force [N] (amplitude for sinusoidal, std for random)")
+    torque: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0],
+                                description="moment [N m] (as force)")
+    frequency: float = Field(1.0, gt=0, description="sinusoid frequency [Hz]")
+    bandwidth: float = Field(5.0, gt=0, description="random process bandwidth [Hz]")
+    seed: int = 0
+
+
 class PlantSection(_Section):
     """``plant:``: how the simulated arm differs from the controller's model."""
 
+    mismatch: MismatchSection = Field(default_factory=MismatchSection)
+    friction_scale: float = Field(1.0, ge=0, description="plant friction = scale x model's [1]")
+    disturbance: DisturbanceSection = Field(default_factory=DisturbanceSection)
     payload_mass: float = Field(0.0, ge=0, description="extra mass on the last link [kg]")
     payload_com: list[float] = Field(
         default_factory=lambda: [0.0, 0.0, 0.0], description="payload position, last link [m]"
     )
     friction_viscous: Gain | None = Field(None, description="plant F_v [N m s/rad]")
     friction_coulomb: Gain | None = Field(None, description="plant F_c [N m]")
+
+
+class RealtimeSection(_Section):
+    """``simulation.realtime:``: pace the sampled loop by the wall clock (:mod:`pvfc.sim.realtime`)."""
+
+    enabled: bool = Field(False, description="run paced by the wall clock (`pvfc run --realtime`)")
+    policy: Literal["hold", "skip"] = Field(
+        "hold", description="a late torque: applied from the next tick (hold) or dropped (skip)"
+    )
+    max_duration: float = Field(60.0, gt=0, description="wall-clock bound of a real-time run [s]")
+
+
+class SafetySection(_Section):
+    """``safety:``: the layer between the law and the actuators (:mod:`pvfc.safety`)."""
+
+    enabled: bool | Literal["auto"] = Field(
+        "auto", description="auto: on in real-time runs, off in offline simulation"
+    )
+    torque_rate: float | None = Field(1000.0, gt=0, description="torque-rate limit [N m/s]")
+    soft_start: float | None = Field(0.2, gt=0, description="torque ramp-in time [s]")
+    watchdog_late: float | None = Field(2.5, gt=1, description="late sample: dt > this x T")
+    watchdog_stop: float | None = Field(20.0, gt=1, description="stop: dt > this x T")
+    glitch_speed: float | None = Field(
+        None, gt=0, description="fastest physical joint speed [rad/s] (default: 2 x limits)"
+    )
+    undefined_field: Literal["stop", "gravity"] = Field(
+        "gravity", description="field undefined mid-run: stop, or hold gravity then stop"
+    )
+    undefined_grace: float = Field(0.05, ge=0, description="gravity hold before stopping [s]")
 
 
 class SimulationSection(_Section):
@@ -129,7 +194,10 @@ class SimulationSection(_Section):
     atol: float = Field(1e-10, gt=0)
     method: str = "DOP853"
     max_joint_speed: float = Field(200.0, gt=0, description="divergence threshold [rad/s]")
-
+    plant: Literal["pinocchio", "mujoco"] = Field(
+        "pinocchio", description="physics engine of the simulated arm (mujoco: sampled mode)"
+    )
+    realtime: RealtimeSection = Field(default_factory=lambda: RealtimeSection())
 
     @field_validator("substeps")
     @classmethod
@@ -160,6 +228,7 @@ class Scenario(_Section):
     estimator: EstimatorSection = Field(default_factory=EstimatorSection)
     sensor: SensorSection = Field(default_factory=SensorSection)
     plant: PlantSection = Field(default_factory=PlantSection)
+    safety: SafetySection = Field(default_factory=SafetySection)
     simulation: SimulationSection = Field(default_factory=SimulationSection)
     output: OutputSection = Field(default_factory=OutputSection)
 

@@ -109,7 +109,7 @@ def build(scn: Scenario) -> Setup:
     from pvfc import estimators
     from pvfc.controller import VelocityFieldController
     from pvfc.dls import Damping
-    from pvfc.sim import Encoder, Plant, SimulationConfig
+    from pvfc.sim import Encoder, SimulationConfig
 
     robot = load_robot_from(scn.robot)
     n = robot.n
@@ -128,14 +128,16 @@ def build(scn: Scenario) -> Setup:
         torque_limit=c.torque_limit, nullspace_gain=c.nullspace_gain,
         posture=_joint_vector(c.posture, n, "controller.posture"),
     )
-    p = scn.plant
-    plant_robot = robot
-    if p.payload_mass > 0:
-        plant_robot = robot.with_payload(p.payload_mass, np.asarray(p.payload_com, dtype=float))
-    plant = Plant(plant_robot, p.friction_viscous, p.friction_coulomb)
+    from pvfc.sim.plants import make_plant
+
+    sim = scn.simulation
+    if sim.plant != "pinocchio" and sim.mode == "continuous":
+        raise ConfigError(f"simulation.plant: {sim.plant!r} runs simulation.mode 'sampled' only "
+                          "(the continuous mode integrates the Pinocchio model); valid with "
+                          "'continuous': 'pinocchio'")
+    plant = make_plant(robot, scn.plant, sim.plant)
     s = scn.sensor
     sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
-    sim = scn.simulation
     q0 = _joint_vector(scn.robot.q0, n, "robot.q0")
     q0 = np.asarray(robot.q_ref, dtype=float).copy() if q0 is None else q0
     substeps = sim.substeps
@@ -215,6 +217,7 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
                "task": list(robot.task.axes), "joints": list(robot.joint_names)},
         field={"type": setup.field.type_name, "nominal_speed": float(setup.field.nominal_speed),
                "size": float(setup.field.size)},
+        plant=getattr(setup.plant, "name", "pinocchio"),
         simulation={"mode": setup.sim.mode, "duration": setup.sim.duration,
                     "control_period": setup.sim.control_period, "samples": int(result.t.size),
                     "simulated_time": float(result.t[-1]) if result.t.size else 0.0},

@@ -161,6 +161,13 @@ def simulate(
             f"{q0.shape[0] if q0.ndim else 1} and {qdot0.shape[0] if qdot0.ndim else 1}"
         )
     if config.mode == "continuous":
+        from pvfc.capabilities import CONTINUOUS, supports
+
+        if not supports(plant, CONTINUOUS):
+            raise ConfigError(
+                f"simulation.plant: {getattr(plant, 'name', type(plant).__name__)!r} runs "
+                "simulation.mode 'sampled' only; use plant 'pinocchio' for 'continuous'"
+            )
         if sensor is not None and (
             sensor.resolution is not None or sensor._noisy or sensor.delay
         ):
@@ -179,7 +186,6 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
     n = plant.n
     log = _Log(steps // log_every + 2, n, controller.robot.m)
     stats = _TorqueStats(n, start=steps // 2)
-    h = T / config.substeps
     vmax = config.max_joint_speed
     message = ""
     sensor.reset()
@@ -195,13 +201,14 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
     log.add(0.0, q, qd, z, out)
     stats.add(0, out)
     report = max(1, steps // 100)
+    # the plant protocol (pvfc.sim.plant_base): the loop never calls an engine directly
+    plant.reset(q, qd, T, config.substeps)
     # bound methods looked up once: the loop body is a few microseconds
-    rk4, read, step = plant.rk4, sensor.read, controller.step
+    advance, read, step = plant.advance, sensor.read, controller.step
     add_stats, add_log = stats.add, log.add
-    substeps = config.substeps
     isfinite = math.isfinite
     for k in range(1, steps + 1):
-        q, qd = rk4(q, qd, out.tau, h, substeps)
+        q, qd = advance(out.tau)
         vl = qd.tolist()
         # NaN/inf anywhere in the state makes the sum non-finite (cheaper than np.isfinite)
         finite = isfinite(sum(vl) + sum(q.tolist()))

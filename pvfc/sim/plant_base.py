@@ -55,7 +55,7 @@ class PlantBase(ABC):
         self._h = self._period / self._substeps
         self._tick = 0
         if self.disturbance is not None:
-            self.disturbance.reset()
+            self.disturbance.reset(self._period)
 
     def advance(self, tau: np.ndarray, ticks: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``ticks`` control periods under the held torque tau (n,) [N m].
