@@ -38,6 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_args(p, optional=True)
     p.add_argument("--out", default=None, help="output folder (default out/<scenario name>)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the loop by the wall clock (simulation.realtime.enabled=true)")
     p = sub.add_parser("validate", help="check a scenario without running it")
     _add_scenario_args(p, optional=False)
     sub.add_parser("robots", help="list the robot catalog")
@@ -123,7 +125,10 @@ def cmd_run(args) -> int:
     from pvfc.config import load_scenario
     from pvfc.runner import run
 
-    scn = load_scenario(args.scenario, args.overrides)
+    overrides = list(args.overrides)
+    if getattr(args, "realtime", False):
+        overrides.append("simulation.realtime.enabled=true")
+    scn = load_scenario(args.scenario, overrides)
     name = scn.name or (Path(args.scenario).stem if args.scenario else "paper_circle")
     out = Path(args.out) if args.out else Path("out") / name
     bar, update = (None, None) if args.quiet else _progress_bar(scn.simulation.duration)
@@ -134,6 +139,11 @@ def cmd_run(args) -> int:
             bar.close()
     if not args.quiet:
         print_summary(outcome.summary, out)
+    rt = outcome.result.realtime
+    if rt is not None and rt.get("interrupted"):
+        print(f"pvfc: interrupted: {outcome.result.message} (outputs kept in {out})",
+              file=sys.stderr)
+        return 130
     if outcome.result.diverged:
         print(f"pvfc: run diverged: {outcome.result.message} (outputs kept in {out})",
               file=sys.stderr)

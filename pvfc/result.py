@@ -87,6 +87,8 @@ class Result:
         diverged: whether the run stopped on divergence.
         message: why it stopped early, or "" if it ran to the end.
         scenario: the resolved scenario mapping the run came from (may be empty).
+        safety: the safety layer's counts and stop reason (None when it was off).
+        realtime: achieved period, compute time, jitter, overruns of a real-time run.
     """
 
     t: np.ndarray
@@ -109,6 +111,10 @@ class Result:
     diverged: bool = False
     message: str = ""
     scenario: dict[str, Any] = field(default_factory=dict)
+    #: what the safety layer did (counts per element, finished, reason), or None without it
+    safety: dict[str, Any] | None = None
+    #: real-time figures (:func:`pvfc.sim.realtime.run_realtime`), or None offline
+    realtime: dict[str, Any] | None = None
 
     @property
     def field_error(self) -> np.ndarray:

@@ -48,6 +48,8 @@ class Setup:
     sim: Any
     q0: np.ndarray
     qdot0: np.ndarray | None
+    safety: Any = None
+    realtime: Any = None
 
 
 @dataclass
@@ -158,7 +160,31 @@ def build(scn: Scenario) -> Setup:
         from pvfc.reach import check_reach
 
         check_reach(robot, field, q0, controller.damping.epsilon)
-    return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0)
+    safety, realtime = _safety_and_realtime(scn, controller)
+    return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0,
+                 safety, realtime)
+
+
+def _safety_and_realtime(scn: Scenario, controller) -> tuple[Any, Any]:
+    """The safety layer (``safety.enabled``; auto: with real time) and real-time options."""
+    rt = scn.simulation.realtime
+    enabled = scn.safety.enabled
+    if enabled == "auto":
+        enabled = rt.enabled
+    if (enabled or rt.enabled) and scn.simulation.mode != "sampled":
+        raise ConfigError("safety.enabled / simulation.realtime.enabled: need simulation.mode "
+                          "'sampled' (valid: set simulation.mode=sampled)")
+    safety = None
+    if enabled:
+        from pvfc.safety import SafetyLayer
+
+        safety = SafetyLayer.default(controller, scn.simulation.control_period, scn.safety)
+    realtime = None
+    if rt.enabled:
+        from pvfc.sim.realtime import RealtimeOptions
+
+        realtime = RealtimeOptions(policy=rt.policy, max_duration=rt.max_duration)
+    return safety, realtime
 
 
 #: RK4 is stable on the negative real axis up to h * lambda ~ 2.785; 1.5 leaves room for the
@@ -187,7 +213,7 @@ def simulate_setup(setup: Setup, progress: Callable[[float], None] | None = None
 
     result = simulate(
         setup.controller, setup.plant, setup.q0, setup.qdot0, setup.sim,
-        sensor=setup.sensor, progress=progress,
+        sensor=setup.sensor, progress=progress, safety=setup.safety, realtime=setup.realtime,
     )
     result.scenario = setup.scenario.model_dump(mode="json")
     return result
@@ -222,6 +248,8 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
                     "control_period": setup.sim.control_period, "samples": int(result.t.size),
                     "simulated_time": float(result.t[-1]) if result.t.size else 0.0},
         q0=setup.q0.tolist(),
+        safety=result.safety,
+        realtime=result.realtime,
         versions=versions(),
         scenario=result.scenario,
     )

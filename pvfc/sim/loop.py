@@ -136,6 +136,8 @@ def simulate(
     config: SimulationConfig = SimulationConfig(),
     sensor: Encoder | None = None,
     progress: Callable[[float], None] | None = None,
+    safety=None,
+    realtime=None,
 ) -> Result:
     """Run the closed loop and return the :class:`~pvfc.result.Result` with its metrics.
 
@@ -147,6 +149,10 @@ def simulate(
         config: the run's settings.
         sensor: the position sensor (sampled mode; default ideal).
         progress: called now and then with the fraction of the run done (0..1).
+        safety: a :class:`pvfc.safety.SafetyLayer` around the controller (sampled mode), or
+            None: the law's torque goes to the plant as computed.
+        realtime: :class:`pvfc.sim.realtime.RealtimeOptions` to pace the sampled loop by a
+            clock (:mod:`pvfc.sim.realtime`), or None.
 
     Returns:
         The result; ``result.diverged`` tells whether the run was stopped early.
@@ -176,10 +182,18 @@ def simulate(
                 "use an ideal sensor (encoder_counts: null, noise_std: 0) in continuous mode"
             )
         return _continuous(controller, plant, q0, qdot0, config, progress)
-    return _sampled(controller, plant, q0, qdot0, config, sensor or Encoder(n), progress)
+    if safety is not None and safety.controller is not controller:
+        raise ConfigError("the safety layer wraps another controller than the one simulated")
+    if realtime is not None:
+        from pvfc.sim.realtime import run_realtime
+
+        return run_realtime(controller, plant, q0, qdot0, config, sensor or Encoder(n), safety,
+                            realtime, progress)
+    return _sampled(controller, plant, q0, qdot0, config, sensor or Encoder(n), progress,
+                    safety)
 
 
-def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
+def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None) -> Result:
     T = config.control_period
     steps = int(round(config.duration / T))
     log_every = config.log_every
@@ -191,9 +205,10 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
     sensor.reset()
     wall0 = time.perf_counter()
     q, qd = q0, qdot0
+    law = controller if safety is None else safety  # the one place the safety layer is wired
     try:
         z = sensor.read(q)
-        out = controller.reset(z, qdot0)
+        out = law.reset(z, qdot0)
     except PvfcError as exc:
         raise ConfigError(
             f"the controller cannot start at robot.q0 = {q0.tolist()}: {exc}"
@@ -204,7 +219,7 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
     # the plant protocol (pvfc.sim.plant_base): the loop never calls an engine directly
     plant.reset(q, qd, T, config.substeps)
     # bound methods looked up once: the loop body is a few microseconds
-    advance, read, step = plant.advance, sensor.read, controller.step
+    advance, read, step = plant.advance, sensor.read, law.step
     add_stats, add_log = stats.add, log.add
     isfinite = math.isfinite
     for k in range(1, steps + 1):
@@ -230,11 +245,19 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
         add_stats(k, out)
         if k % log_every == 0:
             add_log(k * T, q, qd, z, out)
+        if safety is not None and safety.finished:
+            message = f"stopped at t = {k * T:.6g} s by the safety layer: {safety.reason}"
+            break
         if progress is not None and k % report == 0:
             progress(k / steps)
     stats.flush()
     wall = time.perf_counter() - wall0
-    return _finish(controller, plant, log, stats, wall, config, message)
+    result = _finish(controller, plant, log, stats, wall, config, message,
+                     stopped=safety is not None and safety.finished)
+    if safety is not None:
+        result.safety = {"counts": safety.counts, "finished": safety.finished,
+                         "reason": safety.reason}
+    return result
 
 
 def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
@@ -385,7 +408,8 @@ class _TorqueStats:
         return np.sqrt(np.maximum(self.s2 / self.count - mean * mean, 0.0))
 
 
-def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, message) -> Result:
+def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, message,
+            stopped: bool = False) -> Result:
     robot = controller.robot
     field = controller.field
     N = log.k
@@ -421,7 +445,7 @@ def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, mes
         omega_d=log.omega_d[sl].copy(), xi=log.xi[sl].copy(), tau=log.tau[sl].copy(),
         distance=dist, p_world=p_world, robot=robot.name, joint_names=tuple(robot.joint_names),
         task_axes=tuple(robot.task.axes), field_type=getattr(field, "type_name", ""),
-        diverged=bool(message), message=message,
+        diverged=bool(message) and not stopped, message=message,
     )
     result.metrics = compute_metrics(result, robot, field, stats, wall, config)
     return result

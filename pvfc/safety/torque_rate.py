@@ -1,0 +1,47 @@
+"""Torque-rate limit: |tau_k - tau_{k-1}| <= rate dt per joint."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pvfc.safety.base import Command, SafetyElement
+from pvfc.safety.exceptions import SafetyConfigError
+
+#: default rate [N m/s]: libfranka's limit on the commanded torque's rate of change
+DEFAULT_RATE = 1000.0
+
+
+class TorqueRateLimit(SafetyElement):
+    """Clip each joint's torque change to rate * dt [N m] from the last torque sent.
+
+    Args:
+        rate: largest torque rate [N m/s], scalar or (n,), > 0 (default 1000 N m/s).
+        n: number of joints.
+    """
+
+    stage = "torque"
+
+    def __init__(self, n: int, rate=DEFAULT_RATE) -> None:
+        r = np.broadcast_to(np.asarray(rate, dtype=float), (n,)).copy()
+        if not np.all(r > 0):
+            raise SafetyConfigError(f"safety.torque_rate must be > 0 [N m/s]; got {r.tolist()}")
+        self.rate = r
+        self._last = np.zeros(n)
+
+    def reset(self, q0, tau_start) -> None:
+        """Start from the torque applied now, tau_start [N m]."""
+        super().reset(q0, tau_start)
+        self._last = np.array(tau_start, dtype=float)
+
+    def apply(self, cmd: Command) -> Command:
+        """Clip the change since the last torque sent; remembers what it sends."""
+        if cmd.tau is None:
+            return cmd
+        step = self.rate * cmd.dt
+        lo, hi = self._last - step, self._last + step
+        if np.any(cmd.tau < lo) or np.any(cmd.tau > hi):
+            self.count += 1
+            tau = np.minimum(np.maximum(cmd.tau, lo), hi)
+            cmd = cmd._replace(tau=tau)
+        self._last = np.array(cmd.tau, dtype=float)
+        return cmd
