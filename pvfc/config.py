@@ -166,7 +166,7 @@ class SafetySection(_Section):
     enabled: bool | Literal["auto"] = Field(
         "auto", description="auto: on in real-time runs, off in offline simulation"
     )
-    torque_rate: float | None = Field(1000.0, gt=0, description="torque-rate limit [N m/s]")
+    torque_rate: float | None = Field(5000.0, gt=0, description="torque-rate limit [N m/s]")
     soft_start: float | None = Field(0.2, gt=0, description="torque ramp-in time [s]")
     watchdog_late: float | None = Field(2.5, gt=1, description="late sample: dt > this x T")
     watchdog_stop: float | None = Field(20.0, gt=1, description="stop: dt > this x T")

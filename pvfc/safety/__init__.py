@@ -14,7 +14,9 @@ elements are wired, in this order:
 4. torque stage -- :class:`SoftStart` (the torque ramped in from g(q0) over ``soft_start`` s),
    then :class:`TorqueRateLimit` last, so its bound holds on what is sent.
 
-Defaults (each element on; ``safety.*`` keys): torque rate 1000 N m/s (libfranka's), soft start
+Defaults (each element on; ``safety.*`` keys): torque rate 5000 N m/s (see
+:data:`pvfc.safety.torque_rate.DEFAULT_RATE`: libfranka's 1000 N m/s is too tight for the paper's
+fast circle), soft start
 0.2 s, watchdog late 2.5 T / stop 20 T, glitch speed twice the URDF's velocity limits (20 rad/s
 where none) plus 1e-3 rad, undefined field: gravity for 0.05 s then stop. The layer assumes the
 arm is at rest and held when it starts (brakes released against gravity): the first torque sent

@@ -7,15 +7,18 @@ import numpy as np
 from pvfc.safety.base import Command, SafetyElement
 from pvfc.safety.exceptions import SafetyConfigError
 
-#: default rate [N m/s]: libfranka's limit on the commanded torque's rate of change
-DEFAULT_RATE = 1000.0
+#: default rate [N m/s]. libfranka limits the Panda's commanded torque to 1000 N m/s, but on the
+#: paper's fast circle (0.65 m/s on r = 8.5 cm) a 1000 N m/s limit drives the loop into a limit
+#: cycle (contour RMS 16 mm instead of 0.46 mm); from 2000 N m/s on it changes nothing there.
+#: The law's own rate is ~170 N m/s (p99) in steady state, ~5500 N m/s in its first sample.
+DEFAULT_RATE = 5000.0
 
 
 class TorqueRateLimit(SafetyElement):
     """Clip each joint's torque change to rate * dt [N m] from the last torque sent.
 
     Args:
-        rate: largest torque rate [N m/s], scalar or (n,), > 0 (default 1000 N m/s).
+        rate: largest torque rate [N m/s], scalar or (n,), > 0 (default 5000 N m/s).
         n: number of joints.
     """
 
