@@ -26,7 +26,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
-NAMES = ("step", "scaling", "simulate", "memory", "estimators")
+NAMES = ("step", "scaling", "simulate", "memory", "estimators", "robustness", "realtime")
 
 
 def run(names: list[str], results: Path, tiny: bool) -> None:
@@ -37,6 +37,8 @@ def run(names: list[str], results: Path, tiny: bool) -> None:
                str(results / f"{name}.json")]
         if name == "estimators":
             cmd += ["--png", str(results / "estimators.png")]
+        if name == "robustness":
+            cmd += ["--png", str(results / "robustness.png")]
         if tiny:
             cmd.append("--tiny")
         C.log("run_all:", " ".join(cmd[1:]))
@@ -409,6 +411,78 @@ near the linear range: there it wins on both counts. @FINE@
 The measured-velocity row is the ideal reference."""
 
 
+def robustness_section(d: dict[str, Any]) -> list[str]:
+    """The model-error study (issue 15): findings, the plot, the full table."""
+    found = d.get("findings", [])
+    out = ["## Robustness to model error (`bench_robustness.py`)", "",
+           "The law (19) with the nominal model against a plant with one kind of error at a "
+           "time (every link, same relative error; `pvfc sweep` over `plant.mismatch.*`, "
+           "`plant.friction_scale`, `plant.payload_mass`, `plant.disturbance`); contour error "
+           "RMS over the last half of the run relative to the exact-model run. Paper arm: "
+           "Section 5 circle, sampled at 1 kHz, 3 s; Panda: `fields/panda_circle3d.yaml`, 4 s.",
+           "", "![robustness](results/robustness.png)", "",
+           C.markdown_table(found, ["robot", "kind", "direction", "unit", "range",
+                                    "doubles_at", "lost_at", "diverges_at", "worst_ok_ratio"]),
+           ""]
+    out += ["### Findings", "", *robustness_findings(d["rows"], found), ""]
+    out += ["<details><summary>Every cell</summary>", "",
+            C.markdown_table(d["rows"], d["columns"]), "", "</details>", ""]
+    return out
+
+
+def robustness_findings(rows: list[dict[str, Any]], found: list[dict[str, Any]]) -> list[str]:
+    """Plain statements computed from the study's numbers."""
+    out = []
+
+    def at(x: dict[str, Any], key: str) -> str:
+        return f"{x['kind']} {x['direction']}{C.fmt(abs(x[key]))} {x['unit']}"
+
+    for robot in dict.fromkeys(r["robot"] for r in rows):
+        fs = [x for x in found if x["robot"] == robot]
+        nominal = next((r for r in rows if r["robot"] == robot and r.get("nominal")), {})
+        dbl = [at(x, "doubles_at") for x in fs if x["doubles_at"] is not None]
+        lost = [at(x, "lost_at") for x in fs if x.get("lost_at") is not None]
+        div = [at(x, "diverges_at") for x in fs if x["diverges_at"] is not None]
+        never = [f"{x['kind']} {x['direction']} (to {x['range'].split('..')[1]} {x['unit']}, "
+                 f"worst {C.fmt(x['worst_ok_ratio'])}x)" for x in fs if x["doubles_at"] is None]
+        out.append(
+            f"- **{robot}** (exact model: contour RMS "
+            f"{C.fmt(nominal.get('contour_error_rms_mm'))} mm). Doubles with: "
+            + (", ".join(dbl) or "none in range") + ". Path lost (contour RMS > 10 % of the "
+            "radius) with: " + (", ".join(lost) or "none in range") + ". Diverges with: "
+            + (", ".join(div) or "none in range") + ". Never doubles: " + (", ".join(never)
+                                                                           or "-") + ".")
+    out += ["", ROBUSTNESS_NOTES]
+    return out
+
+
+ROBUSTNESS_NOTES = """**Why.** Errors that the law's feedforward M a + C w + g mis-cancels by a
+torque dtau reach the joint velocity loop, whose only feedback is K_v tanh(xi): near xi = 0 it
+is a velocity gain K_v [N m s/rad], so the velocity error is about dtau / K_v, and a dtau above
+K_v cannot be balanced at all (tanh saturates at K_v). With the paper's K_v = 5 N m s/rad a
+gravity error of a few N m (a few per cent of the links' mass, a centre of mass a few mm off, a
+payload of a few hundred grams, a force of a few N at the tip) already moves the velocity by a
+sizeable fraction of omega_d, and the contour error follows; beyond ~K_v the arm sags off the
+path but its speed stays bounded (friction and the bounded tanh): the run "loses the path"
+without diverging. Errors in the rotational inertia alone and in friction act only while the arm
+accelerates or moves, so they matter least. There is no integral action in (19): a constant
+error is never learnt away."""
+
+
+def realtime_section(d: dict[str, Any]) -> list[str]:
+    """The wall-clock loop (issue 15)."""
+    out = ["## Real-time loop (`bench_realtime.py`)", "",
+           "`pvfc run --realtime` spinning on the wall clock, safety layer on, policy `hold`; "
+           "compute = the step from measurement to torque; jitter = wake-up delay after the "
+           "tick; overrun = a step finished after the next tick. The simulated plant is "
+           "integrated inside the loop (on a real arm that time is free). Load average "
+           "(1 min) at start and end of each run: the machine is shared.", "",
+           C.markdown_table(d["rows"], d["columns"]), ""]
+    if d.get("note"):
+        out += [f"**{d['note']}** (the target asks for a load below 1).", ""]
+    return out
+
+
 def sweep_section(d: dict[str, Any]) -> list[str]:
     """The sweep benchmark (another module's), if it saved its JSON."""
     cols = d.get("columns") or (list(d["rows"][0]) if d.get("rows") else [])
@@ -449,7 +523,8 @@ def write_report(results: Path, out: Path) -> Path:
     lines += targets_section(data) + machine_section(data)
     sections = {"step": step_section, "scaling": scaling_section,
                 "simulate": simulate_section, "memory": memory_section,
-                "estimators": estimators_section}
+                "estimators": estimators_section, "robustness": robustness_section,
+                "realtime": realtime_section}
     for name, fn in sections.items():
         if name in data:
             lines += fn(data[name])

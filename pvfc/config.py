@@ -104,10 +104,12 @@ class SensorSection(_Section):
 
 
 class MismatchSection(_Section):
-    """``plant.mismatch:``: relative model errors of the simulated arm (the controller keeps the
-    nominal model). Each kind is either a number (random: drawn per moving link, seeded by
-    ``seed``, uniform in +-value) or a mapping link name -> value (``"*"``: every moving link).
-    See :mod:`pvfc.sim.mismatch`."""
+    """``plant.mismatch:``: relative model errors of the simulated arm.
+
+    The controller keeps the nominal model. Each kind is either a number (random: drawn per
+    moving link, seeded by ``seed``, uniform in +-value) or a mapping link name -> value
+    (``"*"``: every moving link). See :mod:`pvfc.sim.mismatch`.
+    """
 
     mass: float | dict[str, float] | None = Field(
         None, description="relative mass error (inertia scaled with it) [1]"
@@ -123,8 +125,10 @@ class MismatchSection(_Section):
 
 
 class DisturbanceSection(_Section):
-    """``plant.disturbance:``: a process wrench at the end effector, world frame
-    (:mod:`pvfc.sim.disturbance`)."""
+    """``plant.disturbance:``: a process wrench at the end effector, world frame.
+
+    See :mod:`pvfc.sim.disturbance`.
+    """
 
     type: Literal["none", "constant", "sinusoidal", "random"] = "none"
     force: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0],
@@ -151,7 +155,7 @@ class PlantSection(_Section):
 
 
 class RealtimeSection(_Section):
-    """``simulation.realtime:``: pace the sampled loop by the wall clock (:mod:`pvfc.sim.realtime`)."""
+    """``simulation.realtime:``: pace the sampled loop by the wall clock (pvfc.sim.realtime)."""
 
     enabled: bool = Field(False, description="run paced by the wall clock (`pvfc run --realtime`)")
     policy: Literal["hold", "skip"] = Field(

@@ -23,6 +23,8 @@ FIGURES = {
     "memory": ("peak_rss_mb", "log_every", "samples_logged"),
     "estimators": ("contour_error_rms_mm", "field_error_rms", "torque_chatter", "diverged",
                    "T_ms", "counts", "estimator"),
+    "robustness": ("kind", "size", "status", "contour_error_rms_mm", "contour_ratio"),
+    "realtime": ("T_us", "compute_p99_us", "overruns", "jitter_p99_us", "load_start"),
 }
 MACHINE = ("cpu", "cores", "python", "numpy", "pinocchio", "date")
 
@@ -35,7 +37,7 @@ def run_script(name: str, *extra: str) -> subprocess.CompletedProcess:
 @pytest.mark.parametrize("name", list(FIGURES))
 def test_benchmark_script_tiny_writes_its_json(name, tmp_path):
     out = tmp_path / f"{name}.json"
-    extra = ["--png", str(tmp_path / "est.png")] if name == "estimators" else []
+    extra = ["--png", str(tmp_path / "est.png")] if name in ("estimators", "robustness") else []
     if name == "scaling":  # --compare against a saved row: old, new and ratio are printed
         old = {"rows": [{"n": 2, "path": "general", "median_us": 1.0}]}
         (tmp_path / "old.json").write_text(json.dumps(old))
@@ -51,8 +53,12 @@ def test_benchmark_script_tiny_writes_its_json(name, tmp_path):
         for key in ("robot", "dof", *FIGURES[name]):
             assert key in row, (name, key)
     assert "| " in proc.stdout  # the table was printed
-    if name == "estimators":
+    if name in ("estimators", "robustness"):
         assert (tmp_path / "est.png").stat().st_size > 10_000
+    if name == "robustness":  # the exact-model cell is the reference of every ratio
+        nominal = [r for r in data["rows"] if r["nominal"]]
+        assert nominal and all(r["contour_ratio"] == 1.0 for r in nominal)
+        assert data["findings"]
     if name == "scaling":
         assert "median_us old" in proc.stdout and "median_us ratio" in proc.stdout
 

@@ -28,7 +28,7 @@ pos_dt = st.floats(1e-5, 1e-2)
 
 
 # ------------------------------------------------------------------------ torque-rate limit
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, database=None)  # no .hypothesis/ in the tree
 @given(last=vec, tau=vec, dt=pos_dt, rate=st.floats(1.0, 5000.0))
 def test_rate_limit_passes_a_command_within_and_bounds_every_other(last, tau, dt, rate):
     el = TorqueRateLimit(3, rate)
@@ -42,7 +42,7 @@ def test_rate_limit_passes_a_command_within_and_bounds_every_other(last, tau, dt
 
 
 # ------------------------------------------------------------------------------ soft start
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, database=None)  # no .hypothesis/ in the tree
 @given(start=vec, tau=vec, t=st.floats(0.0, 1.0), duration=st.floats(0.01, 0.5))
 def test_soft_start_stays_between_hold_and_command_and_passes_after_the_ramp(start, tau, t,
                                                                              duration):
@@ -58,7 +58,7 @@ def test_soft_start_stays_between_hold_and_command_and_passes_after_the_ramp(sta
 
 
 # ------------------------------------------------------------------------------- watchdog
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, database=None)  # no .hypothesis/ in the tree
 @given(dt_ratio=st.floats(0.0, 50.0))
 def test_watchdog_passes_on_time_samples_and_stops_past_its_limit(dt_ratio):
     T = 1e-3
@@ -76,7 +76,7 @@ def test_watchdog_passes_on_time_samples_and_stops_past_its_limit(dt_ratio):
 
 
 # ---------------------------------------------------------------------------------- glitch
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, database=None)  # no .hypothesis/ in the tree
 @given(step=st.lists(st.floats(-1.0, 1.0), min_size=2, max_size=2).map(np.array), dt=pos_dt)
 def test_glitch_filter_passes_physical_motion_and_never_lets_a_jump_through(step, dt):
     vmax = np.array([6.0, 6.0])
@@ -143,7 +143,8 @@ def test_stop_request_finishes_the_run_cleanly():
     setup.safety.step = requesting
     r = simulate_setup(setup)
     assert setup.safety.finished and not r.diverged
-    assert "operator pressed stop" in r.message and r.t[-1] == pytest.approx(0.1)  # at the sample it was asked
+    assert "operator pressed stop" in r.message
+    assert r.t[-1] == pytest.approx(0.1)  # the sample at which it was asked
 
 
 def test_encoder_glitch_is_held_not_given_to_the_law():

@@ -11,7 +11,9 @@ from pvfc.safety.exceptions import SafetyConfigError
 
 
 class UndefinedField(SafetyElement):
-    """``gravity``: send the model's gravity torque g(q) (the arm floats, friction brakes it)
+    """The action when the law raises because the field is undefined at the measured q.
+
+    ``gravity``: send the model's gravity torque g(q) (the arm floats, friction brakes it)
     for up to ``grace`` seconds in a row, then stop; ``stop``: stop at once.
 
     Args:

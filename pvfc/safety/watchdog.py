@@ -1,4 +1,4 @@
-"""Watchdog: samples that arrive late (dt > late x T) are counted; too late (dt > stop x T) stops."""
+"""Watchdog: late samples (dt > late x T) are counted; too late ones (dt > stop x T) stop."""
 
 from __future__ import annotations
 

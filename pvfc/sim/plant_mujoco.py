@@ -1,5 +1,6 @@
-"""MuJoCo as the plant: an independent physics engine integrating the same arm (``simulation.plant:
-mujoco``; ``pip install .[mujoco]``, headless, no viewer).
+"""MuJoCo as the plant: an independent physics engine integrating the same arm.
+
+``simulation.plant: mujoco``; ``pip install .[mujoco]``; headless, no viewer needed.
 
 The MuJoCo model is built by the program from the robot's own URDF (:func:`mujoco_urdf` then
 :func:`build_mujoco_model`):

@@ -1,5 +1,7 @@
-"""Building the simulated arm of a scenario: engine (``simulation.plant``), model error
-(``plant.mismatch``, ``plant.friction_scale``, payload) and process force (``plant.disturbance``).
+"""Building the simulated arm of a scenario.
+
+Engine (``simulation.plant``), model error (``plant.mismatch``, ``plant.friction_scale``,
+payload) and process force (``plant.disturbance``).
 
 The controller always keeps the nominal robot; only the plant changes.
 """

@@ -1,0 +1,200 @@
+"""Robustness study: how much model error and process force the law (19) tolerates.
+
+The law cancels M, C, g and F_v with the controller's nominal model; the simulated arm differs
+(``plant.mismatch``, ``plant.friction_scale``, ``plant.payload_mass``, ``plant.disturbance``;
+see :mod:`pvfc.sim.mismatch`). For the paper's arm (its Section 5 circle, sampled at 1 kHz) and
+the Panda (``fields/panda_circle3d.yaml``) each kind of error is swept on its own with
+``pvfc sweep`` (:func:`pvfc.sweep.run_sweep`, one local Dask cluster for all sweeps), up to
+divergence:
+
+- ``mass``: every moving link's mass and inertia x (1 + e) (``plant.mismatch.mass.*``);
+- ``inertia``: every rotational inertia x (1 + e), mass kept (``plant.mismatch.inertia.*``);
+- ``com``: every centre of mass moved by (d, d, d) m in its link frame (``plant.mismatch.com.*``);
+- ``friction``: every joint's friction x s (``plant.friction_scale``);
+- ``payload``: a point mass [kg] at the end effector (``plant.payload_mass``);
+- ``force``: a constant downward force [N] at the end effector, world frame
+  (``plant.disturbance``).
+
+Reported per robot, kind and size: contour and field error RMS over the last half of the run,
+their ratio to the exact-model run, and the status. Findings, per direction of the error: the
+smallest error that doubles the contour error, the smallest that loses the path (contour RMS
+above 10 % of the curve's radius) and the smallest that makes the run diverge (joint speed
+above ``simulation.max_joint_speed``; "-" when none in the range).
+
+Usage::
+
+    python benchmarks/bench_robustness.py [--tiny] [--json FILE] [--png FILE] [--workers N]
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+ROOT = C.HERE.parent
+QUIET = ["output.plots=false", "output.animation=false", "simulation.mode=sampled"]
+ROBOTS = {
+    "paper_2link": (None, ["simulation.duration=3.0"]),
+    "panda": (ROOT / "fields" / "panda_circle3d.yaml", ["simulation.duration=4.0"]),
+}
+#: kind -> (grid key, sizes, how a size becomes the grid value, unit, extra base overrides)
+KINDS = {
+    "mass": ("plant.mismatch.mass.*",
+             [-0.5, -0.2, -0.05, -0.01, 0.01, 0.05, 0.2, 0.5, 1.0, 4.0],
+             lambda e: e, "relative", []),
+    "inertia": ("plant.mismatch.inertia.*", [-0.5, -0.2, -0.05, 0.05, 0.2, 0.5, 1.0, 4.0, 16.0],
+                lambda e: e, "relative", []),
+    "com": ("plant.mismatch.com.*", [0.0005, 0.001, 0.002, 0.005, 0.01, 0.05, 0.2],
+            lambda d: [d, d, d], "m", []),
+    "friction": ("plant.friction_scale", [0.0, 0.5, 0.8, 1.25, 2.0, 5.0, 20.0, 50.0],
+                 lambda s: s, "x", []),
+    "payload": ("plant.payload_mass", [0.01, 0.05, 0.1, 0.2, 0.5, 2.0, 10.0],
+                lambda m: m, "kg", []),
+    "force": ("plant.disturbance.force", [0.1, 0.5, 1.0, 2.0, 5.0, 20.0, 100.0],
+              lambda f: [0.0, 0.0, -f], "N", ["plant.disturbance.type=constant"]),
+}
+#: the curve's radius [m] per robot: the path is "lost" when the contour RMS exceeds 10 % of it
+RADIUS = {"paper_2link": 0.085, "panda": 0.06}
+LOST_FRACTION = 0.1
+TINY_KINDS = {"mass": [1.0], "force": [10.0]}
+
+
+def _size_of(kind: str, value) -> float:
+    if kind == "com":
+        return float(value[0])
+    if kind == "force":
+        return -float(value[2])
+    return float(value)
+
+
+def run_study(tiny: bool, workers: int) -> list[dict]:
+    from pvfc.sweep import local_cluster, run_sweep
+
+    robots = {"paper_2link": ROBOTS["paper_2link"]} if tiny else ROBOTS
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="pvfc-robustness-") as tmp, \
+            local_cluster(workers) as cluster:
+        for robot, (scenario, extra) in robots.items():
+            base = [*QUIET, *extra] + (["simulation.duration=0.3"] if tiny else [])
+            nominal = None
+            for kind, (key, sizes, to_value, unit, kbase) in KINDS.items():
+                if tiny and kind not in TINY_KINDS:
+                    continue
+                sizes = TINY_KINDS[kind] if tiny else sizes
+                zero = {"friction": 1.0}.get(kind, 0.0)
+                values = [to_value(zero)] + [to_value(s) for s in sizes]
+                C.log(f"robustness: {robot} {kind} {len(values)} cells")
+                rep = run_sweep(scenario, {key: values}, base_overrides=[*base, *kbase],
+                                out_dir=Path(tmp) / f"{robot}-{kind}",
+                                scheduler=cluster.scheduler_address)
+                for r in rep.rows:
+                    size = _size_of(kind, r[key])
+                    row = {"robot": robot, "dof": 2 if robot == "paper_2link" else 7,
+                           "kind": kind, "size": size, "unit": unit, "status": r["status"],
+                           "contour_error_rms_mm": 1e3 * (r.get("contour_error_rms") or math.nan),
+                           "field_error_rms": r.get("field_error_rms") or math.nan,
+                           "nominal": size == (1.0 if kind == "friction" else 0.0)}
+                    row["lost"] = row["status"] != "ok" or (
+                        row["contour_error_rms_mm"] > 1e3 * LOST_FRACTION * RADIUS[robot])
+                    if row["nominal"] and nominal is None:
+                        nominal = row
+                    rows.append(row)
+            for row in rows:
+                if row["robot"] == robot and nominal is not None:
+                    ok = row["status"] == "ok"
+                    row["contour_ratio"] = (row["contour_error_rms_mm"] /
+                                            nominal["contour_error_rms_mm"]) if ok else math.nan
+                    row["field_ratio"] = (row["field_error_rms"] / nominal["field_error_rms"]
+                                          ) if ok else math.nan
+    return rows
+
+
+def findings(rows: list[dict]) -> list[dict]:
+    """Per robot and kind: the smallest error (in the swept direction) that doubles the contour
+    error, and the smallest that diverges."""
+    out = []
+    for robot in dict.fromkeys(r["robot"] for r in rows):
+        for kind in KINDS:
+            rs = [r for r in rows if r["robot"] == robot and r["kind"] == kind]
+            if not rs:
+                continue
+            ref = 1.0 if kind == "friction" else 0.0
+            up = sorted((r for r in rs if r["size"] > ref), key=lambda r: r["size"])
+            down = sorted((r for r in rs if r["size"] < ref), key=lambda r: -r["size"])
+            for direction, seq in (("+", up), ("-", down)):
+                if not seq:
+                    continue
+                dbl = next((r["size"] for r in seq
+                            if r["status"] != "ok" or r.get("contour_ratio", 0) >= 2.0), None)
+                div = next((r["size"] for r in seq if r["status"] != "ok"), None)
+                lost = next((r["size"] for r in seq if r["lost"]), None)
+                worst = max((r.get("contour_ratio", math.nan) for r in seq
+                             if r["status"] == "ok"), default=math.nan)
+                out.append({"robot": robot, "kind": kind, "direction": direction,
+                            "unit": seq[0]["unit"],
+                            "range": f"{seq[0]['size']:g}..{seq[-1]['size']:g}",
+                            "doubles_at": dbl, "lost_at": lost, "diverges_at": div,
+                            "worst_ok_ratio": worst})
+    return out
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    robots = list(dict.fromkeys(r["robot"] for r in rows))
+    kinds = [k for k in KINDS if any(r["kind"] == k for r in rows)]
+    fig = Figure(figsize=(3.0 * len(kinds), 2.6 * len(robots)), layout="constrained")
+    axes = fig.subplots(len(robots), len(kinds), squeeze=False)
+    for i, robot in enumerate(robots):
+        for j, kind in enumerate(kinds):
+            ax = axes[i][j]
+            rs = sorted((r for r in rows if r["robot"] == robot and r["kind"] == kind),
+                        key=lambda r: r["size"])
+            xs = [r["size"] for r in rs if r["status"] == "ok"]
+            ys = [r["contour_ratio"] for r in rs if r["status"] == "ok"]
+            ax.plot(xs, ys, "o-", color="C0")
+            for r in rs:
+                if r["status"] != "ok":
+                    ax.axvline(r["size"], color="C3", ls=":", lw=1)
+            ax.axhline(2.0, color="0.5", ls="--", lw=0.8)
+            ax.set_yscale("log")
+            ax.set_title(f"{robot}: {kind}", fontsize=9)
+            ax.set_xlabel(f"{kind} error [{rs[0]['unit'] if rs else ''}]", fontsize=8)
+            if j == 0:
+                ax.set_ylabel("contour RMS / exact model", fontsize=8)
+            ax.tick_params(labelsize=7)
+    fig.suptitle("Robustness of (19) to model error (red dotted: diverged; dashed: 2x)",
+                 fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None) -> int:
+    args = C.parse(__doc__.splitlines()[0], argv, extend=lambda p: (
+        p.add_argument("--png", default=None, help="write the plot here"),
+        p.add_argument("--workers", type=int, default=2, help="Dask workers")))
+    info = C.machine_info()
+    rows = run_study(args.tiny, 1 if args.tiny else args.workers)
+    found = findings(rows)
+    if args.png:
+        plot(rows, Path(args.png))
+    print(C.markdown_table(found, ["robot", "kind", "direction", "unit", "range", "doubles_at",
+                                   "lost_at", "diverges_at", "worst_ok_ratio"]))
+    print()
+    C.finish(args, "robustness", rows,
+             ["robot", "dof", "kind", "size", "unit", "status", "contour_error_rms_mm",
+              "contour_ratio", "field_error_rms", "field_ratio"], ["robot", "kind", "size"],
+             extra={"findings": found}, info=info)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
