@@ -3,8 +3,11 @@
 ``pvfc run --realtime`` for the paper's arm (its Section 5 circle) and the Panda
 (``fields/panda_circle3d.yaml``) at T = 1 ms and T = 0.25 ms, each for ``--seconds`` (10 s) of
 wall-clock time, spinning on :class:`pvfc.sim.realtime.WallClock` with the safety layer on (the
-real-time default; its watchdog's stop threshold raised out of the way so that a stall is
-measured, not ended: ``late_samples`` counts the samples later than 2.5 T) and the late-torque
+real-time default; its watchdog's stop threshold and its glitch filter's speed raised out of
+the way so that a stall is measured, not ended -- on a loaded machine a stall of tens of ms under
+a held torque moves the arm faster than the filter's physical bound and it stops the run, as it
+should on a robot; ``late_samples`` counts the samples later than 2.5 T, ``message`` says why a
+run ended early) and the late-torque
 policy ``hold``. Reported per run: the step's compute time
 from measurement to torque (p50, p99, max) [us] and p99 as a fraction of T, the wake-up jitter
 (p99, max) [us], the overrun count (steps that finished after the next tick), the ticks lost,
@@ -45,7 +48,7 @@ def one(robot: str, scenario, T: float, seconds: float) -> dict:
         "output.plots=false", "output.animation=false", "simulation.mode=sampled",
         "simulation.realtime.enabled=true", f"simulation.control_period={T}",
         f"simulation.duration={seconds}", "simulation.realtime.max_duration=" + str(
-            3 * seconds + 5), "safety.watchdog_stop=1e9"])
+            3 * seconds + 5), "safety.watchdog_stop=1e9", "safety.glitch_speed=1e6"])
     res = run(scn).result
     rt = res.realtime
     load1 = os.getloadavg()[0]
@@ -83,7 +86,7 @@ def main(argv=None) -> int:
     C.finish(args, "realtime", rows,
              ["robot", "dof", "T_us", "samples", "compute_p50_us", "compute_p99_us",
               "compute_max_us", "p99_over_T", "jitter_p99_us", "overruns", "ticks_lost",
-              "late_samples",
+              "late_samples", "message",
               "period_mean_us", "load_start", "load_end"], ["robot", "T_us"],
              extra={"targets": targets,
                     "note": ("not met: load average above 1 on the shared machine"

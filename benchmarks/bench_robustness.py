@@ -28,6 +28,7 @@ Usage::
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import tempfile
@@ -166,6 +167,11 @@ def plot(rows: list[dict], path: Path) -> None:
                     ax.axvline(r["size"], color="C3", ls=":", lw=1)
             ax.axhline(2.0, color="0.5", ls="--", lw=0.8)
             ax.set_yscale("log")
+            nz = [abs(r["size"]) for r in rs if r["size"] != 0]
+            if nz:  # symmetric log: small errors and large ones on one axis
+                ax.set_xscale("symlog", linthresh=min(nz))
+            if rs and min(r["size"] for r in rs) >= 0:
+                ax.set_xlim(left=0.0)
             ax.set_title(f"{robot}: {kind}", fontsize=9)
             ax.set_xlabel(f"{kind} error [{rs[0]['unit'] if rs else ''}]", fontsize=8)
             if j == 0:
@@ -180,7 +186,11 @@ def plot(rows: list[dict], path: Path) -> None:
 def main(argv=None) -> int:
     args = C.parse(__doc__.splitlines()[0], argv, extend=lambda p: (
         p.add_argument("--png", default=None, help="write the plot here"),
-        p.add_argument("--workers", type=int, default=2, help="Dask workers")))
+        p.add_argument("--workers", type=int, default=2, help="Dask workers"),
+        p.add_argument("--replot", default=None, metavar="JSON", help="only redraw --png")))
+    if args.replot:  # redraw the plot of a saved run (no simulation)
+        plot(json.loads(Path(args.replot).read_text())["rows"], Path(args.png))
+        return 0
     info = C.machine_info()
     rows = run_study(args.tiny, 1 if args.tiny else args.workers)
     found = findings(rows)
