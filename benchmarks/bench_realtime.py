@@ -11,7 +11,9 @@ run ended early) and the late-torque
 policy ``hold``. Reported per run: the step's compute time
 from measurement to torque (p50, p99, max) [us] and p99 as a fraction of T, the wake-up jitter
 (p99, max) [us], the overrun count (steps that finished after the next tick), the ticks lost,
-the achieved mean period, and the load average (1 min) at start and end: the machine is shared,
+the achieved mean period, the median of the same safety + law step called back to back without
+the clock just before the run (``reference_p50_us``: the ratio says what the clock and the
+machine's load add), and the load average (1 min) at start and end: the machine is shared,
 so the overrun figures depend on what else runs.
 
 The simulated plant is integrated inside the loop (between the wake-up and the measurement): on a
@@ -39,6 +41,25 @@ RUNS = [("paper_2link", None), ("panda", ROOT / "fields" / "panda_circle3d.yaml"
 PERIODS = (1e-3, 2.5e-4)
 
 
+def reference_us(scn, T: float, calls: int = 2000) -> float:
+    """Median wall time [us] of the layer's step (safety + law) called back to back at q0: the
+    same work as one real-time sample without the clock, measured just before the run."""
+    import time
+
+    from pvfc.runner import build
+
+    setup = build(scn)
+    layer, q = setup.safety, setup.q0
+    layer.reset(q)
+    times = []
+    for _ in range(calls):
+        t = time.perf_counter()
+        layer.step(q, T)
+        times.append(time.perf_counter() - t)
+    times.sort()
+    return 1e6 * times[len(times) // 2]
+
+
 def one(robot: str, scenario, T: float, seconds: float) -> dict:
     from pvfc.config import load_scenario
     from pvfc.runner import run
@@ -49,6 +70,7 @@ def one(robot: str, scenario, T: float, seconds: float) -> dict:
         "simulation.realtime.enabled=true", f"simulation.control_period={T}",
         f"simulation.duration={seconds}", "simulation.realtime.max_duration=" + str(
             3 * seconds + 5), "safety.watchdog_stop=1e9", "safety.glitch_speed=1e6"])
+    ref = reference_us(scn, T)
     res = run(scn).result
     rt = res.realtime
     load1 = os.getloadavg()[0]
@@ -57,7 +79,8 @@ def one(robot: str, scenario, T: float, seconds: float) -> dict:
         "samples": rt["samples"], "ticks": rt["ticks"],
         "compute_p50_us": rt["compute"]["p50"] * 1e6, "compute_p99_us": rt["compute"]["p99"] * 1e6,
         "compute_max_us": rt["compute"]["max"] * 1e6,
-        "p99_over_T": rt["compute"]["p99"] / T,
+        "p99_over_T": rt["compute"]["p99"] / T, "reference_p50_us": ref,
+        "p50_over_reference": rt["compute"]["p50"] * 1e6 / ref,
         "jitter_p99_us": rt["jitter"]["p99"] * 1e6, "jitter_max_us": rt["jitter"]["max"] * 1e6,
         "overruns": rt["overruns"], "ticks_lost": rt["ticks_lost"],
         "period_mean_us": rt["period_mean"] * 1e6, "load_start": load0, "load_end": load1,
@@ -84,7 +107,8 @@ def main(argv=None) -> int:
                         paper["overruns"], limit,
                         met if load < 1.0 else False)]
     C.finish(args, "realtime", rows,
-             ["robot", "dof", "T_us", "samples", "compute_p50_us", "compute_p99_us",
+             ["robot", "dof", "T_us", "samples", "reference_p50_us", "compute_p50_us",
+              "p50_over_reference", "compute_p99_us",
               "compute_max_us", "p99_over_T", "jitter_p99_us", "overruns", "ticks_lost",
               "late_samples", "message",
               "period_mean_us", "load_start", "load_end"], ["robot", "T_us"],
