@@ -435,6 +435,8 @@ def robustness_findings(rows: list[dict[str, Any]], found: list[dict[str, Any]])
     out = []
 
     def at(x: dict[str, Any], key: str) -> str:
+        if x["kind"] == "friction":  # a scale factor, not a signed error
+            return f"friction x {C.fmt(x[key])}"
         return f"{x['kind']} {x['direction']}{C.fmt(abs(x[key]))} {x['unit']}"
 
     for robot in dict.fromkeys(r["robot"] for r in rows):
