@@ -60,7 +60,7 @@ def reference_us(scn, T: float, calls: int = 2000) -> float:
     return 1e6 * times[len(times) // 2]
 
 
-def one(robot: str, scenario, T: float, seconds: float) -> dict:
+def one(robot: str, scenario, T: float, seconds: float, calls: int = 2000) -> dict:
     from pvfc.config import load_scenario
     from pvfc.runner import run
 
@@ -70,7 +70,7 @@ def one(robot: str, scenario, T: float, seconds: float) -> dict:
         "simulation.realtime.enabled=true", f"simulation.control_period={T}",
         f"simulation.duration={seconds}", "simulation.realtime.max_duration=" + str(
             3 * seconds + 5), "safety.watchdog_stop=1e9", "safety.glitch_speed=1e6"])
-    ref = reference_us(scn, T)
+    ref = reference_us(scn, T, calls)
     res = run(scn).result
     rt = res.realtime
     load1 = os.getloadavg()[0]
@@ -92,12 +92,12 @@ def main(argv=None) -> int:
     args = C.parse(__doc__.splitlines()[0], argv, extend=lambda p: p.add_argument(
         "--seconds", type=float, default=10.0, help="wall-clock seconds per run"))
     info = C.machine_info()
-    seconds = 0.2 if args.tiny else args.seconds
+    seconds = 0.1 if args.tiny else args.seconds
     rows = []
     for robot, scenario in RUNS:
         for T in PERIODS:
             C.log(f"realtime: {robot} T = {T * 1e6:g} us for {seconds:g} s")
-            rows.append(one(robot, scenario, T, seconds))
+            rows.append(one(robot, scenario, T, seconds, 200 if args.tiny else 2000))
     paper = next(r for r in rows if r["robot"] == "paper_2link" and r["T_us"] == 1000.0)
     load = max(paper["load_start"], paper["load_end"])
     met = paper["overruns"] == 0 and load < 1.0

@@ -62,7 +62,7 @@ KINDS = {
 #: the curve's radius [m] per robot: the path is "lost" when the contour RMS exceeds 10 % of it
 RADIUS = {"paper_2link": 0.085, "panda": 0.06}
 LOST_FRACTION = 0.1
-TINY_KINDS = {"mass": [1.0], "force": [10.0]}
+TINY_KINDS = {"mass": [1.0]}
 
 
 def _size_of(kind: str, value) -> float:

@@ -144,6 +144,10 @@ def cmd_run(args) -> int:
         print(f"pvfc: interrupted: {outcome.result.message} (outputs kept in {out})",
               file=sys.stderr)
         return 130
+    if (outcome.result.safety or {}).get("finished"):  # stopped early by the safety layer
+        print(f"pvfc: run stopped: {outcome.result.message} (outputs kept in {out})",
+              file=sys.stderr)
+        return EXIT_DIVERGED
     if outcome.result.diverged:
         print(f"pvfc: run diverged: {outcome.result.message} (outputs kept in {out})",
               file=sys.stderr)

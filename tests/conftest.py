@@ -3,9 +3,16 @@
 from __future__ import annotations
 
 import functools
+import os
+import tempfile
 
 import numpy as np
 import pytest
+
+# Hypothesis keeps its example database and constants cache under the system's temporary
+# folder, never in the working tree (docs/CONTRACTS.md "Tests"); read lazily by Hypothesis.
+os.environ.setdefault("HYPOTHESIS_STORAGE_DIRECTORY",
+                      os.path.join(tempfile.gettempdir(), "pvfc-hypothesis"))
 
 CATALOG_ARMS = ("paper_2link", "double_pendulum", "panda", "ur5", "xarm7", "z1", "kinova", "so101")
 

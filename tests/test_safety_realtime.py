@@ -297,3 +297,22 @@ def test_ctrl_c_in_a_realtime_run_writes_outputs_and_exits_130(tmp_path, monkeyp
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["realtime"]["interrupted"] and "interrupted" in s["message"]
     assert s["safety"]["counts"]["SoftStart"] > 0  # auto: the layer is on in real time
+
+
+def test_a_run_the_safety_layer_stopped_exits_1_with_outputs(tmp_path, monkeypatch, capsys):
+    from pvfc import cli
+
+    real = StopRequest.apply
+
+    def stop_late(self, cmd):
+        if cmd.t >= 0.05:
+            self.request("test stop")
+        return real(self, cmd)
+
+    monkeypatch.setattr(StopRequest, "apply", stop_late)
+    code = cli.main(["run", "--quiet", "--out", str(tmp_path / "o"), "--set",
+                     "simulation.mode=sampled", "--set", "safety.enabled=true", "--set",
+                     "output.plots=false", "--set", "output.animation=false"])
+    assert code == 1
+    assert "run stopped" in capsys.readouterr().err
+    assert (tmp_path / "o" / "summary.json").exists()

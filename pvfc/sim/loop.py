@@ -5,6 +5,11 @@ joint positions, :meth:`VelocityFieldController.step` turns the reading into a t
 torque is held (zero-order hold) while the plant (2) is integrated by ``substeps`` RK4 steps of
 T / substeps. This is exactly how the controller would run in a robot's 1 kHz loop.
 
+The loop sees the plant only through its protocol (:mod:`pvfc.sim.plant_base`: reset, advance
+one period under a held torque, the state): the Pinocchio plant (:mod:`pvfc.sim.plant`) or MuJoCo
+(:mod:`pvfc.sim.plant_mujoco`). A :class:`pvfc.safety.SafetyLayer`, when given, stands between
+the law and the plant; :mod:`pvfc.sim.realtime` runs the same loop paced by a clock.
+
 **Continuous mode** (``mode="continuous"``): controller, estimator state and plant form one ODE,
 integrated by SciPy's ``solve_ivp`` as in the paper's simulations (ideal sensor only).
 
