@@ -229,3 +229,61 @@ def test_every_bundled_scenario_runs_sampled_on_mujoco():
         o = run(load_scenario(path, [*QUIET, "simulation.plant=mujoco",
                                      "simulation.duration=0.02", "simulation.check_reach=false"]))
         assert o.summary["plant"] == "mujoco" and o.result.t.size >= 2, path.name
+
+
+ARM_URDF = """<?xml version="1.0"?>
+<robot name="outside">
+  <link name="base"/>
+  <joint name="finger" type="prismatic">
+    <parent link="l2"/><child link="f"/><origin xyz="0.05 0 0.3" rpy="0 0.3 0"/>
+    <axis xyz="1 0 0"/><limit lower="0" upper="0.04" effort="10" velocity="1"/>
+  </joint>
+  <joint name="a" type="revolute">
+    <parent link="base"/><child link="l1"/><origin xyz="0 0 0.1" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="50" velocity="3"/>
+    <dynamics damping="0.3"/>
+  </joint>
+  <joint name="b" type="continuous">
+    <parent link="l1"/><child link="l2"/><origin xyz="0 0.1 0.2" rpy="0.2 0 0"/>
+    <axis xyz="0 1 0"/><dynamics damping="0.1"/>
+  </joint>
+  <joint name="tool_joint" type="fixed">
+    <parent link="l2"/><child link="tool"/><origin xyz="0 0 0.35"/>
+  </joint>
+  <link name="l1"><inertial><origin xyz="0 0.05 0.1"/><mass value="2.0"/>
+    <inertia ixx="0.02" ixy="0.001" ixz="0" iyy="0.018" iyz="0.002" izz="0.01"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.01 0 0.15" rpy="0.1 0 0"/><mass value="1.2"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.012" iyz="0" izz="0.004"/></inertial>
+    <collision><geometry><mesh filename="package://nowhere/l2.stl"/></geometry></collision></link>
+  <link name="f"><inertial><origin xyz="0.01 0 0"/><mass value="0.3"/>
+    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
+  <link name="tool"><inertial><mass value="0.2"/>
+    <inertia ixx="0.0002" ixy="0" ixz="0" iyy="0.0002" iyz="0" izz="0.0002"/></inertial></link>
+</robot>
+"""
+
+
+def test_urdf_from_outside_the_catalog_with_a_locked_finger_and_a_continuous_joint(tmp_path):
+    """Joints listed out of tree order, a finger locked at 3 cm (a prismatic joint made fixed
+    with a rotated origin), a continuous joint, a fixed tool with mass, a collision mesh that
+    does not exist: MuJoCo's acceleration equals ABA's, and the finger is fixed where pvfc fixed
+    it (moving it would change g)."""
+    from pvfc.robot import load_robot
+
+    path = tmp_path / "outside.urdf"
+    path.write_text(ARM_URDF)
+    r = load_robot(urdf=path, ee_frame="tool", task="xy", lock_joints=["finger"],
+                   locked_positions={"finger": 0.03})
+    assert r.joint_names == ("a", "b") and r.continuous.tolist() == [False, True]
+    p, mp = Plant(r), MujocoPlant(r)
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        q = rng.uniform(-5.0, 5.0, 2)
+        qd, tau = rng.uniform(-2.0, 2.0, 2), rng.uniform(-5.0, 5.0, 2)
+        a, b = p.acceleration(q, qd, tau), mp.acceleration(q, qd, tau)
+        assert np.max(np.abs(a - b)) <= 1e-9 * max(1.0, np.max(np.abs(a)))
+    other = load_robot(urdf=path, ee_frame="tool", task="xy", lock_joints=["finger"],
+                       locked_positions={"finger": 0.0})
+    q = np.array([0.4, 0.9])
+    assert not np.allclose(MujocoPlant(other).acceleration(q, np.zeros(2), np.zeros(2)),
+                           mp.acceleration(q, np.zeros(2), np.zeros(2)), rtol=1e-6, atol=0)
