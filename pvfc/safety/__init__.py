@@ -76,6 +76,9 @@ class SafetyLayer:
         self.finished = False
         self.reason = ""
         self.stop = next((e for e in self.elements if isinstance(e, StopRequest)), None)
+        self._measure = self._by["measurement"]
+        self._torques = self._by["torque"]
+        self._redefined = [e.defined for e in self._by["undefined"] if hasattr(e, "defined")]
 
     @classmethod
     def default(cls, controller, period: float, section=None) -> SafetyLayer:
@@ -149,7 +152,7 @@ class SafetyLayer:
         self._pending += dt
         q = np.asarray(q_measured, dtype=float)
         cmd = Command(self._t, self._pending, q, None)
-        for e in self._by["measurement"]:
+        for e in self._measure:
             cmd = e.apply(cmd)
             if cmd.action != "run":
                 break
@@ -168,11 +171,13 @@ class SafetyLayer:
                 return self._finish(cmd.reason or str(exc))
             out = self._last._replace(tau=cmd.tau)
         else:
-            for e in self._by["undefined"]:
-                if isinstance(e, UndefinedField):
-                    e.defined()
-        cmd = self._torque(cmd._replace(tau=out.tau))
-        self._last = out._replace(tau=cmd.tau)
+            for defined in self._redefined:
+                defined()
+        tau = out.tau
+        cmd = Command(cmd.t, cmd.dt, q, tau, cmd.action, cmd.reason)
+        for e in self._torques:
+            cmd = e.apply(cmd)
+        self._last = out if cmd.tau is tau else out._replace(tau=cmd.tau)
         return self._last
 
     def _finish(self, reason: str):

@@ -35,23 +35,28 @@ class GlitchFilter(SafetyElement):
         if not np.all(v > 0) or not margin >= 0 or max_consecutive < 1:
             raise SafetyConfigError(f"safety.glitch_speed must be > 0 [rad/s]; got {v.tolist()}")
         self.max_speed, self.margin, self.max_consecutive = v, float(margin), int(max_consecutive)
-        self._q = None
+        self._q: list[float] = []
+        self._v: list[float] = []
         self._run = 0
 
     def reset(self, q0, tau_start) -> None:
         """The first measurement is the reference."""
         super().reset(q0, tau_start)
-        self._q = np.array(q0, dtype=float)
+        self._q = np.asarray(q0, dtype=float).tolist()
+        self._v = np.broadcast_to(self.max_speed, (len(self._q),)).tolist()
         self._run = 0
 
     def apply(self, cmd: Command) -> Command:
         """Hold on an implausible jump; stop after too many in a row."""
-        jump = np.abs(cmd.q - self._q)
-        bound = self.max_speed * cmd.dt + self.margin
-        if np.all(jump <= bound):
-            self._q = np.array(cmd.q, dtype=float)
+        ql = cmd.q.tolist()
+        dt, margin = cmd.dt, self.margin
+        if all(abs(x - p) <= v * dt + margin for x, p, v in zip(ql, self._q, self._v,
+                                                               strict=True)):
+            self._q = ql
             self._run = 0
             return cmd
+        jump = np.abs(cmd.q - np.array(self._q))
+        bound = np.array(self._v) * dt + margin
         self.count += 1
         self._run += 1
         i = int(np.argmax(jump - bound))

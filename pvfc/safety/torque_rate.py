@@ -29,22 +29,34 @@ class TorqueRateLimit(SafetyElement):
         if not np.all(r > 0):
             raise SafetyConfigError(f"safety.torque_rate must be > 0 [N m/s]; got {r.tolist()}")
         self.rate = r
-        self._last = np.zeros(n)
+        self._rate = r.tolist()
+        self._last = [0.0] * n
 
     def reset(self, q0, tau_start) -> None:
         """Start from the torque applied now, tau_start [N m]."""
         super().reset(q0, tau_start)
-        self._last = np.array(tau_start, dtype=float)
+        self._last = np.asarray(tau_start, dtype=float).tolist()
 
     def apply(self, cmd: Command) -> Command:
-        """Clip the change since the last torque sent; remembers what it sends."""
+        """Clip the change since the last torque sent; remembers what it sends.
+
+        Plain floats (a few joints: cheaper than NumPy's per-call overhead).
+        """
         if cmd.tau is None:
             return cmd
-        step = self.rate * cmd.dt
-        lo, hi = self._last - step, self._last + step
-        if np.any(cmd.tau < lo) or np.any(cmd.tau > hi):
+        dt = cmd.dt
+        out = cmd.tau.tolist()
+        changed = False
+        for i, (t, last, r) in enumerate(zip(out, self._last, self._rate, strict=True)):
+            s = r * dt
+            if t > last + s:
+                out[i] = last + s
+                changed = True
+            elif t < last - s:
+                out[i] = last - s
+                changed = True
+        self._last = out
+        if changed:
             self.count += 1
-            tau = np.minimum(np.maximum(cmd.tau, lo), hi)
-            cmd = cmd._replace(tau=tau)
-        self._last = np.array(cmd.tau, dtype=float)
+            return cmd._replace(tau=np.array(out))
         return cmd

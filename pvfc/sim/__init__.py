@@ -2,6 +2,9 @@
 
 from pvfc.sim.loop import SimulationConfig, compute_metrics, simulate
 from pvfc.sim.plant import Plant
+from pvfc.sim.plant_base import PlantBase
+from pvfc.sim.plants import make_plant
 from pvfc.sim.sensor import Encoder
 
-__all__ = ["Encoder", "Plant", "SimulationConfig", "compute_metrics", "simulate"]
+__all__ = ["Encoder", "Plant", "PlantBase", "SimulationConfig", "compute_metrics", "make_plant",
+           "simulate"]
