@@ -39,7 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output folder (default out/<scenario name>)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
     p.add_argument("--realtime", action="store_true",
-                   help="pace the loop by the wall clock (simulation.realtime.enabled=true)")
+                   help="pace the sampled loop by the wall clock (simulation.mode=sampled, "
+                   "simulation.realtime.enabled=true)")
     p = sub.add_parser("validate", help="check a scenario without running it")
     _add_scenario_args(p, optional=False)
     sub.add_parser("robots", help="list the robot catalog")
@@ -126,8 +127,8 @@ def cmd_run(args) -> int:
     from pvfc.runner import run
 
     overrides = list(args.overrides)
-    if getattr(args, "realtime", False):
-        overrides.append("simulation.realtime.enabled=true")
+    if getattr(args, "realtime", False):  # a clock paces sampled runs (before the user's --set)
+        overrides[:0] = ["simulation.mode=sampled", "simulation.realtime.enabled=true"]
     scn = load_scenario(args.scenario, overrides)
     name = scn.name or (Path(args.scenario).stem if args.scenario else "paper_circle")
     out = Path(args.out) if args.out else Path("out") / name
