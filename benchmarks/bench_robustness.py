@@ -13,7 +13,9 @@ divergence:
 - ``friction``: every joint's friction x s (``plant.friction_scale``);
 - ``payload``: a point mass [kg] at the end effector (``plant.payload_mass``);
 - ``force``: a constant downward force [N] at the end effector, world frame
-  (``plant.disturbance``).
+  (``plant.disturbance``);
+- ``random_force``: a random force at the end effector (a tool in contact), each world axis a
+  Gauss-Markov process of the given standard deviation [N] and 5 Hz bandwidth, seed 0.
 
 Reported per robot, kind and size: contour and field error RMS over the last half of the run,
 their ratio to the exact-model run, and the status. Findings, per direction of the error: the
@@ -46,18 +48,22 @@ ROBOTS = {
 #: kind -> (grid key, sizes, how a size becomes the grid value, unit, extra base overrides)
 KINDS = {
     "mass": ("plant.mismatch.mass.*",
-             [-0.5, -0.2, -0.05, -0.01, 0.01, 0.05, 0.2, 0.5, 1.0, 4.0],
+             [-0.9, -0.5, -0.2, -0.05, -0.01, 0.01, 0.05, 0.2, 0.5, 1.0, 4.0, 20.0],
              lambda e: e, "relative", []),
-    "inertia": ("plant.mismatch.inertia.*", [-0.5, -0.2, -0.05, 0.05, 0.2, 0.5, 1.0, 4.0, 16.0],
+    "inertia": ("plant.mismatch.inertia.*",
+                [-0.9, -0.5, -0.2, -0.05, 0.05, 0.2, 0.5, 1.0, 4.0, 16.0],
                 lambda e: e, "relative", []),
     "com": ("plant.mismatch.com.*", [0.0005, 0.001, 0.002, 0.005, 0.01, 0.05, 0.2],
             lambda d: [d, d, d], "m", []),
     "friction": ("plant.friction_scale", [0.0, 0.5, 0.8, 1.25, 2.0, 5.0, 20.0, 50.0],
                  lambda s: s, "x", []),
-    "payload": ("plant.payload_mass", [0.01, 0.05, 0.1, 0.2, 0.5, 2.0, 10.0],
+    "payload": ("plant.payload_mass", [0.01, 0.05, 0.1, 0.2, 0.5, 2.0, 10.0, 100.0],
                 lambda m: m, "kg", []),
-    "force": ("plant.disturbance.force", [0.1, 0.5, 1.0, 2.0, 5.0, 20.0, 100.0],
+    "force": ("plant.disturbance.force", [0.1, 0.5, 1.0, 2.0, 5.0, 20.0, 100.0, 1000.0],
               lambda f: [0.0, 0.0, -f], "N", ["plant.disturbance.type=constant"]),
+    "random_force": ("plant.disturbance.force", [0.1, 0.5, 1.0, 2.0, 5.0, 20.0, 100.0],
+                     lambda f: [f, f, f], "N std", ["plant.disturbance.type=random",
+                                                    "plant.disturbance.bandwidth=5.0"]),
 }
 #: the curve's radius [m] per robot: the path is "lost" when the contour RMS exceeds 10 % of it
 RADIUS = {"paper_2link": 0.085, "panda": 0.06}
@@ -66,7 +72,7 @@ TINY_KINDS = {"mass": [1.0]}
 
 
 def _size_of(kind: str, value) -> float:
-    if kind == "com":
+    if kind in ("com", "random_force"):
         return float(value[0])
     if kind == "force":
         return -float(value[2])

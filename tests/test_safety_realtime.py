@@ -100,6 +100,43 @@ def test_glitch_filter_stops_after_too_many_in_a_row():
     assert acts == ["hold", "hold", "stop"]
 
 
+@settings(max_examples=40, deadline=None, database=None)  # no .hypothesis/ in the tree
+@given(q=vec, tau=vec, dt=pos_dt, asked=st.booleans())
+def test_stop_request_passes_everything_until_asked_and_then_always_stops(q, tau, dt, asked):
+    el = StopRequest()
+    el.reset(q, tau)
+    cmd = Command(0.1, dt, q, tau)
+    if asked:
+        el.request("operator")
+    out = el.apply(cmd)
+    assert (out == cmd) if not asked else (out.action == "stop" and out.reason == "operator")
+    el.reset(q, tau)  # a new run starts clear
+    assert el.apply(cmd) == cmd
+
+
+@settings(max_examples=40, deadline=None, database=None)  # no .hypothesis/ in the tree
+@given(q=vec, t0=st.floats(0.0, 5.0), since=st.floats(0.0, 0.2))
+def test_undefined_field_sends_exactly_gravity_within_grace_then_stops(q, t0, since):
+    def gravity(x):
+        return 2.0 * x + 1.0
+
+    el = UndefinedField(gravity, "gravity", grace=0.05)
+    el.reset(q, q)
+    first = el.apply(Command(t0, 1e-3, q, None, reason="undefined"))
+    assert np.array_equal(first.tau, gravity(q)) and first.action == "run"
+    later = el.apply(Command(t0 + since, 1e-3, q, None, reason="undefined"))
+    if since <= 0.05:
+        assert np.array_equal(later.tau, gravity(q)) and later.action == "run"
+    else:
+        assert later.action == "stop" and "field undefined" in later.reason
+    el.defined()  # the field came back: a new grace period
+    again = el.apply(Command(t0 + 1.0, 1e-3, q, None))
+    assert again.action == "run"
+    stop_now = UndefinedField(gravity, "stop")
+    stop_now.reset(q, q)
+    assert stop_now.apply(Command(t0, 1e-3, q, None)).action == "stop"
+
+
 def test_element_parameters_are_checked():
     with pytest.raises(SafetyConfigError):
         TorqueRateLimit(2, 0.0)
