@@ -287,3 +287,15 @@ def test_urdf_from_outside_the_catalog_with_a_locked_finger_and_a_continuous_joi
     q = np.array([0.4, 0.9])
     assert not np.allclose(MujocoPlant(other).acceleration(q, np.zeros(2), np.zeros(2)),
                            mp.acceleration(q, np.zeros(2), np.zeros(2)), rtol=1e-6, atol=0)
+
+
+def test_mujoco_writes_nothing_into_the_working_directory(tmp_path, monkeypatch):
+    """MuJoCo's default warning handler appends to ./MUJOCO_LOG.TXT: pvfc routes its warnings
+    to logging instead, so building and running plants leaves the working directory empty."""
+    monkeypatch.chdir(tmp_path)
+    for name in ("double_pendulum", "kinova"):
+        mp = MujocoPlant(robot(name))
+        mp.reset(robot(name).q_ref, np.zeros(mp.n), 1e-3, 1)
+        mp.advance(np.full(mp.n, 1e6))  # a huge torque: MuJoCo may warn about instability
+    assert mujoco.get_mju_user_warning() is not None
+    assert list(tmp_path.iterdir()) == []

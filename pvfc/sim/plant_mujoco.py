@@ -6,7 +6,8 @@ The MuJoCo model is built by the program from the robot's own URDF (:func:`mujoc
 :func:`build_mujoco_model`):
 
 * every ``<visual>``, ``<collision>``, ``<transmission>``, ``<gazebo>`` and ``<mimic>`` element
-  is dropped (meshes given as ``package://`` paths would not be found, and contacts are off);
+  is dropped (meshes given as ``package://`` paths would not be found, and contacts are off), and
+  so are the joints' position ranges (limits are off);
 * every joint pvfc locks (fingers, grippers) becomes a ``fixed`` joint whose origin carries the
   locked position (taken from the Pinocchio reduced model's frame of that joint, so MuJoCo and
   pvfc fix the fingers at the same place);
@@ -27,6 +28,7 @@ still sees only what the sensor reads from the returned joint angles.
 
 from __future__ import annotations
 
+import logging
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -38,6 +40,13 @@ from pvfc.sim.plant_base import PlantBase
 DROPPED_ELEMENTS = ("visual", "collision", "transmission", "gazebo", "mimic", "safety_controller")
 
 
+_log = logging.getLogger(__name__)
+
+
+def _warn(text: str) -> None:
+    _log.warning("MuJoCo: %s", text.strip())
+
+
 def _import_mujoco():
     try:
         import mujoco
@@ -46,6 +55,11 @@ def _import_mujoco():
             "simulation.plant: 'mujoco' needs the mujoco package: pip install 'pvfc[mujoco]' "
             "(valid without it: 'pinocchio')"
         ) from None
+    # MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working directory;
+    # pvfc writes nothing outside its output folder, so warnings go to logging instead (unless
+    # the application installed its own handler)
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_warn)
     return mujoco
 
 
@@ -77,6 +91,10 @@ def mujoco_urdf(robot) -> str:
                 parent.remove(child)
     model = robot.model
     joints = {j.get("name"): j for j in root.findall("joint")}
+    for el in joints.values():  # limits are off in the plant: drop the ranges (0..0 warns)
+        for lim in el.findall("limit"):
+            lim.attrib.pop("lower", None)
+            lim.attrib.pop("upper", None)
     for name in robot.locked_joints:
         el = joints.get(name)
         fids = [i for i, f in enumerate(model.frames) if f.name == name]
