@@ -21,7 +21,8 @@ EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VERDICT = 0, 1, 2, 3
 #: the exit codes of ``pvfc run`` (and of the other commands where they apply)
 EXIT_CODES = (
     (0, "ran; verdict passed"),
-    (1, "diverged (stopped early); outputs written, diverged: true"),
+    (1, "diverged, or stopped by the safety layer (stopped early); outputs written, "
+        "diverged: true"),
     (2, "bad input, found before the run; one line on stderr, nothing written"),
     (3, "ran to the end, verdict failed; outputs written, reasons on stderr"),
     (4, "I/O or internal error after the run started; one line on stderr"),
@@ -60,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_args(p, optional=True)
     p.add_argument("--out", default=None, help="output folder (default out/<scenario name>)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the sampled loop by the wall clock (simulation.mode=sampled, "
+                   "simulation.realtime.enabled=true)")
     p = sub.add_parser("validate", help="check a scenario without running it")
     _add_scenario_args(p, optional=False)
     p = sub.add_parser("robots", help="list the robot catalog")
@@ -164,7 +168,10 @@ def cmd_run(args) -> int:
     from pvfc.config import load_scenario
     from pvfc.runner import run
 
-    scn = load_scenario(args.scenario, args.overrides)
+    overrides = list(args.overrides)
+    if getattr(args, "realtime", False):  # a clock paces sampled runs (before the user's --set)
+        overrides[:0] = ["simulation.mode=sampled", "simulation.realtime.enabled=true"]
+    scn = load_scenario(args.scenario, overrides)
     name = scn.name or (Path(args.scenario).stem if args.scenario else "paper_circle")
     out = Path(args.out) if args.out else Path("out") / name
     bar, update = (None, None) if args.quiet else _progress_bar(scn.simulation.duration)
@@ -175,6 +182,15 @@ def cmd_run(args) -> int:
             bar.close()
     if not args.quiet:
         print_summary(outcome.summary, out)
+    rt = outcome.result.realtime
+    if rt is not None and rt.get("interrupted"):
+        print(f"pvfc: interrupted: {outcome.result.message} (outputs kept in {out})",
+              file=sys.stderr)
+        return 130
+    if (outcome.result.safety or {}).get("finished"):  # stopped early by the safety layer
+        print(f"pvfc: run stopped: {outcome.result.message} (outputs kept in {out})",
+              file=sys.stderr)
+        return EXIT_DIVERGED
     if outcome.result.diverged:
         print(f"pvfc: run diverged: {outcome.result.message} (outputs kept in {out})",
               file=sys.stderr)

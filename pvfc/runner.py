@@ -51,6 +51,8 @@ class Setup:
     qdot0: np.ndarray | None
     #: what the tool chose for the user (``summary["chosen"]``, docs/CONTRACTS.md)
     chosen: dict[str, Any] = field(default_factory=dict)
+    safety: Any = None
+    realtime: Any = None
 
 
 @dataclass
@@ -112,7 +114,7 @@ def build(scn: Scenario) -> Setup:
     from pvfc import auto, estimators
     from pvfc.controller import VelocityFieldController
     from pvfc.dls import Damping
-    from pvfc.sim import Encoder, Plant, SimulationConfig
+    from pvfc.sim import Encoder, SimulationConfig
 
     robot = load_robot_from(scn.robot)
     n = robot.n
@@ -162,11 +164,14 @@ def build(scn: Scenario) -> Setup:
         posture=_joint_vector(c.posture, n, "controller.posture"),
         velocity_limit=c.velocity_limit, joint_limit_gain=c.joint_limit_gain,
     )
-    p = scn.plant
-    plant_robot = robot
-    if p.payload_mass > 0:
-        plant_robot = robot.with_payload(p.payload_mass, np.asarray(p.payload_com, dtype=float))
-    plant = Plant(plant_robot, p.friction_viscous, p.friction_coulomb)
+    from pvfc.sim.plants import make_plant
+
+    sim = scn.simulation
+    if sim.plant != "pinocchio" and sim.mode == "continuous":
+        raise ConfigError(f"simulation.plant: {sim.plant!r} runs simulation.mode 'sampled' only "
+                          "(the continuous mode integrates the Pinocchio model); valid with "
+                          "'continuous': 'pinocchio'")
+    plant = make_plant(robot, scn.plant, sim.plant)
     s = scn.sensor
     sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
     substeps = sim.substeps
@@ -188,7 +193,31 @@ def build(scn: Scenario) -> Setup:
         from pvfc.reach import check_reach
 
         check_reach(robot, field, q0, controller.damping.epsilon)
-    return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0, chosen)
+    safety, realtime = _safety_and_realtime(scn, controller)
+    return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0, chosen,
+                 safety=safety, realtime=realtime)
+
+
+def _safety_and_realtime(scn: Scenario, controller) -> tuple[Any, Any]:
+    """The safety layer (``safety.enabled``; auto: with real time) and real-time options."""
+    rt = scn.simulation.realtime
+    enabled = scn.safety.enabled
+    if enabled == "auto":
+        enabled = rt.enabled
+    if (enabled or rt.enabled) and scn.simulation.mode != "sampled":
+        raise ConfigError("safety.enabled / simulation.realtime.enabled: need simulation.mode "
+                          "'sampled' (valid: set simulation.mode=sampled)")
+    safety = None
+    if enabled:
+        from pvfc.safety import SafetyLayer
+
+        safety = SafetyLayer.default(controller, scn.simulation.control_period, scn.safety)
+    realtime = None
+    if rt.enabled:
+        from pvfc.sim.realtime import RealtimeOptions
+
+        realtime = RealtimeOptions(policy=rt.policy, max_duration=rt.max_duration)
+    return safety, realtime
 
 
 #: RK4 is stable on the negative real axis up to h * lambda ~ 2.785; 1.5 leaves room for the
@@ -217,7 +246,7 @@ def simulate_setup(setup: Setup, progress: Callable[[float], None] | None = None
 
     result = simulate(
         setup.controller, setup.plant, setup.q0, setup.qdot0, setup.sim,
-        sensor=setup.sensor, progress=progress,
+        sensor=setup.sensor, progress=progress, safety=setup.safety, realtime=setup.realtime,
     )
     result.scenario = setup.scenario.model_dump(mode="json")
     return result
@@ -247,11 +276,14 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
                "task": list(robot.task.axes), "joints": list(robot.joint_names)},
         field={"type": setup.field.type_name, "nominal_speed": float(setup.field.nominal_speed),
                "size": float(setup.field.size)},
+        plant=getattr(setup.plant, "name", "pinocchio"),
         simulation={"mode": setup.sim.mode, "duration": setup.sim.duration,
                     "control_period": setup.sim.control_period, "samples": int(result.t.size),
                     "simulated_time": float(result.t[-1]) if result.t.size else 0.0},
         q0=setup.q0.tolist(),
         chosen=setup.chosen,
+        safety=result.safety,
+        realtime=result.realtime,
         versions=versions(),
         scenario=result.scenario,
     )

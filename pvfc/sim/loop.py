@@ -5,6 +5,11 @@ joint positions, :meth:`VelocityFieldController.step` turns the reading into a t
 torque is held (zero-order hold) while the plant (2) is integrated by ``substeps`` RK4 steps of
 T / substeps. This is exactly how the controller would run in a robot's 1 kHz loop.
 
+The loop sees the plant only through its protocol (:mod:`pvfc.sim.plant_base`: reset, advance
+one period under a held torque, the state): the Pinocchio plant (:mod:`pvfc.sim.plant`) or MuJoCo
+(:mod:`pvfc.sim.plant_mujoco`). A :class:`pvfc.safety.SafetyLayer`, when given, stands between
+the law and the plant; :mod:`pvfc.sim.realtime` runs the same loop paced by a clock.
+
 **Continuous mode** (``mode="continuous"``): controller, estimator state and plant form one ODE,
 integrated by SciPy's ``solve_ivp`` as in the paper's simulations (ideal sensor only).
 
@@ -178,6 +183,8 @@ def simulate(
     config: SimulationConfig = SimulationConfig(),
     sensor: Encoder | None = None,
     progress: Callable[[float], None] | None = None,
+    safety=None,
+    realtime=None,
 ) -> Result:
     """Run the closed loop and return the :class:`~pvfc.result.Result` with its metrics.
 
@@ -189,6 +196,10 @@ def simulate(
         config: the run's settings.
         sensor: the position sensor (sampled mode; default ideal).
         progress: called now and then with the fraction of the run done (0..1).
+        safety: a :class:`pvfc.safety.SafetyLayer` around the controller (sampled mode), or
+            None: the law's torque goes to the plant as computed.
+        realtime: :class:`pvfc.sim.realtime.RealtimeOptions` to pace the sampled loop by a
+            clock (:mod:`pvfc.sim.realtime`), or None.
 
     Returns:
         The result; ``result.diverged`` tells whether the run was stopped early.
@@ -206,6 +217,13 @@ def simulate(
         from pvfc.estimators import check_continuous
 
         check_continuous(controller.estimator)
+        from pvfc.capabilities import CONTINUOUS, supports
+
+        if not supports(plant, CONTINUOUS):
+            raise ConfigError(
+                f"simulation.plant: {getattr(plant, 'name', type(plant).__name__)!r} runs "
+                "simulation.mode 'sampled' only; use plant 'pinocchio' for 'continuous'"
+            )
         if sensor is not None and (
             sensor.resolution is not None or sensor._noisy or sensor.delay
         ):
@@ -214,10 +232,18 @@ def simulate(
                 "use an ideal sensor (encoder_counts: null, noise_std: 0) in continuous mode"
             )
         return _continuous(controller, plant, q0, qdot0, config, progress)
-    return _sampled(controller, plant, q0, qdot0, config, sensor or Encoder(n), progress)
+    if safety is not None and safety.controller is not controller:
+        raise ConfigError("the safety layer wraps another controller than the one simulated")
+    if realtime is not None:
+        from pvfc.sim.realtime import run_realtime
+
+        return run_realtime(controller, plant, q0, qdot0, config, sensor or Encoder(n), safety,
+                            realtime, progress)
+    return _sampled(controller, plant, q0, qdot0, config, sensor or Encoder(n), progress,
+                    safety)
 
 
-def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
+def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None) -> Result:
     T = config.control_period
     steps = check_whole_periods(config.duration, T)
     log_every = config.log_every
@@ -225,16 +251,16 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
     log = _Log(steps // log_every + 2, n, controller.robot.m)
     stats = _TorqueStats(n, start=steps // 2)
     trace = _ErrorTrace(controller, steps + 1) if log_every > 1 else None
-    h = T / config.substeps
     vmax = config.max_joint_speed
     message = ""
     sensor.reset()
     wall0 = time.perf_counter()
     q, qd = q0, qdot0
+    law = controller if safety is None else safety  # the one place the safety layer is wired
     try:
         z = sensor.read(q)
         # vartheta(0) = 0 unless the estimator is the ideal reference that measures qdot
-        out = controller.reset(z, qdot0 if controller.estimator.needs_velocity else None)
+        out = law.reset(z, qdot0 if controller.estimator.needs_velocity else None)
     except PvfcError as exc:
         raise ConfigError(
             f"the controller cannot start at robot.q0 = {q0.tolist()}: {exc}"
@@ -244,13 +270,14 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
     if trace is not None:
         trace.add(q, qd)
     report = max(1, steps // 100)
+    # the plant protocol (pvfc.sim.plant_base): the loop never calls an engine directly
+    plant.reset(q, qd, T, config.substeps)
     # bound methods looked up once: the loop body is a few microseconds
-    rk4, read, step = plant.rk4, sensor.read, controller.step
+    advance, read, step = plant.advance, sensor.read, law.step
     add_stats, add_log = stats.add, log.add
-    substeps = config.substeps
     isfinite = math.isfinite
     for k in range(1, steps + 1):
-        q, qd = rk4(q, qd, out.tau, h, substeps)
+        q, qd = advance(out.tau)
         vl = qd.tolist()
         # NaN/inf anywhere in the state makes the sum non-finite (cheaper than np.isfinite)
         finite = isfinite(sum(vl) + sum(q.tolist()))
@@ -274,12 +301,20 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress) -> Result:
             trace.add(q, qd)
         if k % log_every == 0:
             add_log(k * T, q, qd, z, out)
+        if safety is not None and safety.finished:
+            message = f"stopped at t = {k * T:.6g} s by the safety layer: {safety.reason}"
+            break
         if progress is not None and k % report == 0:
             progress(k / steps)
     stats.flush()
     wall = time.perf_counter() - wall0
     stats.errors = None if trace is None else trace.series(T)
-    return _finish(controller, plant, log, stats, wall, config, message)
+    result = _finish(controller, plant, log, stats, wall, config, message,
+                     stopped=safety is not None and safety.finished)
+    if safety is not None:
+        result.safety = {"counts": safety.counts, "finished": safety.finished,
+                         "reason": safety.reason}
+    return result
 
 
 class _ErrorTrace:
@@ -461,7 +496,8 @@ class _TorqueStats:
         return np.sqrt(np.maximum(self.s2 / self.count - mean * mean, 0.0))
 
 
-def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, message) -> Result:
+def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, message,
+            stopped: bool = False) -> Result:
     robot = controller.robot
     field = controller.field
     N = log.k
@@ -497,7 +533,7 @@ def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, mes
         omega_d=log.omega_d[sl].copy(), xi=log.xi[sl].copy(), tau=log.tau[sl].copy(),
         distance=dist, p_world=p_world, robot=robot.name, joint_names=tuple(robot.joint_names),
         task_axes=tuple(robot.task.axes), field_type=getattr(field, "type_name", ""),
-        diverged=bool(message), message=message,
+        diverged=bool(message) and not stopped, message=message,
     )
     result.metrics = compute_metrics(result, robot, field, stats, wall, config)
     return result
