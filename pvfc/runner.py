@@ -24,8 +24,8 @@ import numpy as np
 from pvfc._atomic import atomic_open
 from pvfc.config import Scenario
 from pvfc.exceptions import ConfigError, FieldError, PvfcError
-from pvfc.verdict import verdict as convergence_verdict
 from pvfc.result import Result
+from pvfc.verdict import verdict as convergence_verdict
 
 #: the files a run may write (stale ones from an earlier run in the same folder are removed)
 OUTPUT_FILES = (

@@ -1,4 +1,4 @@
-"""The controllable-model check (``shared/DESIGN.md``): can the model-based law (19) use this model?
+"""The controllable-model check (``shared/DESIGN.md``): can the model-based law (19) use it.
 
 The joint velocity loop (19) cancels M(q), C(q, w) and g(q) with the model, so the model must be
 physically valid and M(q) invertible. One function, :func:`check_controllable`, used by the
