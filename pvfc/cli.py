@@ -2,20 +2,33 @@
 
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc tune`` and
-``pvfc sweep`` are the other subcommands. Exit codes: 0 success, 1 a run that diverged (its
-outputs are still written), 2 bad input (one line on stderr, nothing written).
+``pvfc sweep`` are the other subcommands. Exit codes (``shared/DESIGN.md``): 0 success, 1 a
+run that diverged (its outputs are still written), 2 bad input found before the run, the output
+folder included (one line on stderr, nothing written), 4 an I/O or internal error after the run
+started (one line; the folder is consistent), 130 interrupted. ``--debug`` shows tracebacks.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 from pvfc.exceptions import PvfcError
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_IO, EXIT_INTERRUPTED = 4, 130
+
+
+class _AfterStart(Exception):
+    """An error after the run started (exit 4): carries the one line to print."""
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 1000 else text[:1000] + "..."
 
 
 class _Parser(argparse.ArgumentParser):
@@ -33,6 +46,8 @@ def _add_scenario_args(p: argparse.ArgumentParser, optional: bool) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``pvfc`` command."""
     parser = _Parser(prog="pvfc", description=__doc__.splitlines()[0])
+    parser.add_argument("--debug", action="store_true",
+                        help="show tracebacks and numerical warnings instead of one line")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("run", help="run a scenario and write its outputs")
     _add_scenario_args(p, optional=True)
@@ -69,7 +84,7 @@ def _progress_bar(duration: float):
     """A tqdm bar on stderr that only appears when a run takes longer than a second."""
     from tqdm import tqdm
 
-    bar = tqdm(total=1000, delay=1.0, unit="‰", leave=False, file=sys.stderr,
+    bar = tqdm(total=1000, delay=1.0, unit="‰", leave=False, file=sys.stderr, disable=None,
                bar_format="{l_bar}{bar}| {elapsed}<{remaining}", desc=f"simulating {duration:g} s")
     state = {"done": 0}
 
@@ -119,24 +134,54 @@ def print_summary(summary: dict, out: Path | None) -> None:
 
 
 def cmd_run(args) -> int:
-    """``pvfc run``."""
-    from pvfc.config import load_scenario
-    from pvfc.runner import run
+    """``pvfc run``: load, check the output folder, build (exit 2 on any problem), then run.
+
+    After the simulation has started, an I/O error (full or read-only disk) or any other
+    failure, a ``sys.exit`` from user code included, is exit 4 with one line.
+    """
+    from pvfc._outdir import check_output_dir
+    from pvfc.config import check_name, load_scenario
+    from pvfc.runner import OUTPUT_FILES, build, simulate_setup, write_outputs
 
     scn = load_scenario(args.scenario, args.overrides)
-    name = scn.name or (Path(args.scenario).stem if args.scenario else "paper_circle")
-    out = Path(args.out) if args.out else Path("out") / name
+    if args.out is not None:
+        out = check_output_dir(args.out, OUTPUT_FILES)
+    else:
+        name = scn.name or (check_name(Path(args.scenario).stem, f"{args.scenario}: the file "
+                                       "name (set name: in the scenario)")
+                            if args.scenario else "paper_circle")
+        out = check_output_dir(Path("out") / name, OUTPUT_FILES)
+    setup = build(scn)
     bar, update = (None, None) if args.quiet else _progress_bar(scn.simulation.duration)
     try:
-        outcome = run(scn, out, progress=update)
+        result = simulate_setup(setup, progress=update)
+    except PvfcError:
+        raise  # refused at the start of the loop (before any step): bad input
+    except SystemExit as exc:
+        raise _AfterStart(f"the run was ended by sys.exit({exc.code!r}) called inside it (user "
+                          f"code such as a type: python field?); nothing written to {out}") \
+            from None
+    except Exception as exc:
+        if args.debug:
+            raise
+        raise _AfterStart(f"internal error during the run: {type(exc).__name__}: "
+                          f"{_one_line(exc)}; nothing written to {out} (--debug shows the "
+                          "traceback)") from None
     finally:
         if bar is not None:
             bar.close()
+    try:
+        summary, _ = write_outputs(setup, result, out)
+    except (OSError, PvfcError) as exc:
+        if args.debug:
+            raise
+        raise _AfterStart(f"cannot write the outputs into {out}: {_one_line(exc)}; the folder "
+                          "holds the previous outputs, or an incomplete set without "
+                          "summary.json") from None
     if not args.quiet:
-        print_summary(outcome.summary, out)
-    if outcome.result.diverged:
-        print(f"pvfc: run diverged: {outcome.result.message} (outputs kept in {out})",
-              file=sys.stderr)
+        print_summary(summary, out)
+    if result.diverged:
+        print(f"pvfc: run diverged: {result.message} (outputs kept in {out})", file=sys.stderr)
         return EXIT_DIVERGED
     return EXIT_OK
 
@@ -199,17 +244,39 @@ COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``pvfc`` console script; returns the exit code."""
+    """Entry point of the ``pvfc`` console script; returns the exit code.
+
+    Every error path prints one line on stderr (``--debug``: the traceback): a
+    :class:`~pvfc.exceptions.PvfcError` is bad input (2), an error after a run started, an
+    ``OSError`` or an unexpected exception is 4, Ctrl-C is 130.
+    """
     args = build_parser().parse_args(argv)
-    try:
-        return COMMANDS[args.command](args)
-    except PvfcError as exc:
-        text = " ".join(str(exc).split())
-        print(f"pvfc: error: {text}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("pvfc: interrupted", file=sys.stderr)
-        return 130
+    debug = bool(getattr(args, "debug", False))
+    with warnings.catch_warnings():
+        if not debug:  # numerical warnings before a one-line error are noise
+            warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            return COMMANDS[args.command](args)
+        except _AfterStart as exc:
+            print(f"pvfc: error: {exc}", file=sys.stderr)
+            return EXIT_IO
+        except PvfcError as exc:
+            print(f"pvfc: error: {_one_line(exc)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print("pvfc: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except OSError as exc:
+            if debug:
+                raise
+            print(f"pvfc: error: {_one_line(exc)}", file=sys.stderr)
+            return EXIT_IO
+        except Exception as exc:
+            if debug:
+                raise
+            print(f"pvfc: internal error: {type(exc).__name__}: {_one_line(exc)} (--debug "
+                  "shows the traceback)", file=sys.stderr)
+            return EXIT_IO
 
 
 if __name__ == "__main__":

@@ -19,21 +19,72 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
+import typing
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
+from pvfc._limits import MAX_SCENARIO_BYTES, MAX_VALUE_CHARS, decode_text, load_yaml, \
+    read_capped, short
 from pvfc.exceptions import ConfigError
 
 Number = float
 Gain = float | list[float]
 
 
+#: a scenario name (it names the output folder ``out/<name>``): one plain path component
+NAME_RE = re.compile(r"[A-Za-z0-9._-]{1,64}")
+#: the ``solve_ivp`` methods of the continuous mode
+ODE_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+
+def check_name(name: str, what: str = "name") -> str:
+    """Return ``name`` if it is a valid scenario name, else raise ConfigError.
+
+    A name matches ``[A-Za-z0-9._-]{1,64}`` and is not ``.`` or ``..``: it becomes the output
+    folder ``out/<name>``, so it must not be a path. It is refused, not sanitised.
+    """
+    if not isinstance(name, str) or not NAME_RE.fullmatch(name) or name in (".", ".."):
+        raise ConfigError(f"{what}: {short(name)} is not a valid scenario name: use 1 to 64 of "
+                          "the characters A-Z a-z 0-9 . _ - (not '.' or '..'), or give --out")
+    return name
+
+
+def _accepts_bool(annotation: Any) -> bool:
+    if annotation is bool or annotation is Any:
+        return True
+    return any(_accepts_bool(a) for a in typing.get_args(annotation))
+
+
+def _has_bool(value: Any) -> bool:
+    if isinstance(value, bool):
+        return True
+    return isinstance(value, list) and any(isinstance(v, bool) for v in value)
+
+
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_bool_numbers(cls, value: Any, info: ValidationInfo) -> Any:
+        """A YAML ``true`` is not a number (pydantic would read it as 1)."""
+        if _has_bool(value) and info.field_name is not None:
+            annotation = cls.model_fields[info.field_name].annotation
+            if not _accepts_bool(annotation):
+                raise ValueError("must be a number, not true/false")
+        return value
 
 
 class RobotSection(_Section):
@@ -100,7 +151,7 @@ class SensorSection(_Section):
     )
     noise_std: float = Field(0.0, ge=0, description="additive noise std [rad]")
     delay: int = Field(0, ge=0, le=1, description="samples of delay (0 or 1)")
-    seed: int = 0
+    seed: int = Field(0, ge=0, description="seed of the noise generator (an integer >= 0)")
 
 
 class PlantSection(_Section):
@@ -127,9 +178,20 @@ class SimulationSection(_Section):
     check_reach: bool = Field(True, description="check the curve is reachable before running")
     rtol: float = Field(1e-9, gt=0)
     atol: float = Field(1e-10, gt=0)
-    method: str = "DOP853"
+    method: Literal["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"] = Field(
+        "DOP853", description="solve_ivp method of the continuous mode"
+    )
     max_joint_speed: float = Field(200.0, gt=0, description="divergence threshold [rad/s]")
 
+    @model_validator(mode="after")
+    def _period_fits(self) -> SimulationSection:
+        if self.control_period > self.duration:
+            raise ValueError(
+                f"control_period = {self.control_period:g} s is longer than duration = "
+                f"{self.duration:g} s: the run would have no control step; shorten "
+                "simulation.control_period or lengthen simulation.duration"
+            )
+        return self
 
     @field_validator("substeps")
     @classmethod
@@ -168,6 +230,14 @@ class Scenario(_Section):
     def _has_type(cls, value: dict[str, Any]) -> dict[str, Any]:
         if "type" not in value:
             raise ValueError("needs a 'type' (see `pvfc fields`)")
+        return value
+
+    @field_validator("name")
+    @classmethod
+    def _plain_name(cls, value: str) -> str:
+        if value and (not NAME_RE.fullmatch(value) or value in (".", "..")):
+            raise ValueError("not a valid scenario name: use 1 to 64 of the characters "
+                             "A-Z a-z 0-9 . _ - (not '.' or '..'); it names the folder out/<name>")
         return value
 
 
@@ -220,7 +290,11 @@ def _format_error(exc: ValidationError, source: str) -> str:
         return f"{where}{path}: required key missing"
     given = err.get("input")
     msg = err["msg"].replace("Value error, ", "")
-    shown = repr(given) if not isinstance(given, dict) else "a mapping"
+    shown = short(given) if not isinstance(given, dict) else "a mapping"
+    if not loc and err["type"] == "value_error":  # a check across keys of a section
+        return f"{where}{msg}"
+    if err["type"] == "value_error" and isinstance(given, dict):
+        return f"{where}{path}: {msg}"
     return f"{where}{path}: {msg} (got {shown})"
 
 
@@ -247,13 +321,8 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"{p}: scenario file not found")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{p}: malformed YAML{where}: {problem}") from None
+    text = decode_text(read_capped(p, MAX_SCENARIO_BYTES, "scenario file"), str(p))
+    data = load_yaml(text, str(p))
     if data is None:
         raise ConfigError(f"{p}: the file is empty")
     if not isinstance(data, dict):
@@ -277,10 +346,14 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
         if not sep or not key or any(not part for part in key.split(".")):
             raise ConfigError(f"--set {item!r}: expected KEY=VALUE with a dotted KEY, e.g. "
                               "controller.Kv=5")
+        if len(raw) > MAX_VALUE_CHARS:
+            raise ConfigError(f"--set {key}: the value has {len(raw)} characters (at most "
+                              f"{MAX_VALUE_CHARS})")
         try:
-            value = yaml.safe_load(raw) if raw.strip() else None
-        except yaml.YAMLError:
-            value = raw
+            value = load_yaml(raw, f"--set {key}") if raw.strip() else None
+        except ConfigError as exc:
+            raise ConfigError(f"{exc}; quote a text value, e.g. --set {key}='\"...\"'") \
+                from None
         set_key(data, key, value)
     return data
 

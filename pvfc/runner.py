@@ -12,8 +12,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import shutil
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from pvfc._atomic import atomic_open
+from pvfc._outdir import check_output_dir, previous_outputs, staging
 from pvfc.config import Scenario
 from pvfc.exceptions import ConfigError, FieldError, PvfcError
 from pvfc.result import Result
@@ -33,6 +32,20 @@ OUTPUT_FILES = (
 )
 #: above this many logged values the time series is also written as compressed NPZ
 NPZ_THRESHOLD = 500_000
+#: version of the summary.json layout (keys are added, never renamed)
+SUMMARY_SCHEMA_VERSION = 2
+#: most plant RK4 steps (control steps x substeps) a run may take: at ~10 us a step, about
+#: half an hour; beyond, the scenario is refused before it starts
+MAX_PLANT_STEPS = 200_000_000
+#: test hook: called with the name of each point of :func:`write_outputs` between two file
+#: system changes ("staged", "summary-removed", "stale-removed", "renamed:<file>", "done"), so
+#: the regression suite can stop a run there as a kill would
+_fault_hook: Callable[[str], None] | None = None
+
+
+def _at(point: str) -> None:
+    if _fault_hook is not None:
+        _fault_hook(point)
 
 
 @dataclass
@@ -141,6 +154,7 @@ def build(scn: Scenario) -> Setup:
     substeps = sim.substeps
     if substeps == "auto":
         substeps = auto_substeps(plant, q0, sim.control_period)
+    check_work(sim, substeps, scn.output.log_every, n, robot.m)
     sim_cfg = SimulationConfig(
         mode=sim.mode, duration=sim.duration, control_period=sim.control_period,
         substeps=substeps, log_every=scn.output.log_every, rtol=sim.rtol, atol=sim.atol,
@@ -175,8 +189,36 @@ def auto_substeps(plant, q0: np.ndarray, period: float) -> int:
 
     M = plant.robot.mass(q0)
     D = np.diag(plant.F_v + plant.F_c / plant.v_eps)
-    lam = float(np.max(eigh(D, M, eigvals_only=True)))
-    return max(1, int(np.ceil(period * lam / RK4_STIFFNESS_LIMIT)))
+    with np.errstate(all="ignore"):
+        lam = float(np.max(eigh(D, M, eigvals_only=True))) if np.all(np.isfinite(D)) else np.inf
+        need = period * lam / RK4_STIFFNESS_LIMIT
+    if not np.isfinite(need) or need > MAX_PLANT_STEPS:
+        raise ConfigError(
+            f"simulation.substeps: auto would take {need:.3g} plant steps per control period "
+            f"(fastest friction rate {lam:.3g} 1/s, from plant.friction_viscous / "
+            f"friction_coulomb): the friction is unphysically large; lower it or set "
+            "simulation.substeps"
+        )
+    return max(1, int(np.ceil(need)))
+
+
+def check_work(sim, substeps: int, log_every: int, n: int, m: int) -> None:
+    """Refuse a run whose work (steps x substeps) or time-series log is too large, before it starts.
+
+    Raises:
+        ConfigError: more than :data:`MAX_PLANT_STEPS` plant steps, or a log over
+            :data:`pvfc.sim.loop.LOG_MEMORY_LIMIT`; the message names the keys to change.
+    """
+    from pvfc.sim.loop import check_log_size
+
+    steps = int(round(sim.duration / sim.control_period))
+    check_log_size(steps // log_every + 2, n, m)
+    if sim.mode == "sampled" and steps * substeps > MAX_PLANT_STEPS:
+        raise ConfigError(
+            f"simulation: {steps} control steps x {substeps} substeps = {steps * substeps:.3g} "
+            f"plant steps, more than the {MAX_PLANT_STEPS:.3g} pvfc runs; lower "
+            "simulation.substeps or simulation.duration, or lengthen simulation.control_period"
+        )
 
 
 def simulate_setup(setup: Setup, progress: Callable[[float], None] | None = None) -> Result:
@@ -219,6 +261,7 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
                     "control_period": setup.sim.control_period, "samples": int(result.t.size),
                     "simulated_time": float(result.t[-1]) if result.t.size else 0.0},
         q0=setup.q0.tolist(),
+        schema_version=SUMMARY_SCHEMA_VERSION,
         versions=versions(),
         scenario=result.scenario,
     )
@@ -265,13 +308,23 @@ def write_timeseries(result: Result, folder: Path, csv: bool = True) -> list[Pat
 def write_outputs(setup: Setup, result: Result, out_dir: str | Path) -> tuple[dict, list[Path]]:
     """Write summary, time series, plots and animation into ``out_dir`` atomically.
 
+    Every file is made in a locked staging folder first. Then the old ``summary.json`` is
+    removed (from here until the new one is in place the folder is visibly incomplete), the
+    files the previous run listed in its summary and this run does not write are deleted (no
+    other file is ever deleted), the new files are renamed into place and ``summary.json``
+    last; its ``outputs`` lists the files of this run.
+
     Returns:
         (summary mapping, list of the files now in out_dir).
+
+    Raises:
+        OSError: the disk is full or the folder cannot be written; what is in ``out_dir`` is
+            the previous run's complete outputs (failure while staging) or an incomplete set
+            without ``summary.json`` (failure while renaming).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(dir=out, prefix=".pvfc-staging-"))
-    try:
+    with staging(out) as stage:
         summary = summarize(setup, result)
         opts = setup.scenario.output
         made = write_timeseries(result, stage, csv=opts.csv)
@@ -285,21 +338,27 @@ def write_outputs(setup: Setup, result: Result, out_dir: str | Path) -> tuple[di
             path = stage / "animation.html"
             write_animation(result, setup.robot, setup.field, path, fps=opts.animation_fps)
             made.append(path)
-        summary["files"] = sorted([p.name for p in made] + ["summary.json"])
+        names = sorted([p.name for p in made] + ["summary.json"])
+        summary["files"] = names
+        summary["outputs"] = names
         with atomic_open(stage / "summary.json") as fh:
             fh.write(json.dumps(summary, indent=2) + "\n")
-        for name in OUTPUT_FILES:  # drop stale outputs of an earlier run
-            if not (stage / name).exists():
-                (out / name).unlink(missing_ok=True)
+        _at("staged")
+        stale = [n for n in previous_outputs(out, OUTPUT_FILES) if n not in names]
+        (out / "summary.json").unlink(missing_ok=True)  # first: no summary = incomplete
+        _at("summary-removed")
+        for name in stale:  # only what pvfc's previous run listed
+            (out / name).unlink(missing_ok=True)
+        _at("stale-removed")
         final = []
         for p in made:
             os.replace(p, out / p.name)
             final.append(out / p.name)
+            _at(f"renamed:{p.name}")
         os.replace(stage / "summary.json", out / "summary.json")
         final.append(out / "summary.json")
+        _at("done")
         return summary, final
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
 
 
 def run(
@@ -310,9 +369,13 @@ def run(
     """Build, simulate and (if ``out_dir`` is given) write a scenario's run.
 
     Raises:
-        PvfcError: bad input, before anything is written.
+        PvfcError: bad input (including an output folder that cannot be written), before
+            anything is written.
+        OSError: the outputs could not be written (see :func:`write_outputs`).
     """
     setup = build(scn)
+    if out_dir is not None:
+        check_output_dir(out_dir, OUTPUT_FILES)
     result = simulate_setup(setup, progress)
     if out_dir is None:
         return RunOutcome(result, summarize(setup, result), [])

@@ -695,12 +695,7 @@ def _client(scheduler: str | None, n_workers: int):
     from distributed import Client
 
     if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as exc:
-            raise SweepError(f"--scheduler {scheduler}: cannot connect ({exc}); give the "
-                             "address of a running Dask scheduler, e.g. tcp://127.0.0.1:8786") \
-                from None
+        client = _connect(scheduler)
         try:
             yield client
         finally:
@@ -712,6 +707,29 @@ def _client(scheduler: str | None, n_workers: int):
             yield client
         finally:
             client.close()
+
+
+def _connect(scheduler: str, timeout: str = "10s"):
+    """A Dask client on ``scheduler``; SweepError (one line) when it cannot be reached."""
+    from distributed import Client
+
+    try:
+        return Client(scheduler, timeout=timeout)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        text = " ".join(str(exc).split())[:200]
+        raise SweepError(f"--scheduler {scheduler[:200]!r}: cannot connect ({type(exc).__name__}: "
+                         f"{text}); give the address of a running Dask scheduler, e.g. "
+                         "tcp://127.0.0.1:8786") from None
+
+
+def _check_out(out: Path) -> None:
+    """Refuse an output folder that cannot hold a sweep, before anything is written there."""
+    from pvfc._outdir import check_output_dir
+
+    try:
+        check_output_dir(out, (RESULTS_FILE, MANIFEST_FILE, LOCK_FILE))
+    except ConfigError as exc:
+        raise SweepError(str(exc)) from None
 
 
 @contextlib.contextmanager
@@ -820,6 +838,9 @@ def run_sweep(
     cells = plan_cells(scenario_path, grid, base_overrides=base_overrides, samples=samples,
                        seed=seed, q0_spread=q0_spread)
     out = Path(out_dir)
+    _check_out(out)
+    if scheduler is not None:  # unreachable: fail before anything is written in out
+        _connect(scheduler).close()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -1179,9 +1200,24 @@ def main(args) -> int:
     Raises:
         SweepError, ConfigError: bad input (the CLI prints one line and exits 2).
     """
+    from pvfc.config import check_name
+
     grid = parse_grid(args.grid)
-    name = Path(args.scenario).stem if args.scenario else "paper_circle"
-    out = Path(args.out) if args.out else Path("out") / f"sweep_{name}"
+    if args.out is not None:
+        out = Path(args.out)
+        if not args.out:
+            raise SweepError("--out '': an empty output folder; give a folder, or leave --out "
+                             "out for the default")
+    else:
+        name = check_name(Path(args.scenario).stem, f"{args.scenario}: the file name (give "
+                          "--out)") if args.scenario else "paper_circle"
+        out = Path("out") / f"sweep_{name}"
+    if args.quiet:  # Dask's worker-restart and shutdown warnings are not for --quiet
+        import distributed  # noqa: F401 - its import configures these loggers; then quiet them
+
+        for logger_name in ("distributed", "distributed.nanny", "distributed.scheduler",
+                            "distributed.worker", "distributed.core"):
+            logging.getLogger(logger_name).setLevel(logging.ERROR)
     plot = getattr(args, "plot", None)
     plot_keys = [k for k in plot.split(",") if k.strip()] if plot else None
     spread = getattr(args, "q0_spread", None)

@@ -15,7 +15,7 @@ SUMMARY_KEYS = {  # DESIGN.md's contract, plus context
     "field_error_rms", "contour_error_rms", "field_error_max", "convergence_time",
     "torque_peak", "wall_time", "real_time_factor", "diverged", "message", "robot", "field",
     "simulation", "versions", "scenario", "files", "q0", "joint_limits_violated", "joint_drift",
-    "torque_chatter",
+    "torque_chatter", "outputs", "schema_version",
 }
 FILES = {"summary.json", "trajectory.csv", "field_path.png", "field_error.png", "torques.png",
          "estimator.png", "animation.html"}
@@ -80,13 +80,20 @@ def test_failed_write_leaves_no_file_that_looks_complete(tmp_path, monkeypatch):
     assert list(out.iterdir()) == []
 
 
-def test_rerun_replaces_stale_outputs(tmp_path):
+def test_rerun_replaces_stale_outputs_and_keeps_files_pvfc_did_not_write(tmp_path):
+    """A re-run deletes the files its previous run listed in summary.json and does not write
+    now (the plots), never a file of an output name that pvfc did not write (issue 16, 2)."""
     out = tmp_path / "o"
     base = ["run", "--out", str(out), "--quiet", "--set", "simulation.duration=0.1",
             "--set", "simulation.mode=sampled"]
     assert main(base + ["--set", "output.animation=false"]) == 0
-    assert not (out / "animation.html").exists()
-    (out / "animation.html").write_text("stale")
+    first = json.loads((out / "summary.json").read_text())
+    assert "torques.png" in first["outputs"] and "animation.html" not in first["outputs"]
+    assert first["schema_version"] == 2
+    (out / "animation.html").write_text("the user's own file")
     assert main(base + ["--set", "output.animation=false", "--set", "output.plots=false"]) == 0
     names = {p.name for p in out.iterdir()}
-    assert names == {"summary.json", "trajectory.csv"}
+    assert names == {"summary.json", "trajectory.csv", "animation.html"}
+    assert (out / "animation.html").read_text() == "the user's own file"
+    assert json.loads((out / "summary.json").read_text())["outputs"] == [
+        "summary.json", "trajectory.csv"]

@@ -46,7 +46,7 @@ def resolve_callable(spec: Any, what: str = "target") -> Callable[..., Any]:
             f"{where}: cannot import module {mod_name!r} of {spec!r} "
             f"({type(exc).__name__}: {exc}); is it on the Python path?"
         ) from exc
-    except Exception as exc:  # the user's module failed while importing
+    except (Exception, SystemExit) as exc:  # the user's module failed while importing
         raise UserFieldError(
             f"{where}: importing module {mod_name!r} of {spec!r} raised {type(exc).__name__}: {exc}"
         ) from exc
@@ -179,7 +179,7 @@ class PythonField(Field):
             return fn(arg, **self._kw)
         except FieldError:
             raise
-        except Exception as exc:
+        except (Exception, SystemExit) as exc:  # sys.exit in a field is a failing field
             raise UserFieldError(
                 f"field 'python': {what} {self._refs[what]!r} raised {type(exc).__name__}: {exc} "
                 f"(called with {arg!r} and params {self._kw!r})"

@@ -88,6 +88,22 @@ class SimulationConfig:
 LOG_MEMORY_LIMIT = 4 * 2**30
 
 
+def check_log_size(size: int, n: int, m: int) -> None:
+    """Refuse a time-series log of ``size`` samples (n joints, m task coordinates) over the limit.
+
+    Raises:
+        ConfigError: more than :data:`LOG_MEMORY_LIMIT` bytes; the message names the keys.
+    """
+    # the series kept here plus those _finish derives (y, ydot, v, distance, p_world)
+    need = size * 8 * (1 + 6 * n + m + (12 + 2 * m + 4) + 3)
+    if need > LOG_MEMORY_LIMIT:
+        raise ConfigError(
+            f"the run would log {size} samples ({need / 2**30:.1f} GiB of time series, "
+            f"limit {LOG_MEMORY_LIMIT / 2**30:.0f} GiB): raise output.log_every, or shorten "
+            "simulation.duration / lengthen simulation.control_period"
+        )
+
+
 class _Log:
     """Preallocated storage for the raw series of a run.
 
@@ -97,14 +113,7 @@ class _Log:
     """
 
     def __init__(self, size: int, n: int, m: int) -> None:
-        # the series kept here plus those _finish derives (y, ydot, v, distance, p_world)
-        need = size * 8 * (1 + 6 * n + m + (12 + 2 * m + 4) + 3)
-        if need > LOG_MEMORY_LIMIT:
-            raise ConfigError(
-                f"the run would log {size} samples ({need / 2**30:.1f} GiB of time series, "
-                f"limit {LOG_MEMORY_LIMIT / 2**30:.0f} GiB): raise output.log_every, or shorten "
-                "simulation.duration / lengthen simulation.control_period"
-            )
+        check_log_size(size, n, m)
         self.t = np.empty(size)
         self.q = np.empty((size, n))
         self.qd = np.empty((size, n))
