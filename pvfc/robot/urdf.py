@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -150,6 +151,7 @@ def read_urdf(path: str | Path) -> UrdfInfo:
             f"URDF file {str(p)!r} has root element <{root.tag}>; a URDF's root element must be "
             "<robot>"
         )
+    check_inertials(root, str(p))
     import yourdfpy  # lazy: only needed when a file is loaded
 
     try:
@@ -201,6 +203,58 @@ def read_urdf(path: str | Path) -> UrdfInfo:
             + (", ".join(roots) if roots else "none (the joints form a loop)")
         )
     return UrdfInfo(p, str(robot.name), roots[0], joints, links)
+
+
+_NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")
+
+
+def _strict_floats(text: str | None, count: int, where: str, what: str) -> list[float]:
+    parts = (text or "").split()
+    values = [float(v) for v in parts if _NUMBER.fullmatch(v)]
+    if len(parts) != count or len(values) != count or not all(map(math.isfinite, values)):
+        shown = text if text is None or len(text) <= 60 else text[:60] + "..."
+        raise URDFParseError(
+            f"{where}: {what} is {shown!r}; it must be {count} finite decimal number"
+            f"{'s' if count > 1 else ''} (an inertial element that does not parse is refused, "
+            "not read as 0)"
+        )
+    return values
+
+
+def check_inertials(root: ET.Element, source: str) -> None:
+    """Refuse any ``<inertial>`` whose values do not parse as finite numbers.
+
+    URDF parsers read a garbled ``<mass value="nan"/>`` or a missing inertia as 0, which makes a
+    different robot that runs silently; here every ``<inertial>`` of every ``<link>`` must have
+    ``<mass value>`` (finite, >= 0 [kg]), ``<inertia ixx ixy ixz iyy iyz izz>`` (finite
+    [kg m^2]) and, if present, an ``<origin>`` with 3 finite ``xyz`` [m] and ``rpy`` [rad].
+    Physical validity (mass > 0 for a moving body, a positive-definite inertia) is checked on
+    the built model by :func:`pvfc.robot.checks.check_controllable`.
+
+    Raises:
+        URDFParseError: naming the link, the element and the value.
+    """
+    for link in root.iter("link"):
+        name = link.get("name", "?")
+        for inertial in link.findall("inertial"):
+            where = f"link {name!r} in {source!r}, <inertial>"
+            mass = inertial.find("mass")
+            if mass is None:
+                raise URDFParseError(f"{where} has no <mass value=...>; add it or remove the "
+                                     "<inertial> element")
+            (m,) = _strict_floats(mass.get("value"), 1, where, "<mass value>")
+            if m < 0:
+                raise URDFParseError(f"{where}: <mass value> is {m:g} kg; a mass is >= 0")
+            inertia = inertial.find("inertia")
+            if inertia is None:
+                raise URDFParseError(f"{where} has no <inertia ixx=... izz=...>; add it")
+            for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+                _strict_floats(inertia.get(key), 1, where, f"<inertia {key}>")
+            origin = inertial.find("origin")
+            if origin is not None:
+                for key in ("xyz", "rpy"):
+                    if origin.get(key) is not None:
+                        _strict_floats(origin.get(key), 3, where, f"<origin {key}>")
 
 
 def _float(value: object, default: float) -> float:

@@ -17,6 +17,11 @@ the bundled viewer decodes (three.js JSON 4.5 objects; typed arrays as msgpack e
 - meshes are inlined as file contents (Collada with its textures as ``data:`` URIs, OBJ, STL),
   primitives become three.js geometries, and anything unreadable falls back to the mesh that
   Pinocchio loaded (its triangles) or to a small box, with a logged warning;
+- only files inside the URDF's folder or its package folders (after resolving symlinks), of the
+  type they claim (STL/OBJ/Collada meshes, PNG/JPEG/GIF/BMP/WebP textures by their first bytes)
+  and at most :data:`MAX_RESOURCE_BYTES` each are embedded: a URDF or Collada file from
+  elsewhere cannot copy another local file into the page (a refused mesh is drawn as a box, a
+  refused texture as grey);
 - a Content-Security-Policy in the page forbids every fetch except ``data:``/``blob:``, so it
   plays offline from the file alone and references nothing outside itself.
 
@@ -437,6 +442,81 @@ def _image_mime(path: Path) -> str:
             ".bmp": "image/bmp", ".webp": "image/webp"}.get(path.suffix.lower(), "image/png")
 
 
+#: largest mesh or texture file embedded in the page [bytes]
+MAX_RESOURCE_BYTES = 64 << 20
+#: the first bytes of each texture type a Collada file may name
+_IMAGE_MAGIC = {
+    ".png": (b"\x89PNG\r\n\x1a\n",), ".jpg": (b"\xff\xd8\xff",), ".jpeg": (b"\xff\xd8\xff",),
+    ".gif": (b"GIF87a", b"GIF89a"), ".bmp": (b"BM",), ".webp": (b"RIFF",),
+}
+
+
+def _resource_roots(robot: Any) -> tuple[Path, ...] | None:
+    """The folders a robot's meshes and textures may come from (URDF folder, package dirs).
+
+    ``None`` when the robot does not say where its URDF is (a model built in code): then
+    meshes are taken as given and textures only from their mesh's folder.
+    """
+    urdf = getattr(robot, "urdf_path", None)
+    if urdf is None:
+        return None
+    roots = [Path(urdf).resolve().parent]
+    roots += [Path(d).resolve() for d in getattr(robot, "package_dirs", ()) or ()]
+    return tuple(roots)
+
+
+def _confined(path: Path, roots: tuple[Path, ...]) -> Path | None:
+    """``path`` with symlinks resolved if it is a regular file under one of ``roots``."""
+    try:
+        real = path.resolve(strict=True)
+    except (OSError, RuntimeError):
+        return None
+    if not real.is_file() or not any(real.is_relative_to(r) for r in roots):
+        return None
+    return real
+
+
+def _claimed_type_ok(path: Path, head: bytes, size: int) -> bool:
+    """Whether the file's first bytes fit the type its suffix claims."""
+    suffix = path.suffix.lower()
+    if suffix in _IMAGE_MAGIC:
+        ok = any(head.startswith(m) for m in _IMAGE_MAGIC[suffix])
+        return ok and (suffix != ".webp" or head[8:12] == b"WEBP")
+    if suffix == ".stl":  # ASCII ("solid ...") or binary (80-byte header, count, 50 per triangle)
+        if head.lstrip()[:5].lower() == b"solid":
+            return True
+        return size >= 84 and size == 84 + 50 * int.from_bytes(head[80:84], "little")
+    if suffix == ".dae":
+        return b"<COLLADA" in head
+    if suffix == ".obj":
+        return b"\0" not in head
+    return False
+
+
+def _read_resource(path: Path, roots: tuple[Path, ...], what: str) -> bytes | None:
+    """The bytes of a mesh or texture file if it may be embedded, else None (warned)."""
+    real = _confined(path, roots)
+    if real is None:
+        logger.warning("%s %s is not a file inside the URDF's folder or its package folders "
+                       "(%s); not embedded", what, path, ", ".join(map(str, roots)))
+        return None
+    try:
+        size = real.stat().st_size
+        if size > MAX_RESOURCE_BYTES:
+            logger.warning("%s %s is larger than %d bytes; not embedded", what, path,
+                           MAX_RESOURCE_BYTES)
+            return None
+        data = real.read_bytes()
+    except OSError as exc:
+        logger.warning("%s %s is unreadable (%s)", what, path, exc)
+        return None
+    if not _claimed_type_ok(real, data[:4096], len(data)):
+        logger.warning("%s %s is not the kind of file its name says (%s); not embedded", what,
+                       path, real.suffix or "no suffix")
+        return None
+    return data
+
+
 # A 1x1 grey PNG used in place of a Collada texture that cannot be read.
 _GREY_PNG = (
     "data:image/png;base64,iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAAAAAA6fptVAAAACklEQVR4nGO4AwAA"
@@ -444,8 +524,14 @@ _GREY_PNG = (
 )
 
 
-def _collada_resources(text: str, mesh_path: Path) -> dict[str, str]:
-    """Texture files named by a Collada document, as ``data:`` URIs keyed by their name."""
+def _collada_resources(text: str, mesh_path: Path,
+                       roots: tuple[Path, ...] | None = None) -> dict[str, str]:
+    """Texture files named by a Collada document, as ``data:`` URIs keyed by their name.
+
+    A texture is embedded only from inside ``roots`` (default: the mesh's own folder) and only
+    if its bytes are the image type its suffix names; otherwise a grey pixel stands in.
+    """
+    roots = roots if roots is not None else (mesh_path.resolve().parent,)
     import xml.etree.ElementTree as ET
 
     resources: dict[str, str] = {}
@@ -463,32 +549,39 @@ def _collada_resources(text: str, mesh_path: Path) -> dict[str, str]:
             candidate = Path(name[7:] if name.startswith("file://") else name)
             if not candidate.is_absolute():
                 candidate = mesh_path.parent / candidate
-            try:
-                data = candidate.read_bytes()
+            data = _read_resource(candidate, roots, f"texture of mesh {mesh_path}:")
+            if data is None:
+                logger.warning("texture %s of mesh %s: grey used", name, mesh_path)
+                resources[name] = _GREY_PNG
+            else:
                 resources[name] = (
                     f"data:{_image_mime(candidate)};base64,{base64.b64encode(data).decode()}"
                 )
-            except OSError:
-                logger.warning("texture %s of mesh %s is unreadable; grey used", name, mesh_path)
-                resources[name] = _GREY_PNG
     return resources
 
 
-def _mesh_file_object(gobj: Any, rgba: Any, scale: np.ndarray) -> dict[str, Any] | None:
-    """A three.js object from the geometry's mesh file (.dae, .obj, .stl), or None."""
+def _mesh_file_object(gobj: Any, rgba: Any, scale: np.ndarray,
+                      roots: tuple[Path, ...] | None = None) -> dict[str, Any] | None:
+    """A three.js object from the geometry's mesh file (.dae, .obj, .stl), or None.
+
+    With ``roots``, the file must be inside one of them (see :func:`_read_resource`).
+    """
     mesh_path = Path(str(getattr(gobj, "meshPath", "") or ""))
     suffix = mesh_path.suffix.lower()
     if suffix not in (".dae", ".obj", ".stl") or not mesh_path.is_file():
         return None
     override = bool(getattr(gobj, "overrideMaterial", False))
+    raw = _read_resource(mesh_path, roots or (Path("/"),), f"mesh of visual {gobj.name!r}:")
+    if raw is None:
+        return None
     try:
         if suffix == ".stl":
-            data = _ext(_EXT_UINT8, np.frombuffer(mesh_path.read_bytes(), dtype=np.uint8))
+            data = _ext(_EXT_UINT8, np.frombuffer(raw, dtype=np.uint8))
             geometry = {"uuid": _uid(), "type": "_meshfile_geometry", "format": "stl",
                         "data": data}
             return _mesh_object(geometry, _phong(rgba), scale)
-        text = mesh_path.read_text(encoding="utf-8", errors="strict")
-    except (OSError, UnicodeDecodeError) as exc:
+        text = raw.decode("utf-8", errors="strict")
+    except UnicodeDecodeError as exc:
         logger.warning("mesh %s of visual %r is unreadable (%s)", mesh_path, gobj.name, exc)
         return None
     if suffix == ".obj" or override:
@@ -502,17 +595,18 @@ def _mesh_file_object(gobj: Any, rgba: Any, scale: np.ndarray) -> dict[str, Any]
         "geometries": [], "materials": [],
         "object": {
             "uuid": _uid(), "type": "_meshfile_object", "format": "dae", "data": text,
-            "resources": _collada_resources(text, mesh_path), "matrix": _column_major(scale),
+            "resources": _collada_resources(text, mesh_path, roots),
+            "matrix": _column_major(scale),
         },
     }
 
 
-def _visual_object(gobj: Any) -> dict[str, Any]:
+def _visual_object(gobj: Any, roots: tuple[Path, ...] | None = None) -> dict[str, Any]:
     """The three.js object of one Pinocchio visual (mesh file, primitive, or a fallback).
 
     A mesh file that is missing, unreadable or not .dae/.obj/.stl is replaced (with a logged
     warning) by the primitive or the triangles that Pinocchio loaded for it, else by a 2 cm
-    box.
+    box; a mesh file outside ``roots`` (the URDF's folder and package folders) by the box.
     """
     rgba = np.asarray(getattr(gobj, "meshColor", [0.8, 0.8, 0.8, 1.0]), dtype=float)
     if rgba.size < 4 or not np.all(np.isfinite(rgba)):
@@ -523,9 +617,11 @@ def _visual_object(gobj: Any) -> dict[str, Any]:
     mesh_path = str(getattr(gobj, "meshPath", "") or "")
     # Pinocchio names primitives "BOX", "CYLINDER", ...: a file reference has a suffix.
     names_file = bool(Path(mesh_path).suffix) or "/" in mesh_path
-    obj = _mesh_file_object(gobj, rgba, scale) if names_file else None
+    obj = _mesh_file_object(gobj, rgba, scale, roots) if names_file else None
     fallback = ""
-    if obj is None and geom is not None:
+    outside = (names_file and roots is not None and Path(mesh_path).exists()
+               and _confined(Path(mesh_path), roots) is None)
+    if obj is None and geom is not None and not outside:
         obj = _primitive_object(geom, rgba, scale)
         fallback = "its primitive shape"
         if obj is None:
@@ -606,6 +702,7 @@ def _robot_visuals(robot: Any, model: Any) -> tuple[list[_Visual], Any]:
     import pinocchio as pin
 
     vmodel = getattr(robot, "visual_model", None)
+    roots = _resource_roots(robot)
     visuals: list[_Visual] = []
     used: set[str] = set()
     if vmodel is not None and len(vmodel.geometryObjects) > 0:
@@ -613,7 +710,7 @@ def _robot_visuals(robot: Any, model: Any) -> tuple[list[_Visual], Any]:
         for gi, gobj in enumerate(vmodel.geometryObjects):
             name = _safe_name(gobj.name, gi, used)
             visuals.append(_Visual(
-                f"{ROBOT_PATH}/{name}", _visual_object(gobj),
+                f"{ROBOT_PATH}/{name}", _visual_object(gobj, roots),
                 lambda data, gi=gi: vdata.oMg[gi].homogeneous, _local_box(gobj),
             ))
 
