@@ -173,8 +173,9 @@ def load_yaml(text: str, source: str = "") -> Any:
         yaml.YAMLError: never; malformed YAML is reported as ConfigError.
     """
     where = f"{source}: " if source else ""
-    loader = _BoundedLoader(text)
+    loader = None
     try:
+        loader = _BoundedLoader(text)  # the reader refuses control characters here
         node = loader.get_single_node()
         if node is None:
             return None
@@ -192,7 +193,8 @@ def load_yaml(text: str, source: str = "") -> Any:
         raise ConfigError(f"{where}a YAML value cannot be read: "
                           f"{short(str(exc), 200)}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def load_npz(path: str | os.PathLike[str], cap: int, what: str) -> dict[str, Any]:
