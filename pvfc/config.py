@@ -35,8 +35,14 @@ from pydantic import (
     model_validator,
 )
 
-from pvfc._limits import MAX_SCENARIO_BYTES, MAX_VALUE_CHARS, decode_text, load_yaml, \
-    read_capped, short
+from pvfc._limits import (
+    MAX_SCENARIO_BYTES,
+    MAX_VALUE_CHARS,
+    decode_text,
+    load_yaml,
+    read_capped,
+    short,
+)
 from pvfc.exceptions import ConfigError
 
 Number = float
@@ -344,7 +350,7 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
         key, sep, raw = item.partition("=")
         key = key.strip()
         if not sep or not key or any(not part for part in key.split(".")):
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE with a dotted KEY, e.g. "
+            raise ConfigError(f"--set {short(item)}: expected KEY=VALUE with a dotted KEY, e.g. "
                               "controller.Kv=5")
         if len(raw) > MAX_VALUE_CHARS:
             raise ConfigError(f"--set {key}: the value has {len(raw)} characters (at most "

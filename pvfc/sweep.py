@@ -99,9 +99,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from pvfc._atomic import atomic_open
+from pvfc._limits import short as _short
 from pvfc.config import set_key
 from pvfc.exceptions import ConfigError, DivergenceError, PvfcError, SweepError
 
@@ -166,10 +165,14 @@ def parse_value(text: str) -> Any:
         raise SweepError("empty grid value; write null for None")
     if _FLOAT_RE.match(raw) and not re.fullmatch(r"[-+]?[0-9]+", raw):
         return float(raw)
+    from pvfc._limits import MAX_VALUE_CHARS, load_yaml
+
+    if len(raw) > MAX_VALUE_CHARS:
+        raise SweepError(f"grid value of {len(raw)} characters (at most {MAX_VALUE_CHARS})")
     try:
-        return yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        raise SweepError(f"grid value {raw!r} is not valid YAML: {exc}".splitlines()[0]) from None
+        return load_yaml(raw)
+    except ConfigError as exc:
+        raise SweepError(f"grid value {_short(raw)} is not valid YAML: {exc}") from None
 
 
 def _split_values(text: str) -> list[str]:
@@ -198,7 +201,7 @@ def _canonical(value: Any) -> str:
     try:
         return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
     except (TypeError, ValueError):
-        raise SweepError(f"grid value {value!r} cannot be stored (only YAML scalars, lists "
+        raise SweepError(f"grid value {_short(value)} cannot be stored (only YAML scalars, lists "
                          "and mappings of finite numbers, strings, booleans and null)") from None
 
 
@@ -222,14 +225,14 @@ def parse_grid(items: Iterable[str]) -> dict[str, list[Any]]:
         key, sep, rest = str(item).partition("=")
         key = key.strip()
         if not sep or not key or any(not p for p in key.split(".")):
-            raise SweepError(f"--grid {item!r}: expected KEY=V1,V2,... with a dotted KEY, e.g. "
-                             "controller.Kv=2,5,10")
+            raise SweepError(f"--grid {_short(item)}: expected KEY=V1,V2,... with a dotted KEY, "
+                             "e.g. controller.Kv=2,5,10")
         if key in grid:
             raise SweepError(f"--grid {key}: given twice; put all its values in one --grid")
         try:
             grid[key] = [parse_value(v) for v in _split_values(rest)]
         except SweepError as exc:
-            raise SweepError(f"--grid {item!r}: {exc}") from None
+            raise SweepError(f"--grid {_short(item)}: {exc}") from None
     return _check_grid(grid)
 
 
@@ -237,17 +240,18 @@ def _check_grid(grid: Mapping[str, Sequence[Any]]) -> dict[str, list[Any]]:
     out: dict[str, list[Any]] = {}
     for key, values in grid.items():
         if not isinstance(key, str) or not key or any(not p for p in key.split(".")):
-            raise SweepError(f"grid key {key!r}: expected a dotted scenario path such as "
+            raise SweepError(f"grid key {_short(key)}: expected a dotted scenario path such as "
                              "controller.Kv")
         if key in FIXED_COLUMNS or key in TAIL_COLUMNS:
-            raise SweepError(f"grid key {key!r}: clashes with a results.csv column")
+            raise SweepError(f"grid key {_short(key)}: clashes with a results.csv column")
         if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or not values:
-            raise SweepError(f"grid key {key}: needs a non-empty list of values; got {values!r}")
+            raise SweepError(f"grid key {str(key)[:100]}: needs a non-empty list of values; got "
+                             f"{_short(values)}")
         seen: set[str] = set()
         for v in values:
             c = _canonical(v)
             if c in seen:
-                raise SweepError(f"grid key {key}: value {v!r} is given twice")
+                raise SweepError(f"grid key {str(key)[:100]}: value {_short(v)} is given twice")
             seen.add(c)
         out[key] = list(values)
     return out
