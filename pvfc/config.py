@@ -284,7 +284,13 @@ def _close_key(key: str, valid: list[str]) -> str | None:
 
 def _format_error(exc: ValidationError, source: str) -> str:
     err = exc.errors()[0]
-    loc = [p for p in err["loc"] if not _is_type_tag(p)]
+    raw = list(err["loc"])
+    # union members ('float', 'list[float]') in the path are not keys; a user's key named
+    # 'str' or 'float' is: the first part and the unknown key itself are always kept
+    keep_last = err["type"] == "extra_forbidden" and raw
+    middle = raw[1:-1] if keep_last else raw[1:]
+    loc = raw[:1] + [p for p in middle if not _is_type_tag(p)] + (raw[-1:] if keep_last
+                                                                   and len(raw) > 1 else [])
     path = ".".join(str(p) for p in loc)
     where = f"{source}: " if source else ""
     if err["type"] == "extra_forbidden":

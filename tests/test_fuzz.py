@@ -27,7 +27,7 @@ from hypothesis.database import DirectoryBasedExampleDatabase
 from pvfc.config import Scenario, apply_overrides, load_scenario, parse_scenario, set_key
 from pvfc.exceptions import PvfcError
 
-EXAMPLES = 40
+EXAMPLES = 100
 LONG = int(os.environ.get("PVFC_FUZZ_EXAMPLES", "0") or 0)
 _COMMON = dict(
     deadline=None,

@@ -725,3 +725,21 @@ def test_a_full_disk_during_a_sweep_is_exit_4(tmp_path, capsys, monkeypatch):
     assert code == 4 and one_line(err), err
     assert "No space left on device" in err
     assert sweep.read_results(out / "results.csv") == []  # no partial row
+
+
+# --- the suite's own guard: the repository tree is unchanged after the tests ----------------
+def test_the_tree_check_sees_hidden_and_ignored_files_but_not_caches(tmp_path):
+    from conftest import tree_changes, tree_snapshot
+
+    (tmp_path / "kept.txt").write_text("x")
+    before = tree_snapshot(tmp_path)
+    (tmp_path / ".hypothesis" / "examples").mkdir(parents=True)
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "summary.json").write_text("{}")
+    (tmp_path / "__pycache__").mkdir()
+    (tmp_path / "__pycache__" / "m.pyc").write_bytes(b"")
+    (tmp_path / ".venv-ci").mkdir()
+    (tmp_path / "kept.txt").write_text("changed")
+    changes = tree_changes(before, tree_snapshot(tmp_path))
+    assert changes == ["+ .hypothesis", "+ .hypothesis/examples", "~ kept.txt", "+ out",
+                       "+ out/summary.json"]
