@@ -42,7 +42,8 @@ def main(argv: list[str] | None = None) -> int:
         env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
         env.pop("CI", None)  # the long profile is random, not the derandomised CI one
         cmd = [sys.executable, "-m", "pytest", str(ROOT / "tests" / "test_fuzz.py"), "-q",
-               "-n", args.workers, "-p", "no:cacheprovider", f"--junitxml={junit}"]
+               "-n", args.workers, "-p", "no:cacheprovider", f"--junitxml={junit}",
+               "-k", "only_pvfc_errors"]  # the fuzz tests only (not the test of this)
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0

@@ -3,12 +3,15 @@
 Each script runs as a subprocess with ``--json benchmarks/results/<name>.json``; then
 RESULTS.md is written from those JSON files (targets, tables, where the time goes, the
 estimator study's findings). ``benchmarks/bench_sweep.py`` (another module's benchmark) is run
-too when it exists, and its table included when ``results/sweep.json`` exists.
+too when it exists, and its table included when ``results/sweep.json`` exists. The long
+profile of the loader fuzz test (``fuzz_long.py``, ~15 min) runs only with ``--only fuzz``; its
+record is included when ``results/fuzz.json`` exists.
 
 Usage::
 
     python benchmarks/run_all.py                # run all, write RESULTS.md
     python benchmarks/run_all.py --only step simulate
+    python benchmarks/run_all.py --only fuzz         # the 10 000-example fuzz record
     python benchmarks/run_all.py --report-only  # rewrite RESULTS.md from the saved JSON
     python benchmarks/run_all.py --tiny --results DIR --out FILE   # smoke run elsewhere
 """
@@ -32,7 +35,7 @@ NAMES = ("step", "scaling", "simulate", "memory", "estimators")
 def run(names: list[str], results: Path, tiny: bool) -> None:
     """Run the benchmark scripts (and bench_sweep.py if present) into ``results``."""
     results.mkdir(parents=True, exist_ok=True)
-    for name in (n for n in names if n != "sweep"):
+    for name in (n for n in names if n not in ("sweep", "fuzz")):
         cmd = [sys.executable, str(C.HERE / f"bench_{name}.py"), "--json",
                str(results / f"{name}.json")]
         if name == "estimators":
@@ -41,6 +44,11 @@ def run(names: list[str], results: Path, tiny: bool) -> None:
             cmd.append("--tiny")
         C.log("run_all:", " ".join(cmd[1:]))
         subprocess.run(cmd, check=True)
+    if "fuzz" in names:
+        cmd = [sys.executable, str(C.HERE / "fuzz_long.py"), "--json",
+               str(results / "fuzz.json")] + (["--tiny"] if tiny else [])
+        C.log("run_all:", " ".join(cmd[1:]))
+        subprocess.run(cmd, check=False)
     sweep = C.HERE / "bench_sweep.py"
     if sweep.exists() and "sweep" in names:
         cmd = [sys.executable, str(sweep), "--json", str(results / "sweep.json")]
@@ -435,6 +443,26 @@ def sweep_section(d: dict[str, Any]) -> list[str]:
     return out
 
 
+def fuzz_section(d: dict[str, Any]) -> list[str]:
+    """The long profile of the loader fuzz test (``fuzz_long.py``), if it saved its JSON."""
+    m = d.get("machine", {})
+    found = "found nothing" if not d.get("failed") else f"**{d['failed']} tests failed**"
+    return [
+        "## Fuzzing the loader (`fuzz_long.py`)", "",
+        f"`tests/test_fuzz.py` with `PVFC_FUZZ_EXAMPLES={d.get('examples_per_test')}` "
+        f"(Hypothesis {d.get('hypothesis', '?')}, random, up to {d.get('examples_per_test')} "
+        f"examples per test, {d.get('tests')} tests: scenario files as bytes / text / YAML, "
+        "any value at any scenario key through validation and the field factory, `--set` and "
+        "`--grid` text; the known hostile cases as explicit examples): "
+        f"{found}, {d.get('wall_s')} s wall on {m.get('cores', '?')} workers, measured "
+        f"{m.get('date', '?')}, load average {m.get('load_average_start')} -> "
+        f"{m.get('load_average_end')}. The property: only pvfc's own exceptions escape, with "
+        "a message of at most 2000 characters. CI runs the same tests derandomised with 100 "
+        "examples each.", "",
+        C.markdown_table(d.get("rows", []), ["test", "examples", "result", "time_s"]), "",
+    ]
+
+
 def write_report(results: Path, out: Path) -> Path:
     """Write RESULTS.md from the JSON files in ``results``."""
     data = {name: d for name in NAMES if (d := load(results, name)) is not None}
@@ -456,6 +484,9 @@ def write_report(results: Path, out: Path) -> Path:
     sweep = load(results, "sweep")
     if sweep is not None:
         lines += sweep_section(sweep)
+    fuzz = load(results, "fuzz")
+    if fuzz is not None:
+        lines += fuzz_section(fuzz)
     out.write_text("\n".join(lines).rstrip() + "\n")
     return out
 
@@ -463,7 +494,7 @@ def write_report(results: Path, out: Path) -> Path:
 def main(argv: list[str] | None = None) -> None:
     """Command line entry point."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--only", nargs="+", choices=(*NAMES, "sweep"), help="run only these")
+    p.add_argument("--only", nargs="+", choices=(*NAMES, "sweep", "fuzz"), help="run only these")
     p.add_argument("--report-only", action="store_true", help="only rewrite RESULTS.md")
     p.add_argument("--tiny", action="store_true", help="smoke-test sizes")
     p.add_argument("--results", default=str(C.RESULTS_DIR), help="JSON folder")

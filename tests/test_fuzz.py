@@ -187,3 +187,28 @@ def test_grid_parsing_raises_only_pvfc_errors(items):
         parse_grid(items)
     except PvfcError as exc:
         _check(exc)
+
+
+def test_the_long_profile_script_writes_its_record_and_run_all_includes_it(tmp_path):
+    """``benchmarks/fuzz_long.py --tiny`` (5 examples per test) and its RESULTS.md section."""
+    import json
+    import shutil
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "fuzz.json"
+    proc = subprocess.run([sys.executable, str(root / "benchmarks" / "fuzz_long.py"), "--tiny",
+                           "--workers", "0", "--json", str(out)],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    data = json.loads(out.read_text())
+    assert data["examples_per_test"] == 5 and data["failed"] == 0 and data["tests"] >= 4
+    shutil.copy(root / "benchmarks" / "results" / "scaling.json", tmp_path / "scaling.json")
+    report = tmp_path / "RESULTS.md"
+    proc = subprocess.run([sys.executable, str(root / "benchmarks" / "run_all.py"),
+                           "--report-only", "--results", str(tmp_path), "--out", str(report)],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    text = report.read_text()
+    assert "## Fuzzing the loader" in text and "found nothing" in text
