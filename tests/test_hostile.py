@@ -743,3 +743,25 @@ def test_the_tree_check_sees_hidden_and_ignored_files_but_not_caches(tmp_path):
     changes = tree_changes(before, tree_snapshot(tmp_path))
     assert changes == ["+ .hypothesis", "+ .hypothesis/examples", "~ kept.txt", "+ out",
                        "+ out/summary.json"]
+
+
+# --- files a user hands pvfc in later features: size caps, no pickles -----------------------
+def test_numpy_files_are_read_without_pickles_and_with_a_size_cap(tmp_path):
+    import numpy as np
+
+    from pvfc._limits import load_npz
+    from pvfc.exceptions import ConfigError
+
+    good = tmp_path / "demo.npz"
+    np.savez(good, t=np.arange(3.0), y=np.ones((3, 2)))
+    data = load_npz(good, 1 << 20, "demonstration")
+    assert data["y"].shape == (3, 2) and data["t"][-1] == 2.0
+    pickled = tmp_path / "evil.npy"
+    np.save(pickled, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    with pytest.raises(ConfigError, match="without pickles"):
+        load_npz(pickled, 1 << 20, "demonstration")
+    with pytest.raises(ConfigError, match="at most 100 bytes"):
+        load_npz(good, 100, "demonstration")
+    (tmp_path / "junk.npz").write_bytes(b"not numpy")
+    with pytest.raises(ConfigError, match="not a NumPy file"):
+        load_npz(tmp_path / "junk.npz", 1 << 20, "demonstration")
