@@ -765,3 +765,12 @@ def test_numpy_files_are_read_without_pickles_and_with_a_size_cap(tmp_path):
     (tmp_path / "junk.npz").write_bytes(b"not numpy")
     with pytest.raises(ConfigError, match="not a NumPy file"):
         load_npz(tmp_path / "junk.npz", 1 << 20, "demonstration")
+
+
+def test_a_urdf_over_the_size_cap_is_refused(tmp_path, capsys, monkeypatch):
+    import pvfc.robot.urdf as urdf_mod
+
+    urdf = _urdf(tmp_path, "<robot ", "<!-- padding -->\n<robot ")
+    monkeypatch.setattr(urdf_mod, "MAX_URDF_BYTES", 1000)
+    s = write(tmp_path, GOOD.replace("name: paper_2link", f"urdf: {urdf}, ee_frame: tip"))
+    refused(capsys, tmp_path, ["validate", str(s)], "more than the 1000 pvfc reads")

@@ -23,6 +23,8 @@ from pvfc.exceptions import FloatingBaseError, URDFNotFoundError, URDFParseError
 
 _log = logging.getLogger(__name__)
 
+#: largest URDF file read [bytes] (the bundled and catalog ones are < 1 MB)
+MAX_URDF_BYTES = 32 << 20
 _MOVING_TYPES = ("revolute", "continuous", "prismatic")
 _FLOATING_TYPES = ("floating", "planar")
 _ALL_TYPES = (*_MOVING_TYPES, "fixed", *_FLOATING_TYPES)
@@ -137,6 +139,12 @@ def read_urdf(path: str | Path) -> UrdfInfo:
         FloatingBaseError: A joint of type ``floating`` or ``planar``.
     """
     p = check_path(path)
+    size = p.stat().st_size
+    if size > MAX_URDF_BYTES:
+        raise URDFParseError(
+            f"URDF file {str(p)!r} has {size} bytes, more than the {MAX_URDF_BYTES} pvfc reads "
+            "(a URDF is text; meshes are separate files)"
+        )
     # yourdfpy's reader recovers silently from broken XML, so check well-formedness first.
     try:
         root = ET.parse(p).getroot()
