@@ -99,9 +99,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from pvfc._atomic import atomic_open
+from pvfc._limits import short as _short
 from pvfc.config import set_key
 from pvfc.exceptions import ConfigError, DivergenceError, PvfcError, SweepError
 
@@ -169,10 +168,14 @@ def parse_value(text: str) -> Any:
         raise SweepError("empty grid value; write null for None")
     if _FLOAT_RE.match(raw) and not re.fullmatch(r"[-+]?[0-9]+", raw):
         return float(raw)
+    from pvfc._limits import MAX_VALUE_CHARS, load_yaml
+
+    if len(raw) > MAX_VALUE_CHARS:
+        raise SweepError(f"grid value of {len(raw)} characters (at most {MAX_VALUE_CHARS})")
     try:
-        return yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        raise SweepError(f"grid value {raw!r} is not valid YAML: {exc}".splitlines()[0]) from None
+        return load_yaml(raw)
+    except ConfigError as exc:
+        raise SweepError(f"grid value {_short(raw)} is not valid YAML: {exc}") from None
 
 
 def _split_values(text: str) -> list[str]:
@@ -201,7 +204,7 @@ def _canonical(value: Any) -> str:
     try:
         return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
     except (TypeError, ValueError):
-        raise SweepError(f"grid value {value!r} cannot be stored (only YAML scalars, lists "
+        raise SweepError(f"grid value {_short(value)} cannot be stored (only YAML scalars, lists "
                          "and mappings of finite numbers, strings, booleans and null)") from None
 
 
@@ -225,14 +228,14 @@ def parse_grid(items: Iterable[str]) -> dict[str, list[Any]]:
         key, sep, rest = str(item).partition("=")
         key = key.strip()
         if not sep or not key or any(not p for p in key.split(".")):
-            raise SweepError(f"--grid {item!r}: expected KEY=V1,V2,... with a dotted KEY, e.g. "
-                             "controller.Kv=2,5,10")
+            raise SweepError(f"--grid {_short(item)}: expected KEY=V1,V2,... with a dotted KEY, "
+                             "e.g. controller.Kv=2,5,10")
         if key in grid:
             raise SweepError(f"--grid {key}: given twice; put all its values in one --grid")
         try:
             grid[key] = [parse_value(v) for v in _split_values(rest)]
         except SweepError as exc:
-            raise SweepError(f"--grid {item!r}: {exc}") from None
+            raise SweepError(f"--grid {_short(item)}: {exc}") from None
     return _check_grid(grid)
 
 
@@ -240,17 +243,18 @@ def _check_grid(grid: Mapping[str, Sequence[Any]]) -> dict[str, list[Any]]:
     out: dict[str, list[Any]] = {}
     for key, values in grid.items():
         if not isinstance(key, str) or not key or any(not p for p in key.split(".")):
-            raise SweepError(f"grid key {key!r}: expected a dotted scenario path such as "
+            raise SweepError(f"grid key {_short(key)}: expected a dotted scenario path such as "
                              "controller.Kv")
         if key in FIXED_COLUMNS or key in TAIL_COLUMNS:
-            raise SweepError(f"grid key {key!r}: clashes with a results.csv column")
+            raise SweepError(f"grid key {_short(key)}: clashes with a results.csv column")
         if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or not values:
-            raise SweepError(f"grid key {key}: needs a non-empty list of values; got {values!r}")
+            raise SweepError(f"grid key {str(key)[:100]}: needs a non-empty list of values; got "
+                             f"{_short(values)}")
         seen: set[str] = set()
         for v in values:
             c = _canonical(v)
             if c in seen:
-                raise SweepError(f"grid key {key}: value {v!r} is given twice")
+                raise SweepError(f"grid key {str(key)[:100]}: value {_short(v)} is given twice")
             seen.add(c)
         out[key] = list(values)
     return out
@@ -701,12 +705,7 @@ def _client(scheduler: str | None, n_workers: int):
     from distributed import Client
 
     if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as exc:
-            raise SweepError(f"--scheduler {scheduler}: cannot connect ({exc}); give the "
-                             "address of a running Dask scheduler, e.g. tcp://127.0.0.1:8786") \
-                from None
+        client = _connect(scheduler)
         try:
             yield client
         finally:
@@ -718,6 +717,29 @@ def _client(scheduler: str | None, n_workers: int):
             yield client
         finally:
             client.close()
+
+
+def _connect(scheduler: str, timeout: str = "10s"):
+    """A Dask client on ``scheduler``; SweepError (one line) when it cannot be reached."""
+    from distributed import Client
+
+    try:
+        return Client(scheduler, timeout=timeout)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        text = " ".join(str(exc).split())[:200]
+        raise SweepError(f"--scheduler {scheduler[:200]!r}: cannot connect ({type(exc).__name__}: "
+                         f"{text}); give the address of a running Dask scheduler, e.g. "
+                         "tcp://127.0.0.1:8786") from None
+
+
+def _check_out(out: Path) -> None:
+    """Refuse an output folder that cannot hold a sweep, before anything is written there."""
+    from pvfc._outdir import check_output_dir
+
+    try:
+        check_output_dir(out, (RESULTS_FILE, MANIFEST_FILE, LOCK_FILE))
+    except ConfigError as exc:
+        raise SweepError(str(exc)) from None
 
 
 @contextlib.contextmanager
@@ -826,6 +848,9 @@ def run_sweep(
     cells = plan_cells(scenario_path, grid, base_overrides=base_overrides, samples=samples,
                        seed=seed, q0_spread=q0_spread)
     out = Path(out_dir)
+    _check_out(out)
+    if scheduler is not None:  # unreachable: fail before anything is written in out
+        _connect(scheduler).close()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -1185,9 +1210,24 @@ def main(args) -> int:
     Raises:
         SweepError, ConfigError: bad input (the CLI prints one line and exits 2).
     """
+    from pvfc.config import check_name
+
     grid = parse_grid(args.grid)
-    name = Path(args.scenario).stem if args.scenario else "paper_circle"
-    out = Path(args.out) if args.out else Path("out") / f"sweep_{name}"
+    if args.out is not None:
+        out = Path(args.out)
+        if not args.out:
+            raise SweepError("--out '': an empty output folder; give a folder, or leave --out "
+                             "out for the default")
+    else:
+        name = check_name(Path(args.scenario).stem, f"{args.scenario}: the file name (give "
+                          "--out)") if args.scenario else "paper_circle"
+        out = Path("out") / f"sweep_{name}"
+    if args.quiet:  # Dask's worker-restart and shutdown warnings are not for --quiet
+        import distributed  # noqa: F401 - its import configures these loggers; then quiet them
+
+        for logger_name in ("distributed", "distributed.nanny", "distributed.scheduler",
+                            "distributed.worker", "distributed.core"):
+            logging.getLogger(logger_name).setLevel(logging.ERROR)
     plot = getattr(args, "plot", None)
     plot_keys = [k for k in plot.split(",") if k.strip()] if plot else None
     spread = getattr(args, "q0_spread", None)
