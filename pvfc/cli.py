@@ -1,8 +1,8 @@
 """The ``pvfc`` command.
 
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
-when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc tune`` and
-``pvfc sweep`` are the other subcommands. Exit codes: 0 success, 1 a run that diverged (its
+when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc estimators``,
+``pvfc tune`` and ``pvfc sweep`` are the other subcommands. Exit codes: 0 success, 1 a run that diverged (its
 outputs are still written), 2 bad input (one line on stderr, nothing written).
 """
 
@@ -42,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_args(p, optional=False)
     sub.add_parser("robots", help="list the robot catalog")
     sub.add_parser("fields", help="list the field types and their parameters")
+    p = sub.add_parser("estimators", help="list the velocity estimators and their parameters")
+    p.add_argument("--json", action="store_true", help="print the listing as JSON")
     p = sub.add_parser("tune", help="the paper's gain conditions (Appendix A) for a scenario")
     _add_scenario_args(p, optional=True)
     p.add_argument("--json", default=None, help="write the report as JSON here")
@@ -180,6 +182,27 @@ def cmd_fields(args) -> int:
     return EXIT_OK
 
 
+def cmd_estimators(args) -> int:
+    """``pvfc estimators``: estimator types, their parameters (units, defaults), what they need."""
+    import json
+
+    from pvfc.estimators import describe
+
+    info = describe()
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return EXIT_OK
+    for name, e in info.items():
+        modes = ", ".join(e["modes"])
+        print(f"{name}: {e['description']}")
+        print(f"    needs: {'; '.join(e['needs'])}; modes: {modes}")
+        for pname, p in e["params"].items():
+            unit = f" [{p['unit']}]" if p["unit"] else ""
+            choices = f" (one of {p['choices']})" if p.get("choices") else ""
+            print(f"    params.{pname}{unit} = {p['default']!r}{choices}  {p['description']}")
+    return EXIT_OK
+
+
 def cmd_tune(args) -> int:
     """``pvfc tune``: see :mod:`pvfc.tuning`."""
     from pvfc.tuning import main as tune_main
@@ -195,7 +218,7 @@ def cmd_sweep(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
-            "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep}
+            "fields": cmd_fields, "estimators": cmd_estimators, "tune": cmd_tune, "sweep": cmd_sweep}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

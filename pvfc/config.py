@@ -86,10 +86,31 @@ class ControllerSection(_Section):
 class EstimatorSection(_Section):
     """``estimator:``: where xi comes from."""
 
-    type: Literal["filter", "velocity", "difference", "dirty_derivative"] = "filter"
+    type: Literal[
+        "filter", "velocity", "difference", "dirty_derivative", "kalman", "levant",
+        "least_squares", "high_gain", "adaptive_window",
+    ] = "filter"
     discretization: Literal["euler", "implicit"] = Field(
         "implicit", description="filter discretization at the sample period"
     )
+    params: dict[str, Any] = Field(
+        default_factory=dict,
+        description="the estimator's parameters, physical units (see `pvfc estimators`)",
+    )
+
+    @field_validator("params")
+    @classmethod
+    def _params(cls, value: dict[str, Any], info: Any) -> dict[str, Any]:
+        from pvfc.estimators import check_params
+
+        kind = info.data.get("type")
+        if kind is None:  # the type itself failed validation (reported on its own)
+            return value
+        try:
+            check_params(kind, value)
+        except ConfigError as exc:
+            raise ValueError(str(exc).removeprefix("estimator.params.")) from None
+        return value
 
 
 class SensorSection(_Section):

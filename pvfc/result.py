@@ -38,6 +38,11 @@ class Metrics:
         wall_time: wall-clock duration of the simulation [s].
         real_time_factor: simulated time / wall time (> 1 is faster than real time).
         diverged: whether the run was stopped by the divergence monitor.
+        velocity_error_rms: RMS over the last half of ||vartheta - qdot||, the estimator's
+            velocity estimate vartheta = omega_d - xi against the true joint velocity [rad/s].
+        velocity_lag: the shift of the estimate against the true velocity that maximises their
+            cross-correlation over the last half (positive: the estimate lags) [s]; ``None``
+            when undefined (no motion).
     """
 
     field_error_rms: float
@@ -54,6 +59,8 @@ class Metrics:
     wall_time: float
     real_time_factor: float
     diverged: bool
+    velocity_error_rms: float = float("nan")
+    velocity_lag: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """Return the metrics as a JSON-ready mapping."""

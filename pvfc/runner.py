@@ -115,12 +115,22 @@ def build(scn: Scenario) -> Setup:
     n = robot.n
     field = make_field(scn.field)
     c, e = scn.controller, scn.estimator
-    est_spec: dict[str, Any] = {"type": e.type}
+    est_spec: dict[str, Any] = {"type": e.type, **estimators.check_params(e.type, e.params)}
     if e.type in ("filter", "dirty_derivative"):
-        est_spec["A"] = c.A
+        if "A" in est_spec and "A" in c.model_fields_set and est_spec["A"] != c.A:
+            raise ConfigError(
+                f"estimator.params.A = {est_spec['A']} and controller.A = {c.A} differ: set "
+                "the estimator gain in one place"
+            )
+        est_spec.setdefault("A", c.A)
     if e.type == "filter":
         est_spec["discretization"] = e.discretization
-    estimator = estimators.make(est_spec, n)
+    s = scn.sensor
+    sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
+    estimator = estimators.make(
+        est_spec, n, measurement=estimators.MeasurementModel.of_encoder(sensor, n),
+        continuous_joints=getattr(robot, "continuous", None),
+    )
     if scn.simulation.mode == "continuous":
         estimators.check_continuous(estimator)
     controller = VelocityFieldController(
@@ -135,8 +145,6 @@ def build(scn: Scenario) -> Setup:
     if p.payload_mass > 0:
         plant_robot = robot.with_payload(p.payload_mass, np.asarray(p.payload_com, dtype=float))
     plant = Plant(plant_robot, p.friction_viscous, p.friction_coulomb)
-    s = scn.sensor
-    sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
     sim = scn.simulation
     q0 = _joint_vector(scn.robot.q0, n, "robot.q0")
     q0 = np.asarray(robot.q_ref, dtype=float).copy() if q0 is None else q0

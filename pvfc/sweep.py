@@ -122,7 +122,7 @@ FIXED_COLUMNS = (
 SCALAR_METRICS = (
     "field_error_rms", "field_error_max", "field_error_initial", "contour_error_rms",
     "contour_error_max", "convergence_time", "saturated_fraction", "wall_time",
-    "real_time_factor",
+    "real_time_factor", "velocity_error_rms", "velocity_lag",
 )
 #: per-joint list metrics, stored as JSON lists
 LIST_METRICS = ("torque_peak", "torque_chatter", "joint_drift", "joint_limits_violated")
@@ -134,6 +134,7 @@ PLOTTABLE = {
     "contour_error_rms": "m", "contour_error_max": "m", "convergence_time": "s",
     "saturated_fraction": "-", "wall_time": "s", "real_time_factor": "-", "cell_time": "s",
     "cpu_time": "s", "torque_peak": "N m", "torque_chatter": "N m", "joint_drift": "rad",
+    "velocity_error_rms": "rad/s", "velocity_lag": "s",
 }
 _INT_COLUMNS = {"cell", "combo", "sample", "seed"}
 _FLOAT_COLUMNS = {"cell_time", "cpu_time", *SCALAR_METRICS}

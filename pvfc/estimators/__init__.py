@@ -1,7 +1,18 @@
-"""Velocity estimators for the joint velocity loop: the paper's filter and references.
+"""Velocity estimators for the joint velocity loop: the paper's filter, references, baselines.
 
 ``make(spec, n)`` builds one from a scenario's ``estimator:`` mapping, e.g.
-``{"type": "filter", "A": 1000, "discretization": "implicit"}``.
+``{"type": "filter", "A": 1000, "discretization": "implicit"}`` or
+``{"type": "least_squares", "window": 0.004, "order": 1}``. One file per estimator:
+
+* ``filter`` (:mod:`.filter`): the paper's position filter (23)-(24);
+* ``velocity``, ``difference``, ``dirty_derivative`` (:mod:`.simple`): references;
+* ``kalman`` (:mod:`.kalman`), ``levant`` (:mod:`.levant`), ``least_squares``
+  (:mod:`.least_squares`), ``high_gain`` (:mod:`.high_gain`), ``adaptive_window``
+  (:mod:`.adaptive_window`): the established baselines (issue 13).
+
+:data:`PARAMS` holds every type's parameters (``estimator.params`` in a scenario) with units
+and defaults; :func:`check_params` validates them, :func:`describe` lists them
+(``pvfc estimators``).
 """
 
 from __future__ import annotations
@@ -11,28 +22,102 @@ from collections.abc import Mapping
 from typing import Any
 
 from pvfc.capabilities import CONTINUOUS, supports
+from pvfc.estimators._params import MeasurementModel, Param
+from pvfc.estimators._params import check_params as _check
+from pvfc.estimators.adaptive_window import AdaptiveWindow
 from pvfc.estimators.base import Estimator, positive_gain
 from pvfc.estimators.filter import PositionFilter
+from pvfc.estimators.high_gain import HighGainObserver
+from pvfc.estimators.kalman import KalmanEstimator
+from pvfc.estimators.least_squares import LeastSquaresEndpoint
+from pvfc.estimators.levant import LevantDifferentiator
 from pvfc.estimators.simple import BackwardDifference, DirtyDerivative, MeasuredVelocity
 from pvfc.exceptions import ConfigError
 
 ESTIMATORS: dict[str, type[Estimator]] = {
-    cls.name: cls for cls in (PositionFilter, MeasuredVelocity, BackwardDifference, DirtyDerivative)
+    cls.name: cls for cls in (
+        PositionFilter, MeasuredVelocity, BackwardDifference, DirtyDerivative, KalmanEstimator,
+        LevantDifferentiator, LeastSquaresEndpoint, HighGainObserver, AdaptiveWindow,
+    )
+}
+#: every type's ``estimator.params`` (the new estimators declare theirs as ``PARAMS``)
+PARAMS: dict[str, dict[str, Param]] = {
+    "filter": {"A": Param("1/s", 1000.0, "filter gain A of (23)-(24) (default controller.A)")},
+    "velocity": {},
+    "difference": {},
+    "dirty_derivative": {"A": Param("1/s", 1000.0, "bandwidth a (default controller.A)")},
+    **{name: dict(getattr(cls, "PARAMS", {})) for name, cls in ESTIMATORS.items()
+       if hasattr(cls, "PARAMS")},
+}
+#: one line per type for ``pvfc estimators`` (the new estimators declare ``description``)
+DESCRIPTIONS: dict[str, str] = {
+    "filter": "the paper's position-only nonlinear filter (23)-(24)",
+    "velocity": "the measured joint velocity (ideal reference; needs a velocity sensor)",
+    "difference": "backward difference (q_k - q_{k-1}) / T",
+    "dirty_derivative": "linear dirty derivative s a / (s + a), backward Euler",
+    **{name: cls.description for name, cls in ESTIMATORS.items() if hasattr(cls, "description")},
 }
 _PARAMS: dict[str, tuple[str, ...]] = {
+    **{name: tuple(p) for name, p in PARAMS.items()},
     "filter": ("A", "discretization"),
-    "velocity": (),
-    "difference": (),
-    "dirty_derivative": ("A",),
 }
+#: estimators whose constructor takes the sensor model (a default derived from it)
+_NEEDS_MEASUREMENT = ("kalman", "adaptive_window")
 
 
-def make(spec: Mapping[str, Any], n: int) -> Estimator:
+def check_type(kind: Any) -> str:
+    """Return ``kind`` if it is an estimator type, else raise ConfigError listing the valid ones."""
+    if kind not in ESTIMATORS:
+        close = difflib.get_close_matches(str(kind), ESTIMATORS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise ConfigError(
+            f"estimator.type: unknown estimator {kind!r}{hint}; valid: {', '.join(ESTIMATORS)}"
+        )
+    return str(kind)
+
+
+def check_params(kind: str, params: Mapping[str, Any]) -> dict[str, Any]:
+    """Validate a scenario's ``estimator.params`` for estimator ``kind``.
+
+    Raises:
+        ConfigError: unknown type, unknown key (the message lists the valid ones) or a value
+            out of range, naming the key path ``estimator.params.KEY``.
+    """
+    return _check(check_type(kind), PARAMS[kind], params)
+
+
+def describe() -> dict[str, dict[str, Any]]:
+    """Every estimator type: description, parameters (unit, default), needs, capabilities."""
+    out: dict[str, dict[str, Any]] = {}
+    for name, cls in ESTIMATORS.items():
+        needs = ["joint positions"]
+        if cls.needs_velocity:
+            needs = ["joint velocities (a tachometer)"]
+        if name in _NEEDS_MEASUREMENT:
+            needs.append("the sensor model (encoder resolution, noise) for its defaults")
+        out[name] = {
+            "description": DESCRIPTIONS.get(name, ""),
+            "params": {k: {"unit": p.unit, "default": p.default, "description": p.description,
+                           **({"choices": list(p.choices)} if p.choices else {})}
+                       for k, p in PARAMS[name].items()},
+            "needs": needs,
+            "continuous_time_form": supports(cls, CONTINUOUS),
+            "modes": ["sampled", "continuous"] if supports(cls, CONTINUOUS) else ["sampled"],
+        }
+    return out
+
+
+def make(spec: Mapping[str, Any], n: int, *, measurement: MeasurementModel | None = None,
+         continuous_joints: Any = None) -> Estimator:
     """Build an estimator from a mapping with ``type`` and its parameters.
 
     Args:
         spec: e.g. ``{"type": "filter", "A": 1000.0}``; ``A`` is a scalar or per-joint [1/s].
         n: number of joints.
+        measurement: the position sensor's model (for the Kalman filter's measurement variance
+            and adaptive windowing's band when not given); default an ideal sensor.
+        continuous_joints: boolean (n,) mask of joints whose encoder wraps at 2 pi (see
+            :meth:`Estimator.set_continuous_joints`), or ``None``.
 
     Raises:
         ConfigError: unknown type or parameter (the message lists the valid ones).
@@ -54,7 +139,11 @@ def make(spec: Mapping[str, Any], n: int) -> Estimator:
                 f"estimator.{key}: not a parameter of estimator '{kind}'; "
                 f"valid: {', '.join(valid) or '(none)'}"
             )
-    return ESTIMATORS[kind](n, **params)
+    if kind in _NEEDS_MEASUREMENT:
+        params["measurement"] = measurement
+    est = ESTIMATORS[kind](n, **params)
+    est.set_continuous_joints(continuous_joints)
+    return est
 
 
 def check_continuous(estimator: Estimator) -> None:
@@ -78,7 +167,19 @@ def check_continuous(estimator: Estimator) -> None:
 
 
 __all__ = [
+    "DESCRIPTIONS",
     "ESTIMATORS",
+    "PARAMS",
+    "AdaptiveWindow",
+    "HighGainObserver",
+    "KalmanEstimator",
+    "LeastSquaresEndpoint",
+    "LevantDifferentiator",
+    "MeasurementModel",
+    "Param",
+    "check_params",
+    "check_type",
+    "describe",
     "BackwardDifference",
     "DirtyDerivative",
     "Estimator",

@@ -82,6 +82,24 @@ class Estimator(abc.ABC):
             raise ShapeError(f"an estimator needs n >= 1 joints; got n = {n}")
         self.n = int(n)
         self._ready = False
+        self.wrap: tuple[np.ndarray, np.ndarray] | None = None
+
+    def set_continuous_joints(self, mask: np.ndarray | None) -> None:
+        """Declare the joints whose encoder wraps at 2 pi (URDF ``continuous`` joints).
+
+        Their increments are then taken on the circle, wrapped into [-pi, pi), by every
+        differencing estimator and the filter (valid while |qdot| T < pi).
+
+        Args:
+            mask: boolean, shape (n,), True for a wrapping joint; ``None`` or all False: none.
+        """
+        if mask is None or not np.any(mask):
+            self.wrap = None
+            return
+        m = np.asarray(mask, dtype=bool)
+        if m.shape != (self.n,):
+            raise ShapeError(f"continuous-joint mask must have shape ({self.n},); got {m.shape}")
+        self.wrap = (m.copy(), ~m)
 
     # ----- discrete form ----------------------------------------------------------------
     @abc.abstractmethod

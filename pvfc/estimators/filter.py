@@ -28,7 +28,9 @@ the filter is updated (causal: it is known at that instant). Taking the previous
 omega_d instead (the input held over the period, forward Euler in the strict sense) lags the
 estimate by one sample: the benchmark study measured about twice the contour error at T = 1 ms.
 
-Both forms use only q (and the controller's omega_d); neither reads a velocity.
+Both forms use only q (and the controller's omega_d); neither reads a velocity. On a continuous
+joint (:meth:`~pvfc.estimators.Estimator.set_continuous_joints`) the increment q_k - q_{k-1} is
+taken on the circle, wrapped into [-pi, pi).
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from pvfc.exceptions import ConfigError, NotResetError
 
 Discretization = Literal["euler", "implicit"]
 _tanh = math.tanh
+_TWO_PI = 2.0 * math.pi
 
 
 class PositionFilter(Estimator):
@@ -91,6 +94,8 @@ class PositionFilter(Estimator):
         self._a = self.A.tolist()
         self._dt = -1.0
         self._c: list[float] = []
+        # continuous joints (encoder wrapping at 2 pi): their increments are taken on the circle
+        self._wrap_idx = [] if self.wrap is None else np.flatnonzero(self.wrap[0]).tolist()
 
     @property
     def state(self) -> np.ndarray:
@@ -118,6 +123,11 @@ class PositionFilter(Estimator):
         # update over [t_{k-1}, t_k] uses it (see the module docstring)
         self._wd = wl
         if dt > 0.0:
+            if self._wrap_idx:  # q_k unwrapped next to q_{k-1}: the increment on the circle
+                ql = list(ql)
+                for i in self._wrap_idx:
+                    p = self._q[i]
+                    ql[i] = p + (ql[i] - p + math.pi) % _TWO_PI - math.pi
             if self.discretization == "euler":
                 # x_k = x_{k-1} + T (tanh xi_{k-1} - omega_d,k), xi_k = -A (x_k + q_k)
                 tanh = math.tanh

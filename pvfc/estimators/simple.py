@@ -10,6 +10,9 @@
   on a ramp (vartheta = qdot), and the backward difference in the limit a T -> infinity. (A
   zero-order-hold discretization would overestimate a ramp's slope by a factor ~ 1 + a T / 2.)
 
+On a continuous joint (:meth:`~pvfc.estimators.Estimator.set_continuous_joints`) the difference
+and the dirty derivative take the increment of q on the circle, wrapped into [-pi, pi).
+
 Units: [rad], [rad/s], gains [1/s], times [s].
 """
 
@@ -20,6 +23,7 @@ from typing import ClassVar
 import numpy as np
 
 from pvfc.capabilities import CONTINUOUS
+from pvfc.estimators._params import unwrap_onto
 from pvfc.estimators.base import Estimator, positive_gain
 from pvfc.exceptions import ConfigError, NonFiniteInputError
 
@@ -67,6 +71,8 @@ class BackwardDifference(Estimator):
         self, q: np.ndarray, omega_d: np.ndarray, dt: float, qdot: np.ndarray | None
     ) -> np.ndarray:
         if dt > 0.0:
+            if self.wrap is not None:  # continuous joints: the increment on the circle
+                q = unwrap_onto(q, self._q, self.wrap, np.empty(self.n))
             self._theta = (q - self._q) / dt
             self._q = q.copy()
         return omega_d - self._theta
@@ -91,6 +97,7 @@ class DirtyDerivative(Estimator):
     def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:
         self._z = q0 - qdot0 / self.A
         self._dt = -1.0
+        self._qu = q0.copy()  # the last reading, unwrapped (continuous joints)
 
     def _update(
         self, q: np.ndarray, omega_d: np.ndarray, dt: float, qdot: np.ndarray | None
@@ -100,7 +107,11 @@ class DirtyDerivative(Estimator):
                 self._dt = dt
                 self._aT = self.A * dt
                 self._den = 1.0 + self._aT
+            if self.wrap is not None:  # continuous joints: the increment on the circle
+                q = self._qu = unwrap_onto(q, self._qu, self.wrap, np.empty(self.n))
             self._z = (self._z + self._aT * q) / self._den
+        elif self.wrap is not None:
+            q = self._qu
         return omega_d - self.A * (q - self._z)
 
     def initial_state(

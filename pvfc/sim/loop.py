@@ -452,6 +452,7 @@ def compute_metrics(result: Result, robot, field, stats, wall: float, config) ->
     out = np.any((result.q < lo - 1e-9) | (result.q > hi + 1e-9), axis=0)
     names = [robot.joint_names[i] for i in np.nonzero(out)[0]]
     sim_time = float(t[-1])
+    vel_rms, vel_lag = velocity_estimate_figures(t, result.omega_d - result.xi, result.qd)
     return Metrics(
         field_error_rms=_nan_rms(err[half]),
         field_error_max=_nan_max(err[half]),
@@ -467,4 +468,59 @@ def compute_metrics(result: Result, robot, field, stats, wall: float, config) ->
         wall_time=float(wall),
         real_time_factor=float(sim_time / wall) if wall > 0 else float("inf"),
         diverged=bool(result.diverged),
+        velocity_error_rms=vel_rms,
+        velocity_lag=vel_lag,
     )
+
+
+#: the largest lag :func:`velocity_estimate_figures` looks for [s]
+MAX_LAG = 0.05
+
+
+def velocity_estimate_figures(t: np.ndarray, theta: np.ndarray, qd: np.ndarray
+                              ) -> tuple[float, float | None]:
+    """Velocity estimation error RMS and lag over the last half of a run.
+
+    Args:
+        t: logged times, (N,) [s] (uniformly spaced).
+        theta: the estimator's velocity estimate vartheta = omega_d - xi, (N, n) [rad/s].
+        qd: the true joint velocity, (N, n) [rad/s].
+
+    Returns:
+        (RMS of ||vartheta - qdot|| [rad/s], lag [s]): the lag is the shift s (within
+        +-min(MAX_LAG, a quarter of the half)) maximising the cross-correlation
+        sum_t <vartheta(t), qdot(t - s)> of the mean-removed signals (per overlap sample),
+        refined between samples by a parabola through the peak; positive when the estimate lags.
+        ``None`` for the lag when the true velocity does not vary.
+    """
+    half = t >= 0.5 * t[-1]
+    a, b = theta[half], qd[half]
+    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+    if not np.all(ok):
+        return float("nan"), None
+    err = np.linalg.norm(a - b, axis=1)
+    rms = float(np.sqrt(np.mean(err * err))) if err.size else float("nan")
+    N = a.shape[0]
+    if N < 8:
+        return rms, None
+    dt = float(t[half][1] - t[half][0])
+    a = a - a.mean(axis=0)
+    b = b - b.mean(axis=0)
+    if not float(np.sum(b * b)) > 0.0:
+        return rms, None
+    S = max(1, min(N // 4, int(round(MAX_LAG / dt)) if dt > 0 else 1))
+    shifts = np.arange(-S, S + 1)
+    corr = np.empty(shifts.size)
+    for i, s in enumerate(shifts):
+        if s >= 0:
+            corr[i] = np.sum(a[s:] * b[: N - s]) / (N - s)
+        else:
+            corr[i] = np.sum(a[:s] * b[-s:]) / (N + s)
+    k = int(np.argmax(corr))
+    shift = float(shifts[k])
+    if 0 < k < corr.size - 1:
+        c0, c1, c2 = corr[k - 1], corr[k], corr[k + 1]
+        den = c0 - 2.0 * c1 + c2
+        if den < 0.0:
+            shift += 0.5 * (c0 - c2) / den
+    return rms, shift * dt
