@@ -107,10 +107,9 @@ class EstimatorSection(_Section):
         if kind is None:  # the type itself failed validation (reported on its own)
             return value
         try:
-            check_params(kind, value)
+            return check_params(kind, value)
         except ConfigError as exc:
             raise ValueError(str(exc).removeprefix("estimator.params.")) from None
-        return value
 
 
 class SensorSection(_Section):

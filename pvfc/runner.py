@@ -117,12 +117,7 @@ def build(scn: Scenario) -> Setup:
     c, e = scn.controller, scn.estimator
     est_spec: dict[str, Any] = {"type": e.type, **estimators.check_params(e.type, e.params)}
     if e.type in ("filter", "dirty_derivative"):
-        if "A" in est_spec and "A" in c.model_fields_set and est_spec["A"] != c.A:
-            raise ConfigError(
-                f"estimator.params.A = {est_spec['A']} and controller.A = {c.A} differ: set "
-                "the estimator gain in one place"
-            )
-        est_spec.setdefault("A", c.A)
+        est_spec.setdefault("A", c.A)  # estimator.params.A, the more specific, wins
     if e.type == "filter":
         est_spec["discretization"] = e.discretization
     s = scn.sensor

@@ -58,6 +58,9 @@ class Param:
                 return None
             raise ConfigError(f"{where}: estimator '{estimator}' needs a value ({self.unit})")
         if self.kind == "positive":
+            value = _number(value)
+            if isinstance(value, (list, tuple)):
+                value = [_number(v) for v in value]
             vals = value if isinstance(value, (list, tuple)) else [value]
             ok = bool(vals) and all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
@@ -77,6 +80,16 @@ class Param:
             valid = ", ".join(repr(c) for c in self.choices)
             raise ConfigError(f"{where}: must be one of {valid}; got {value!r}")
         return value
+
+
+def _number(value: Any) -> Any:
+    """A YAML 1.2 float written as text (PyYAML reads ``1e5`` as a string) as a float."""
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
 
 
 def check_params(estimator: str, spec: Mapping[str, Param], params: Mapping[str, Any]
@@ -172,8 +185,9 @@ def wrap_angle(x: np.ndarray, out: np.ndarray) -> np.ndarray:
 
 
 def unwrap_onto(q: np.ndarray, prev: np.ndarray,
-                wrap: tuple[np.ndarray, np.ndarray] | None, out: np.ndarray) -> np.ndarray:
-    """The reading q unwrapped next to ``prev`` on the joints of ``mask``, into ``out``.
+                wrap: tuple[np.ndarray, np.ndarray] | None, out: np.ndarray,
+                scratch: np.ndarray | None = None) -> np.ndarray:
+    """The reading q unwrapped next to ``prev`` on the wrapping joints, into ``out``.
 
     For a continuous joint whose encoder wraps at 2 pi, ``out = prev + wrap(q - prev)``: the
     increment taken on the circle (valid while |qdot| T < pi). Other joints: ``out = q``.
@@ -183,13 +197,15 @@ def unwrap_onto(q: np.ndarray, prev: np.ndarray,
         prev: the estimator's unwrapped previous position, (n,) [rad].
         wrap: ``(mask, ~mask)``, boolean (n,) arrays, mask True for the wrapping joints
             (:attr:`pvfc.estimators.Estimator.wrap`), or ``None`` (no wrapping).
-        out: (n,) buffer for the result (may be ``prev``'s own buffer).
+        out: (n,) buffer for the result (may be ``prev`` itself).
+        scratch: (n,) work buffer (default: a new array).
     """
     if wrap is None:
         np.copyto(out, q)
         return out
-    np.subtract(q, prev, out=out)
-    wrap_angle(out, out)
-    np.add(out, prev, out=out)
+    d = np.empty_like(out) if scratch is None else scratch
+    np.subtract(q, prev, out=d)
+    wrap_angle(d, d)
+    np.add(prev, d, out=out)
     np.copyto(out, q, where=wrap[1])
     return out

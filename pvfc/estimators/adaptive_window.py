@@ -116,7 +116,7 @@ class AdaptiveWindow(Estimator):
     def _estimate(self, q: np.ndarray) -> None:
         M, n = self._M, self.n
         W = M + 1
-        unwrap_onto(q, self._qu, self.wrap, self._qu)
+        unwrap_onto(q, self._qu, self.wrap, self._qu, self._xi)
         p = self._pos = (self._pos - 1) % W
         self._buf[p] = self._qu
         self._buf[p + W] = self._qu

@@ -108,7 +108,7 @@ class LeastSquaresEndpoint(Estimator):
             if dt != self._dt:
                 self._setup(dt)
             N = self._N
-            unwrap_onto(q, self._qu, self.wrap, self._qu)
+            unwrap_onto(q, self._qu, self.wrap, self._qu, self._xi)
             p = self._pos = (self._pos - 1) % N
             self._buf[p] = self._qu
             self._buf[p + N] = self._qu

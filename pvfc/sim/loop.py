@@ -488,10 +488,11 @@ def velocity_estimate_figures(t: np.ndarray, theta: np.ndarray, qd: np.ndarray
 
     Returns:
         (RMS of ||vartheta - qdot|| [rad/s], lag [s]): the lag is the shift s (within
-        +-min(MAX_LAG, a quarter of the half)) maximising the cross-correlation
-        sum_t <vartheta(t), qdot(t - s)> of the mean-removed signals (per overlap sample),
-        refined between samples by a parabola through the peak; positive when the estimate lags.
-        ``None`` for the lag when the true velocity does not vary.
+        +-min(MAX_LAG, a quarter of the half)) maximising the normalised cross-correlation
+        of vartheta(t) with qdot(t - s) over a fixed inner window (the correlation
+        coefficient of the mean-removed signals, all joints together: exactly 1 at the delay
+        of a delayed copy), refined between samples by a parabola through the peak; positive
+        when the estimate lags. ``None`` for the lag when the estimate does not vary.
     """
     half = t >= 0.5 * t[-1]
     a, b = theta[half], qd[half]
@@ -504,23 +505,26 @@ def velocity_estimate_figures(t: np.ndarray, theta: np.ndarray, qd: np.ndarray
     if N < 8:
         return rms, None
     dt = float(t[half][1] - t[half][0])
-    a = a - a.mean(axis=0)
-    b = b - b.mean(axis=0)
-    if not float(np.sum(b * b)) > 0.0:
-        return rms, None
     S = max(1, min(N // 4, int(round(MAX_LAG / dt)) if dt > 0 else 1))
+    x = a[S:N - S] - a[S:N - S].mean(axis=0)  # the estimate over a fixed inner window
+    xx = float(np.sum(x * x))
+    if not xx > 0.0:
+        return rms, None
     shifts = np.arange(-S, S + 1)
-    corr = np.empty(shifts.size)
+    corr = np.full(shifts.size, -np.inf)
     for i, s in enumerate(shifts):
-        if s >= 0:
-            corr[i] = np.sum(a[s:] * b[: N - s]) / (N - s)
-        else:
-            corr[i] = np.sum(a[:s] * b[-s:]) / (N + s)
+        y = b[S - s:N - S - s]
+        y = y - y.mean(axis=0)
+        yy = float(np.sum(y * y))
+        if yy > 0.0:
+            corr[i] = float(np.sum(x * y)) / math.sqrt(xx * yy)
+    if not np.any(np.isfinite(corr)):
+        return rms, None
     k = int(np.argmax(corr))
     shift = float(shifts[k])
     if 0 < k < corr.size - 1:
         c0, c1, c2 = corr[k - 1], corr[k], corr[k + 1]
         den = c0 - 2.0 * c1 + c2
-        if den < 0.0:
+        if math.isfinite(c0 + c2) and den < 0.0:
             shift += 0.5 * (c0 - c2) / den
-    return rms, shift * dt
+    return rms, float(shift * dt)

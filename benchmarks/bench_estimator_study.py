@@ -1,0 +1,583 @@
+"""The velocity-estimator study: every estimator tuned fairly, then compared on unseen scenarios.
+
+Protocol (written to RESULTS.md by ``run_all.py``):
+
+1. **Tuning.** For each robot (the paper's 2-link arm, ``fields/paper_circle.yaml``, and the
+   Panda, ``fields/panda_circle3d.yaml``), each estimator's parameters are chosen by a small grid
+   search (:data:`TUNING_GRID`) on the *tuning scenario*: sampled mode, T = 0.5 ms, a 2^14-count
+   encoder, Gaussian noise sigma = 1 count, no delay, minimising
+
+       J = contour error RMS [m] + lambda * torque chatter [N m],  lambda = 1e-4 m/(N m)
+
+   (1 N m of chatter, the worse joint's std of the sample-to-sample torque change over the last
+   half, costs as much as 0.1 mm of contour error). A run that diverges or does not converge
+   (contour error RMS > 5 mm) is not eligible.
+2. **Test.** The tuned parameters are then run unchanged on the test grid: T in {1, 0.5, 0.25}
+   ms x encoder {2^12, 2^14, 2^16 counts, ideal} x noise {0, sigma = 1 count} (ideal encoder:
+   0 only) x delay {0, 1 sample}, both robots: the full product, 84 scenario cells x 9
+   estimators. The tuning cell itself is marked and left out of the aggregates.
+3. **Held-back check.** A scenario outside the grid (T = 0.8 ms, 12000 counts, no noise, no
+   delay; nearest grid point in (log T, log counts): T = 1 ms, 2^14) is run with the tuned
+   parameters; the ranking by contour error (ties: within 10 %) is compared with the study's at
+   the nearest grid point by Kendall's tau-b (target >= 0.6).
+4. **Cost.** Microseconds per ``update`` from a serial micro-benchmark (n = 2 and n = 7
+   joints, tuned parameters, a recorded quantized motion), median of single calls, with the
+   backward difference measured in the same run as the reference ratio.
+
+Every run goes through ``pvfc sweep`` (:func:`pvfc.sweep.run_sweep`, Dask, one local cluster
+shared by all the sweeps of the study). Metrics per cell: contour error RMS, field error RMS,
+torque chatter, velocity estimation error RMS against the true joint velocity, lag (the
+shift that maximises the cross-correlation of the estimate with the true velocity over the
+last half).
+
+Writes ``benchmarks/results/estimator_study.json``, the Pareto plot
+``benchmarks/results/estimator_pareto.png`` (copied to ``docs/img/``) and, at full size, the
+README's estimator-study block.
+
+Usage: ``python benchmarks/bench_estimator_study.py [--tiny] [--json FILE] [--workers N]
+[--png FILE] [--sweeps DIR] [--no-readme]``
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common as C  # noqa: E402
+
+REPO = C.HERE.parent
+ROBOTS = {"paper": "fields/paper_circle.yaml", "panda": "fields/panda_circle3d.yaml"}
+DURATION = 2.0
+LAMBDA = 1e-4  # [m/(N m)]
+CONVERGED_MM = 5.0
+TUNING = {"T": 5e-4, "counts": 16384, "noise_counts": 1, "delay": 0}
+PERIODS = (1e-3, 5e-4, 2.5e-4)
+COUNTS: tuple[int | None, ...] = (4096, 16384, 65536, None)
+HELD_BACK = {"T": 8e-4, "counts": 12000, "noise_counts": 0, "delay": 0}
+#: the estimator variants searched on the tuning scenario, per estimator type
+TUNING_GRID: dict[str, list[dict[str, Any]]] = {
+    "filter": [{"A": a} for a in (300.0, 1000.0, 3000.0)],
+    "dirty_derivative": [{"A": a} for a in (300.0, 1000.0, 3000.0)],
+    "difference": [{}],
+    "kalman": [{"jerk_psd": q} for q in (1e2, 1e3, 1e4, 1e5, 1e6)],
+    "levant": [{"L": L} for L in (30.0, 100.0, 300.0, 1000.0, 3000.0)],
+    "least_squares": [{"window": w, "order": o} for o in (1, 2) for w in (0.002, 0.005, 0.01)],
+    "high_gain": [{"epsilon": e} for e in (0.001, 0.002, 0.005, 0.01)],
+    "adaptive_window": [{"max_window": w} for w in (0.005, 0.01, 0.02, 0.04)],
+    "velocity": [{}],
+}
+TINY_GRID: dict[str, list[dict[str, Any]]] = {
+    "filter": [{"A": 1000.0}], "difference": [{}], "kalman": [{"jerk_psd": 1e4}],
+    "levant": [{"L": 300.0}, {"L": 1000.0}], "least_squares": [{"window": 0.005, "order": 1}],
+    "high_gain": [{"epsilon": 0.005}], "adaptive_window": [{"max_window": 0.01}],
+}
+LABELS = {
+    "filter": "paper filter", "dirty_derivative": "dirty derivative",
+    "difference": "backward difference", "kalman": "Kalman (white jerk)",
+    "levant": "Levant RED", "least_squares": "least squares", "high_gain": "high-gain observer",
+    "adaptive_window": "adaptive window", "velocity": "measured velocity (ideal)",
+}
+COLUMNS = ("estimator", "params", "contour_mm_gmean", "chatter_gmean", "velocity_error_gmean",
+           "lag_ms_median", "best_cells", "diverged_cells")
+KEYS = ("estimator",)
+
+
+def counts_label(counts: int | None) -> str:
+    """'2^12', '12000' or 'ideal'."""
+    if counts is None:
+        return "ideal"
+    e = math.log2(counts)
+    return f"2^{int(e)}" if e == int(e) else str(counts)
+
+
+def estimator_value(kind: str, params: dict[str, Any]) -> dict[str, Any]:
+    """The scenario's ``estimator`` mapping of one variant (the sweep's grid value)."""
+    out: dict[str, Any] = {"type": kind}
+    if params:
+        out["params"] = dict(params)
+    return out
+
+
+def objective(row: dict[str, Any]) -> float:
+    """J = contour error RMS + lambda chatter (inf if diverged or not converged)."""
+    ce, ch = row.get("contour_error_rms"), row.get("chatter")
+    if row.get("status") != "ok" or ce is None or ch is None or not math.isfinite(ce) \
+            or ce * 1e3 > CONVERGED_MM:
+        return math.inf
+    return ce + LAMBDA * ch
+
+
+def _flatten(row: dict[str, Any], robot: str, counts: int | None) -> dict[str, Any]:
+    """A sweep row reduced to the study's figures."""
+    est = row["overrides"]["estimator"]
+    chatter = row.get("torque_chatter")
+    lag = row.get("velocity_lag")
+    noise = row["overrides"].get("sensor.noise_std", 0.0) or 0.0
+    nc = 0 if counts is None or noise == 0 else round(noise * counts / (2 * math.pi))
+    return {
+        "robot": robot, "estimator": est["type"], "params": est.get("params", {}),
+        "T_ms": row["overrides"].get("simulation.control_period", 0.0) * 1e3,
+        "counts": counts_label(counts), "noise_counts": nc,
+        "delay": row["overrides"].get("sensor.delay", 0), "status": row["status"],
+        "contour_error_rms": row.get("contour_error_rms"),
+        "contour_mm": None if row.get("contour_error_rms") is None
+        else row["contour_error_rms"] * 1e3,
+        "field_error_rms": row.get("field_error_rms"),
+        "chatter": max(chatter) if chatter else None,
+        "velocity_error_rms": row.get("velocity_error_rms"),
+        "lag_ms": None if lag is None else lag * 1e3,
+        "cell_time": row.get("cell_time"), "cpu_time": row.get("cpu_time"),
+    }
+
+
+def sweep_block(robot: str, counts: int | None, grid: dict[str, list[Any]], out: Path,
+                scheduler: str, duration: float, periods_key: bool = True) -> list[dict]:
+    """One ``pvfc sweep`` (a Cartesian grid) at one encoder resolution; flattened rows."""
+    from pvfc.sweep import run_sweep
+
+    sets = ["simulation.mode=sampled", f"simulation.duration={duration}",
+            f"sensor.encoder_counts={'null' if counts is None else counts}",
+            "output.plots=false", "output.animation=false"]
+    name = f"{robot}_{counts_label(counts).replace('^', '')}"
+    report = run_sweep(str(REPO / ROBOTS[robot]), grid, base_overrides=sets,
+                       out_dir=out / name, scheduler=scheduler, progress=False)
+    return [_flatten(r, robot, counts) for r in report.rows]
+
+
+def noise_values(counts: int | None, levels: tuple[int, ...]) -> list[float]:
+    """sensor.noise_std values [rad] for noise levels given in counts."""
+    if counts is None:
+        return [0.0]
+    return [lv * 2 * math.pi / counts for lv in levels]
+
+
+def tune(robots: list[str], grid: dict[str, list[dict]], out: Path, scheduler: str,
+         duration: float) -> tuple[dict[str, dict[str, dict]], list[dict]]:
+    """The grid search on the tuning scenario; returns (tuned params per robot, all rows)."""
+    tuned: dict[str, dict[str, dict]] = {}
+    rows: list[dict] = []
+    for robot in robots:
+        values = [estimator_value(k, p) for k, ps in grid.items() for p in ps]
+        g = {"estimator": values, "simulation.control_period": [TUNING["T"]],
+             "sensor.noise_std": noise_values(TUNING["counts"], (TUNING["noise_counts"],)),
+             "sensor.delay": [TUNING["delay"]]}
+        got = sweep_block(robot, TUNING["counts"], g, out / "tuning", scheduler, duration)
+        for r in got:
+            r["J"] = objective(r)
+        rows += got
+        tuned[robot] = {}
+        for kind in grid:
+            cands = [r for r in got if r["estimator"] == kind]
+            best = min(cands, key=lambda r: r["J"])
+            tuned[robot][kind] = {"params": best["params"], "J": best["J"],
+                                  "eligible": math.isfinite(best["J"])}
+    return tuned, rows
+
+
+def _gmean(vals: list[float]) -> float | None:
+    v = [x for x in vals if x is not None and math.isfinite(x) and x > 0]
+    return math.exp(sum(math.log(x) for x in v) / len(v)) if v else None
+
+
+def _median(vals: list[float]) -> float | None:
+    v = sorted(x for x in vals if x is not None and math.isfinite(x))
+    if not v:
+        return None
+    m = len(v) // 2
+    return v[m] if len(v) % 2 else 0.5 * (v[m - 1] + v[m])
+
+
+def is_tuning_cell(r: dict[str, Any]) -> bool:
+    """The tuning scenario's own cell (left out of the aggregates)."""
+    return (abs(r["T_ms"] - TUNING["T"] * 1e3) < 1e-9 and r["counts"] == counts_label(
+        TUNING["counts"]) and r["noise_counts"] == TUNING["noise_counts"]
+        and r["delay"] == TUNING["delay"])
+
+
+def cell_key(r: dict[str, Any]) -> tuple:
+    """The scenario cell of a row (robot, T, counts, noise, delay)."""
+    return (r["robot"], round(r["T_ms"], 6), r["counts"], r["noise_counts"], r["delay"])
+
+
+def summarize(rows: list[dict], kinds: list[str]) -> tuple[list[dict], dict[tuple, str]]:
+    """Per-estimator aggregates over the test cells, and the best estimator of each cell."""
+    test = [r for r in rows if not is_tuning_cell(r)]
+    cells: dict[tuple, list[dict]] = {}
+    for r in test:
+        cells.setdefault(cell_key(r), []).append(r)
+    best: dict[tuple, str] = {}
+    for key, rs in cells.items():
+        ok = [r for r in rs if r["estimator"] != "velocity" and r["status"] == "ok"
+              and r["contour_error_rms"] is not None]
+        if ok:
+            best[key] = min(ok, key=lambda r: r["contour_error_rms"])["estimator"]
+    table = []
+    for kind in kinds:
+        rs = [r for r in test if r["estimator"] == kind]
+        ok = [r for r in rs if r["status"] == "ok"]
+        table.append({
+            "estimator": kind,
+            "params": json.dumps(rs[0]["params"] if rs else {}, sort_keys=True),
+            "contour_mm_gmean": _gmean([r["contour_mm"] for r in ok]),
+            "chatter_gmean": _gmean([r["chatter"] for r in ok]),
+            "velocity_error_gmean": _gmean([r["velocity_error_rms"] for r in ok]),
+            "lag_ms_median": _median([r["lag_ms"] for r in ok]),
+            "best_cells": sum(1 for v in best.values() if v == kind),
+            "diverged_cells": len(rs) - len(ok),
+            "cells": len(rs),
+        })
+    return table, best
+
+
+def kendall_tau_b(a: list[float], b: list[float], rel_tie: float = 0.1) -> float:
+    """Kendall's tau-b of two score lists; pairs within ``rel_tie`` (relative) are ties."""
+    def sgn(x: float, y: float) -> int:
+        if abs(x - y) <= rel_tie * max(abs(x), abs(y)):
+            return 0
+        return 1 if x > y else -1
+
+    conc = disc = ta = tb = 0
+    n = len(a)
+    for i in range(n):
+        for j in range(i + 1, n):
+            sa, sb = sgn(a[i], a[j]), sgn(b[i], b[j])
+            if sa == 0:
+                ta += 1
+            if sb == 0:
+                tb += 1
+            if sa and sb:
+                conc += sa == sb
+                disc += sa != sb
+    pairs = n * (n - 1) // 2
+    den = math.sqrt((pairs - ta) * (pairs - tb))
+    return (conc - disc) / den if den > 0 else float("nan")
+
+
+def nearest_grid(T: float, counts: int, periods: tuple[float, ...] = PERIODS,
+                 counts_list: tuple[int | None, ...] = COUNTS) -> tuple[float, int]:
+    """The grid point nearest in (log T, log counts) among the finite encoders."""
+    pts = [(p, c) for p in periods for c in counts_list if c is not None]
+    return min(pts, key=lambda pc: math.hypot(math.log(pc[0] / T), math.log(pc[1] / counts)))
+
+
+def held_back(robots: list[str], tuned: dict, rows: list[dict], out: Path, scheduler: str,
+              duration: float, periods: tuple[float, ...] = PERIODS,
+              counts_list: tuple[int | None, ...] = COUNTS) -> list[dict]:
+    """Run the held-back scenario and compare its ranking with the nearest grid point's."""
+    T0, c0 = nearest_grid(HELD_BACK["T"], HELD_BACK["counts"], periods, counts_list)
+    results = []
+    for robot in robots:
+        values = [estimator_value(k, v["params"]) for k, v in tuned[robot].items()]
+        g = {"estimator": values, "simulation.control_period": [HELD_BACK["T"]],
+             "sensor.noise_std": [0.0], "sensor.delay": [HELD_BACK["delay"]]}
+        got = sweep_block(robot, HELD_BACK["counts"], g, out / "held_back", scheduler, duration)
+        ref = {r["estimator"]: r for r in rows if r["robot"] == robot
+               and abs(r["T_ms"] - T0 * 1e3) < 1e-9 and r["counts"] == counts_label(c0)
+               and r["noise_counts"] == 0 and r["delay"] == 0}
+        kinds = [k for k in tuned[robot] if k in ref]
+        hb = {r["estimator"]: r for r in got}
+        big = 1e3  # a diverged run ranks last
+        a = [hb[k]["contour_error_rms"] if hb[k]["status"] == "ok" else big for k in kinds]
+        b = [ref[k]["contour_error_rms"] if ref[k]["status"] == "ok" else big for k in kinds]
+        tau = kendall_tau_b(a, b)
+        results.append({
+            "robot": robot, "scenario": f"T = {HELD_BACK['T'] * 1e3:g} ms, "
+            f"{HELD_BACK['counts']} counts", "nearest": f"T = {T0 * 1e3:g} ms, "
+            f"{counts_label(c0)}", "kendall_tau_b": tau, "met": bool(tau >= 0.6),
+            "ranking_held_back": [k for _, k in sorted(zip(a, kinds, strict=True))],
+            "ranking_grid": [k for _, k in sorted(zip(b, kinds, strict=True))],
+            "contour_mm_held_back": {k: x * 1e3 for k, x in zip(kinds, a, strict=True)},
+            "contour_mm_grid": {k: x * 1e3 for k, x in zip(kinds, b, strict=True)},
+        })
+    return results
+
+
+def micro_benchmark(tuned: dict[str, dict], tiny: bool) -> list[dict]:
+    """Median microseconds per ``update`` (serial, n = 2 and 7, T = 1 ms, 4096 counts)."""
+    import numpy as np
+
+    from pvfc import estimators
+
+    rows = []
+    steps = 300 if tiny else 4000
+    for n in (2, 7):
+        T = 1e-3
+        t = np.arange(steps + 1) * T
+        res = 2 * math.pi / 4096
+        q = 0.5 * np.sin(2.0 * np.outer(t, np.linspace(1.0, 1.5, n)))
+        q = np.round(q / res) * res
+        wd = np.zeros(n)
+        meas = estimators.MeasurementModel(np.full(n, res), np.zeros(n))
+        ref_us = None
+        for kind, v in [("difference", {"params": {}}), *tuned.items()]:
+            if kind == "velocity":
+                continue
+            est = estimators.make({"type": kind, **v["params"]}, n, measurement=meas)
+            est.reset(q[0], wd)
+            upd = est.update
+            for k in range(1, 50):  # warm up (coefficients of the period)
+                upd(q[k], wd, T)
+            ns = []
+            pc = time.perf_counter_ns
+            for k in range(1, steps + 1):
+                t0 = pc()
+                upd(q[k], wd, T)
+                ns.append(pc() - t0)
+            med = C.percentiles(ns)["median_us"]
+            if kind == "difference" and ref_us is None:
+                ref_us = med
+                continue
+            rows.append({"estimator": kind, "n": n, "median_us": med,
+                         "ratio_to_difference": med / ref_us if ref_us else None})
+        rows.append({"estimator": "difference", "n": n, "median_us": ref_us,
+                     "ratio_to_difference": 1.0})
+    return rows
+
+
+def pareto_plot(table: list[dict], rows: list[dict], path: Path) -> Path:
+    """Contour error vs torque chatter: one marker per estimator (geometric means over the test
+    cells), the per-cell points faint behind, the Pareto front joined."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.2))
+    markers = "os^vDP*XhH<>"
+    test = [r for r in rows if not is_tuning_cell(r) and r["status"] == "ok"]
+    robots = sorted({r["robot"] for r in test}, key=lambda x: list(ROBOTS).index(x))
+    for ax, robot in zip(axes, robots + [None] * (2 - len(robots)), strict=False):
+        if robot is None:
+            ax.axis("off")
+            continue
+        pts = []
+        for i, t in enumerate(table):
+            kind = t["estimator"]
+            rs = [r for r in test if r["robot"] == robot and r["estimator"] == kind]
+            xs = [r["chatter"] for r in rs if r["chatter"]]
+            ys = [r["contour_mm"] for r in rs if r["contour_mm"]]
+            gx, gy = _gmean(xs), _gmean(ys)
+            color = f"C{i % 10}"
+            ax.scatter(xs, ys, s=8, alpha=0.18, color=color, marker=markers[i % len(markers)])
+            if gx and gy:
+                ax.scatter([gx], [gy], s=90, color=color, marker=markers[i % len(markers)],
+                           edgecolor="black", label=LABELS.get(kind, kind), zorder=3)
+                if kind != "velocity":
+                    pts.append((gx, gy, kind))
+        pts.sort()
+        front, low = [], math.inf
+        for x, y, k in pts:
+            if y < low:
+                front.append((x, y))
+                low = y
+        if len(front) > 1:
+            ax.plot(*zip(*front, strict=True), "k--", lw=1, zorder=2, label="Pareto front")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("torque chatter, worse joint [N m]")
+        ax.set_ylabel("contour error RMS, last half [mm]")
+        ax.set_title(f"{robot}: geometric means over the test cells (faint: each cell)",
+                     fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7.5, loc="best")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def axis_tables(rows: list[dict], kinds: list[str]) -> dict[str, list[dict]]:
+    """Geometric-mean contour error [mm] per estimator along each axis of the grid."""
+    test = [r for r in rows if not is_tuning_cell(r) and r["status"] == "ok"]
+    out: dict[str, list[dict]] = {}
+    for axis, key in (("counts", "counts"), ("T_ms", "T_ms"), ("delay", "delay"),
+                      ("noise_counts", "noise_counts"), ("robot", "robot")):
+        levels = list(dict.fromkeys(r[key] for r in rows))
+        table = []
+        for kind in kinds:
+            row: dict[str, Any] = {"estimator": kind}
+            for lv in levels:
+                row[f"{axis}={lv}"] = _gmean([r["contour_mm"] for r in test
+                                              if r["estimator"] == kind and r[key] == lv])
+            table.append(row)
+        out[axis] = table
+    return out
+
+
+def findings(table: list[dict], axes: dict[str, list[dict]], best: dict[tuple, str],
+             tau: list[dict], micro: list[dict], date: str) -> list[str]:
+    """The findings in words, from the numbers (no hand-written claims)."""
+    pos = [t for t in table if t["estimator"] != "velocity" and t["contour_mm_gmean"]]
+    by_ce = sorted(pos, key=lambda t: t["contour_mm_gmean"])
+    by_ch = sorted(pos, key=lambda t: t["chatter_gmean"] or math.inf)
+    filt = next((t for t in table if t["estimator"] == "filter"), None)
+    lines = [f"Findings of the study run on {date} (numbers from the tables below):"]
+    if by_ce:
+        lines.append(
+            f"- Lowest contour error overall (geometric mean over the test cells): "
+            f"**{LABELS[by_ce[0]['estimator']]}** ({by_ce[0]['contour_mm_gmean']:.3g} mm), then "
+            + ", ".join(f"{LABELS[t['estimator']]} ({t['contour_mm_gmean']:.3g} mm)"
+                        for t in by_ce[1:4]) + ".")
+    if by_ch:
+        lines.append(f"- Least torque chatter: **{LABELS[by_ch[0]['estimator']]}** "
+                     f"({by_ch[0]['chatter_gmean']:.3g} N m).")
+    ncells = len(best)
+    wins = sorted(((sum(v == t["estimator"] for v in best.values()), t["estimator"])
+                   for t in pos), reverse=True)
+    lines.append("- Best contour error per test cell (of " + str(ncells) + "): " + ", ".join(
+        f"{LABELS[k]} {w}" for w, k in wins if w) + ".")
+    if filt is not None and ncells:
+        lost = [k for k, v in best.items() if v != "filter"]
+        rank = [t["estimator"] for t in by_ce].index("filter") + 1 if filt in by_ce else None
+        lines.append(
+            f"- The paper's filter is rank {rank} of {len(by_ce)} on the geometric mean and is "
+            f"*not* the best in {len(lost)} of {ncells} cells" + (
+                ": " + _where_lost(lost, best) if lost else "") + ".")
+    cnt = axes.get("counts", [])
+    if cnt:
+        cols = [c for c in cnt[0] if c != "estimator"]
+        for c in cols:
+            vals = [(r[c], r["estimator"]) for r in cnt if r[c] and r["estimator"] != "velocity"]
+            if vals:
+                v, k = min(vals)
+                lines.append(f"- Encoder {c.split('=')[1]}: best {LABELS[k]} ({v:.3g} mm).")
+    for t in tau:
+        lines.append(f"- Held-back check ({t['robot']}, {t['scenario']} vs the grid's "
+                     f"{t['nearest']}): Kendall tau-b = {t['kendall_tau_b']:.2f} "
+                     f"({'meets' if t['met'] else 'misses'} >= 0.6).")
+    m7 = [m for m in micro if m["n"] == 7 and m["estimator"] != "difference"]
+    if m7:
+        dear = max(m7, key=lambda m: m["median_us"])
+        lines.append(f"- Cost per update (n = 7): from {min(m['median_us'] for m in m7):.2g} "
+                     f"to {dear['median_us']:.2g} us ({LABELS[dear['estimator']]}, "
+                     f"{dear['ratio_to_difference']:.2g}x the backward difference).")
+    return lines
+
+
+def _where_lost(lost: list[tuple], best: dict[tuple, str]) -> str:
+    groups: dict[str, int] = {}
+    for k in lost:
+        groups[best[k]] = groups.get(best[k], 0) + 1
+    return ", ".join(f"{LABELS[w]} wins {n}" for w, n in sorted(groups.items(),
+                                                                 key=lambda x: -x[1]))
+
+
+README_START = "<!-- estimator-study:start -->"
+README_END = "<!-- estimator-study:end -->"
+
+
+def readme_block(payload: dict[str, Any]) -> str:
+    """The README's estimator-study section (between the markers)."""
+    tab = [{k: t[k] for k in COLUMNS} for t in payload["rows"]]
+    lines = [README_START, "", *payload["findings"], "",
+             C.markdown_table(tab, COLUMNS), "",
+             "![Pareto plot: contour error vs torque chatter](docs/img/estimator_pareto.png)",
+             "", f"Protocol, the per-axis tables and the cost per update: "
+             f"[benchmarks/RESULTS.md](benchmarks/RESULTS.md). Regenerate with "
+             f"`python benchmarks/bench_estimator_study.py --json "
+             f"benchmarks/results/estimator_study.json` ({payload['wall_time_s']:.0f} s on "
+             f"this machine, load {payload['machine'].get('load_average_start')}).", "",
+             README_END]
+    return "\n".join(lines)
+
+
+def update_readme(payload: dict[str, Any], path: Path) -> None:
+    """Replace the block between the markers in the README (append it if absent)."""
+    text = path.read_text()
+    block = readme_block(payload)
+    if README_START in text and README_END in text:
+        head, rest = text.split(README_START, 1)
+        tail = rest.split(README_END, 1)[1]
+        text = head + block + tail
+    else:
+        text = text.rstrip("\n") + "\n\n## Velocity estimators compared\n\n" + block + "\n"
+    path.write_text(text)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Run the study; return the JSON payload."""
+
+    def extend(p: Any) -> None:
+        p.add_argument("--png", default=str(C.RESULTS_DIR / "estimator_pareto.png"))
+        p.add_argument("--workers", type=int, default=2, help="Dask workers (default 2)")
+        p.add_argument("--sweeps", default=None, help="keep the sweep folders here")
+        p.add_argument("--no-readme", action="store_true", help="leave README.md alone")
+
+    args = C.parse(__doc__.splitlines()[0], argv, extend)
+    info = C.machine_info()
+    wall0 = time.perf_counter()
+    date = datetime.now(UTC).strftime("%Y-%m-%d")
+    if args.tiny:
+        robots, grid, duration = ["paper"], TINY_GRID, 0.06
+        periods, counts_list, noise_levels, delays = (1e-3,), (4096,), (0,), (0, 1)
+    else:
+        robots, grid, duration = list(ROBOTS), TUNING_GRID, DURATION
+        periods, counts_list, noise_levels, delays = PERIODS, COUNTS, (0, 1), (0, 1)
+    tmp = Path(args.sweeps) if args.sweeps else Path(tempfile.mkdtemp(prefix="pvfc-study-"))
+    from pvfc.sweep import local_cluster
+
+    try:
+        with local_cluster(args.workers) as cluster:
+            addr = cluster.scheduler_address
+            C.log(f"study: tuning on {robots} ({sum(map(len, grid.values()))} variants each)")
+            tuned, tuning_rows = tune(robots, grid, tmp, addr, duration)
+            rows: list[dict] = []
+            for robot in robots:
+                values = [estimator_value(k, v["params"]) for k, v in tuned[robot].items()]
+                for counts in counts_list:
+                    g = {"estimator": values, "simulation.control_period": list(periods),
+                         "sensor.noise_std": noise_values(counts, noise_levels),
+                         "sensor.delay": list(delays)}
+                    C.log(f"study: {robot} {counts_label(counts)}: "
+                          f"{len(values) * len(periods) * len(g['sensor.noise_std']) * len(delays)}"
+                          " runs")
+                    rows += sweep_block(robot, counts, g, tmp / "test", addr, duration)
+            tau = held_back(robots, tuned, rows, tmp, addr, duration, periods, counts_list)
+    finally:
+        if not args.sweeps:
+            shutil.rmtree(tmp, ignore_errors=True)
+    kinds = list(grid)
+    table, best = summarize(rows, kinds)
+    axes = axis_tables(rows, kinds)
+    micro = micro_benchmark(tuned[robots[0]], args.tiny)
+    wall = time.perf_counter() - wall0
+    info["load_average_end"] = C._loadavg()
+    lines = findings(table, axes, best, tau, micro, date)
+    extra: dict[str, Any] = {
+        "date": date, "protocol": {"lambda_m_per_Nm": LAMBDA, "tuning": TUNING,
+                                   "converged_mm": CONVERGED_MM, "duration_s": duration,
+                                   "held_back": HELD_BACK, "tuning_grid": grid},
+        "tuned": tuned, "tuning_rows": tuning_rows, "cells": rows, "axis_tables": axes,
+        "best_per_cell": {" ".join(map(str, k)): v for k, v in best.items()},
+        "held_back": tau, "micro": micro, "findings": lines, "wall_time_s": wall,
+        "runs": len(rows) + len(tuning_rows) + len(robots) * len(kinds),
+        "cpu_count": os.cpu_count(),
+        "targets": [C.target("study wall time", wall, "< 900 s on 2 cores", wall < 900)]
+        + [C.target(f"held-back Kendall tau-b ({t['robot']})", t["kendall_tau_b"], ">= 0.6",
+                    t["met"]) for t in tau],
+    }
+    png = pareto_plot(table, rows, Path(args.png))
+    extra["png"] = str(png)
+    if not args.tiny:
+        img = REPO / "docs" / "img" / "estimator_pareto.png"
+        shutil.copyfile(png, img)
+    for ln in lines:
+        C.log(ln)
+    payload = C.finish(args, "estimator_study", table, COLUMNS, KEYS, extra, info)
+    if not args.tiny and not args.no_readme:
+        update_readme(payload, REPO / "README.md")
+    return payload
+
+
+if __name__ == "__main__":
+    main()
