@@ -65,14 +65,16 @@ COUNTS: tuple[int | None, ...] = (4096, 16384, 65536, None)
 HELD_BACK = {"T": 8e-4, "counts": 12000, "noise_counts": 0, "delay": 0}
 #: the estimator variants searched on the tuning scenario, per estimator type
 TUNING_GRID: dict[str, list[dict[str, Any]]] = {
-    "filter": [{"A": a} for a in (300.0, 1000.0, 3000.0)],
-    "dirty_derivative": [{"A": a} for a in (300.0, 1000.0, 3000.0)],
+    "filter": [{"A": a} for a in (100.0, 300.0, 1000.0, 3000.0)],
+    "dirty_derivative": [{"A": a} for a in (100.0, 300.0, 1000.0, 3000.0)],
     "difference": [{}],
-    "kalman": [{"jerk_psd": q} for q in (1e2, 1e3, 1e4, 1e5, 1e6)],
-    "levant": [{"L": L} for L in (30.0, 100.0, 300.0, 1000.0, 3000.0)],
-    "least_squares": [{"window": w, "order": o} for o in (1, 2) for w in (0.002, 0.005, 0.01)],
-    "high_gain": [{"epsilon": e} for e in (0.001, 0.002, 0.005, 0.01)],
-    "adaptive_window": [{"max_window": w} for w in (0.005, 0.01, 0.02, 0.04)],
+    "kalman": [{"jerk_psd": q} for q in (1e2, 1e3, 1e4, 1e5, 1e6, 1e7)],
+    "levant": [{"L": L} for L in (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0)],
+    "least_squares": [{"window": w, "order": o} for o in (1, 2)
+                      for w in (0.002, 0.005, 0.01, 0.02)],
+    "high_gain": [{"epsilon": e} for e in (0.0005, 0.001, 0.002, 0.005)],
+    "adaptive_window": [{"max_window": w, "fit": f} for f in ("best", "end")
+                        for w in (0.003, 0.005, 0.01, 0.02)],
     "velocity": [{}],
 }
 TINY_GRID: dict[str, list[dict[str, Any]]] = {
@@ -375,7 +377,7 @@ def pareto_plot(table: list[dict], rows: list[dict], path: Path) -> Path:
                     pts.append((gx, gy, kind))
         pts.sort()
         front, low = [], math.inf
-        for x, y, k in pts:
+        for x, y, _ in pts:
             if y < low:
                 front.append((x, y))
                 low = y
@@ -561,6 +563,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "best_per_cell": {" ".join(map(str, k)): v for k, v in best.items()},
         "held_back": tau, "micro": micro, "findings": lines, "wall_time_s": wall,
         "runs": len(rows) + len(tuning_rows) + len(robots) * len(kinds),
+        "cells_cpu_s": sum(r["cpu_time"] or 0.0 for r in rows + tuning_rows),
         "cpu_count": os.cpu_count(),
         "targets": [C.target("study wall time", wall, "< 900 s on 2 cores", wall < 900)]
         + [C.target(f"held-back Kendall tau-b ({t['robot']})", t["kendall_tau_b"], ">= 0.6",

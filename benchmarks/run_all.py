@@ -26,7 +26,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
-NAMES = ("step", "scaling", "simulate", "memory", "estimators")
+NAMES = ("step", "scaling", "simulate", "memory", "estimators", "estimator_study")
 
 
 def run(names: list[str], results: Path, tiny: bool) -> None:
@@ -37,6 +37,8 @@ def run(names: list[str], results: Path, tiny: bool) -> None:
                str(results / f"{name}.json")]
         if name == "estimators":
             cmd += ["--png", str(results / "estimators.png")]
+        if name == "estimator_study":
+            cmd += ["--png", str(results / "estimator_pareto.png")]
         if tiny:
             cmd.append("--tiny")
         C.log("run_all:", " ".join(cmd[1:]))
@@ -409,6 +411,80 @@ near the linear range: there it wins on both counts. @FINE@
 The measured-velocity row is the ideal reference."""
 
 
+def estimator_study_section(d: dict[str, Any]) -> list[str]:
+    """The issue-13 study: protocol, tuned parameters, tables, Pareto plot, findings."""
+    pr = d["protocol"]
+    tun = pr["tuning"]
+    hb = pr["held_back"]
+    out = [
+        "## Velocity estimators compared (`bench_estimator_study.py`)", "",
+        f"Run on {d['date']}: {d['runs']} closed-loop runs through `pvfc sweep` (Dask, one "
+        f"local cluster of 2 workers) in **{d['wall_time_s']:.0f} s** wall time "
+        f"({d.get('cells_cpu_s', float('nan')):.0f} s of CPU time in the cells; load average "
+        f"{d['machine'].get('load_average_start')} at the start, "
+        f"{d['machine'].get('load_average_end')} at the end, on a 2-core machine shared "
+        "with six other developers: the wall time is inflated by the load, the CPU time is "
+        "what the study costs).", "",
+        "### Protocol", "",
+        f"- **Tuning scenario**: each robot's own scenario (paper arm `fields/paper_circle.yaml`"
+        f", Panda `fields/panda_circle3d.yaml`) in sampled mode at T = {tun['T'] * 1e3:g} ms, "
+        f"a {tun['counts']}-count encoder, Gaussian noise sigma = {tun['noise_counts']} count, "
+        f"delay {tun['delay']}; {pr['duration_s']:g} s runs; metrics over the last half.",
+        f"- **Objective**: J = contour error RMS [m] + lambda x torque chatter [N m] with "
+        f"**lambda = {pr['lambda_m_per_Nm']:g} m/(N m)** (1 N m of chatter, the worse "
+        "joint's std of the sample-to-sample torque change, costs as much as 0.1 mm of "
+        f"contour error); runs that diverge or end above {pr['converged_mm']:g} mm are not "
+        "eligible.",
+        "- **Grid per estimator** (the same size order for all): "
+        + "; ".join(f"{k}: " + ", ".join(json.dumps(v, sort_keys=True) for v in vs)
+                    for k, vs in pr["tuning_grid"].items()) + ".",
+        "- **Test**: the tuned parameters unchanged on T in {1, 0.5, 0.25} ms x encoder "
+        "{2^12, 2^14, 2^16, ideal} x noise {0, 1 count} (ideal: 0) x delay {0, 1 sample}, "
+        "both robots (the full product, 84 cells x 9 estimators); the tuning cell is left out "
+        "of the aggregates. Aggregates are geometric means over the test cells.",
+        f"- **Held-back check**: T = {hb['T'] * 1e3:g} ms, {hb['counts']} counts (outside "
+        "the grid) vs the nearest grid point in (log T, log counts); Kendall tau-b of the "
+        "contour-error rankings, ties within 10 %.", "",
+        "### Tuned parameters", "",
+        "| estimator | " + " | ".join(d["tuned"]) + " |",
+        "| --- | " + " | ".join("---" for _ in d["tuned"]) + " |",
+    ]
+    kinds = list(next(iter(d["tuned"].values())))
+    for k in kinds:
+        cells = []
+        for robot in d["tuned"]:
+            t = d["tuned"][robot][k]
+            j = t["J"]
+            cells.append(f"{json.dumps(t['params'], sort_keys=True)} (J = "
+                         f"{'-' if not math.isfinite(j) else f'{1e3 * j:.3g} mm'})")
+        out.append(f"| {k} | " + " | ".join(cells) + " |")
+    out += ["", "### Results over the test cells", "",
+            C.markdown_table(d["rows"], d["columns"]), "",
+            "`contour_mm_gmean` [mm], `chatter_gmean` [N m], `velocity_error_gmean` [rad/s]: "
+            "geometric means over the cells that ran to the end; `lag_ms_median` [ms]: median "
+            "lag of the estimate behind the true velocity; `best_cells`: cells where it had the "
+            "lowest contour error among the position-only estimators.", "",
+            "![Pareto plot: contour error vs torque chatter](results/estimator_pareto.png)", ""]
+    for axis, table in d.get("axis_tables", {}).items():
+        if table:
+            out += [f"Contour error RMS [mm] by {axis} (geometric mean):", "",
+                    C.markdown_table(table, list(table[0])), ""]
+    out += ["### Held-back check", ""]
+    for t in d.get("held_back", []):
+        out.append(f"- {t['robot']}: {t['scenario']} vs grid {t['nearest']}: Kendall tau-b = "
+                   f"**{t['kendall_tau_b']:.2f}** ({'met' if t['met'] else 'not met'}); "
+                   f"held-back ranking {', '.join(t['ranking_held_back'])}; grid ranking "
+                   f"{', '.join(t['ranking_grid'])}.")
+    out += ["", "### Cost per update (serial micro-benchmark)", "",
+            C.markdown_table(d.get("micro", []), ["estimator", "n", "median_us",
+                                                  "ratio_to_difference"]), "",
+            "Median of single `update` calls on a recorded 4096-count motion at T = 1 ms "
+            "(public array API, tuned parameters of the paper arm); the ratio is to the "
+            "backward difference measured in the same run.", "",
+            "### Findings", "", *d.get("findings", []), ""]
+    return out
+
+
 def sweep_section(d: dict[str, Any]) -> list[str]:
     """The sweep benchmark (another module's), if it saved its JSON."""
     cols = d.get("columns") or (list(d["rows"][0]) if d.get("rows") else [])
@@ -449,7 +525,7 @@ def write_report(results: Path, out: Path) -> Path:
     lines += targets_section(data) + machine_section(data)
     sections = {"step": step_section, "scaling": scaling_section,
                 "simulate": simulate_section, "memory": memory_section,
-                "estimators": estimators_section}
+                "estimators": estimators_section, "estimator_study": estimator_study_section}
     for name, fn in sections.items():
         if name in data:
             lines += fn(data[name])

@@ -2,8 +2,8 @@
 
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc estimators``,
-``pvfc tune`` and ``pvfc sweep`` are the other subcommands. Exit codes: 0 success, 1 a run that diverged (its
-outputs are still written), 2 bad input (one line on stderr, nothing written).
+``pvfc tune`` and ``pvfc sweep`` are the other subcommands. Exit codes: 0 success, 1 a run that
+diverged (its outputs are still written), 2 bad input (one line on stderr, nothing written).
 """
 
 from __future__ import annotations
@@ -218,7 +218,8 @@ def cmd_sweep(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
-            "fields": cmd_fields, "estimators": cmd_estimators, "tune": cmd_tune, "sweep": cmd_sweep}
+            "fields": cmd_fields, "estimators": cmd_estimators, "tune": cmd_tune,
+            "sweep": cmd_sweep}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

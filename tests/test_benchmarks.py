@@ -7,6 +7,7 @@ No timing is asserted (the fast paths themselves are checked in test_fast_paths.
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -79,3 +80,40 @@ def test_run_all_regenerates_results(tmp_path):
     text = out.read_text()
     for part in ("## Targets", "## Machine", "## Scaling", "not representative"):
         assert part in text, part
+
+
+def test_estimator_study_tiny_runs_its_protocol(tmp_path):
+    """bench_estimator_study.py --tiny: tuning, test grid, held-back tau, Pareto plot, micro."""
+    out = tmp_path / "study.json"
+    proc = run_script("estimator_study", "--json", str(out), "--png", str(tmp_path / "p.png"),
+                      "--workers", "2")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    data = json.loads(out.read_text())
+    assert data["benchmark"] == "estimator_study" and data["tiny"] is True
+    kinds = {r["estimator"] for r in data["rows"]}
+    assert {"filter", "kalman", "levant", "least_squares", "high_gain",
+            "adaptive_window"} <= kinds
+    # the tuning picked, per estimator, the variant of lowest J on the tuning scenario
+    lev = [r for r in data["tuning_rows"] if r["estimator"] == "levant"]
+    best = min(lev, key=lambda r: r["J"])
+    assert data["tuned"]["paper"]["levant"]["params"] == best["params"]
+    for cell in data["cells"]:
+        for key in ("contour_mm", "chatter", "velocity_error_rms", "lag_ms", "field_error_rms"):
+            assert key in cell
+    tau = data["held_back"][0]["kendall_tau_b"]
+    assert -1.0 <= tau <= 1.0
+    assert {m["n"] for m in data["micro"]} == {2, 7}
+    assert (tmp_path / "p.png").stat().st_size > 10_000
+    assert data["findings"][0].startswith("Findings of the study run on ")
+
+
+def test_kendall_tau_b_with_relative_ties():
+    sys.path.insert(0, str(BENCH))
+    import bench_estimator_study as S
+
+    assert S.kendall_tau_b([1, 2, 3, 4], [10, 20, 30, 40]) == 1.0
+    assert S.kendall_tau_b([1, 2, 3, 4], [40, 30, 20, 10]) == -1.0
+    # 1.0 and 1.05 are within 10 %: a tie in the first list, so the pair counts for neither
+    tau = S.kendall_tau_b([1.0, 1.05, 3.0], [1.0, 2.0, 3.0])
+    assert tau == pytest.approx(2 / math.sqrt(2 * 3))
+    assert S.nearest_grid(8e-4, 12000) == (1e-3, 16384)

@@ -31,7 +31,7 @@ def test_continuous_mode_refuses_an_estimator_without_continuous_form(command, t
     assert code == 2
     assert err.count("\n") == 1, err
     assert "estimator.type 'difference'" in err and "simulation.mode" in err
-    assert "valid in continuous mode: filter, velocity, dirty_derivative" in err
+    assert "valid in continuous mode: filter, velocity, dirty_derivative, high_gain" in err
     assert not out.exists()
 
 
@@ -39,7 +39,8 @@ def test_continuous_capability_is_declared_by_the_estimators_that_implement_it()
     for name, cls in estimators.ESTIMATORS.items():
         est = estimators.make({"type": name}, 2)
         has = supports(cls, CONTINUOUS)
-        assert has == (name != "difference"), name
+        discrete_only = ("difference", "kalman", "levant", "least_squares", "adaptive_window")
+        assert has == (name not in discrete_only), name
         if has:  # the declared form really exists: xi at t = 0 from the initial state
             q, wd = np.array([0.5, 1.2]), np.array([0.3, -0.2])
             s = est.initial_state(q, wd)

@@ -54,7 +54,7 @@ BAD_SCENARIOS = {
     "bad field parameter": (GOOD.replace("{type: paper_circle}",
                                          "{type: paper_circle, radius: -1}"),
                             "radius"),
-    "unknown estimator": (GOOD + "estimator: {type: kalman}\n", "estimator.type"),
+    "unknown estimator": (GOOD + "estimator: {type: kalmann}\n", "estimator.type"),
 }
 
 

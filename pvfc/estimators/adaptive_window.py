@@ -1,26 +1,32 @@
-"""Adaptive windowing velocity estimator (first-order end-fit FOAW).
+"""Adaptive windowing velocity estimator (first-order adaptive window, FOAW).
 
 Source: F. Janabi-Sharifi, V. Hayward, C.-S. J. Chen, "Discrete-time adaptive windowing for
-velocity estimation", IEEE Trans. Control Systems Technology 8(6), 2000 (the end-fit
-first-order adaptive window).
+velocity estimation", IEEE Trans. Control Systems Technology 8(6), 2000 (the end-fit and the
+best-fit first-order adaptive windows).
 
-At each sample the window grows, m = 1, 2, ..., while the straight line through the newest
-reading q_k and the reading m samples back, q_{k-m}, stays within the uncertainty band d of
-every reading between them::
+At each sample the window grows, m = 1, 2, ..., while a straight line over the last m + 1
+readings stays within the uncertainty band d of every reading in the window, and stops at the
+first m that fails (or at the largest window M); vartheta_k = the slope b_m of the last window
+that passed. Slow motion gets a long window (quantization averaged out), fast or accelerating
+motion a short one (little lag): no fixed window trades them off. The line is
 
-    | q_{k-j} - (q_k - b_m j T) | <= d   for all 0 < j < m,    b_m = (q_k - q_{k-m}) / (m T)
+* ``fit: end`` (end-fit FOAW): the line through the newest reading q_k and q_{k-m},
+  b_m = (q_k - q_{k-m}) / (m T), tested on the readings between them::
 
-and stops at the first m that fails (or at the largest window M); vartheta_k = b_m of the last
-window that passed. Slow motion gets a long window (quantization averaged out), fast or
-accelerating motion a short one (little lag): no fixed window trades them off.
+      | q_{k-j} - (q_k - b_m j T) | <= d   for all 0 < j < m
+
+* ``fit: best`` (best-fit FOAW, the default): the least-squares line through the m + 1
+  readings, intercept a_m and slope b_m, tested on all of them,
+  | q_{k-j} - (a_m - b_m j T) | <= d for 0 <= j <= m (less noisy: the slope averages the
+  whole window).
 
 Parameters: ``max_window`` (M T) [s] and ``band`` d [rad] (default: Delta/2 + 2 sigma from
 the sensor, the half count of quantization plus the noise; at least 1e-9 rad for an ideal
 sensor). Start: history filled with q_0 (vartheta_0 = 0). On a continuous joint each reading is
 unwrapped next to the previous one. Positions only; discrete only.
 
-Update: the band test of all (m, j) pairs at once on preallocated (M, M, n) buffers (O(M^2 n)
-per sample, no allocation).
+Update: the band test of all (m, j) pairs at once on preallocated (M, M + 1, n) buffers
+(O(M^2 n) per sample, no allocation).
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ class AdaptiveWindow(Estimator):
         n: number of joints.
         max_window: the longest window M T [s].
         band: uncertainty band d of a reading, scalar or (n,) [rad]; ``None``: from the sensor.
+        fit: ``"best"`` (least-squares line) or ``"end"`` (line through the end points).
         measurement: the sensor model for the ``None`` default of ``band``.
     """
 
@@ -55,11 +62,16 @@ class AdaptiveWindow(Estimator):
         "max_window": Param("s", 0.02, "longest window M T"),
         "band": Param("rad", None, "uncertainty band d of a reading (null: Delta/2 + 2 sigma "
                       "from the sensor)", nullable=True),
+        "fit": Param("", "best", "the window's line: least-squares ('best') or through its "
+                     "end points ('end')", kind="choice", choices=("best", "end")),
     }
 
     def __init__(self, n: int, max_window: float = 0.02, band: float | list[float] | None = None,
-                 measurement: MeasurementModel | None = None) -> None:
+                 fit: str = "best", measurement: MeasurementModel | None = None) -> None:
         super().__init__(n)
+        if fit not in ("best", "end"):
+            raise ConfigError(f"estimator.params.fit: must be 'best' or 'end'; got {fit!r}")
+        self.fit = fit
         if not (isinstance(max_window, (int, float)) and max_window > 0):
             raise ConfigError(f"estimator.params.max_window: must be > 0 [s]; got {max_window!r}")
         self.max_window = float(max_window)
@@ -98,6 +110,24 @@ class AdaptiveWindow(Estimator):
         self._slope = np.empty(n)
         self._inv_mT = 1.0 / (np.arange(1, M + 1, dtype=float) * T)
         self._scale = np.empty(n)
+        if self.fit == "best":
+            # least-squares line over samples j = 0..m (times -j T) for every window m
+            Wa = np.zeros((M, M + 1))
+            Wb = np.zeros((M, M + 1))
+            for mm in range(1, M + 1):
+                V = np.vander(-np.arange(mm + 1, dtype=float) * T, 2, increasing=True)
+                P = np.linalg.pinv(V)
+                Wa[mm - 1, : mm + 1] = P[0]
+                Wb[mm - 1, : mm + 1] = P[1]
+            self._Wa, self._Wb = Wa, Wb
+            jj = np.arange(M + 1, dtype=float)[None, :]
+            self._jT = (jj * T)[:, :, None]  # (1, M + 1, 1)
+            self._mask_b = np.broadcast_to((jj <= m)[:, :, None], (M, M + 1, n)).copy()
+            self._band_b = np.broadcast_to(self.band, (M, M + 1, n)).copy()
+            self._A = np.empty((M, n))
+            self._Bs = np.empty((M, n))
+            self._Db = np.empty((M, M + 1, n))
+            self._Bb = np.empty((M, M + 1, n), dtype=bool)
 
     def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:
         self._qu[:] = q0
@@ -121,6 +151,9 @@ class AdaptiveWindow(Estimator):
         self._buf[p] = self._qu
         self._buf[p + W] = self._qu
         h = self._buf[p:p + W]  # newest first: h[j] = q_{k-j}
+        if self.fit == "best":
+            self._best_fit(h)
+            return
         g, D, B, fail = self._g, self._D, self._B, self._fail
         np.subtract(h[1:], h[0], out=g)  # g[j-1] = q_{k-j} - q_k
         # deviation of q_{k-j} from the line through q_k and q_{k-m}: g_j - (j/m) g_m
@@ -141,6 +174,27 @@ class AdaptiveWindow(Estimator):
         np.take(g.reshape(-1), self._idx, out=self._slope)
         np.multiply(self._slope, self._scale, out=self._theta)
         np.negative(self._theta, out=self._theta)
+
+    def _best_fit(self, h: np.ndarray) -> None:
+        """Best-fit FOAW: least-squares lines of every window, the band test on all samples."""
+        A, Bs, D, B, fail, n = self._A, self._Bs, self._Db, self._Bb, self._fail, self.n
+        np.matmul(self._Wa, h, out=A)  # intercepts a_m (M, n)
+        np.matmul(self._Wb, h, out=Bs)  # slopes b_m (M, n) [rad/s]
+        # deviation of q_{k-j} from the line a_m + b_m (-j T): h_j - a_m + b_m j T
+        np.multiply(Bs[:, None, :], self._jT, out=D)
+        D += h[None, :, :]
+        D -= A[:, None, :]
+        np.abs(D, out=D)
+        np.greater(D, self._band_b, out=B)
+        np.logical_and(B, self._mask_b, out=B)
+        np.logical_or.reduce(B, axis=1, out=fail)
+        np.logical_or.accumulate(fail, axis=0, out=fail)
+        np.logical_not(fail, out=fail)
+        np.sum(fail, axis=0, out=self._count)
+        np.subtract(self._count, 1, out=self._idx)
+        self._idx *= n
+        self._idx += self._cols
+        np.take(Bs.reshape(-1), self._idx, out=self._theta)
 
     def window_samples(self) -> np.ndarray:
         """The window m chosen at the last sample, per joint (n,)."""
