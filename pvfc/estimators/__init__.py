@@ -11,7 +11,8 @@
   (:mod:`.adaptive_window`): the established baselines (issue 13).
 
 :data:`PARAMS` holds every type's parameters (``estimator.params`` in a scenario) with units
-and defaults; :func:`check_params` validates them, :func:`describe` lists them
+and defaults (for the new estimators: the parameters the estimator study tuned for the paper's
+arm, ``benchmarks/bench_estimator_study.py``; retune for another arm or sensor); :func:`check_params` validates them, :func:`describe` lists them
 (``pvfc estimators``).
 """
 

@@ -59,14 +59,14 @@ class AdaptiveWindow(Estimator):
     description: ClassVar[str] = ("adaptive windowing, end-fit FOAW (Janabi-Sharifi, Hayward "
                                   "& Chen 2000)")
     PARAMS: ClassVar[dict[str, Param]] = {
-        "max_window": Param("s", 0.02, "longest window M T"),
+        "max_window": Param("s", 0.003, "longest window M T"),
         "band": Param("rad", None, "uncertainty band d of a reading (null: Delta/2 + 2 sigma "
                       "from the sensor)", nullable=True),
         "fit": Param("", "best", "the window's line: least-squares ('best') or through its "
                      "end points ('end')", kind="choice", choices=("best", "end")),
     }
 
-    def __init__(self, n: int, max_window: float = 0.02, band: float | list[float] | None = None,
+    def __init__(self, n: int, max_window: float = 0.003, band: float | list[float] | None = None,
                  fit: str = "best", measurement: MeasurementModel | None = None) -> None:
         super().__init__(n)
         if fit not in ("best", "end"):

@@ -100,14 +100,14 @@ class KalmanEstimator(Estimator):
     description: ClassVar[str] = ("Kalman filter, white-jerk model, quantization as noise "
                                   "Delta^2/12 (Belanger 1992)")
     PARAMS: ClassVar[dict[str, Param]] = {
-        "jerk_psd": Param("rad^2/s^5", 1.0e4, "power spectral density q of the white jerk"),
+        "jerk_psd": Param("rad^2/s^5", 1.0e6, "power spectral density q of the white jerk"),
         "measurement_std": Param("rad", None, "measurement noise std (null: "
                                  "sqrt(Delta^2/12 + sigma^2) from the sensor)", nullable=True),
         "steady_state": Param("", True, "constant steady-state gain (DARE) instead of the "
                               "time-varying filter", kind="bool"),
     }
 
-    def __init__(self, n: int, jerk_psd: float | list[float] = 1.0e4,
+    def __init__(self, n: int, jerk_psd: float | list[float] = 1.0e6,
                  measurement_std: float | list[float] | None = None, steady_state: bool = True,
                  measurement: MeasurementModel | None = None) -> None:
         super().__init__(n)

@@ -66,11 +66,11 @@ class LeastSquaresEndpoint(Estimator):
     description: ClassVar[str] = ("least-squares polynomial end-point derivative over the last "
                                   "samples (Savitzky-Golay)")
     PARAMS: ClassVar[dict[str, Param]] = {
-        "window": Param("s", 0.004, "window length (N - 1) T"),
-        "order": Param("", 1, "polynomial degree", kind="int", choices=(1, 2)),
+        "window": Param("s", 0.01, "window length (N - 1) T"),
+        "order": Param("", 2, "polynomial degree", kind="int", choices=(1, 2)),
     }
 
-    def __init__(self, n: int, window: float = 0.004, order: int = 1) -> None:
+    def __init__(self, n: int, window: float = 0.01, order: int = 2) -> None:
         super().__init__(n)
         if order not in (1, 2):
             raise ConfigError(f"estimator.params.order: must be 1 or 2; got {order!r}")

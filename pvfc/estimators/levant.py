@@ -76,12 +76,12 @@ class LevantDifferentiator(Estimator):
     description: ClassVar[str] = ("Levant's robust exact differentiator (super-twisting), "
                                   "implicit discretization")
     PARAMS: ClassVar[dict[str, Param]] = {
-        "L": Param("rad/s^2", 200.0, "bound of |qddot| (Lipschitz constant of the velocity)"),
+        "L": Param("rad/s^2", 300.0, "bound of |qddot| (Lipschitz constant of the velocity)"),
         "lambda0": Param("", 1.1, "gain of the sign term (> 1)"),
         "lambda1": Param("", 1.5, "gain of the square-root term"),
     }
 
-    def __init__(self, n: int, L: float | list[float] = 200.0, lambda0: float = 1.1,
+    def __init__(self, n: int, L: float | list[float] = 300.0, lambda0: float = 1.1,
                  lambda1: float = 1.5) -> None:
         super().__init__(n)
         self.L = joint_vector(L, self.n, "estimator.params.L")
