@@ -33,8 +33,10 @@ is limited to lambda_0 L (the robustness: L is the filter's only tuning paramete
 
 Convergence (from z0 = f(0), z1 = 0): while sigma < 0, z1 - f' grows at least at
 (lambda_0 - 1) L, so the first reaching phase lasts at most t_1 = |f'(0)| / ((lambda_0 - 1) L);
-the super-twisting spiral after it contracts geometrically. The tests check the band after
-:func:`convergence_time` = 2 t_1 + 20 T (see tests/test_estimators_new.py).
+the super-twisting spiral after it contracts geometrically. :func:`convergence_time` =
+2 t_1 + 20 T is the time the tests use (tests/test_estimators_new.py): the proven bound of the
+first phase doubled for the spiral's remaining turns, an engineering estimate (checked on the
+tested signals, not a proof for every signal).
 
 Start: z0 = q_0, z1 = vartheta_0 = 0. On a continuous joint f_k - z0_{k-1} is taken on the
 circle. Positions only. Discrete only (the continuous form's discontinuous right side would
