@@ -453,6 +453,24 @@ def findings(table: list[dict], axes: dict[str, list[dict]], best: dict[tuple, s
             if vals:
                 v, k = min(vals)
                 lines.append(f"- Encoder {c.split('=')[1]}: best {LABELS[k]} ({v:.3g} mm).")
+    for axis, name in (("robot", "Robot"), ("T_ms", "T [ms] =")):
+        tab = axes.get(axis, [])
+        if tab:
+            for c in [c for c in tab[0] if c != "estimator"]:
+                vals = [(r[c], r["estimator"]) for r in tab
+                        if r[c] and r["estimator"] != "velocity"]
+                if vals:
+                    v, k = min(vals)
+                    fv = next((r[c] for r in tab if r["estimator"] == "filter"), None)
+                    lines.append(f"- {name} {c.split('=')[1]}: best {LABELS[k]} ({v:.3g} mm)"
+                                 + (f"; paper filter {fv:.3g} mm." if fv else "."))
+    dl = axes.get("delay", [])
+    if dl and "delay=0" in dl[0] and "delay=1" in dl[0]:
+        ratios = sorted((r["delay=1"] / r["delay=0"], r["estimator"]) for r in dl
+                        if r.get("delay=0") and r.get("delay=1") and r["estimator"] != "velocity")
+        if ratios:
+            lines.append("- One sample of delay multiplies the contour error by "
+                         + ", ".join(f"{x:.2g}x ({LABELS[k]})" for x, k in ratios) + ".")
     for t in tau:
         lines.append(f"- Held-back check ({t['robot']}, {t['scenario']} vs the grid's "
                      f"{t['nearest']}): Kendall tau-b = {t['kendall_tau_b']:.2f} "
@@ -514,8 +532,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         p.add_argument("--workers", type=int, default=2, help="Dask workers (default 2)")
         p.add_argument("--sweeps", default=None, help="keep the sweep folders here")
         p.add_argument("--no-readme", action="store_true", help="leave README.md alone")
+        p.add_argument("--from-json", default=None, metavar="FILE",
+                       help="recompute tables, findings, plot and README from a saved study "
+                       "(no runs)")
 
     args = C.parse(__doc__.splitlines()[0], argv, extend)
+    if args.from_json:
+        return refresh(args)
     info = C.machine_info()
     wall0 = time.perf_counter()
     date = datetime.now(UTC).strftime("%Y-%m-%d")
@@ -577,6 +600,30 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for ln in lines:
         C.log(ln)
     payload = C.finish(args, "estimator_study", table, COLUMNS, KEYS, extra, info)
+    if not args.tiny and not args.no_readme:
+        update_readme(payload, REPO / "README.md")
+    return payload
+
+
+def refresh(args: Any) -> dict[str, Any]:
+    """Recompute the tables, findings, plot and README block from a saved study JSON."""
+    old = json.loads(Path(args.from_json).read_text())
+    rows, kinds = old["cells"], list(old["protocol"]["tuning_grid"])
+    table, best = summarize(rows, kinds)
+    axes = axis_tables(rows, kinds)
+    lines = findings(table, axes, best, old["held_back"], old["micro"], old["date"])
+    extra = {k: v for k, v in old.items()
+             if k not in ("benchmark", "tiny", "machine", "keys", "columns", "rows")}
+    extra.update(axis_tables=axes, findings=lines,
+                 best_per_cell={" ".join(map(str, k)): v for k, v in best.items()})
+    png = pareto_plot(table, rows, Path(args.png))
+    if not old.get("tiny"):
+        shutil.copyfile(png, REPO / "docs" / "img" / "estimator_pareto.png")
+    args.tiny = bool(old.get("tiny"))
+    payload = C.finish(args, "estimator_study", table, COLUMNS, KEYS, extra, old["machine"])
+    payload["machine"] = old["machine"]  # the loads of the run, not of this refresh
+    if args.json:
+        Path(args.json).write_text(json.dumps(payload, indent=1, default=C._json_default) + "\n")
     if not args.tiny and not args.no_readme:
         update_readme(payload, REPO / "README.md")
     return payload
