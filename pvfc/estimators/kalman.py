@@ -138,8 +138,12 @@ class KalmanEstimator(Estimator):
         self._F, _ = white_jerk_model(T, 1.0)
         self._Q = np.stack([white_jerk_model(T, float(qj))[1] for qj in self.jerk_psd])
         if self.steady_state:
+            gains: dict[tuple[float, float], np.ndarray] = {}  # one Riccati solve per (q, R)
             for j in range(self.n):
-                self._K[j] = steady_state(T, float(self.jerk_psd[j]), float(self.R[j]))[0]
+                key = (float(self.jerk_psd[j]), float(self.R[j]))
+                if key not in gains:
+                    gains[key] = steady_state(T, *key)[0]
+                self._K[j] = gains[key]
         self._T, self._T2 = T, 0.5 * T * T
 
     def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:
@@ -195,8 +199,13 @@ class KalmanEstimator(Estimator):
 
     def steady_state_covariance(self, T: float) -> np.ndarray:
         """The steady-state a-posteriori error covariance per joint at period T, (n, 3, 3)."""
-        return np.stack([steady_state(T, float(self.jerk_psd[j]), float(self.R[j]))[2]
-                         for j in range(self.n)])
+        cache: dict[tuple[float, float], np.ndarray] = {}
+        for j in range(self.n):
+            key = (float(self.jerk_psd[j]), float(self.R[j]))
+            if key not in cache:
+                cache[key] = steady_state(T, *key)[2]
+        return np.stack([cache[(float(q), float(r))] for q, r in zip(self.jerk_psd, self.R,
+                                                                     strict=True)])
 
 
 __all__ = ["KalmanEstimator", "steady_state", "white_jerk_model"]
