@@ -88,9 +88,9 @@ LABELS = {
     "levant": "Levant RED", "least_squares": "least squares", "high_gain": "high-gain observer",
     "adaptive_window": "adaptive window", "velocity": "measured velocity (ideal)",
 }
-COLUMNS = ("estimator", "params", "contour_mm_gmean", "chatter_gmean", "velocity_error_gmean",
-           "lag_ms_median", "best_cells", "diverged_cells")
-KEYS = ("estimator",)
+COLUMNS = ("robot", "estimator", "params", "contour_mm_gmean", "chatter_gmean",
+           "velocity_error_gmean", "lag_ms_median", "best_cells", "diverged_cells")
+KEYS = ("robot", "estimator")
 
 
 def counts_label(counts: int | None) -> str:
@@ -211,7 +211,7 @@ def cell_key(r: dict[str, Any]) -> tuple:
 
 
 def summarize(rows: list[dict], kinds: list[str]) -> tuple[list[dict], dict[tuple, str]]:
-    """Per-estimator aggregates over the test cells, and the best estimator of each cell."""
+    """Per-(robot, estimator) aggregates over the test cells, and each cell's best estimator."""
     test = [r for r in rows if not is_tuning_cell(r)]
     cells: dict[tuple, list[dict]] = {}
     for r in test:
@@ -223,20 +223,23 @@ def summarize(rows: list[dict], kinds: list[str]) -> tuple[list[dict], dict[tupl
         if ok:
             best[key] = min(ok, key=lambda r: r["contour_error_rms"])["estimator"]
     table = []
-    for kind in kinds:
-        rs = [r for r in test if r["estimator"] == kind]
-        ok = [r for r in rs if r["status"] == "ok"]
-        table.append({
-            "estimator": kind,
-            "params": json.dumps(rs[0]["params"] if rs else {}, sort_keys=True),
-            "contour_mm_gmean": _gmean([r["contour_mm"] for r in ok]),
-            "chatter_gmean": _gmean([r["chatter"] for r in ok]),
-            "velocity_error_gmean": _gmean([r["velocity_error_rms"] for r in ok]),
-            "lag_ms_median": _median([r["lag_ms"] for r in ok]),
-            "best_cells": sum(1 for v in best.values() if v == kind),
-            "diverged_cells": len(rs) - len(ok),
-            "cells": len(rs),
-        })
+    robots = list(dict.fromkeys(r["robot"] for r in rows))
+    for robot in robots:
+        for kind in kinds:
+            rs = [r for r in test if r["estimator"] == kind and r["robot"] == robot]
+            ok = [r for r in rs if r["status"] == "ok"]
+            table.append({
+                "robot": robot, "dof": 2 if robot == "paper" else 7,
+                "estimator": kind,
+                "params": json.dumps(rs[0]["params"] if rs else {}, sort_keys=True),
+                "contour_mm_gmean": _gmean([r["contour_mm"] for r in ok]),
+                "chatter_gmean": _gmean([r["chatter"] for r in ok]),
+                "velocity_error_gmean": _gmean([r["velocity_error_rms"] for r in ok]),
+                "lag_ms_median": _median([r["lag_ms"] for r in ok]),
+                "best_cells": sum(1 for k, v in best.items() if v == kind and k[0] == robot),
+                "diverged_cells": len(rs) - len(ok),
+                "cells": len(rs),
+            })
     return table, best
 
 
@@ -320,9 +323,8 @@ def micro_benchmark(tuned: dict[str, dict], tiny: bool) -> list[dict]:
         wd = np.zeros(n)
         meas = estimators.MeasurementModel(np.full(n, res), np.zeros(n))
         ref_us = None
-        for kind, v in [("difference", {"params": {}}), *tuned.items()]:
-            if kind == "velocity":
-                continue
+        others = [(k, v) for k, v in tuned.items() if k not in ("velocity", "difference")]
+        for kind, v in [("difference", {"params": {}}), *others]:
             est = estimators.make({"type": kind, **v["params"]}, n, measurement=meas)
             est.reset(q[0], wd)
             upd = est.update
@@ -362,7 +364,7 @@ def pareto_plot(table: list[dict], rows: list[dict], path: Path) -> Path:
             ax.axis("off")
             continue
         pts = []
-        for i, t in enumerate(table):
+        for i, t in enumerate(t for t in table if t["robot"] == robot):
             kind = t["estimator"]
             rs = [r for r in test if r["robot"] == robot and r["estimator"] == kind]
             xs = [r["chatter"] for r in rs if r["chatter"]]
@@ -419,41 +421,37 @@ def axis_tables(rows: list[dict], kinds: list[str]) -> dict[str, list[dict]]:
 def findings(table: list[dict], axes: dict[str, list[dict]], best: dict[tuple, str],
              tau: list[dict], micro: list[dict], date: str) -> list[str]:
     """The findings in words, from the numbers (no hand-written claims)."""
-    pos = [t for t in table if t["estimator"] != "velocity" and t["contour_mm_gmean"]]
-    by_ce = sorted(pos, key=lambda t: t["contour_mm_gmean"])
-    by_ch = sorted(pos, key=lambda t: t["chatter_gmean"] or math.inf)
-    filt = next((t for t in table if t["estimator"] == "filter"), None)
     lines = [f"Findings of the study run on {date} (numbers from the tables below):"]
-    if by_ce:
-        lines.append(
-            f"- Lowest contour error overall (geometric mean over the test cells): "
-            f"**{LABELS[by_ce[0]['estimator']]}** ({by_ce[0]['contour_mm_gmean']:.3g} mm), then "
-            + ", ".join(f"{LABELS[t['estimator']]} ({t['contour_mm_gmean']:.3g} mm)"
-                        for t in by_ce[1:4]) + ".")
-    if by_ch:
-        lines.append(f"- Least torque chatter: **{LABELS[by_ch[0]['estimator']]}** "
+    for robot in dict.fromkeys(t["robot"] for t in table):
+        tab = [t for t in table if t["robot"] == robot]
+        pos = [t for t in tab if t["estimator"] != "velocity" and t["contour_mm_gmean"]]
+        by_ce = sorted(pos, key=lambda t: t["contour_mm_gmean"])
+        by_ch = sorted(pos, key=lambda t: t["chatter_gmean"] or math.inf)
+        vel = next((t for t in tab if t["estimator"] == "velocity"), None)
+        cells = {k: v for k, v in best.items() if k[0] == robot}
+        if not by_ce:
+            continue
+        head = f"- **{robot}** ({len(cells)} test cells): lowest contour error (geometric mean) " \
+            f"{LABELS[by_ce[0]['estimator']]} {by_ce[0]['contour_mm_gmean']:.3g} mm, then " \
+            + ", ".join(f"{LABELS[t['estimator']]} {t['contour_mm_gmean']:.3g}"
+                        for t in by_ce[1:4])
+        if vel and vel["contour_mm_gmean"]:
+            head += f" (tachometer {vel['contour_mm_gmean']:.3g} mm)"
+        lines.append(head + f"; least torque chatter {LABELS[by_ch[0]['estimator']]} "
                      f"({by_ch[0]['chatter_gmean']:.3g} N m).")
-    ncells = len(best)
-    wins = sorted(((sum(v == t["estimator"] for v in best.values()), t["estimator"])
-                   for t in pos), reverse=True)
-    lines.append("- Best contour error per test cell (of " + str(ncells) + "): " + ", ".join(
-        f"{LABELS[k]} {w}" for w, k in wins if w) + ".")
-    if filt is not None and ncells:
-        lost = [k for k, v in best.items() if v != "filter"]
-        rank = [t["estimator"] for t in by_ce].index("filter") + 1 if filt in by_ce else None
-        lines.append(
-            f"- The paper's filter is rank {rank} of {len(by_ce)} on the geometric mean and is "
-            f"*not* the best in {len(lost)} of {ncells} cells" + (
-                ": " + _where_lost(lost, best) if lost else "") + ".")
-    cnt = axes.get("counts", [])
-    if cnt:
-        cols = [c for c in cnt[0] if c != "estimator"]
-        for c in cols:
-            vals = [(r[c], r["estimator"]) for r in cnt if r[c] and r["estimator"] != "velocity"]
-            if vals:
-                v, k = min(vals)
-                lines.append(f"- Encoder {c.split('=')[1]}: best {LABELS[k]} ({v:.3g} mm).")
-    for axis, name in (("robot", "Robot"), ("T_ms", "T [ms] =")):
+        wins = sorted(((sum(v == t["estimator"] for v in cells.values()), t["estimator"])
+                       for t in pos), reverse=True)
+        lines.append("  Best contour error per cell: " + ", ".join(
+            f"{LABELS[k]} {w}" for w, k in wins if w) + ".")
+        ranks = [t["estimator"] for t in by_ce]
+        if "filter" in ranks:
+            lost = [k for k, v in cells.items() if v != "filter"]
+            lines.append(
+                f"  The paper's filter is rank {ranks.index('filter') + 1} of {len(ranks)} on "
+                f"the geometric mean and *not* the best in {len(lost)} of {len(cells)} cells"
+                + ((": " + _where_lost(lost, best)) if lost else "") + ".")
+    for axis, name in (("counts", "Encoder"), ("T_ms", "T [ms] ="), ("noise_counts",
+                                                                      "Noise [counts] =")):
         tab = axes.get(axis, [])
         if tab:
             for c in [c for c in tab[0] if c != "estimator"]:
@@ -462,8 +460,8 @@ def findings(table: list[dict], axes: dict[str, list[dict]], best: dict[tuple, s
                 if vals:
                     v, k = min(vals)
                     fv = next((r[c] for r in tab if r["estimator"] == "filter"), None)
-                    lines.append(f"- {name} {c.split('=')[1]}: best {LABELS[k]} ({v:.3g} mm)"
-                                 + (f"; paper filter {fv:.3g} mm." if fv else "."))
+                    lines.append(f"- {name} {c.split('=')[1]} (both robots): best {LABELS[k]} "
+                                 f"({v:.3g} mm)" + (f"; paper filter {fv:.3g} mm." if fv else "."))
     dl = axes.get("delay", [])
     if dl and "delay=0" in dl[0] and "delay=1" in dl[0]:
         ratios = sorted((r["delay=1"] / r["delay=0"], r["estimator"]) for r in dl
@@ -505,8 +503,13 @@ def readme_block(payload: dict[str, Any]) -> str:
              "", f"Protocol, the per-axis tables and the cost per update: "
              f"[benchmarks/RESULTS.md](benchmarks/RESULTS.md). Regenerate with "
              f"`python benchmarks/bench_estimator_study.py --json "
-             f"benchmarks/results/estimator_study.json` ({payload['wall_time_s']:.0f} s on "
-             f"this machine, load {payload['machine'].get('load_average_start')}).", "",
+             f"benchmarks/results/estimator_study.json`: {payload['runs']} runs in "
+             f"{payload['wall_time_s']:.0f} s wall time on this 2-core machine under a load "
+             f"average of {payload['machine'].get('load_average_start')} (start) to "
+             f"{payload['machine'].get('load_average_end')} (end) from other jobs; the cells "
+             f"themselves took {payload.get('cells_cpu_s', float('nan')):.0f} s of CPU time, "
+             f"so about {payload.get('cells_cpu_s', float('nan')) / 2 / 60:.0f} min on 2 idle "
+             "cores plus the cluster's overhead.", "",
              README_END]
     return "\n".join(lines)
 
@@ -611,9 +614,14 @@ def refresh(args: Any) -> dict[str, Any]:
     rows, kinds = old["cells"], list(old["protocol"]["tuning_grid"])
     table, best = summarize(rows, kinds)
     axes = axis_tables(rows, kinds)
-    lines = findings(table, axes, best, old["held_back"], old["micro"], old["date"])
+    micro = [m for m in old["micro"]  # (a duplicated reference row of an earlier version)
+             if m["estimator"] != "difference" or m["ratio_to_difference"] == 1.0]
+    old["micro"] = micro
+    lines = findings(table, axes, best, old["held_back"], micro, old["date"])
     extra = {k: v for k, v in old.items()
              if k not in ("benchmark", "tiny", "machine", "keys", "columns", "rows")}
+    extra.setdefault("cells_cpu_s", sum(r.get("cpu_time") or 0.0
+                                        for r in rows + old.get("tuning_rows", [])))
     extra.update(axis_tables=axes, findings=lines,
                  best_per_cell={" ".join(map(str, k)): v for k, v in best.items()})
     png = pareto_plot(table, rows, Path(args.png))

@@ -458,6 +458,17 @@ def estimator_study_section(d: dict[str, Any]) -> list[str]:
             cells.append(f"{json.dumps(t['params'], sort_keys=True)} (J = "
                          f"{'-' if not math.isfinite(j) else f'{1e3 * j:.3g} mm'})")
         out.append(f"| {k} | " + " | ".join(cells) + " |")
+    edge = []
+    for robot, per in d["tuned"].items():
+        for k, t in per.items():
+            for pname, val in t["params"].items():
+                vals = sorted({v[pname] for v in pr["tuning_grid"].get(k, []) if pname in v
+                               and isinstance(v[pname], (int, float))})
+                if len(vals) > 2 and isinstance(val, (int, float)) and val in (vals[0], vals[-1]):
+                    edge.append(f"{robot} {k} {pname} = {val:g}")
+    if edge:
+        out += ["", "Optima at an edge of their grid (a wider grid might move them; the "
+                "ranking is for the grid as run): " + "; ".join(edge) + "."]
     out += ["", "### Results over the test cells", "",
             C.markdown_table(d["rows"], d["columns"]), "",
             "`contour_mm_gmean` [mm], `chatter_gmean` [N m], `velocity_error_gmean` [rad/s]: "
