@@ -547,7 +547,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     date = datetime.now(UTC).strftime("%Y-%m-%d")
     if args.tiny:
         robots, grid, duration = ["paper"], TINY_GRID, 0.06
-        periods, counts_list, noise_levels, delays = (1e-3,), (4096,), (0,), (0, 1)
+        periods, counts_list, noise_levels, delays = (1e-3,), (4096,), (0,), (0,)
     else:
         robots, grid, duration = list(ROBOTS), TUNING_GRID, DURATION
         periods, counts_list, noise_levels, delays = PERIODS, COUNTS, (0, 1), (0, 1)

@@ -241,6 +241,8 @@ def _format_error(exc: ValidationError, source: str) -> str:
     given = err.get("input")
     msg = err["msg"].replace("Value error, ", "")
     shown = repr(given) if not isinstance(given, dict) else "a mapping"
+    if isinstance(given, dict) and ("got " in msg or "valid: " in msg):
+        return f"{where}{path}: {msg}"  # the message names the bad entry itself
     return f"{where}{path}: {msg} (got {shown})"
 
 

@@ -100,8 +100,11 @@ def test_estimator_study_tiny_runs_its_protocol(tmp_path):
     for cell in data["cells"]:
         for key in ("contour_mm", "chatter", "velocity_error_rms", "lag_ms", "field_error_rms"):
             assert key in cell
+    # at the tiny size (60 ms runs) every contour error is the start's offset: all pairs may be
+    # ties (tau-b undefined, NaN); otherwise tau is a correlation
     tau = data["held_back"][0]["kendall_tau_b"]
-    assert -1.0 <= tau <= 1.0
+    assert math.isnan(tau) or -1.0 <= tau <= 1.0
+    assert set(data["held_back"][0]["contour_mm_held_back"]) == kinds
     assert {m["n"] for m in data["micro"]} == {2, 7}
     assert (tmp_path / "p.png").stat().st_size > 10_000
     assert data["findings"][0].startswith("Findings of the study run on ")

@@ -5,8 +5,7 @@ Source: A. Levant, "Robust exact differentiation via sliding mode technique", Au
 differentiation and output-feedback control", Int. J. Control 76(9/10), 2003 (lambda_1 = 1.5,
 lambda_0 = 1.1). Implicit discretization as in B. Brogliato, A. Polyakov, D. Efimov, "The
 implicit discretization of the super-twisting sliding-mode control algorithm", IEEE TAC 65(8),
-2020, and J. E. Carvajal-Rubio et al., "On the discretization of robust exact filtering
-differentiators", IFAC 2019 (implicit differentiators).
+2020 (the closed-form implicit step used here, applied to the differentiator).
 
 Continuous form, for a signal f whose second derivative is bounded, |f''| <= L [rad/s^2]::
 
