@@ -378,3 +378,36 @@ def test_tuned_estimator_converges_on_the_paper_example_at_1khz_4096_counts(kind
     assert not m.diverged
     assert m.contour_error_rms < CONTOUR_BOUND[kind], m.contour_error_rms
     assert m.velocity_error_rms > 0 and m.velocity_lag is not None
+
+
+@pytest.mark.parametrize("kind", ["filter", "least_squares"])
+def test_closed_loop_with_a_wrapping_encoder_on_the_continuous_joints(kind):
+    """Kinova (3 continuous joints), an encoder that wraps at 2 pi just below each continuous
+    joint's start: the run is the one with an unwrapped reading (the runner passes the robot's
+    continuous-joint mask to the estimator, which takes the increments on the circle)."""
+    from pvfc.config import load_scenario
+    from pvfc.runner import build, simulate_setup
+    from pvfc.sim import Encoder
+
+    class WrappingEncoder(Encoder):
+        def __init__(self, n, mask, centre):
+            super().__init__(n)
+            self.mask, self.centre = mask, centre
+
+        def read(self, q):
+            z = super().read(q)
+            w = self.centre + np.remainder(z - self.centre, 2 * math.pi)
+            return np.where(self.mask, w, z)
+
+    sets = ["simulation.duration=0.5", f"estimator.type={kind}"]
+    ref = build(load_scenario("fields/kinova_circle3d.yaml", sets))
+    r0 = simulate_setup(ref)
+    wrapped = build(load_scenario("fields/kinova_circle3d.yaml", sets))
+    mask = wrapped.robot.continuous
+    assert mask.sum() == 3
+    wrapped.sensor = WrappingEncoder(wrapped.robot.n, mask, wrapped.q0 - 1e-3)
+    r1 = simulate_setup(wrapped)
+    jumps = np.abs(np.diff(r1.q_meas[:, mask], axis=0))
+    assert np.max(jumps) > math.pi  # the readings did wrap
+    assert not r1.diverged
+    np.testing.assert_allclose(r1.q, r0.q, rtol=0, atol=1e-8)
