@@ -12,8 +12,8 @@
 
 :data:`PARAMS` holds every type's parameters (``estimator.params`` in a scenario) with units
 and defaults (for the new estimators: the parameters the estimator study tuned for the paper's
-arm, ``benchmarks/bench_estimator_study.py``; retune for another arm or sensor); :func:`check_params` validates them, :func:`describe` lists them
-(``pvfc estimators``).
+arm, ``benchmarks/bench_estimator_study.py``; retune for another arm or sensor);
+:func:`check_params` validates them, :func:`describe` lists them (``pvfc estimators``).
 """
 
 from __future__ import annotations
