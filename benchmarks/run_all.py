@@ -480,6 +480,20 @@ def estimator_study_section(d: dict[str, Any]) -> list[str]:
         if table:
             out += [f"Contour error RMS [mm] by {axis} (geometric mean):", "",
                     C.markdown_table(table, list(table[0])), ""]
+    bpc = d.get("best_per_cell", {})
+    if bpc:
+        combos = sorted({tuple(k.split()[3:5]) for k in bpc})
+        head = [f"noise {n}, delay {dl}" for n, dl in combos]
+        out += ["Lowest contour error per test cell (position-only estimators; `-`: the tuning "
+                "cell or a cell not run):", "",
+                "| robot | T [ms] | encoder | " + " | ".join(head) + " |",
+                "| --- | --- | --- | " + " | ".join("---" for _ in head) + " |"]
+        keys = sorted({tuple(k.split()[:3]) for k in bpc},
+                      key=lambda x: (x[0] != "paper", -float(x[1]), x[2]))
+        for robot, T, enc in keys:
+            cells = [bpc.get(f"{robot} {T} {enc} {n} {dl}", "-") for n, dl in combos]
+            out.append(f"| {robot} | {T} | {enc} | " + " | ".join(cells) + " |")
+        out.append("")
     out += ["### Held-back check", ""]
     for t in d.get("held_back", []):
         out.append(f"- {t['robot']}: {t['scenario']} vs grid {t['nearest']}: Kendall tau-b = "
