@@ -1,9 +1,9 @@
 """The ``pvfc`` command.
 
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
-when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc tune`` and
-``pvfc sweep`` are the other subcommands. Exit codes: :data:`EXIT_CODES` (DESIGN.md's table,
-also printed by ``pvfc --help`` and in the README). The help texts are plain text (what a
+when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc estimators``,
+``pvfc inspect``, ``pvfc tune`` and ``pvfc sweep`` are the other subcommands. Exit codes:
+:data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the README). The help texts are plain text (what a
 terminal shows), not reStructuredText.
 """
 
@@ -91,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key (scenario targets)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p = sub.add_parser("estimators", help="list the velocity estimators and their parameters")
+    p.add_argument("--json", action="store_true", help="print the listing as JSON")
     p = sub.add_parser("tune", help="the paper's gain conditions (Appendix A) for a scenario")
     _add_scenario_args(p, optional=True)
     p.add_argument("--json", default=None, help="write the report as JSON here")
@@ -307,6 +309,27 @@ def cmd_inspect(args) -> int:
     return EXIT_OK
 
 
+def cmd_estimators(args) -> int:
+    """``pvfc estimators``: estimator types, their parameters (units, defaults), what they need."""
+    import json
+
+    from pvfc.estimators import describe
+
+    info = describe()
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return EXIT_OK
+    for name, e in info.items():
+        modes = ", ".join(e["modes"])
+        print(f"{name}: {e['description']}")
+        print(f"    needs: {'; '.join(e['needs'])}; modes: {modes}")
+        for pname, p in e["params"].items():
+            unit = f" [{p['unit']}]" if p["unit"] else ""
+            choices = f" (one of {p['choices']})" if p.get("choices") else ""
+            print(f"    params.{pname}{unit} = {p['default']!r}{choices}  {p['description']}")
+    return EXIT_OK
+
+
 def cmd_tune(args) -> int:
     """``pvfc tune``: see :mod:`pvfc.tuning`."""
     from pvfc.tuning import main as tune_main
@@ -322,7 +345,8 @@ def cmd_sweep(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
-            "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep, "inspect": cmd_inspect}
+            "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep, "inspect": cmd_inspect,
+            "estimators": cmd_estimators}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

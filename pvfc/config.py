@@ -160,10 +160,30 @@ class ControllerSection(_Section):
 class EstimatorSection(_Section):
     """``estimator:``: where xi comes from."""
 
-    type: Literal["filter", "velocity", "difference", "dirty_derivative"] = "filter"
+    type: Literal[
+        "filter", "velocity", "difference", "dirty_derivative", "kalman", "levant",
+        "least_squares", "high_gain", "adaptive_window",
+    ] = "filter"
     discretization: Literal["euler", "implicit"] = Field(
         "implicit", description="filter discretization at the sample period"
     )
+    params: dict[str, Any] = Field(
+        default_factory=dict,
+        description="the estimator's parameters, physical units (see `pvfc estimators`)",
+    )
+
+    @field_validator("params")
+    @classmethod
+    def _params(cls, value: dict[str, Any], info: Any) -> dict[str, Any]:
+        from pvfc.estimators import check_params
+
+        kind = info.data.get("type")
+        if kind is None:  # the type itself failed validation (reported on its own)
+            return value
+        try:
+            return check_params(kind, value)
+        except ConfigError as exc:
+            raise ValueError(str(exc).removeprefix("estimator.params.")) from None
 
 
 class SensorSection(_Section):
@@ -399,8 +419,9 @@ def _format_error(exc: ValidationError, source: str) -> str:
     shown = short(given) if not isinstance(given, dict) else "a mapping"
     if not loc and err["type"] == "value_error":  # a check across keys of a section
         return f"{where}{msg}"
-    if err["type"] == "value_error" and isinstance(given, dict):
-        return f"{where}{path}: {msg}"
+    if isinstance(given, dict) and (err["type"] == "value_error" or "got " in msg
+                                    or "valid: " in msg):
+        return f"{where}{path}: {msg}"  # the message names the bad entry itself
     return f"{where}{path}: {msg} (got {shown})"
 
 

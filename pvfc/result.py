@@ -49,6 +49,11 @@ class Metrics:
         contour_error_final: mean distance to the curve over the last window [m].
         contour_tolerance: the distance ``contour_error_final`` must stay below [m].
         convergence_window: the moving-RMS window of ``convergence_time`` [s].
+        velocity_error_rms: RMS over the last half of ||vartheta - qdot||, the estimator's
+            velocity estimate vartheta = omega_d - xi against the true joint velocity [rad/s].
+        velocity_lag: the shift of the estimate against the true velocity that maximises their
+            cross-correlation over the last half (positive: the estimate lags) [s]; ``None``
+            when undefined (no motion).
     """
 
     field_error_rms: float
@@ -71,6 +76,8 @@ class Metrics:
     contour_error_final: float = float("nan")
     contour_tolerance: float = float("nan")
     convergence_window: float = 0.5
+    velocity_error_rms: float = float("nan")
+    velocity_lag: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """Return the metrics as a JSON-ready mapping."""

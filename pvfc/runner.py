@@ -161,12 +161,17 @@ def build(scn: Scenario) -> Setup:
                     "source": "auto" if c.Kv is None else "scenario"}
     chosen["A"] = {"value": np.atleast_1d(np.asarray(A, float)).tolist(),
                    "source": "auto" if c.A is None else "scenario"}
-    est_spec: dict[str, Any] = {"type": e.type}
+    est_spec: dict[str, Any] = {"type": e.type, **estimators.check_params(e.type, e.params)}
     if e.type in ("filter", "dirty_derivative"):
-        est_spec["A"] = A
+        est_spec.setdefault("A", A)  # estimator.params.A, the more specific, wins
     if e.type == "filter":
         est_spec["discretization"] = e.discretization
-    estimator = estimators.make(est_spec, n)
+    s = scn.sensor
+    sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
+    estimator = estimators.make(
+        est_spec, n, measurement=estimators.MeasurementModel.of_encoder(sensor, n),
+        continuous_joints=getattr(robot, "continuous", None),
+    )
     if scn.simulation.mode == "continuous":
         estimators.check_continuous(estimator)
     controller = VelocityFieldController(
@@ -185,8 +190,6 @@ def build(scn: Scenario) -> Setup:
                           "(the continuous mode integrates the Pinocchio model); valid with "
                           "'continuous': 'pinocchio'")
     plant = make_plant(robot, scn.plant, sim.plant)
-    s = scn.sensor
-    sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
     substeps = sim.substeps
     if substeps == "auto":
         substeps = auto_substeps(plant, q0, sim.control_period)

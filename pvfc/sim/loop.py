@@ -584,6 +584,7 @@ def compute_metrics(result: Result, robot, field, stats, wall: float, config) ->
     out = np.any((result.q < lo - 1e-9) | (result.q > hi + 1e-9), axis=0)
     names = [robot.joint_names[i] for i in np.nonzero(out)[0]]
     sim_time = float(t[-1])
+    vel_rms, vel_lag = velocity_estimate_figures(t, result.omega_d - result.xi, result.qd)
     return Metrics(
         field_error_rms=_nan_rms(err[half]),
         field_error_max=_nan_max(err[half]),
@@ -605,4 +606,63 @@ def compute_metrics(result: Result, robot, field, stats, wall: float, config) ->
         real_time_factor=float(sim_time / wall) if wall > 0 else float("inf"),
         diverged=bool(result.diverged),
         undefined_samples=int(np.count_nonzero(~(np.isfinite(err) & np.isfinite(result.distance)))),
+        velocity_error_rms=vel_rms,
+        velocity_lag=vel_lag,
     )
+
+
+#: the largest lag :func:`velocity_estimate_figures` looks for [s]
+MAX_LAG = 0.05
+
+
+def velocity_estimate_figures(t: np.ndarray, theta: np.ndarray, qd: np.ndarray
+                              ) -> tuple[float, float | None]:
+    """Velocity estimation error RMS and lag over the last half of a run.
+
+    Args:
+        t: logged times, (N,) [s] (uniformly spaced).
+        theta: the estimator's velocity estimate vartheta = omega_d - xi, (N, n) [rad/s].
+        qd: the true joint velocity, (N, n) [rad/s].
+
+    Returns:
+        (RMS of ||vartheta - qdot|| [rad/s], lag [s]): the lag is the shift s (within
+        +-min(MAX_LAG, a quarter of the half)) maximising the normalised cross-correlation
+        of vartheta(t) with qdot(t - s) over a fixed inner window (the correlation
+        coefficient of the mean-removed signals, all joints together: exactly 1 at the delay
+        of a delayed copy), refined between samples by a parabola through the peak; positive
+        when the estimate lags. ``None`` for the lag when the estimate does not vary.
+    """
+    half = t >= 0.5 * t[-1]
+    a, b = theta[half], qd[half]
+    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+    if not np.all(ok):
+        return float("nan"), None
+    err = np.linalg.norm(a - b, axis=1)
+    rms = float(np.sqrt(np.mean(err * err))) if err.size else float("nan")
+    N = a.shape[0]
+    if N < 8:
+        return rms, None
+    dt = float(t[half][1] - t[half][0])
+    S = max(1, min(N // 4, int(round(MAX_LAG / dt)) if dt > 0 else 1))
+    x = a[S:N - S] - a[S:N - S].mean(axis=0)  # the estimate over a fixed inner window
+    xx = float(np.sum(x * x))
+    if not xx > 0.0:
+        return rms, None
+    shifts = np.arange(-S, S + 1)
+    corr = np.full(shifts.size, -np.inf)
+    for i, s in enumerate(shifts):
+        y = b[S - s:N - S - s]
+        y = y - y.mean(axis=0)
+        yy = float(np.sum(y * y))
+        if yy > 0.0:
+            corr[i] = float(np.sum(x * y)) / math.sqrt(xx * yy)
+    if not np.any(np.isfinite(corr)):
+        return rms, None
+    k = int(np.argmax(corr))
+    shift = float(shifts[k])
+    if 0 < k < corr.size - 1:
+        c0, c1, c2 = corr[k - 1], corr[k], corr[k + 1]
+        den = c0 - 2.0 * c1 + c2
+        if math.isfinite(c0 + c2) and den < 0.0:
+            shift += 0.5 * (c0 - c2) / den
+    return rms, float(shift * dt)
