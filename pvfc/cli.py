@@ -3,8 +3,8 @@
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc estimators``,
 ``pvfc inspect``, ``pvfc tune`` and ``pvfc sweep`` are the other subcommands. Exit codes:
-:data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the README). The help texts are plain text (what a
-terminal shows), not reStructuredText.
+:data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the README).
+The help texts are plain text (what a terminal shows), not reStructuredText.
 """
 
 from __future__ import annotations
