@@ -129,7 +129,7 @@ LIST_METRICS = ("torque_peak", "torque_chatter", "joint_drift", "joint_limits_vi
 TAIL_COLUMNS = ("q0", *SCALAR_METRICS, *LIST_METRICS, "diverged", "converged", "message")
 #: columns added since the first version: a folder written without them resumes with its own
 #: header (their cells read as None)
-ADDED_COLUMNS = frozenset({"converged"})
+ADDED_COLUMNS = frozenset({"converged", "velocity_error_rms", "velocity_lag"})
 #: metrics that can be plotted (list metrics as their maximum over joints) and their units
 PLOTTABLE = {
     "field_error_rms": "m/s", "field_error_max": "m/s", "field_error_initial": "m/s",

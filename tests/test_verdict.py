@@ -180,10 +180,14 @@ def test_center_auto_refuses_a_curve_too_big_for_the_arm(capsys):
     assert code == 2 and len(err) == 1 and "center: auto" in err[0]
 
 
-def test_a_sweep_folder_without_the_converged_column_resumes(tmp_path):
+@pytest.mark.parametrize("missing", [("converged",),
+                                     ("converged", "velocity_error_rms", "velocity_lag")])
+def test_a_sweep_folder_without_the_converged_column_resumes(tmp_path, missing):
     from pvfc.sweep import FIXED_COLUMNS, TAIL_COLUMNS, cell_id, read_results, run_sweep
 
-    old = [*FIXED_COLUMNS, *(c for c in TAIL_COLUMNS if c != "converged")]
+    # a folder of the first version has none of the later columns (converged: issue 12;
+    # velocity_error_rms and velocity_lag: issue 13)
+    old = [*FIXED_COLUMNS, *(c for c in TAIL_COLUMNS if c not in missing)]
     with open(tmp_path / "results.csv", "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(old)
