@@ -1204,8 +1204,8 @@ def main(args) -> int:
     ``plot`` (``KEY1[,KEY2]``) and ``q0_spread``. Prints the counts and paths unless ``--quiet``.
 
     Returns:
-        0 when every cell has a row and none is an error (diverged cells are results); 1 when
-        some cells are errors (their rows say why; the rest is written).
+        :func:`sweep_exit_code`: 0 every cell converged; 3 all ran, some did not converge;
+        1 some cell diverged or failed (their rows say why; the rest is written).
 
     Raises:
         SweepError, ConfigError: bad input (the CLI prints one line and exits 2).
@@ -1260,4 +1260,18 @@ def main(args) -> int:
     if len(errors) > MAX_ERROR_LINES:
         print(f"pvfc: ... and {len(errors) - MAX_ERROR_LINES} more failed cells (status error "
               f"in {report.paths['results']})", file=sys.stderr)
-    return 1 if c["error"] else 0
+    return sweep_exit_code(report.rows)
+
+
+def sweep_exit_code(rows: list[dict[str, Any]]) -> int:
+    """The exit code of ``pvfc sweep`` from its rows (``shared/DESIGN.md``).
+
+    1 when some cell failed (status ``error``) or diverged; else 3 when some cell ran to its end
+    without converging (``converged`` false; rows of older folders without the column count as
+    unknown, not as failures); else 0.
+    """
+    if any(r["status"] in ("error", "diverged") or r.get("diverged") is True for r in rows):
+        return 1
+    if any(r.get("converged") is False for r in rows):
+        return 3
+    return 0

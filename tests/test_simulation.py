@@ -147,7 +147,7 @@ def test_auto_substeps_follow_the_stiffest_friction_rate():
 
 
 @pytest.mark.parametrize("duration, period, nearest", [
-    (0.5, 0.3, "0.3 s or 0.6 s"), (0.1, 0.3, "0.3 s"), (1.0005, 0.001, "1 s or 1.001 s"),
+    (0.5, 0.3, "0.3 s or 0.6 s"), (0.25, 0.1, "0.2 s or 0.3 s"), (1.0005, 0.001, "1 s or 1.001 s"),
 ])
 def test_duration_off_a_whole_number_of_periods_is_refused(duration, period, nearest, capsys):
     from pvfc import cli

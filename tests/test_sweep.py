@@ -392,7 +392,8 @@ def test_2x2_sweep_on_a_local_two_worker_cluster(tmp_path, capsys):
             "--grid", "sensor.encoder_counts=4096,null"]
     for o in QUICK:
         args += ["--set", o]
-    assert cli_main(args) == 0
+    # the QUICK cells end before the verdict's convergence window: all ran, none converged -> 3
+    assert cli_main(args) == 3
     out = capsys.readouterr().out
     assert "4 (4 already done, 0 run now)" in out and "4 ok, 0 diverged, 0 error" in out
     assert (tmp_path / "results.csv").read_text() == text
@@ -404,7 +405,7 @@ def test_2x2_sweep_on_a_local_two_worker_cluster(tmp_path, capsys):
 
     ns = build_parser().parse_args(args + ["--quiet", "--metric", "field_error_rms"])
     ns.plot, ns.q0_spread = "sensor.encoder_counts", None
-    assert sweep_main(ns) == 0
+    assert sweep_main(ns) == 3
     img = matplotlib.image.imread(tmp_path / "field_error_rms.png")
     assert img.shape[1] > 1.8 * img.shape[0]  # the wide line plot with its legend, no heatmap
     ns.plot = "controller.A"
@@ -580,3 +581,16 @@ def test_bench_tiny_writes_its_json(tmp_path):
         assert all(cell[m] > 0 for m in ("loop", "workers_1", "workers_2"))
     assert data["speedup"] > 0 and math.isfinite(data["overhead_per_cell"])
     assert "speed-up 2 workers vs 1" in proc.stdout
+
+
+@pytest.mark.parametrize("rows, code", [
+    ([{"status": "ok", "converged": True}] * 2, 0),
+    ([{"status": "ok", "converged": None}], 0),  # an older folder's row: unknown, not a failure
+    ([{"status": "ok", "converged": True}, {"status": "ok", "converged": False}], 3),
+    ([{"status": "ok", "converged": False}, {"status": "diverged", "diverged": True}], 1),
+    ([{"status": "ok", "converged": True}, {"status": "error"}], 1),
+])
+def test_sweep_exit_code_follows_design(rows, code):
+    from pvfc.sweep import sweep_exit_code
+
+    assert sweep_exit_code(rows) == code
