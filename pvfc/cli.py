@@ -28,7 +28,7 @@ EXIT_CODES = (
     (2, "bad input, found before the run; one line on stderr, nothing written"),
     (3, "ran to the end, verdict failed; outputs written, reasons on stderr"),
     (4, "I/O or internal error after the run started; one line on stderr"),
-    (130, "interrupted (Ctrl-C)"),
+    (130, "interrupted (Ctrl-C); a sampled run writes what it computed (`interrupted: true`)"),
 )
 DESCRIPTION = ("Velocity field control of robot arms from joint position measurements only: "
                "run, check and tune scenarios.")
@@ -229,7 +229,7 @@ def cmd_run(args) -> int:
     if not args.quiet:
         print_summary(summary, out)
     rt = result.realtime
-    if rt is not None and rt.get("interrupted"):
+    if result.interrupted or (rt is not None and rt.get("interrupted")):
         print(f"pvfc: interrupted: {result.message} (outputs kept in {out})", file=sys.stderr)
         return EXIT_INTERRUPTED
     if (result.safety or {}).get("finished"):  # stopped early by the safety layer

@@ -113,6 +113,8 @@ class Result:
         scenario: the resolved scenario mapping the run came from (may be empty).
         safety: the safety layer's counts and stop reason (None when it was off).
         realtime: achieved period, compute time, jitter, overruns of a real-time run.
+        interrupted: the run was stopped by Ctrl-C (``KeyboardInterrupt``) before its end; the
+            series hold what was computed up to then (``pvfc run`` writes them, exit 130).
     """
 
     t: np.ndarray
@@ -139,6 +141,8 @@ class Result:
     safety: dict[str, Any] | None = None
     #: real-time figures (:func:`pvfc.sim.realtime.run_realtime`), or None offline
     realtime: dict[str, Any] | None = None
+    #: stopped by Ctrl-C before the end (the data up to then are kept)
+    interrupted: bool = False
 
     @property
     def field_error(self) -> np.ndarray:

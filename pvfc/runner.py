@@ -329,6 +329,7 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
         chosen=setup.chosen,
         safety=result.safety,
         realtime=result.realtime,
+        interrupted=bool(getattr(result, "interrupted", False)),
         schema_version=SUMMARY_SCHEMA_VERSION,
         versions=versions(),
         scenario=result.scenario,

@@ -336,6 +336,36 @@ def test_ctrl_c_in_a_realtime_run_writes_outputs_and_exits_130(tmp_path, monkeyp
     assert s["safety"]["counts"]["SoftStart"] > 0  # auto: the layer is on in real time
 
 
+def test_ctrl_c_in_an_offline_sampled_run_writes_what_it_computed_and_exits_130(
+        tmp_path, monkeypatch, capsys):
+    from pvfc import cli
+    from pvfc.controller import VelocityFieldController
+
+    real = VelocityFieldController.step
+    k = [0]
+
+    def interrupting(self, q, dt, qd=None):
+        k[0] += 1
+        if k[0] == 40:
+            raise KeyboardInterrupt
+        return real(self, q, dt, qd)
+
+    monkeypatch.setattr(VelocityFieldController, "step", interrupting)
+    code = cli.main(["run", "--quiet", "--out", str(tmp_path / "o"), "--set",
+                     "simulation.mode=sampled", "--set", "simulation.duration=0.2", "--set",
+                     "output.plots=false", "--set", "output.animation=false"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 130 and len(err) == 1 and "interrupted" in err[0]
+    import json
+
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["interrupted"] is True and s["diverged"] is False
+    assert "interrupted (Ctrl-C) at t = 0.04 s" in s["message"]
+    # the samples up to the interrupt are kept: t = 0 .. 0.039 s at T = 1 ms
+    rows = (tmp_path / "o" / "trajectory.csv").read_text().strip().splitlines()
+    assert len(rows) - 1 == 40
+
+
 def test_a_run_the_safety_layer_stopped_exits_1_with_outputs(tmp_path, monkeypatch, capsys):
     from pvfc import cli
 

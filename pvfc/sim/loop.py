@@ -285,41 +285,47 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
     advance, read, step = plant.advance, sensor.read, law.step
     add_stats, add_log = stats.add, log.add
     isfinite = math.isfinite
-    for k in range(1, steps + 1):
-        q, qd = advance(out.tau)
-        vl = qd.tolist()
-        # NaN/inf anywhere in the state makes the sum non-finite (cheaper than np.isfinite)
-        finite = isfinite(sum(vl) + sum(q.tolist()))
-        speed = max(max(vl), -min(vl)) if finite else math.nan
-        if not speed <= vmax:
-            message = (
-                f"diverged at t = {k * T:.6g} s: joint speed {speed:.3g} rad/s exceeds "
-                f"simulation.max_joint_speed = {vmax:g} rad/s (or the state is not finite)"
-            )
-            if isfinite(speed):
+    interrupted, k = False, 0
+    try:
+        for k in range(1, steps + 1):
+            q, qd = advance(out.tau)
+            vl = qd.tolist()
+            # NaN/inf anywhere in the state makes the sum non-finite (cheaper than np.isfinite)
+            finite = isfinite(sum(vl) + sum(q.tolist()))
+            speed = max(max(vl), -min(vl)) if finite else math.nan
+            if not speed <= vmax:
+                message = (
+                    f"diverged at t = {k * T:.6g} s: joint speed {speed:.3g} rad/s exceeds "
+                    f"simulation.max_joint_speed = {vmax:g} rad/s (or the state is not finite)"
+                )
+                if isfinite(speed):
+                    add_log(k * T, q, qd, z, out)
+                break
+            z = read(q)
+            try:
+                out = step(z, T, qd)
+            except PvfcError as exc:
+                message = f"stopped at t = {k * T:.6g} s: {exc}"
+                break
+            add_stats(k, out)
+            if trace is not None:
+                trace.add(q, qd)
+            if k % log_every == 0:
                 add_log(k * T, q, qd, z, out)
-            break
-        z = read(q)
-        try:
-            out = step(z, T, qd)
-        except PvfcError as exc:
-            message = f"stopped at t = {k * T:.6g} s: {exc}"
-            break
-        add_stats(k, out)
-        if trace is not None:
-            trace.add(q, qd)
-        if k % log_every == 0:
-            add_log(k * T, q, qd, z, out)
-        if safety is not None and safety.finished:
-            message = f"stopped at t = {k * T:.6g} s by the safety layer: {safety.reason}"
-            break
-        if progress is not None and k % report == 0:
-            progress(k / steps)
+            if safety is not None and safety.finished:
+                message = f"stopped at t = {k * T:.6g} s by the safety layer: {safety.reason}"
+                break
+            if progress is not None and k % report == 0:
+                progress(k / steps)
+    except KeyboardInterrupt:  # Ctrl-C: keep what was computed (pvfc run writes it, exit 130)
+        message = f"interrupted (Ctrl-C) at t = {k * T:.6g} s"
+        interrupted = True
     stats.flush()
     wall = time.perf_counter() - wall0
     stats.errors = None if trace is None else trace.series(T)
     result = _finish(controller, plant, log, stats, wall, config, message,
-                     stopped=safety is not None and safety.finished)
+                     stopped=interrupted or (safety is not None and safety.finished))
+    result.interrupted = interrupted
     if safety is not None:
         result.safety = {"counts": safety.counts, "finished": safety.finished,
                          "reason": safety.reason}
