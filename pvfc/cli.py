@@ -62,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--q0-spread", type=float, default=None,
                    help="half-width of the random q0 perturbation per joint [rad] (default 0.1)")
     p.add_argument("--quiet", action="store_true")
+    from pvfc.fields.learned.cli import add_parser as _add_learn  # issue 17: pvfc learn
+
+    _add_learn(sub)
     return parser
 
 
@@ -194,8 +197,15 @@ def cmd_sweep(args) -> int:
     return sweep_main(args)
 
 
+def cmd_learn(args) -> int:
+    """``pvfc learn``: see :mod:`pvfc.fields.learned.cli`."""
+    from pvfc.fields.learned.cli import main as learn_main
+
+    return learn_main(args)
+
+
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
-            "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep}
+            "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep, "learn": cmd_learn}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

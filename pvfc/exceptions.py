@@ -78,6 +78,18 @@ class UserFieldError(FieldError):
     """A ``type: python`` field whose ``module:callable`` cannot be imported or misbehaves."""
 
 
+class DemonstrationError(FieldError):
+    """Demonstrations that cannot be learned from: a missing, oversized or malformed file.
+
+    Also an unknown LASA shape, or the LASA data package missing (see
+    :mod:`pvfc.fields.learned.demos`).
+    """
+
+
+class FittedFieldFileError(FieldParameterError):
+    """A fitted learned-field file (``.npz``) that is missing, oversized, a pickle or malformed."""
+
+
 # --- controller ----------------------------------------------------------------------------
 class ControllerError(PvfcError):
     """Problem configuring or stepping the controller."""

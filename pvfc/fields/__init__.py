@@ -16,6 +16,7 @@ Families (one module each; each registers its types with ``@register``):
 ``ellipse3d``
 ``pose``                  a 3-D position field plus orientation regulation (dim 6, ny 12)
 ``attractor``             a point attractor with smooth speed saturation
+``learned``               a stable point-to-point field learned from demonstrations (LASA)
 ``sum``, ``scale``        composition
 ``python``                a user field ``module:callable``
 ========================  ===================================================================
@@ -31,6 +32,7 @@ from pvfc.fields import (  # noqa: F401  (importing a family registers its types
     compose,
     contour2d,
     curve3d,
+    learned,
     paper_circle,
     pose,
     spline,
