@@ -323,11 +323,18 @@ def load_scenario(path: str | Path | None, overrides: Sequence[str] = ()) -> Sce
 
 
 def _resolve_paths(data: dict[str, Any], base: Path) -> None:
-    """Make the file's relative ``robot.urdf`` and ``robot.package_dirs`` relative to ``base``.
+    """Make the file's relative ``robot.urdf``, ``robot.package_dirs``, ``field.file`` absolute.
+
+    They are taken relative to ``base`` (the scenario's folder).
 
     A scenario that ships its own URDF beside it then runs from any working directory;
     ``--set`` overrides stay relative to the working directory.
     """
+    field = data.get("field")  # a learned field's fitted file (issue 17)
+    if isinstance(field, dict) and field.get("type") == "learned":
+        file = field.get("file")
+        if isinstance(file, str) and file and not Path(file).is_absolute():
+            field["file"] = str(base / file)
     robot = data.get("robot")
     if not isinstance(robot, dict):
         return

@@ -702,12 +702,24 @@ def _field_path_2d(
     drawn = False
     if field is not None:
         drawn = _streamplot(fig, ax, field, lo, hi, int(grid), lambda p: p, lambda v: v, y_ref)
+    _draw_demonstrations(ax, field, lambda p: p)
     _draw_curve_path_2d(ax, curve, path, lo, hi, cut)
     ax.set_xlabel(_axis_label(0, axes_names[0]))
     ax.set_ylabel(_axis_label(1, axes_names[1]))
     ax.set_title(_title(
         "Velocity field and end-effector path (Figs. 4-5)" if drawn
         else "End-effector path", result))
+
+
+def _draw_demonstrations(ax: Axes, field: Any, to_plot: Any) -> None:
+    """Draw a learned field's demonstrations (``field.demonstrations()``), if it has them."""
+    demos = getattr(field, "demonstrations", None)
+    if demos is None:
+        return
+    for i, d in enumerate(demos()):
+        uv = to_plot(d)
+        ax.plot(uv[:, 0], uv[:, 1], color="#555555", lw=1.0, ls=(0, (4, 2)), alpha=0.8,
+                zorder=2, label="demonstrations" if i == 0 else None)
 
 
 def _plane_basis(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -801,6 +813,7 @@ def _field_path_3d(
     if field is not None:
         drawn = _streamplot(fig, axp, field, plo, phi, int(grid), to_task,
                             lambda v: v @ e12.T, y_ref)
+    _draw_demonstrations(axp, field, to_plane)
     _draw_curve_path_2d(axp, curve_uv, path_uv, plo, phi, pcut or cut)
     axp.set_xlabel("$u$ [m] along (" + ", ".join(f"{c:.2f}" for c in e12[0]) + ")")
     axp.set_ylabel("$w$ [m] along (" + ", ".join(f"{c:.2f}" for c in e12[1]) + ")")

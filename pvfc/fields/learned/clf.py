@@ -10,13 +10,15 @@ minimum-norm correction replaced by a C^1 one, so that the field has a continuou
 The base field :math:`b(x) = f(x) - f(0)\,\varphi(x)` is the regression f with its residual
 velocity at the target removed locally, :math:`\varphi = \exp(-|x|^2 / (2\ell^2))`.
 With :math:`g = \nabla V = 2 P x`, the required decrease :math:`\rho(x) = c(x) |x|^2`
-(:math:`c(x) \ge c > 0` [1/s], larger away from the data, see :func:`clf_eval`) and :math:`s = g^T b + 2\rho`, the field is
+(:math:`c(x) \ge c > 0` [1/s], larger away from the data, see :func:`clf_eval`) and
+:math:`s = g^T b + 2\rho`, the field is
 
 .. math::
 
     v(x) = b(x) - r(s, 2\rho)\, \frac{g}{|g|^2}, \qquad
-    r(s, \delta) = \begin{cases} 0 & s \le 0 \\ s^2 / (2\delta) & 0 < s < \delta \\
-    s - \delta / 2 & s \ge \delta \end{cases}
+    r(s, \delta) = \begin{cases} 0 & s \le 0 \\
+        s^2 / (2\delta) & 0 < s < \delta \\
+        s - \delta / 2 & s \ge \delta \end{cases}
 
 :math:`r` is C^1 and :math:`s - r(s, \delta) \le \delta / 2` for every s, hence
 

@@ -10,7 +10,8 @@ Jordan 1996; Calinon 2007, the form used by SEDS):
 
     f(x) = \sum_k h_k(x)\,\big(\mu_{\dot x,k} + A_k (x - \mu_{x,k})\big), \qquad
     A_k = \Sigma_{\dot x x,k} \Sigma_{xx,k}^{-1}, \qquad
-    h_k(x) = \frac{\pi_k N(x; \mu_{x,k}, \Sigma_{xx,k})}{\sum_j \pi_j N(x; \mu_{x,j}, \Sigma_{xx,j})}.
+    h_k(x) = \frac{\pi_k N(x; \mu_{x,k}, \Sigma_{xx,k})}
+                  {\sum_j \pi_j N(x; \mu_{x,j}, \Sigma_{xx,j})}.
 
 Its Jacobian is analytic: with :math:`g_k = -\Sigma_{xx,k}^{-1}(x - \mu_{x,k})` and
 :math:`\bar g = \sum_j h_j g_j`, :math:`\partial h_k/\partial x = h_k (g_k - \bar g)` and
@@ -76,34 +77,41 @@ def gmr_params(priors: np.ndarray, means: np.ndarray, covs: np.ndarray) -> GMRPa
 
 
 def gmr_eval(
-    x: np.ndarray, p: GMRParams, want_jac: bool = True
-) -> tuple[np.ndarray, np.ndarray | None]:
+    x: np.ndarray, p: GMRParams, want_jac: bool = True, want_q: bool = False
+) -> tuple[np.ndarray, ...]:
     """Evaluate the regression f(x) and its Jacobian at many points.
 
     Args:
         x: positions, shape (n, d) [m].
         p: the regression arrays.
         want_jac: whether to compute df/dx.
+        want_q: whether to append the outlyingness q and dq/dx (see :func:`outlyingness`),
+            sharing the Mahalanobis distances.
 
     Returns:
-        f of shape (n, d) [m/s] and df/dx of shape (n, d, d) [1/s] (None if not wanted).
+        f of shape (n, d) [m/s] and df/dx of shape (n, d, d) [1/s] (None if not wanted),
+        then (if ``want_q``) q (n,) and dq/dx (n, d) [1/m].
     """
     e = x[:, None, :] - p.mu_x[None, :, :]  # (n, K, d)
     se = np.einsum("kij,nkj->nki", p.inv_xx, e)  # Sigma^-1 (x - mu)
-    logw = p.log_prior[None, :] - 0.5 * np.einsum("nki,nki->nk", e, se)
+    m2 = np.einsum("nki,nki->nk", e, se)
+    extra: tuple[np.ndarray, ...] = ()
+    if want_q:
+        extra = _outlying(m2, se, p)
+    logw = p.log_prior[None, :] - 0.5 * m2
     logw -= logw.max(axis=1, keepdims=True)
     w = np.exp(logw)
     h = w / w.sum(axis=1, keepdims=True)  # (n, K)
     fk = p.mu_v[None, :, :] + np.einsum("kij,nkj->nki", p.A, e)  # (n, K, d)
     f = np.einsum("nk,nki->ni", h, fk)
     if not want_jac:
-        return f, None
+        return (f, None, *extra)
     g = -se
     gbar = np.einsum("nk,nki->ni", h, g)
     jac = np.einsum("nk,kij->nij", h, p.A) + np.einsum(
         "nk,nki,nkj->nij", h, fk, g - gbar[:, None, :]
     )
-    return f, jac
+    return (f, jac, *extra)
 
 
 def outlyingness(x: np.ndarray, p: GMRParams) -> tuple[np.ndarray, np.ndarray]:
@@ -122,7 +130,11 @@ def outlyingness(x: np.ndarray, p: GMRParams) -> tuple[np.ndarray, np.ndarray]:
     """
     e = x[:, None, :] - p.mu_x[None, :, :]
     se = np.einsum("kij,nkj->nki", p.inv_xx, e)
-    logu = p.log_pi[None, :] - 0.5 * np.einsum("nki,nki->nk", e, se)
+    return _outlying(np.einsum("nki,nki->nk", e, se), se, p)
+
+
+def _outlying(m2: np.ndarray, se: np.ndarray, p: GMRParams) -> tuple[np.ndarray, np.ndarray]:
+    logu = p.log_pi[None, :] - 0.5 * m2
     mx = logu.max(axis=1, keepdims=True)
     w = np.exp(logu - mx)
     tot = w.sum(axis=1, keepdims=True)
@@ -208,7 +220,7 @@ def fit_gmm(
     prev = -math.inf
     it = 0
     ll = -math.inf
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007 (it is reported)
         # M-step
         nk = resp.sum(axis=0) + 1e-12
         priors = nk / n

@@ -22,7 +22,7 @@ import numpy as np
 
 from pvfc.exceptions import DemonstrationError, FittedFieldFileError
 from pvfc.fields.learned.clf import clf_eval, fit_quadratic_lyapunov
-from pvfc.fields.learned.gmm import GMRParams, fit_gmm, gmr_eval, gmr_params, outlyingness
+from pvfc.fields.learned.gmm import GMRParams, fit_gmm, gmr_eval, gmr_params
 
 __all__ = [
     "FORMAT",
@@ -110,7 +110,7 @@ class Evaluator(NamedTuple):
 def evaluator(model: LearnedModel) -> Evaluator:
     """Derive the evaluation arrays of a model (inverse covariances, f(0))."""
     p = gmr_params(model.priors, model.means, model.covs)
-    f0, _ = gmr_eval(np.zeros((1, model.dim)), p, want_jac=False)
+    f0 = gmr_eval(np.zeros((1, model.dim)), p, want_jac=False)[0]
     return Evaluator(p, f0[0], model.P, float(model.c), float(model.c_far), float(model.ell))
 
 
@@ -129,10 +129,9 @@ def model_eval(
     Returns:
         v (n, d) [m/s] and dv/dx (n, d, d) [1/s] (None unless wanted).
     """
-    f, jf = gmr_eval(x, ev.gmr, want_jac)
     if not stable:
-        return f, jf
-    q, dq = outlyingness(x, ev.gmr)
+        return gmr_eval(x, ev.gmr, want_jac)
+    f, jf, q, dq = gmr_eval(x, ev.gmr, want_jac, want_q=True)
     return clf_eval(x, f, jf, ev.f0, ev.P, ev.c, ev.ell, ev.c_far, q, dq)
 
 
