@@ -10,10 +10,56 @@ import numpy as np
 
 from pvfc.exceptions import FieldDomainError, FieldError, FieldParameterError
 from pvfc.fields._math import golden_section_min, polyline_self_intersects
-from pvfc.fields.base import ContourField, Region
+from pvfc.fields.base import ContourField, Region, check_float
 from pvfc.fields.registry import register
 
 __all__ = ["SplineField"]
+
+
+def _read_contour_file(path: str) -> np.ndarray:
+    """Read a traced contour: a CSV / NPY table of two columns y1, y2 [m] (size-capped)."""
+    from pathlib import Path
+
+    from pvfc.fields.learned.demos import _read_table
+
+    p = Path(path)
+    if not p.is_file():
+        raise FieldParameterError(f"field 'spline', parameter 'points': file {p} not found")
+    arr = _read_table(p)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise FieldParameterError(
+            f"field 'spline', parameter 'points': {p} must hold two columns y1, y2 [m], got "
+            f"shape {arr.shape}"
+        )
+    return arr
+
+
+def _smooth_resample(pts: np.ndarray, smoothing: float, n: int, scale: float) -> np.ndarray:
+    """Periodic smoothing spline through noisy loop points, resampled at n points by arc length."""
+    from scipy.interpolate import splev, splprep  # lazy
+
+    keep = np.ones(len(pts), dtype=bool)  # drop repeated samples (a tracer at rest)
+    keep[1:] = np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9 * max(scale, 1e-300)
+    pts = pts[keep]
+    if len(pts) < 4:
+        raise FieldParameterError(
+            "field 'spline', parameter 'points': smoothing needs at least 4 distinct points"
+        )
+    loop = np.vstack([pts, pts[:1]])
+    try:
+        tck, _ = splprep([loop[:, 0], loop[:, 1]], s=len(pts) * smoothing**2, per=1, k=3,
+                         quiet=2)
+    except (ValueError, TypeError) as exc:
+        raise FieldParameterError(
+            f"field 'spline': the smoothing spline through 'points' failed ({exc})"
+        ) from None
+    u = np.linspace(0.0, 1.0, 8192, endpoint=False)
+    dense = np.column_stack(splev(u, tck))
+    seg = np.linalg.norm(np.diff(np.vstack([dense, dense[:1]]), axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    want = np.linspace(0.0, arc[-1], n, endpoint=False)
+    uu = np.interp(want, arc, np.append(u, 1.0))
+    return np.column_stack(splev(uu, tck))
 
 
 @register("spline")
@@ -39,21 +85,49 @@ class SplineField(ContourField):
     the tube of points within ``tube`` = 0.5 * (smallest radius of curvature) of the curve
     (capped at half the size), where the nearest point is unique.
 
+    A demonstrated (traced, noisy) loop becomes a contour with ``smoothing`` > 0: the points
+    (or a CSV / NPY file of them, two columns y1, y2 [m], size-capped, no pickles) are fitted
+    by a periodic cubic smoothing spline (``scipy.interpolate.splprep``, ``per=1``, with the
+    residual bound s = N smoothing^2, so the RMS distance from the points is about
+    ``smoothing``), which is then resampled at ``resample`` points equally spaced in arc length;
+    those points define the contour as above (and are what :meth:`spec` records).
+
     Args:
         points: the contour's points [[y1, y2], ...] in order, at least 3 (a repeated first
-            point at the end is dropped) [m].
+            point at the end is dropped), or the path of a CSV / NPY file of them [m].
         closed: must be true: the contour is a closed loop.
+        smoothing: RMS deviation allowed from noisy points (0: interpolate them) [m].
+        resample: number of points after smoothing (null: 48 when smoothing, else the
+            points as given).
         **profile: speed, approach_speed, width, circulation_width, direction (see
             :class:`~pvfc.fields.base.ContourField`).
     """
 
-    def __init__(self, points: Any, closed: bool = True, **profile: Any) -> None:
+    def __init__(
+        self,
+        points: Any,
+        closed: bool = True,
+        smoothing: float = 0.0,
+        resample: int | None = None,
+        **profile: Any,
+    ) -> None:
         t = "spline"
         if closed is not True:
             raise FieldParameterError(
                 f"field {t!r}, parameter 'closed' must be true (only closed contours are "
                 f"supported), got {closed!r}"
             )
+        smoothing = check_float(t, "smoothing", smoothing, unit="m", nonnegative=True)
+        if resample is not None and (
+            isinstance(resample, bool) or not isinstance(resample, int) or not 3 <= resample
+            <= 4096
+        ):
+            raise FieldParameterError(
+                f"field {t!r}, parameter 'resample' must be null or an integer in [3, 4096], "
+                f"got {resample!r}"
+            )
+        if isinstance(points, str):
+            points = _read_contour_file(points)
         try:
             pts = np.asarray(points, dtype=float)
         except (TypeError, ValueError):
@@ -75,6 +149,8 @@ class SplineField(ContourField):
             raise FieldParameterError(
                 f"field {t!r}, parameter 'points' needs at least 3 distinct points, got {len(pts)}"
             )
+        if smoothing > 0.0 or resample is not None:
+            pts = _smooth_resample(pts, smoothing, 48 if resample is None else resample, scale)
         chords = np.linalg.norm(np.diff(pts, axis=0, append=pts[:1]), axis=1)
         if np.any(chords <= 1e-9 * scale):
             i = int(np.argmin(chords))

@@ -1,0 +1,139 @@
+"""How the LASA literature measures a learned field: RMSE, DTW, grid-start success.
+
+Used by ``benchmarks/bench_learned.py`` and the tests; all in the model frame (target at the
+origin) with positions in [m] (the benchmark reports mm, as LASA).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+__all__ = ["dtw", "grid_starts", "reproduce", "time_to_target", "velocity_rmse"]
+
+Flow = Callable[[np.ndarray], np.ndarray]
+
+
+def velocity_rmse(flow: Flow, pos: np.ndarray, vel: np.ndarray) -> float:
+    """Root mean square of |v(x_n) - xdot_n| over the demonstration samples [m/s].
+
+    Args:
+        flow: v(X) for X of shape (n, d) [m] -> (n, d) [m/s].
+        pos: demonstrated positions, shape (n, d) [m].
+        vel: demonstrated velocities, shape (n, d) [m/s].
+    """
+    err = flow(pos) - vel
+    return float(np.sqrt(np.mean(np.sum(err * err, axis=1))))
+
+
+def _rk4(flow: Flow, x: np.ndarray, dt: float) -> np.ndarray:
+    k1 = flow(x)
+    k2 = flow(x + 0.5 * dt * k1)
+    k3 = flow(x + 0.5 * dt * k2)
+    k4 = flow(x + dt * k3)
+    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def reproduce(flow: Flow, x0: np.ndarray, duration: float, dt: float) -> np.ndarray:
+    """Integral curves from several starts (classical RK4, fixed step).
+
+    Args:
+        flow: the field v(X) [m/s].
+        x0: starts, shape (n, d) [m].
+        duration: how long [s].
+        dt: the step [s].
+
+    Returns:
+        The states at t = 0, dt, ..., shape (steps + 1, n, d) [m].
+    """
+    steps = int(np.ceil(duration / dt))
+    out = np.empty((steps + 1, *x0.shape))
+    out[0] = x = np.asarray(x0, dtype=float)
+    for i in range(steps):
+        x = _rk4(flow, x, dt)
+        out[i + 1] = x
+    return out
+
+
+def time_to_target(
+    flow: Flow, x0: np.ndarray, t_max: float, tol: float, dt: float
+) -> np.ndarray:
+    """The first time each integral curve comes within ``tol`` of the target (0) [s].
+
+    Converged starts are dropped from the integration (the rest go on); a start that does not
+    converge by ``t_max`` (or leaves to NaN / infinity) gets ``inf``.
+
+    Args:
+        flow: the field v(X) [m/s].
+        x0: starts, shape (n, d) [m].
+        t_max: the horizon [s].
+        tol: the radius about the target [m].
+        dt: the RK4 step [s].
+    """
+    x = np.asarray(x0, dtype=float).copy()
+    reached = np.full(x.shape[0], np.inf)
+    active = np.arange(x.shape[0])
+    t = 0.0
+    done = np.linalg.norm(x, axis=1) < tol
+    reached[done] = 0.0
+    active = active[~done]
+    xa = x[active]
+    while active.size and t < t_max:
+        xa = _rk4(flow, xa, dt)
+        t += dt
+        r = np.linalg.norm(xa, axis=1)
+        bad = ~np.isfinite(r)
+        done = r < tol
+        reached[active[done]] = t
+        keep = ~(done | bad)
+        active, xa = active[keep], xa[keep]
+    return reached
+
+
+def grid_starts(pos: np.ndarray, n: int = 10, grow: float = 0.5) -> np.ndarray:
+    """An n x n grid over the bounding box of the samples enlarged by ``grow`` (2-D) [m].
+
+    Args:
+        pos: demonstration positions, shape (N, 2) [m].
+        n: points per axis.
+        grow: the enlargement of the box's size (0.5: 50 % larger, about its centre).
+    """
+    lo, hi = pos.min(axis=0), pos.max(axis=0)
+    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo) * (1.0 + grow)
+    u = np.linspace(-1.0, 1.0, n)
+    g0, g1 = np.meshgrid(u, u, indexing="ij")
+    return c + np.column_stack([g0.ravel(), g1.ravel()]) * h
+
+
+def dtw(a: np.ndarray, b: np.ndarray) -> float:
+    """Dynamic time warping distance: mean point distance along the optimal alignment [m].
+
+    The classic recurrence D(i, j) = |a_i - b_j| + min(D(i-1, j), D(i, j-1), D(i-1, j-1));
+    the result is D(end, end) divided by the length of the optimal warping path.
+
+    Args:
+        a: a trajectory, shape (n, d) [m].
+        b: another, shape (m, d) [m].
+    """
+    cost = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2).tolist()
+    n, m = len(cost), len(cost[0])
+    inf = float("inf")
+    prev_d = [0.0] + [inf] * m  # row i-1 of D (D[0][0] = 0)
+    prev_l = [0.0] * (m + 1)
+    for i in range(1, n + 1):
+        row = cost[i - 1]
+        cur_d = [inf] * (m + 1)
+        cur_l = [0.0] * (m + 1)
+        for j in range(1, m + 1):
+            d_diag, d_up, d_left = prev_d[j - 1], prev_d[j], cur_d[j - 1]
+            if d_diag <= d_up and d_diag <= d_left:
+                best, length = d_diag, prev_l[j - 1]
+            elif d_up <= d_left:
+                best, length = d_up, prev_l[j]
+            else:
+                best, length = d_left, cur_l[j - 1]
+            cur_d[j] = row[j - 1] + best
+            cur_l[j] = length + 1.0
+        prev_d, prev_l = cur_d, cur_l
+    return float(prev_d[m] / prev_l[m])
