@@ -11,8 +11,8 @@ GMR, unconstrained), as the LASA literature measures it:
   over the demonstration's duration, both resampled to 100 points equally spaced in time;
   the mean point distance along the optimal warping path [mm], averaged over the 7 demos;
 * grid success: the fraction of the 10 x 10 starts over the demonstrations' bounding box
-  enlarged by 50 % whose integral curve (RK4, dt = 10 ms) comes within 1 mm of the target
-  within 5x the mean demonstration duration;
+  enlarged by 50 % whose integral curve (RK4, dt = 10 ms) is within 1 mm of the target at
+  5x the mean demonstration duration;
 * fitting time [s] (full fit; baseline: the mixture alone), with the load average.
 
 Usage: ``python benchmarks/bench_learned.py [--tiny] [--json FILE] [--compare OLD.json]
@@ -45,7 +45,12 @@ def measure(name: str, grid: int, n_dtw: int) -> dict[str, Any]:
     from pvfc.fields.learned.field import bundled_fit
     from pvfc.fields.learned.gmm import fit_gmm
     from pvfc.fields.learned.metrics import (
-        dtw, grid_starts, reproduce, time_to_target, velocity_rmse,
+        dtw,
+        final_distance,
+        freeze_radius,
+        grid_starts,
+        reproduce,
+        velocity_rmse,
     )
     from pvfc.fields.learned.model import evaluator, fit, load_model, model_eval
 
@@ -60,7 +65,7 @@ def measure(name: str, grid: int, n_dtw: int) -> dict[str, Any]:
     fit_base_s = time.perf_counter() - t0
     shipped = load_model(bundled_fit(name))
     diff = 0.0
-    for key in ("priors", "means", "covs", "P", "c", "c_far", "ell", "demo_pos"):
+    for key in ("priors", "means", "covs", "P", "c", "c_far", "q_ref", "c_target", "demo_pos"):
         a, b = np.asarray(getattr(model, key)), np.asarray(getattr(shipped, key))
         diff = max(diff, float(np.max(np.abs(a - b)) / max(float(np.max(np.abs(b))), 1e-300)))
     ev = evaluator(model)
@@ -82,8 +87,11 @@ def measure(name: str, grid: int, n_dtw: int) -> dict[str, Any]:
             b = np.column_stack([np.interp(s, tt, traj[:, i]) for i in range(p.shape[1])])
             dists.append(dtw(a, b))
         row[f"dtw{tag}_mm"] = 1e3 * float(np.mean(dists))
-        reached = time_to_target(flow, starts, 5.0 * demos.duration(), TOL, DT)
-        row[f"grid_success{tag}"] = float(np.mean(np.isfinite(reached)))
+        # the stable field has V = x^T P x: a curve inside freeze_radius never leaves the
+        # 1 mm ball; the baseline has no Lyapunov function: every curve runs to the end
+        dist = final_distance(flow, starts, 5.0 * demos.duration(), DT,
+                              freeze_radius(model.P, TOL) if stable else 0.0)
+        row[f"grid_success{tag}"] = float(np.mean(dist < TOL))
     return row
 
 

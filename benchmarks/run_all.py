@@ -26,7 +26,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
-NAMES = ("step", "scaling", "simulate", "memory", "estimators")
+NAMES = ("step", "scaling", "simulate", "memory", "estimators", "learned")
 
 
 def run(names: list[str], results: Path, tiny: bool) -> None:
@@ -37,6 +37,8 @@ def run(names: list[str], results: Path, tiny: bool) -> None:
                str(results / f"{name}.json")]
         if name == "estimators":
             cmd += ["--png", str(results / "estimators.png")]
+        if name == "learned" and not tiny:  # the README figure of a learned field
+            cmd += ["--figure", str(C.HERE.parent / "docs" / "img" / "learned_field.png")]
         if tiny:
             cmd.append("--tiny")
         C.log("run_all:", " ".join(cmd[1:]))
@@ -409,6 +411,38 @@ near the linear range: there it wins on both counts. @FINE@
 The measured-velocity row is the ideal reference."""
 
 
+def learned_section(d: dict[str, Any]) -> list[str]:
+    """The learned fields on the 30 LASA shapes (bench_learned.py)."""
+    s = d.get("summary", {})
+    cols = ["shape", "rmse_mm_s", "rmse_base_mm_s", "dtw_mm", "dtw_base_mm", "grid_success",
+            "grid_success_base", "fit_s", "fit_base_s", "matches_shipped"]
+    out = [
+        "## Learned fields on the LASA shapes (`bench_learned.py`)", "",
+        "Each of the LASA handwriting shapes (7 demonstrations, positions in mm) refitted "
+        "(seed 0) and checked against its shipped fit; the stable field (GMR + quadratic "
+        "Lyapunov correction, `type: learned`) against the baseline, the same GMR "
+        "unconstrained (`stable: false`). RMSE: velocity at the demonstration samples [mm/s]; "
+        "DTW: mean point distance along the optimal warping path between each demonstration "
+        "and the integral curve from its start, 100 samples each [mm]; grid success: fraction "
+        f"of {s.get('grid', 10)} x {s.get('grid', 10)} starts over the bounding box enlarged "
+        "by 50 % within 1 mm of the target at 5x the demonstration duration; fit times [s] "
+        "(baseline: the mixture alone).", "",
+        f"- Mean RMSE {f(s.get('mean_rmse_mm_s'))} mm/s (baseline "
+        f"{f(s.get('mean_rmse_base_mm_s'))}, ratio **{f(s.get('rmse_ratio'))}**); mean DTW "
+        f"{f(s.get('mean_dtw_mm'))} mm (baseline {f(s.get('mean_dtw_base_mm'))}, ratio "
+        f"**{f(s.get('dtw_ratio'))}**).",
+        f"- Every grid start converges on {s.get('shapes_all_grid_starts_converge')} of "
+        f"{s.get('shapes')} shapes (baseline: {s.get('shapes_base_all_converge')}; its mean "
+        f"success {f(s.get('mean_grid_success_base'))}: the unconstrained regression keeps a "
+        "velocity at the target and does not stop there).",
+        f"- Mean fit {f(s.get('mean_fit_s'))} s (mixture alone {f(s.get('mean_fit_base_s'))} "
+        f"s; load average {s.get('load_average')}); refits match the shipped files: "
+        f"{C.fmt(s.get('all_match_shipped'))}.", "",
+        C.markdown_table(d.get("rows", []), cols), "",
+    ]
+    return out
+
+
 def sweep_section(d: dict[str, Any]) -> list[str]:
     """The sweep benchmark (another module's), if it saved its JSON."""
     cols = d.get("columns") or (list(d["rows"][0]) if d.get("rows") else [])
@@ -449,7 +483,7 @@ def write_report(results: Path, out: Path) -> Path:
     lines += targets_section(data) + machine_section(data)
     sections = {"step": step_section, "scaling": scaling_section,
                 "simulate": simulate_section, "memory": memory_section,
-                "estimators": estimators_section}
+                "estimators": estimators_section, "learned": learned_section}
     for name, fn in sections.items():
         if name in data:
             lines += fn(data[name])

@@ -23,6 +23,8 @@ FIGURES = {
     "memory": ("peak_rss_mb", "log_every", "samples_logged"),
     "estimators": ("contour_error_rms_mm", "field_error_rms", "torque_chatter", "diverged",
                    "T_ms", "counts", "estimator"),
+    "learned": ("shape", "rmse_mm_s", "rmse_base_mm_s", "dtw_mm", "dtw_base_mm",
+                "grid_success", "grid_success_base", "fit_s", "matches_shipped"),
 }
 MACHINE = ("cpu", "cores", "python", "numpy", "pinocchio", "date")
 
@@ -48,7 +50,7 @@ def test_benchmark_script_tiny_writes_its_json(name, tmp_path):
         assert key in data["machine"], key
     assert data["rows"], "no rows"
     for row in data["rows"]:
-        for key in ("robot", "dof", *FIGURES[name]):
+        for key in (() if name == "learned" else ("robot", "dof")) + FIGURES[name]:
             assert key in row, (name, key)
     assert "| " in proc.stdout  # the table was printed
     if name == "estimators":

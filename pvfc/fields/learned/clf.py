@@ -9,7 +9,7 @@ minimum-norm correction replaced by a C^1 one, so that the field has a continuou
 
 The base field :math:`b(x) = f(x) - f(0)\,\varphi(x)` is the regression f with its residual
 velocity at the target removed locally, :math:`\varphi = \exp(-|x|^2 / (2\ell^2))`.
-With :math:`g = \nabla V = 2 P x`, the required decrease :math:`\rho(x) = c(x) |x|^2`
+With :math:`g = \nabla V = 2 P x`, the required decrease :math:`\rho(x) = c(x) V(x)`
 (:math:`c(x) \ge c > 0` [1/s], larger away from the data, see :func:`clf_eval`) and
 :math:`s = g^T b + 2\rho`, the field is
 
@@ -22,15 +22,16 @@ With :math:`g = \nabla V = 2 P x`, the required decrease :math:`\rho(x) = c(x) |
 
 :math:`r` is C^1 and :math:`s - r(s, \delta) \le \delta / 2` for every s, hence
 
-.. math::  \dot V = g^T v = s - 2\rho - r \le -\rho = -c |x|^2 ,
+.. math::  \dot V = g^T v = s - 2\rho - r \le -\rho \le -c V \le -c \lambda_{min}(P) |x|^2 ,
 
-so the target is globally asymptotically (exponentially, rate >= c in V / lambda_max(P))
-stable by construction, whatever the regression learned. Where b already decreases V by at
-least 2 rho, r = 0 and v = b exactly: the correction only acts where the regression would
-leave the Lyapunov function's sublevel sets.
+so the target is globally exponentially stable by construction (V decays at least as
+:math:`e^{-ct}`), whatever the regression learned. Requiring the decrease in units of V
+rather than |x|^2 keeps the correction's speed below :math:`c |x|` when P is elongated.
+Where b already decreases V by at least 2 rho, r = 0 and v = b exactly: the correction only
+acts where the regression would leave the Lyapunov function's sublevel sets.
 
 At x = 0, v = 0; the correction vanishes in a neighbourhood of the target when the base's
-linearisation there decreases V at a rate >= 2c (checked and reported by the fit); otherwise
+linearisation there decreases V at a rate >= 2c V (checked and reported by the fit); otherwise
 v is Lipschitz with a direction-dependent limit of its Jacobian, and the base's Jacobian is
 returned at x = 0 exactly.
 """
@@ -51,13 +52,13 @@ def ramp(s: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
         s: the violation s [m^2/s].
         delta: the width delta = 2 rho [m^2/s], positive.
     """
-    pos = s > 0.0
-    mid = pos & (s < delta)
+    mid = (s > 0.0) & (s < delta)
     hi = s >= delta
-    safe = np.where(delta > 0.0, delta, 1.0)
-    r = np.where(mid, s * s / (2.0 * safe), np.where(hi, s - 0.5 * delta, 0.0))
-    rs = np.where(mid, s / safe, np.where(hi, 1.0, 0.0))
-    rd = np.where(mid, -s * s / (2.0 * safe * safe), np.where(hi, -0.5, 0.0))
+    # ratio = s / delta in [0, 1) where it is used; elsewhere a harmless 0
+    ratio = np.divide(s, delta, out=np.zeros_like(s), where=mid)
+    r = np.where(mid, 0.5 * s * ratio, np.where(hi, s - 0.5 * delta, 0.0))
+    rs = np.where(mid, ratio, np.where(hi, 1.0, 0.0))
+    rd = np.where(mid, -0.5 * ratio * ratio, np.where(hi, -0.5, 0.0))
     return r, rs, rd
 
 
@@ -73,6 +74,9 @@ def clf_eval(
     q: np.ndarray | None = None,
     dq: np.ndarray | None = None,
     q0: float = 4.5,
+    q_ref: float = 0.0,
+    c_target: float = 0.0,
+    ell_target: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Apply the correction to a regression evaluated at many points.
 
@@ -82,16 +86,23 @@ def clf_eval(
         jf: its Jacobian, shape (n, d, d) [1/s], or None (then no Jacobian is returned).
         f0: the regression at the target, shape (d,) [m/s].
         P: the Lyapunov matrix, shape (d, d), symmetric positive definite.
-        c: the decrease rate c of V' <= -c |x|^2 [1/s].
+        c: the decrease rate c of V' <= -c V [1/s].
         ell: the length over which f(0) is removed [m].
         c_far: extra decrease rate away from the data [1/s]: the rate is
-            c + c_far q^2 / (q^2 + q0^2), q the outlyingness of
+            c + c_far u^2 / (u^2 + q0^2) with u = max(q - q_ref, 0), q the outlyingness of
             :func:`~pvfc.fields.learned.gmm.outlyingness` (so starts far from the
-            demonstrations, where the regression only extrapolates, converge briskly).
+            demonstrations, where the regression only extrapolates, converge briskly, while
+            the rate on the demonstrations, where q <= q_ref, is c). C^1 in q.
         q: the outlyingness at x, shape (n,) (needed when c_far > 0).
         dq: its gradient, shape (n, d) [1/m] (needed for the Jacobian when c_far > 0).
-        q0: the outlyingness at which half of c_far applies (4.5: about 3 standard
-            deviations from the nearest component).
+        q0: the outlyingness beyond q_ref at which half of c_far applies (4.5: about 3
+            standard deviations beyond the data).
+        q_ref: the outlyingness up to which only c applies (the fit takes the 90th
+            percentile of q over the demonstration samples).
+        c_target: extra rate near the target [1/s]: c_target exp(-|x|^2 / (2 ell_target^2))
+            is added to the rate, so that the last millimetres are covered briskly from
+            every direction (the demonstrations reach the target from one side only).
+        ell_target: its length [m].
 
     Returns:
         v of shape (n, d) [m/s] and dv/dx of shape (n, d, d) [1/s] (None without jf).
@@ -102,28 +113,35 @@ def clf_eval(
     g = 2.0 * x @ P  # P symmetric
     gg = np.einsum("ni,ni->n", g, g)
     if c_far > 0.0 and q is not None:
-        den = q * q + q0 * q0
-        sig = q * q / den
+        qp = np.maximum(q - q_ref, 0.0)  # 0 on the data: the extra rate acts only off it
+        den = qp * qp + q0 * q0
+        sig = qp * qp / den
         crate = c + c_far * sig
     else:
         sig = den = None
         crate = np.full(r2.shape, c)
-    rho = crate * r2
+    if c_target > 0.0:  # the final approach: a brisk rate within ~ell_target of the target
+        near = np.exp(-r2 / (2.0 * ell_target * ell_target))
+        crate = crate + c_target * near
+    V = 0.5 * np.einsum("ni,ni->n", x, g)  # x^T P x
+    rho = crate * V
     s = np.einsum("ni,ni->n", g, b) + 2.0 * rho
     at0 = gg <= 0.0
     delta = np.where(at0, 1.0, 2.0 * rho)
     r, rs, rd = ramp(np.where(at0, 0.0, s), delta)
-    inv = np.where(at0, 0.0, 1.0 / np.where(at0, 1.0, gg))
+    inv = np.divide(1.0, gg, out=np.zeros_like(gg), where=~at0)
     w = g * inv[:, None]  # g / |g|^2
     v = b - r[:, None] * w
     if jf is None:
         return v, None
     jb = jf + np.einsum("i,nj->nij", f0, x * (phi / (ell * ell))[:, None])
     twoP = 2.0 * P
-    drho = 2.0 * crate[:, None] * x  # d rho / dx
+    drho = crate[:, None] * g  # d rho / dx (dV/dx = g)
     if sig is not None and dq is not None:
-        dsig = 2.0 * q * q0 * q0 / (den * den)
-        drho = drho + (c_far * r2 * dsig)[:, None] * dq
+        dsig = 2.0 * qp * q0 * q0 / (den * den)
+        drho = drho + (c_far * V * dsig)[:, None] * dq
+    if c_target > 0.0:
+        drho = drho - (c_target * near * V / (ell_target * ell_target))[:, None] * x
     ds = b @ twoP + np.einsum("nji,nj->ni", jb, g) + 2.0 * drho  # ds/dx
     ddelta = 2.0 * drho
     dr = rs[:, None] * ds + rd[:, None] * ddelta

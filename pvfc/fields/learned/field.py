@@ -76,9 +76,10 @@ class LearnedField(EvaluatedField):
     Khansari-Zadeh & Billard, IEEE T-RO 2011), made globally asymptotically stable at the
     target by construction with a quadratic control Lyapunov function and a C^1 minimal
     correction (after CLF-DM, Khansari-Zadeh & Billard, RAS 2014): V = z^T P z decreases as
-    V' <= -c |z|^2 everywhere (see :mod:`pvfc.fields.learned.clf`; c is in the fitted file's
-    metadata, in the model frame). ``stable: false`` gives the unconstrained regression, the
-    baseline, which does not stop at the target in general.
+    V' <= -c V everywhere (see :mod:`pvfc.fields.learned.clf`; c [1/s] is in the fitted
+    file's metadata, in the model frame; times speed_factor in the world). ``stable: false``
+    gives the unconstrained regression, the baseline, which does not stop at the target in
+    general.
 
     Fitting is ``pvfc learn`` (or :func:`pvfc.fields.learned.model.fit`); a run only loads a
     fitted ``.npz``. ``distance`` is the distance to the target (the verdict's); the

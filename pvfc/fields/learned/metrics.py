@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["dtw", "grid_starts", "reproduce", "time_to_target", "velocity_rmse"]
+__all__ = ["dtw", "final_distance", "freeze_radius", "grid_starts", "reproduce", "velocity_rmse"]
 
 Flow = Callable[[np.ndarray], np.ndarray]
 
@@ -56,39 +56,49 @@ def reproduce(flow: Flow, x0: np.ndarray, duration: float, dt: float) -> np.ndar
     return out
 
 
-def time_to_target(
-    flow: Flow, x0: np.ndarray, t_max: float, tol: float, dt: float
+def final_distance(
+    flow: Flow, x0: np.ndarray, t_max: float, dt: float, freeze: float = 0.0
 ) -> np.ndarray:
-    """The first time each integral curve comes within ``tol`` of the target (0) [s].
+    """The distance to the target (0) of each integral curve at ``t_max`` [m].
 
-    Converged starts are dropped from the integration (the rest go on); a start that does not
-    converge by ``t_max`` (or leaves to NaN / infinity) gets ``inf``.
+    With ``freeze`` > 0, a curve that comes within ``freeze`` of the target stops being
+    integrated and keeps that distance (only sound for a field with a Lyapunov function
+    V = x^T P x: pass freeze = r sqrt(lambda_min / lambda_max) and the curve can never leave
+    the ball of radius r again, since it stays in the sublevel set of V it entered). A curve
+    that leaves to NaN / infinity gets ``inf``.
 
     Args:
         flow: the field v(X) [m/s].
         x0: starts, shape (n, d) [m].
         t_max: the horizon [s].
-        tol: the radius about the target [m].
         dt: the RK4 step [s].
+        freeze: the radius below which a curve is frozen (0: integrate every curve) [m].
     """
     x = np.asarray(x0, dtype=float).copy()
-    reached = np.full(x.shape[0], np.inf)
-    active = np.arange(x.shape[0])
-    t = 0.0
-    done = np.linalg.norm(x, axis=1) < tol
-    reached[done] = 0.0
-    active = active[~done]
+    dist = np.linalg.norm(x, axis=1)
+    active = np.flatnonzero(~(dist < freeze))
     xa = x[active]
-    while active.size and t < t_max:
+    t = 0.0
+    while active.size and t < t_max - 0.5 * dt:
         xa = _rk4(flow, xa, dt)
         t += dt
         r = np.linalg.norm(xa, axis=1)
         bad = ~np.isfinite(r)
-        done = r < tol
-        reached[active[done]] = t
-        keep = ~(done | bad)
+        dist[active] = np.where(bad, np.inf, r)
+        keep = ~(bad | (r < freeze))
         active, xa = active[keep], xa[keep]
-    return reached
+    return dist
+
+
+def freeze_radius(P: np.ndarray, tol: float) -> float:
+    """Radius r' such that a V = x^T P x trajectory inside it never leaves the ball ``tol`` [m].
+
+    Args:
+        P: the Lyapunov matrix (symmetric positive definite).
+        tol: the ball's radius [m].
+    """
+    lam = np.linalg.eigvalsh(P)
+    return 0.5 * tol * float(np.sqrt(lam[0] / lam[-1]))
 
 
 def grid_starts(pos: np.ndarray, n: int = 10, grow: float = 0.5) -> np.ndarray:

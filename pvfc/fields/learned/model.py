@@ -22,7 +22,7 @@ import numpy as np
 
 from pvfc.exceptions import DemonstrationError, FittedFieldFileError
 from pvfc.fields.learned.clf import clf_eval, fit_quadratic_lyapunov
-from pvfc.fields.learned.gmm import GMRParams, fit_gmm, gmr_eval, gmr_params
+from pvfc.fields.learned.gmm import GMRParams, fit_gmm, gmr_eval, gmr_params, outlyingness
 
 __all__ = [
     "FORMAT",
@@ -40,6 +40,8 @@ FORMAT = "pvfc-learned-field-1"
 MAX_FILE_BYTES = 4 * 1024 * 1024
 #: largest number of mixture components accepted from a file
 MAX_COMPONENTS = 64
+#: outlyingness beyond q_ref at which half of the extra off-data rate applies
+Q0 = 2.0
 #: demonstration samples kept per demonstration in the file (for plots and demo_distance)
 KEEP_PER_DEMO = 100
 
@@ -52,8 +54,11 @@ class LearnedModel(NamedTuple):
         means: mixture means over (x, xdot), shape (K, 2d) [m, m/s].
         covs: mixture covariances, shape (K, 2d, 2d).
         P: Lyapunov matrix of V = x^T P x, shape (d, d), largest eigenvalue 1.
-        c: guaranteed decrease V' <= -c |x|^2 [1/s].
+        c: guaranteed decrease V' <= -c V [1/s] (so V' <= -c lambda_min(P) |x|^2).
         c_far: extra decrease rate away from the data [1/s] (see ``clf.clf_eval``).
+        q_ref: the outlyingness of the data (90th percentile over the demonstration samples).
+        c_target: extra decrease rate near the target [1/s] (see ``clf.clf_eval``).
+        ell_target: its length [m].
         ell: length over which the regression's velocity at the target is removed [m].
         demo_pos: kept demonstration samples, shape (M, d) [m] (relative to the target).
         demo_id: the demonstration of each kept sample, shape (M,) (int).
@@ -69,6 +74,9 @@ class LearnedModel(NamedTuple):
     P: np.ndarray
     c: float
     c_far: float
+    q_ref: float
+    c_target: float
+    ell_target: float
     ell: float
     demo_pos: np.ndarray
     demo_id: np.ndarray
@@ -104,14 +112,18 @@ class Evaluator(NamedTuple):
     P: np.ndarray
     c: float
     c_far: float
+    q_ref: float
+    c_target: float
+    ell_target: float
     ell: float
 
 
 def evaluator(model: LearnedModel) -> Evaluator:
     """Derive the evaluation arrays of a model (inverse covariances, f(0))."""
     p = gmr_params(model.priors, model.means, model.covs)
-    f0 = gmr_eval(np.zeros((1, model.dim)), p, want_jac=False)[0]
-    return Evaluator(p, f0[0], model.P, float(model.c), float(model.c_far), float(model.ell))
+    f0 = gmr_eval(np.zeros((1, model.dim)), p, want_jac=False)[0][0]
+    return Evaluator(p, f0, model.P, float(model.c), float(model.c_far), float(model.q_ref),
+                     float(model.c_target), float(model.ell_target), float(model.ell))
 
 
 def model_eval(
@@ -132,7 +144,8 @@ def model_eval(
     if not stable:
         return gmr_eval(x, ev.gmr, want_jac)
     f, jf, q, dq = gmr_eval(x, ev.gmr, want_jac, want_q=True)
-    return clf_eval(x, f, jf, ev.f0, ev.P, ev.c, ev.ell, ev.c_far, q, dq)
+    return clf_eval(x, f, jf, ev.f0, ev.P, ev.c, ev.ell, ev.c_far, q, dq, q0=Q0, q_ref=ev.q_ref,
+                    c_target=ev.c_target, ell_target=ev.ell_target)
 
 
 # ------------------------------------------------------------------------------ fitting
@@ -141,8 +154,9 @@ def fit(
     *,
     n_components: int = 7,
     seed: int = 0,
-    rate: float = 0.05,
-    far_rate: float = 0.5,
+    rate: float = 0.2,
+    far_rate: float = 1.0,
+    target_rate: float = 0.0,
     stride: int = 2,
 ) -> LearnedModel:
     """Fit a learned field to demonstrations (deterministic for a given seed and versions).
@@ -159,6 +173,8 @@ def fit(
         seed: seed of the mixture's initialisation.
         rate: c as a fraction of the demonstrations' typical rate |xdot| / |x|.
         far_rate: c_far as a fraction of the same typical rate.
+        target_rate: c_target as a fraction of the demonstrations' median rate |xdot| / |x|
+            within 2 ell_target of the target (ell_target = 5 % of the size).
         stride: use every stride-th sample for the mixture.
 
     Returns:
@@ -195,6 +211,12 @@ def fit(
     typical = float(np.median(np.linalg.norm(v_all[far], axis=1) / r[far]))
     c = rate * typical
     c_far = far_rate * typical
+    ell_target = 0.05 * size
+    close = (r > 1e-9 * size) & (r < 2.0 * ell_target)
+    c_target = target_rate * (
+        float(np.median(np.linalg.norm(v_all[close], axis=1) / r[close])) if close.any()
+        else typical
+    )
     ell = 0.05 * size
     keep_pos, keep_id, keep_t = [], [], []
     for k, (p, t) in enumerate(zip(demos.pos, demos.t, strict=True)):
@@ -202,8 +224,10 @@ def fit(
         keep_pos.append(p[idx])
         keep_id.append(np.full(len(idx), k, dtype=np.int64))
         keep_t.append(t[idx])
+    q_ref = float(np.percentile(outlyingness(x_all, gmr_params(priors, means, covs))[0], 90))
     model = LearnedModel(
-        priors, means, covs, P, float(c), float(c_far), float(ell),
+        priors, means, covs, P, float(c), float(c_far), q_ref, float(c_target),
+        float(ell_target), float(ell),
         np.vstack(keep_pos), np.concatenate(keep_id), np.concatenate(keep_t),
         demos.median_speed(), demos.duration(), "{}",
     )
@@ -211,7 +235,7 @@ def fit(
     # does the correction vanish near the target? (the base's linearisation decreases V at
     # a rate >= 2c): then the field is C^1 at the target too
     jb = gmr_eval(np.zeros((1, d)), ev.gmr)[1][0]
-    sym = 0.5 * (P @ jb + jb.T @ P) + c * np.eye(d)
+    sym = 0.5 * (P @ jb + jb.T @ P) + (c + c_target) * P
     meta = {
         "format": FORMAT,
         "name": demos.name,
@@ -223,6 +247,10 @@ def fit(
         "stride": stride,
         "c": c,
         "c_far": c_far,
+        "q_ref": q_ref,
+        "c_target": c_target,
+        "ell_target": ell_target,
+        "target_rate": target_rate,
         "far_rate": far_rate,
         "ell": ell,
         "lyapunov_violation": violation,
@@ -238,7 +266,7 @@ def fit(
 
 # ------------------------------------------------------------------------------ file I/O
 _ARRAYS = ("priors", "means", "covs", "P", "demo_pos", "demo_id", "demo_t")
-_SCALARS = ("c", "c_far", "ell", "median_speed", "duration")
+_SCALARS = ("c", "c_far", "q_ref", "c_target", "ell_target", "ell", "median_speed", "duration")
 
 
 def save_model(model: LearnedModel, path: str | os.PathLike[str]) -> Path:
@@ -345,9 +373,10 @@ def load_model(path: str | os.PathLike[str]) -> LearnedModel:
         raise _bad(p, "'demo_pos' (M, d), 'demo_id' (M,) and 'demo_t' (M,) do not fit")
     scal = {k: float(raw[k]) if raw[k].shape == () else math.nan for k in _SCALARS}
     for k, val in scal.items():
-        if not (val > 0 or (k == "c_far" and val == 0)):
+        if not (val > 0 or (k in ("c_far", "q_ref", "c_target") and val >= 0)):
             raise _bad(p, f"'{k}' must be a positive number, got {raw[k]!r}")
     return LearnedModel(
-        priors, means, covs, P, scal["c"], scal["c_far"], scal["ell"], demo_pos,
+        priors, means, covs, P, scal["c"], scal["c_far"], scal["q_ref"], scal["c_target"],
+        scal["ell_target"], scal["ell"], demo_pos,
         demo_id.astype(np.int64), demo_t, scal["median_speed"], scal["duration"], meta,
     )
