@@ -156,7 +156,7 @@ def fit(
     seed: int = 0,
     rate: float = 0.2,
     far_rate: float = 1.0,
-    target_rate: float = 0.0,
+    target_rate: float = 0.5,
     stride: int = 2,
 ) -> LearnedModel:
     """Fit a learned field to demonstrations (deterministic for a given seed and versions).
