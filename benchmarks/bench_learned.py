@@ -11,8 +11,9 @@ GMR, unconstrained), as the LASA literature measures it:
   over the demonstration's duration, both resampled to 100 points equally spaced in time;
   the mean point distance along the optimal warping path [mm], averaged over the 7 demos;
 * grid success: the fraction of the 10 x 10 starts over the demonstrations' bounding box
-  enlarged by 50 % whose integral curve (RK4, dt = 10 ms) is within 1 mm of the target at
-  5x the mean demonstration duration;
+  enlarged by 50 % whose integral curve is within 1 mm of the target at 5x the mean
+  demonstration duration (stable field: Bogacki-Shampine 3(2) with a step of its own per
+  curve, rtol 1e-5, atol 1 um, at most 10 ms; baseline: RK4 at 10 ms);
 * fitting time [s] (full fit; baseline: the mixture alone), with the load average.
 
 Usage: ``python benchmarks/bench_learned.py [--tiny] [--json FILE] [--compare OLD.json]
@@ -87,10 +88,15 @@ def measure(name: str, grid: int, n_dtw: int) -> dict[str, Any]:
             b = np.column_stack([np.interp(s, tt, traj[:, i]) for i in range(p.shape[1])])
             dists.append(dtw(a, b))
         row[f"dtw{tag}_mm"] = 1e3 * float(np.mean(dists))
-        # the stable field has V = x^T P x: a curve inside freeze_radius never leaves the
-        # 1 mm ball; the baseline has no Lyapunov function: every curve runs to the end
-        dist = final_distance(flow, starts, 5.0 * demos.duration(), DT,
-                              freeze_radius(model.P, TOL) if stable else 0.0)
+        # the stable field: per-curve adaptive steps, and V = x^T P x lets a curve inside
+        # freeze_radius stop (it never leaves the 1 mm ball); the baseline has no Lyapunov
+        # function and never settles (v(0) != 0): fixed-step RK4 to the end
+        if stable:
+            dist = final_distance(flow, starts, 5.0 * demos.duration(), DT,
+                                  freeze_radius(model.P, TOL))
+        else:
+            end = reproduce(flow, starts, 5.0 * demos.duration(), DT)[-1]
+            dist = np.linalg.norm(end, axis=1)
         row[f"grid_success{tag}"] = float(np.mean(dist < TOL))
     return row
 

@@ -1,13 +1,13 @@
 # A field learned from demonstrations on a 3-D arm: the LASA handwriting shape "Angle" in a
 # vertical plane in front of the Franka Emika Panda (normal (1, 0, 0): the shape's first axis
-# along world y, its second along world z), fitted by `pvfc learn --lasa Angle` (the shipped
-# fit pvfc/fields/learned/lasa_fits/Angle.npz: GMR + quadratic Lyapunov correction, target
-# globally asymptotically stable), scale 2.5 (~0.12 m), end point at the target [0.45, 0.05, 0.35] m,
-# replayed at speed_factor 2; off-plane offsets decay at normal_gain 5 1/s.
-# Region: 0.54-0.64 m from the base, well inside the 0.85 m reach; sigma_min(J) ~0.27 m at the
-# start, far above controller.damping.epsilon = 0.02 m. Gains as in panda_circle3d.yaml.
-# Start at rest at q0 = [-0.06, -0.274, -0.067, -2.309, -0.049, 1.999, 0.785] rad (IK from q_ref to the demonstrations' mean start point; the
-# last joint at q_ref's 0.785); filter at vartheta(0) = 0.
+# along world y, its second along world z), fitted by `pvfc learn --lasa Angle` (the shipped fit
+# pvfc/fields/learned/lasa_fits/Angle.npz: GMR + quadratic Lyapunov correction, target globally
+# asymptotically stable), scale 2.5 (~0.12 m), end point at the target [0.45, 0.05, 0.35] m,
+# replayed at speed_factor 2; off-plane offsets decay at normal_gain 5 1/s. Region: 0.54-0.64 m
+# from the base, well inside the 0.85 m reach; sigma_min(J) ~0.27 m at the start, far above
+# controller.damping.epsilon = 0.02 m. Gains as in panda_circle3d.yaml. Start at rest at q0 =
+# [-0.06, -0.274, -0.067, -2.309, -0.049, 1.999, 0.785] rad (IK from q_ref to the demonstrations'
+# mean start point; the last joint at q_ref's 0.785); filter at vartheta(0) = 0.
 name: lasa_angle_panda
 description: Panda 7-DOF, learned LASA "Angle" field in a vertical plane, target [0.45, 0.05, 0.35] m
 robot:
@@ -30,5 +30,5 @@ estimator:
   type: filter
 simulation:
   mode: sampled
-  duration: 5.0
+  duration: 4.0
   control_period: 0.001

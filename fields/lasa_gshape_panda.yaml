@@ -1,13 +1,13 @@
 # A field learned from demonstrations on a 3-D arm: the LASA handwriting shape "GShape" in a
 # vertical plane in front of the Franka Emika Panda (normal (1, 0, 0): the shape's first axis
-# along world y, its second along world z), fitted by `pvfc learn --lasa GShape` (the shipped
-# fit pvfc/fields/learned/lasa_fits/GShape.npz: GMR + quadratic Lyapunov correction, target
-# globally asymptotically stable), scale 2.5 (~0.12 m), end point at the target [0.45, 0.0, 0.40] m,
-# replayed at speed_factor 2; off-plane offsets decay at normal_gain 5 1/s.
-# Region: 0.54-0.64 m from the base, well inside the 0.85 m reach; sigma_min(J) ~0.27 m at the
-# start, far above controller.damping.epsilon = 0.02 m. Gains as in panda_circle3d.yaml.
-# Start at rest at q0 = [0.023, -0.426, 0.025, -2.239, 0.019, 1.938, 0.785] rad (IK from q_ref to the demonstrations' mean start point; the
-# last joint at q_ref's 0.785); filter at vartheta(0) = 0.
+# along world y, its second along world z), fitted by `pvfc learn --lasa GShape` (the shipped fit
+# pvfc/fields/learned/lasa_fits/GShape.npz: GMR + quadratic Lyapunov correction, target globally
+# asymptotically stable), scale 2.5 (~0.12 m), end point at the target [0.45, 0.0, 0.40] m,
+# replayed at speed_factor 2; off-plane offsets decay at normal_gain 5 1/s. Region: 0.54-0.64 m
+# from the base, well inside the 0.85 m reach; sigma_min(J) ~0.27 m at the start, far above
+# controller.damping.epsilon = 0.02 m. Gains as in panda_circle3d.yaml. Start at rest at q0 =
+# [0.023, -0.426, 0.025, -2.239, 0.019, 1.938, 0.785] rad (IK from q_ref to the demonstrations'
+# mean start point; the last joint at q_ref's 0.785); filter at vartheta(0) = 0.
 name: lasa_gshape_panda
 description: Panda 7-DOF, learned LASA "GShape" field in a vertical plane, target [0.45, 0.0, 0.40] m
 robot:
@@ -30,5 +30,5 @@ estimator:
   type: filter
 simulation:
   mode: sampled
-  duration: 8.0
+  duration: 6.0
   control_period: 0.001

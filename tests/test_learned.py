@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import zipfile
 from pathlib import Path
 
@@ -25,7 +26,13 @@ from pvfc.fields.learned.clf import clf_eval
 from pvfc.fields.learned.demos import lasa_names, load_demo_file, load_lasa
 from pvfc.fields.learned.field import bundled_fit, bundled_fits_dir
 from pvfc.fields.learned.gmm import gmr_eval
-from pvfc.fields.learned.metrics import dtw, final_distance, freeze_radius, grid_starts
+from pvfc.fields.learned.metrics import (
+    dtw,
+    final_distance,
+    freeze_radius,
+    grid_starts,
+    reproduce,
+)
 from pvfc.fields.learned.model import evaluator, fit, load_model, model_eval, save_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -198,7 +205,7 @@ def test_clf_correction_leaves_decreasing_fields_unchanged():
     np.testing.assert_allclose(vdot, -1.0 * np.sum(x * x, axis=1), rtol=1e-12)  # -c V, P = I
 
 
-STABILITY_FAST = ("Angle", "Sshape", "heee")
+STABILITY_FAST = ("Angle", "NShape", "Sshape")
 
 
 def _grid_check(name: str) -> np.ndarray:
@@ -217,6 +224,8 @@ def test_grid_starts_reach_the_target(name):
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("PVFC_SLOW") != "1",
+                    reason="27 shapes, ~2 min; PVFC_SLOW=1 (bench_learned.py measures all 30)")
 @pytest.mark.parametrize("name", sorted(set(NAMES) - set(STABILITY_FAST)))
 def test_grid_starts_reach_the_target_all_shapes(name):
     dist = _grid_check(name)
@@ -232,15 +241,12 @@ def test_baseline_is_not_stable():
     f0 = gmr_eval(np.zeros((1, 2)), ev.gmr, False)[0][0]
     assert np.linalg.norm(f0) > 1e-4  # a residual velocity at the target [m/s]
     starts = np.array([d[0] for d in m.demonstrations()])
-    both = np.vstack([starts, starts])
-
-    def flow(x):  # the baseline on the first 7 starts, the stable field on the others
-        return np.vstack([model_eval(x[:7], ev, False, False)[0],
-                          model_eval(x[7:], ev, True, False)[0]])
-
-    end = final_distance(flow, both, 5.0 * m.duration, 0.02)
-    dist, stable = end[:7], end[7:]
+    end = reproduce(lambda x: model_eval(x, ev, False, False)[0], starts, 5.0 * m.duration,
+                    0.02)[-1]
+    dist = np.linalg.norm(end, axis=1)
     assert np.all(dist > 1e-3), dist
+    stable = final_distance(lambda x: model_eval(x, ev, True, False)[0], starts,
+                            5.0 * m.duration, 0.02)
     assert np.all(stable < 1e-6), stable
 
 

@@ -57,36 +57,66 @@ def reproduce(flow: Flow, x0: np.ndarray, duration: float, dt: float) -> np.ndar
 
 
 def final_distance(
-    flow: Flow, x0: np.ndarray, t_max: float, dt: float, freeze: float = 0.0
+    flow: Flow,
+    x0: np.ndarray,
+    t_max: float,
+    dt: float,
+    freeze: float = 0.0,
+    *,
+    rtol: float = 1e-5,
+    atol: float = 1e-6,
+    max_iter: int = 200_000,
 ) -> np.ndarray:
     """The distance to the target (0) of each integral curve at ``t_max`` [m].
 
-    With ``freeze`` > 0, a curve that comes within ``freeze`` of the target stops being
-    integrated and keeps that distance (only sound for a field with a Lyapunov function
-    V = x^T P x: pass freeze = r sqrt(lambda_min / lambda_max) and the curve can never leave
-    the ball of radius r again, since it stays in the sublevel set of V it entered). A curve
-    that leaves to NaN / infinity gets ``inf``.
+    Integrated by the embedded Bogacki-Shampine 3(2) pair with a step size of its own for
+    every curve (error per step below atol + rtol |x|), starting at ``dt``: a curve that meets
+    a steep layer of the field (where a fixed step would hop back and forth across it) slows
+    down there alone. With ``freeze`` > 0, a curve that comes within ``freeze`` of the target
+    stops being integrated and keeps that distance (only sound for a field with a Lyapunov
+    function V = x^T P x: pass :func:`freeze_radius`, and the curve can never leave the ball
+    of radius tol again, since it stays in the sublevel set of V it entered). A curve that
+    leaves to NaN / infinity gets ``inf``.
 
     Args:
         flow: the field v(X) [m/s].
         x0: starts, shape (n, d) [m].
         t_max: the horizon [s].
-        dt: the RK4 step [s].
+        dt: the initial (and largest) step [s].
         freeze: the radius below which a curve is frozen (0: integrate every curve) [m].
+        rtol: relative error per step.
+        atol: absolute error per step [m].
+        max_iter: bound on the number of steps (bounded work); curves not finished get inf.
     """
     x = np.asarray(x0, dtype=float).copy()
     dist = np.linalg.norm(x, axis=1)
     active = np.flatnonzero(~(dist < freeze))
     xa = x[active]
-    t = 0.0
-    while active.size and t < t_max - 0.5 * dt:
-        xa = _rk4(flow, xa, dt)
-        t += dt
+    ta = np.zeros(active.size)
+    ha = np.full(active.size, float(dt))
+    for _ in range(max_iter):
+        if not active.size:
+            break
+        h = np.minimum(ha, t_max - ta)[:, None]
+        k1 = flow(xa)
+        k2 = flow(xa + 0.5 * h * k1)
+        k3 = flow(xa + 0.75 * h * k2)
+        x3 = xa + h * (2.0 * k1 + 3.0 * k2 + 4.0 * k3) / 9.0
+        k4 = flow(x3)
+        x2 = xa + h * (7.0 * k1 / 24.0 + k2 / 4.0 + k3 / 3.0 + k4 / 8.0)
+        err = np.linalg.norm(x3 - x2, axis=1)
+        tol = atol + rtol * np.linalg.norm(xa, axis=1)
+        ok = err <= tol
+        xa = np.where(ok[:, None], x3, xa)
+        ta = np.where(ok, ta + h[:, 0], ta)
+        factor = np.clip(0.9 * (tol / np.maximum(err, 1e-300)) ** (1.0 / 3.0), 0.2, 5.0)
+        ha = np.minimum(ha * factor, dt)
         r = np.linalg.norm(xa, axis=1)
         bad = ~np.isfinite(r)
         dist[active] = np.where(bad, np.inf, r)
-        keep = ~(bad | (r < freeze))
-        active, xa = active[keep], xa[keep]
+        keep = ~(bad | (r < freeze) | (ta >= t_max - 1e-12))
+        active, xa, ta, ha = active[keep], xa[keep], ta[keep], ha[keep]
+    dist[active] = np.inf  # not finished within max_iter
     return dist
 
 
