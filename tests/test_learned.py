@@ -232,6 +232,28 @@ def test_grid_starts_reach_the_target_all_shapes(name):
     assert np.all(dist < 1e-3), np.sum(~(dist < 1e-3))
 
 
+@pytest.mark.parametrize("name", ("Angle", "Leaf_2", "Zshape"))
+def test_decrease_rate_rule_is_the_documented_one(name):
+    """The shipped c is the largest RATE_GRID fraction met by 90 % of the demo samples.
+
+    Recomputed here from the demonstrations and the shipped P (no refit); the three shapes
+    cover the three outcomes seen on LASA (0.2 met at once, none met: the smallest, 0.1).
+    """
+    m = load_model(bundled_fit(name))
+    x, xd = load_lasa(name).stacked()
+    r = np.linalg.norm(x, axis=1)
+    far = r > 0.1 * r.max()
+    typical = float(np.median(np.linalg.norm(xd[far], axis=1) / r[far]))
+    V = np.einsum("ni,ij,nj->n", x, m.P, x)
+    vdot = 2.0 * np.einsum("ni,ij,nj->n", x, m.P, xd)
+    met = [f for f in model_mod.RATE_GRID
+           if np.mean(vdot <= -f * typical * V) >= model_mod.RATE_FRACTION]
+    want = met[0] if met else model_mod.RATE_GRID[-1]
+    assert m.info["rate"] == want
+    assert m.c == pytest.approx(want * typical, rel=1e-12)
+    assert {"Angle": 0.2, "Leaf_2": 0.02, "Zshape": 0.1}[name] == want
+
+
 def test_baseline_is_not_stable():
     """The unconstrained GMR does not stop at the target: from the demonstrations' own
     starts on Angle it passes the target and is not within 1 mm at 5x the demo duration

@@ -28,9 +28,10 @@ def add_parser(sub) -> None:
     p.add_argument("--out", metavar="FIELD.npz", help="the fitted file to write")
     p.add_argument("--components", type=int, default=7, help="Gaussians K (default 7)")
     p.add_argument("--seed", type=int, default=0, help="seed of the initialisation")
-    p.add_argument("--rate", type=float, default=0.2,
+    p.add_argument("--rate", type=float, default=None,
                    help="guaranteed decrease V' <= -c V, c as a fraction of the demos' "
-                        "median |xdot|/|x|")
+                        "median |xdot|/|x| (default: the largest of 0.2, 0.1, 0.05, 0.02 "
+                        "that 90 %% of the demonstration samples meet)")
     p.add_argument("--json", action="store_true", help="print the fit's metadata as JSON")
 
 

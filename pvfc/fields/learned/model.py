@@ -44,6 +44,10 @@ MAX_COMPONENTS = 64
 Q0 = 2.0
 #: demonstration samples kept per demonstration in the file (for plots and demo_distance)
 KEEP_PER_DEMO = 100
+#: the decrease rates tried by the automatic rule, as fractions of the demos' typical rate
+RATE_GRID = (0.2, 0.1, 0.05, 0.02)
+#: the fraction of demonstration samples that must already satisfy V' <= -c V
+RATE_FRACTION = 0.9
 
 
 class LearnedModel(NamedTuple):
@@ -154,7 +158,7 @@ def fit(
     *,
     n_components: int = 7,
     seed: int = 0,
-    rate: float = 0.2,
+    rate: float | None = None,
     far_rate: float = 1.0,
     target_rate: float = 0.5,
     stride: int = 2,
@@ -167,11 +171,21 @@ def fit(
     c = ``rate`` * median(|xdot| / |x|) over the samples farther than 10 % of the size from the
     target, and ell = 5 % of the size.
 
+    The rate rule (``rate=None``, the default; computed from the demonstrations only, so
+    deterministic): the largest fraction in :data:`RATE_GRID` whose c the demonstrations
+    themselves satisfy (V' = 2 x^T P xdot <= -c x^T P x along them) on at least
+    :data:`RATE_FRACTION` of their samples, else the smallest. Where the demonstrations move
+    against V (much of Leaf_2, the bended lines, GShape), a large c only adds correction:
+    the correction r(s, 2 rho) grows with rho = c V, so a weaker guaranteed rate bends the
+    reproduction less (the off-data and near-target rates still make every start converge
+    briskly). V' <= -c V with c > 0 holds whatever the choice.
+
     Args:
         demos: the :class:`~pvfc.fields.learned.demos.Demonstrations` (target at 0).
         n_components: number of Gaussians K.
         seed: seed of the mixture's initialisation.
-        rate: c as a fraction of the demonstrations' typical rate |xdot| / |x|.
+        rate: c as a fraction of the demonstrations' typical rate |xdot| / |x|, or None for
+            the rate rule above.
         far_rate: c_far as a fraction of the same typical rate.
         target_rate: c_target as a fraction of the demonstrations' median rate |xdot| / |x|
             within 2 ell_target of the target (ell_target = 5 % of the size).
@@ -192,8 +206,10 @@ def fit(
         )
     if not (isinstance(stride, int) and stride >= 1):
         raise DemonstrationError(f"stride must be an integer >= 1, got {stride!r}")
-    if not (isinstance(rate, int | float) and math.isfinite(rate) and rate > 0):
-        raise DemonstrationError(f"rate must be a number > 0, got {rate!r}")
+    if rate is not None and not (
+        isinstance(rate, int | float) and math.isfinite(rate) and rate > 0
+    ):
+        raise DemonstrationError(f"rate must be a number > 0 (or None: the rule), got {rate!r}")
     x_all, v_all = demos.stacked()
     d = x_all.shape[1]
     data = np.hstack([np.vstack([p[::stride] for p in demos.pos]),
@@ -209,6 +225,15 @@ def fit(
     size = float(r.max())
     far = r > 0.1 * size
     typical = float(np.median(np.linalg.norm(v_all[far], axis=1) / r[far]))
+    rate_rule = rate is None
+    if rate is None:
+        vp = np.einsum("ni,ni->n", x_all, x_all @ P)  # V at the samples
+        vdot = 2.0 * np.einsum("ni,ni->n", x_all @ P, v_all)  # V' along the demonstrations
+        rate = RATE_GRID[-1]
+        for frac in RATE_GRID:
+            if float(np.mean(vdot <= -frac * typical * vp)) >= RATE_FRACTION:
+                rate = frac
+                break
     c = rate * typical
     c_far = far_rate * typical
     ell_target = 0.05 * size
@@ -244,6 +269,8 @@ def fit(
         "n_components": n_components,
         "seed": seed,
         "rate": rate,
+        "rate_rule": (f"largest of {list(RATE_GRID)} met by {RATE_FRACTION:.0%} of the samples"
+                      if rate_rule else "given"),
         "stride": stride,
         "c": c,
         "c_far": c_far,
