@@ -606,7 +606,8 @@ def learned_section(d: dict[str, Any]) -> list[str]:
         "## Learned fields on the LASA shapes (`bench_learned.py`)", "",
         "Each of the LASA handwriting shapes (7 demonstrations, positions in mm) refitted "
         "(seed 0) and checked against its shipped fit; the stable field (GMR + quadratic "
-        "Lyapunov correction, `type: learned`) against the baseline, the same GMR "
+        "Lyapunov correction, `type: learned`; its decrease rate per shape by the "
+        "documented rule of `model.fit`) against the baseline, the same GMR "
         "unconstrained (`stable: false`). RMSE: velocity at the demonstration samples [mm/s]; "
         "DTW: mean point distance along the optimal warping path between each demonstration "
         "and the integral curve from its start, 100 samples each [mm]; grid success: fraction "
