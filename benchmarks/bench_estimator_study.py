@@ -64,23 +64,29 @@ PERIODS = (1e-3, 5e-4, 2.5e-4)
 COUNTS: tuple[int | None, ...] = (4096, 16384, 65536, None)
 HELD_BACK = {"T": 8e-4, "counts": 12000, "noise_counts": 0, "delay": 0}
 #: the estimator variants searched on the tuning scenario, per estimator type
+FF = (False, True)  # estimator.params.feedforward (pvfc/estimators/_feedforward.py)
 TUNING_GRID: dict[str, list[dict[str, Any]]] = {
     "filter": [{"A": a} for a in (100.0, 300.0, 1000.0, 3000.0)],
     "dirty_derivative": [{"A": a} for a in (100.0, 300.0, 1000.0, 3000.0)],
     "difference": [{}],
-    "kalman": [{"jerk_psd": q} for q in (1e2, 1e3, 1e4, 1e5, 1e6, 1e7)],
-    "levant": [{"L": L} for L in (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0)],
-    "least_squares": [{"window": w, "order": o} for o in (1, 2)
+    "kalman": [{"jerk_psd": q, "feedforward": f} for f in FF
+               for q in (1e2, 1e3, 1e4, 1e5, 1e6, 1e7)],
+    "levant": [{"L": L, "lambda1": l1, "feedforward": f} for f in FF for l1 in (1.0, 1.5)
+               for L in (100.0, 200.0, 300.0, 500.0, 1000.0, 3000.0)],
+    "least_squares": [{"window": w, "order": o, "feedforward": f} for f in FF for o in (1, 2)
                       for w in (0.002, 0.005, 0.01, 0.02)],
-    "high_gain": [{"epsilon": e} for e in (0.0005, 0.001, 0.002, 0.005)],
-    "adaptive_window": [{"max_window": w, "fit": f} for f in ("best", "end")
-                        for w in (0.003, 0.005, 0.01, 0.02)],
+    "high_gain": [{"epsilon": e, "feedforward": f} for f in FF
+                  for e in (0.0005, 0.001, 0.002, 0.005)],
+    "adaptive_window": [{"max_window": w, "fit": fit, "feedforward": f} for f in FF
+                        for fit in ("best", "end") for w in (0.003, 0.005, 0.01, 0.02)],
     "velocity": [{}],
 }
 TINY_GRID: dict[str, list[dict[str, Any]]] = {
     "filter": [{"A": 1000.0}], "difference": [{}], "kalman": [{"jerk_psd": 1e4}],
-    "levant": [{"L": 300.0}, {"L": 1000.0}], "least_squares": [{"window": 0.005, "order": 1}],
-    "high_gain": [{"epsilon": 0.005}], "adaptive_window": [{"max_window": 0.01}],
+    "levant": [{"L": 300.0}, {"L": 300.0, "feedforward": True}],
+    "least_squares": [{"window": 0.005, "order": 1}],
+    "high_gain": [{"epsilon": 0.005, "feedforward": True}],
+    "adaptive_window": [{"max_window": 0.01}],
 }
 LABELS = {
     "filter": "paper filter", "dirty_derivative": "dirty derivative",

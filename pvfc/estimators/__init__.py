@@ -8,7 +8,9 @@
 * ``velocity``, ``difference``, ``dirty_derivative`` (:mod:`.simple`): references;
 * ``kalman`` (:mod:`.kalman`), ``levant`` (:mod:`.levant`), ``least_squares``
   (:mod:`.least_squares`), ``high_gain`` (:mod:`.high_gain`), ``adaptive_window``
-  (:mod:`.adaptive_window`): the established baselines (issue 13).
+  (:mod:`.adaptive_window`): the established baselines (issue 13). Each takes the optional
+  ``feedforward`` parameter (:mod:`._feedforward`): differentiate q - sum(T omega_d) and add
+  omega_d, the paper filter's structure.
 
 :data:`PARAMS` holds every type's parameters (``estimator.params`` in a scenario) with units
 and defaults (for the new estimators: the parameters the estimator study tuned for the paper's
@@ -142,8 +144,12 @@ def make(spec: Mapping[str, Any], n: int, *, measurement: MeasurementModel | Non
             )
     if kind in _NEEDS_MEASUREMENT:
         params["measurement"] = measurement
+    ff = PARAMS[kind].get("feedforward")
+    feedforward = bool(params.pop("feedforward", ff.default)) if ff is not None else False
     est = ESTIMATORS[kind](n, **params)
     est.set_continuous_joints(continuous_joints)
+    if feedforward:
+        est.set_feedforward(True)
     return est
 
 

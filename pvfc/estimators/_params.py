@@ -82,6 +82,12 @@ class Param:
         return value
 
 
+def feedforward_param(default: bool = False) -> Param:
+    """The ``feedforward`` parameter (:mod:`pvfc.estimators._feedforward`) with its default."""
+    return Param("", default, "feed omega_d forward: differentiate q - sum(T omega_d) and add "
+                 "omega_d (the paper filter's structure)", kind="bool")
+
+
 def _number(value: Any) -> Any:
     """A YAML 1.2 float written as text (PyYAML reads ``1e5`` as a string) as a float."""
     if isinstance(value, str):
@@ -209,3 +215,17 @@ def unwrap_onto(q: np.ndarray, prev: np.ndarray,
     np.add(prev, d, out=out)
     np.copyto(out, q, where=wrap[1])
     return out
+
+
+def fill_history(buf: np.ndarray, q: np.ndarray, slope: np.ndarray, T: float) -> None:
+    """Fill a doubled ring buffer (2 W, n) with the past of a motion at ``slope`` ending at q.
+
+    Slot i (and i + W) holds q - i T slope, the reading i samples back: the history agrees with
+    the initial estimate vartheta_0 (a constant q for vartheta_0 = 0; the residual's ramp of
+    slope -omega_d,0 with the feedforward).
+    """
+    W = buf.shape[0] // 2
+    lag = -T * np.arange(W, dtype=float)[:, None]
+    np.multiply(lag, slope[None, :], out=buf[:W])
+    buf[:W] += q
+    buf[W:] = buf[:W]

@@ -22,8 +22,13 @@ motion a short one (little lag): no fixed window trades them off. The line is
 
 Parameters: ``max_window`` (M T) [s] and ``band`` d [rad] (default: Delta/2 + 2 sigma from
 the sensor, the half count of quantization plus the noise; at least 1e-9 rad for an ideal
-sensor). Start: history filled with q_0 (vartheta_0 = 0). On a continuous joint each reading is
-unwrapped next to the previous one. Positions only; discrete only.
+sensor). Start: history filled with the past of a motion at vartheta_0 (default 0: q_0
+throughout). On a continuous joint each reading is unwrapped next to the previous one.
+Positions only; discrete only.
+
+``feedforward: true`` (:mod:`pvfc.estimators._feedforward`): the windows are fitted to the
+residual r = q - sum(T omega_d), nearly constant while the arm tracks omega_d (long windows),
+and vartheta = omega_d + the slope.
 
 Update: the band test of all (m, j) pairs at once on preallocated (M, M + 1, n) buffers
 (O(M^2 n) per sample, no allocation).
@@ -35,7 +40,14 @@ from typing import ClassVar
 
 import numpy as np
 
-from pvfc.estimators._params import MeasurementModel, Param, joint_vector, unwrap_onto
+from pvfc.estimators._params import (
+    MeasurementModel,
+    Param,
+    feedforward_param,
+    fill_history,
+    joint_vector,
+    unwrap_onto,
+)
 from pvfc.estimators.base import Estimator
 from pvfc.exceptions import ConfigError
 
@@ -64,6 +76,7 @@ class AdaptiveWindow(Estimator):
                       "from the sensor)", nullable=True),
         "fit": Param("", "best", "the window's line: least-squares ('best') or through its "
                      "end points ('end')", kind="choice", choices=("best", "end")),
+        "feedforward": feedforward_param(False),
     }
 
     def __init__(self, n: int, max_window: float = 0.003, band: float | list[float] | None = None,
@@ -93,7 +106,7 @@ class AdaptiveWindow(Estimator):
         M, n = self.samples(T), self.n
         self._dt, self._M = T, M
         self._buf = np.empty((2 * (M + 1), n))
-        self._buf[:] = self._qu
+        fill_history(self._buf, self._qu, self._theta, T)
         self._pos = 0
         m = np.arange(1, M + 1, dtype=float)[:, None]  # window m (rows)
         j = np.arange(1, M + 1, dtype=float)[None, :]  # intermediate sample j (columns)

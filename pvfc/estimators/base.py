@@ -83,6 +83,7 @@ class Estimator(abc.ABC):
         self.n = int(n)
         self._ready = False
         self.wrap: tuple[np.ndarray, np.ndarray] | None = None
+        self._ff = None  # the omega_d feedforward (set_feedforward), None when off
 
     def set_continuous_joints(self, mask: np.ndarray | None) -> None:
         """Declare the joints whose encoder wraps at 2 pi (URDF ``continuous`` joints).
@@ -100,6 +101,28 @@ class Estimator(abc.ABC):
         if m.shape != (self.n,):
             raise ShapeError(f"continuous-joint mask must have shape ({self.n},); got {m.shape}")
         self.wrap = (m.copy(), ~m)
+
+    @property
+    def feedforward(self) -> bool:
+        """True when the estimator differentiates the residual q - sum(T omega_d) (see below)."""
+        return self._ff is not None
+
+    def set_feedforward(self, on: bool) -> None:
+        """Turn the omega_d feedforward on or off (``estimator.params.feedforward``).
+
+        On: the estimator differentiates the residual r_k = q_k - sum_j T omega_d,j instead of q
+        and returns vartheta = omega_d + (its estimate of r_dot), the structure of the paper's
+        filter (23)-(24); see :mod:`pvfc.estimators._feedforward`. Takes effect at the next
+        :meth:`reset`. Discrete form; an estimator with a continuous-time form implements it
+        there itself.
+        """
+        if on:
+            from pvfc.estimators._feedforward import Feedforward
+
+            self._ff = Feedforward(self.n)
+        else:
+            self._ff = None
+        self._ready = False
 
     # ----- discrete form ----------------------------------------------------------------
     @abc.abstractmethod
@@ -124,7 +147,11 @@ class Estimator(abc.ABC):
                 default zeros (the robot assumed at rest).
         """
         qdot0 = np.zeros(self.n) if qdot0 is None else np.asarray(qdot0, dtype=float)
-        self._reset(np.asarray(q0, dtype=float), np.asarray(omega_d0, dtype=float), qdot0)
+        q0, omega_d0 = np.asarray(q0, dtype=float), np.asarray(omega_d0, dtype=float)
+        if self._ff is not None:  # the estimator of r = q - sum(T omega_d) starts at r_0 = q_0
+            q0, qdot0 = self._ff.reset(q0, omega_d0, qdot0)
+            omega_d0 = self._ff.zero
+        self._reset(q0, omega_d0, qdot0)
         self._ready = True
 
     def update(
@@ -148,6 +175,9 @@ class Estimator(abc.ABC):
         """
         if not self._ready:
             raise NotResetError(f"estimator '{self.name}': call reset(q0, omega_d0) before update")
+        if self._ff is not None:  # xi = omega_d - (omega_d + r_dot_hat) = -r_dot_hat
+            return self._update(self._ff.residual(q, omega_d, dt, self.wrap), self._ff.zero, dt,
+                                qdot)
         return self._update(q, omega_d, dt, qdot)
 
     # ----- continuous form --------------------------------------------------------------

@@ -23,6 +23,11 @@ e = (d - T x2_{k-1}) / (1 + T alpha_1/eps + T^2 alpha_2/eps^2), x2_k = x2_{k-1} 
 
 Start: x1 = q_0, x2 = vartheta_0 = 0. Positions only. Declares the ``continuous`` capability
 (state s = (x1, x2)).
+
+``feedforward: true`` (:mod:`pvfc.estimators._feedforward`): the observer runs on the residual
+r = q - int omega_d and vartheta = omega_d + x2, so the error dynamics above hold for r, with
+r'' = qddot - omega_d' in place of qddot (small while the arm tracks omega_d); the discrete form
+by the shared residual, the continuous form in the shifted coordinates of :meth:`derivative`.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from typing import ClassVar
 import numpy as np
 
 from pvfc.capabilities import CONTINUOUS
-from pvfc.estimators._params import Param, joint_vector, wrap_angle
+from pvfc.estimators._params import Param, feedforward_param, joint_vector, wrap_angle
 from pvfc.estimators.base import Estimator
 
 
@@ -54,6 +59,7 @@ class HighGainObserver(Estimator):
         "epsilon": Param("s", 0.0005, "time constant eps (poles at -1/eps)"),
         "alpha1": Param("", 2.0, "observer polynomial s^2 + alpha1 s + alpha2"),
         "alpha2": Param("", 1.0, "observer polynomial s^2 + alpha1 s + alpha2"),
+        "feedforward": feedforward_param(False),
     }
 
     def __init__(self, n: int, epsilon: float | list[float] = 0.0005, alpha1: float = 2.0,
@@ -113,18 +119,30 @@ class HighGainObserver(Estimator):
                       qdot0: np.ndarray | None = None) -> np.ndarray:
         """s(0) = (q0, vartheta_0) with vartheta_0 = qdot0 (default 0)."""
         qd = np.zeros(self.n) if qdot0 is None else np.asarray(qdot0, dtype=float)
+        if self.feedforward:  # x2 estimates r_dot = qdot - omega_d
+            qd = qd - np.asarray(omega_d0, dtype=float)
         return np.concatenate([np.asarray(q0, dtype=float), qd])
 
     def xi(self, s: np.ndarray, q: np.ndarray, omega_d: np.ndarray, qdot: np.ndarray
            ) -> np.ndarray:
-        """xi = omega_d - x2."""
+        """xi = omega_d - x2 (with the feedforward, vartheta = omega_d + x2: xi = -x2)."""
+        if self.feedforward:
+            return -s[self.n:]
         return omega_d - s[self.n:]
 
     def derivative(self, s: np.ndarray, q: np.ndarray, omega_d: np.ndarray, xi: np.ndarray
                    ) -> np.ndarray:
-        """(x1', x2') = (x2 + k1 (q - x1), k2 (q - x1))."""
+        """(x1', x2') = (x2 + k1 (q - x1), k2 (q - x1)); with the feedforward x1' gains omega_d.
+
+        With the feedforward the observer runs on r = q - int omega_d; in the coordinates
+        x1 = (observer of r) + int omega_d the same state size holds: x1' = omega_d + x2 +
+        k1 (q - x1), x2' = k2 (q - x1), vartheta = omega_d + x2.
+        """
         e = q - s[: self.n]
-        return np.concatenate([s[self.n:] + self.k1 * e, self.k2 * e])
+        d1 = s[self.n:] + self.k1 * e
+        if self.feedforward:
+            d1 = d1 + omega_d
+        return np.concatenate([d1, self.k2 * e])
 
 
 __all__ = ["HighGainObserver"]

@@ -28,6 +28,10 @@ The estimate vartheta_k is the filtered v_k (a posteriori). q is the tuning para
 Start: x_0 = (q_0, vartheta_0, 0), vartheta_0 = 0 unless given (CONTRACTS.md). On a continuous
 joint the innovation z_k - p_k is taken on the circle. Positions only: no velocity is read.
 Discrete only (no ``continuous`` capability: the quantization model is a discrete one).
+
+``feedforward: true`` (:mod:`pvfc.estimators._feedforward`): the filter runs on the residual
+r = q - sum(T omega_d) (same measurement noise) and vartheta = omega_d + v: the white jerk then
+models the jerk of r, the tracking error's, not the motion's.
 """
 
 from __future__ import annotations
@@ -36,7 +40,13 @@ from typing import ClassVar
 
 import numpy as np
 
-from pvfc.estimators._params import MeasurementModel, Param, joint_vector, wrap_angle
+from pvfc.estimators._params import (
+    MeasurementModel,
+    Param,
+    feedforward_param,
+    joint_vector,
+    wrap_angle,
+)
 from pvfc.estimators.base import Estimator
 
 #: floor of the measurement standard deviation for an ideal sensor [rad] (keeps R > 0)
@@ -105,6 +115,7 @@ class KalmanEstimator(Estimator):
                                  "sqrt(Delta^2/12 + sigma^2) from the sensor)", nullable=True),
         "steady_state": Param("", True, "constant steady-state gain (DARE) instead of the "
                               "time-varying filter", kind="bool"),
+        "feedforward": feedforward_param(False),
     }
 
     def __init__(self, n: int, jerk_psd: float | list[float] = 1.0e6,

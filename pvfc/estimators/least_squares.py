@@ -14,9 +14,14 @@ degree <= ``order`` (the defining property, tested), and averages quantization o
 at the price of a lag of about (N - 1) T / 2 for order 1 (less for order 2, which is noisier).
 
 The window is given in seconds (``window``), so it means the same at any T:
-N = max(order + 1, round(window / T) + 1) samples. Start: the history is filled with q_0 (the
-robot at rest, vartheta_0 = 0). On a continuous joint each reading is unwrapped next to the
-previous one (the increment on the circle). Positions only; discrete only.
+N = max(order + 1, round(window / T) + 1) samples. Start: the history is filled with the past of
+a motion at vartheta_0 (default 0: q_0 throughout, the robot at rest). On a continuous joint
+each reading is unwrapped next to the previous one (the increment on the circle).
+Positions only; discrete only.
+
+``feedforward: true`` (:mod:`pvfc.estimators._feedforward`): the fit runs on the residual
+r = q - sum(T omega_d) and vartheta = omega_d + its slope: exact on r polynomial of degree <=
+``order``, i.e. on q = sum(T omega_d) + such a polynomial.
 
 Update cost: one dot product of w with the window, a view into a doubled ring buffer (no
 allocation).
@@ -28,7 +33,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from pvfc.estimators._params import Param, unwrap_onto
+from pvfc.estimators._params import Param, feedforward_param, fill_history, unwrap_onto
 from pvfc.estimators.base import Estimator
 from pvfc.exceptions import ConfigError
 
@@ -68,6 +73,7 @@ class LeastSquaresEndpoint(Estimator):
     PARAMS: ClassVar[dict[str, Param]] = {
         "window": Param("s", 0.01, "window length (N - 1) T"),
         "order": Param("", 2, "polynomial degree", kind="int", choices=(1, 2)),
+        "feedforward": feedforward_param(False),
     }
 
     def __init__(self, n: int, window: float = 0.01, order: int = 2) -> None:
@@ -94,7 +100,7 @@ class LeastSquaresEndpoint(Estimator):
         self._dt, self._N = T, N
         self._w = endpoint_weights(N, self.order, T)
         self._buf = np.empty((2 * N, self.n))
-        self._buf[:] = self._qu  # at rest at the last position
+        fill_history(self._buf, self._qu, self._theta, T)  # the past at vartheta (0: at rest)
         self._pos = 0
 
     def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:

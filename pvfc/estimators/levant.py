@@ -40,6 +40,10 @@ tested signals, not a proof for every signal).
 Start: z0 = q_0, z1 = vartheta_0 = 0. On a continuous joint f_k - z0_{k-1} is taken on the
 circle. Positions only. Discrete only (the continuous form's discontinuous right side would
 stall an adaptive ODE solver).
+
+``feedforward: true`` (:mod:`pvfc.estimators._feedforward`): the differentiator runs on the
+residual r = q - sum(T omega_d) and vartheta = omega_d + z1; L then bounds |r''| =
+|qddot - omega_d'|, small while the arm tracks omega_d, so a smaller L (less noise) suffices.
 """
 
 from __future__ import annotations
@@ -48,7 +52,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from pvfc.estimators._params import Param, joint_vector, wrap_angle
+from pvfc.estimators._params import Param, feedforward_param, joint_vector, wrap_angle
 from pvfc.estimators.base import Estimator
 
 
@@ -80,6 +84,7 @@ class LevantDifferentiator(Estimator):
         "L": Param("rad/s^2", 300.0, "bound of |qddot| (Lipschitz constant of the velocity)"),
         "lambda0": Param("", 1.1, "gain of the sign term (> 1)"),
         "lambda1": Param("", 1.5, "gain of the square-root term"),
+        "feedforward": feedforward_param(False),
     }
 
     def __init__(self, n: int, L: float | list[float] = 300.0, lambda0: float = 1.1,
