@@ -72,11 +72,11 @@ TUNING_GRID: dict[str, list[dict[str, Any]]] = {
     "kalman": [{"jerk_psd": q, "feedforward": f} for f in FF
                for q in (1e2, 1e3, 1e4, 1e5, 1e6, 1e7)],
     "levant": [{"L": L, "lambda1": l1, "feedforward": f} for f in FF for l1 in (1.0, 1.5)
-               for L in (100.0, 200.0, 300.0, 500.0, 1000.0, 3000.0)],
+               for L in (10.0, 30.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 3000.0)],
     "least_squares": [{"window": w, "order": o, "feedforward": f} for f in FF for o in (1, 2)
                       for w in (0.002, 0.005, 0.01, 0.02)],
     "high_gain": [{"epsilon": e, "feedforward": f} for f in FF
-                  for e in (0.0005, 0.001, 0.002, 0.005)],
+                  for e in (0.0005, 0.001, 0.002, 0.005, 0.01)],
     "adaptive_window": [{"max_window": w, "fit": fit, "feedforward": f} for f in FF
                         for fit in ("best", "end") for w in (0.003, 0.005, 0.01, 0.02)],
     "velocity": [{}],

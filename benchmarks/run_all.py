@@ -522,7 +522,10 @@ def estimator_study_section(d: dict[str, Any]) -> list[str]:
         "eligible.",
         "- **Grid per estimator** (the same size order for all): "
         + "; ".join(f"{k}: " + ", ".join(json.dumps(v, sort_keys=True) for v in vs)
-                    for k, vs in pr["tuning_grid"].items()) + ".",
+                    for k, vs in pr["tuning_grid"].items()) + ". `feedforward` (the omega_d "
+        "feedforward, `pvfc/estimators/_feedforward.py`: differentiate q - sum(T omega_d) and "
+        "add omega_d, as the paper's filter does by construction) is searched like any other "
+        "parameter, on and off, for the estimators that take it.",
         "- **Test**: the tuned parameters unchanged on T in {1, 0.5, 0.25} ms x encoder "
         "{2^12, 2^14, 2^16, ideal} x noise {0, 1 count} (ideal: 0) x delay {0, 1 sample}, "
         "both robots (the full product, 84 cells x 9 estimators); the tuning cell is left out "

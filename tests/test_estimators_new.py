@@ -356,13 +356,11 @@ def test_velocity_error_and_lag_metrics_on_a_known_shift():
 
 
 # ----------------------------------------------------------------------------- closed loop
-#: contour error bound [m] at 1 kHz, 4096 counts with the tuned (default) parameters. The
-#: acceptance bar is 1 mm; Levant's differentiator (1.93 mm) and the high-gain observer
-#: (1.04 mm) do not reach it for any parameter of the tuning grid (nor a wider scan): neither uses
-#: omega_d, and at this resolution their lag/noise trade-off costs more than the filter's
-#: (README, "Velocity estimators compared"). Their bounds hold the measured figures + 15 %.
-CONTOUR_BOUND = {"kalman": 1e-3, "least_squares": 1e-3, "adaptive_window": 1e-3,
-                 "levant": 2.2e-3, "high_gain": 1.2e-3}
+#: contour error bound [m] at 1 kHz, 4096 counts with the tuned (default) parameters: the
+#: acceptance bar, 1 mm, for every new estimator. Levant's differentiator (tuned L = 500 rad/s^2,
+#: lambda1 = 1.0), the high-gain observer (eps = 2 ms) and adaptive windowing reach it with the
+#: omega_d feedforward the tuning chose for them (without it: 1.93, 1.04, 0.98 mm).
+CONTOUR_BOUND = dict.fromkeys(NEW, 1e-3)
 
 
 @pytest.mark.parametrize("kind", NEW)

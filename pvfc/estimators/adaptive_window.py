@@ -76,7 +76,7 @@ class AdaptiveWindow(Estimator):
                       "from the sensor)", nullable=True),
         "fit": Param("", "best", "the window's line: least-squares ('best') or through its "
                      "end points ('end')", kind="choice", choices=("best", "end")),
-        "feedforward": feedforward_param(False),
+        "feedforward": feedforward_param(True),
     }
 
     def __init__(self, n: int, max_window: float = 0.003, band: float | list[float] | None = None,

@@ -56,13 +56,13 @@ class HighGainObserver(Estimator):
     capabilities: ClassVar[frozenset[str]] = frozenset({CONTINUOUS})
     description: ClassVar[str] = "linear high-gain observer (Khalil), second order"
     PARAMS: ClassVar[dict[str, Param]] = {
-        "epsilon": Param("s", 0.0005, "time constant eps (poles at -1/eps)"),
+        "epsilon": Param("s", 0.002, "time constant eps (poles at -1/eps)"),
         "alpha1": Param("", 2.0, "observer polynomial s^2 + alpha1 s + alpha2"),
         "alpha2": Param("", 1.0, "observer polynomial s^2 + alpha1 s + alpha2"),
-        "feedforward": feedforward_param(False),
+        "feedforward": feedforward_param(True),
     }
 
-    def __init__(self, n: int, epsilon: float | list[float] = 0.0005, alpha1: float = 2.0,
+    def __init__(self, n: int, epsilon: float | list[float] = 0.002, alpha1: float = 2.0,
                  alpha2: float = 1.0) -> None:
         super().__init__(n)
         self.epsilon = joint_vector(epsilon, self.n, "estimator.params.epsilon")

@@ -73,7 +73,8 @@ class LevantDifferentiator(Estimator):
         n: number of joints.
         L: Lipschitz constant of the derivative (bound of |qddot|), scalar or (n,) [rad/s^2].
         lambda0: gain of the integral term (> 1; Levant: 1.1).
-        lambda1: gain of the square-root term (Levant: 1.5).
+        lambda1: gain of the square-root term (Levant: 1.5; the default 1.0 is the study's tuned
+            value for the paper's arm).
     """
 
     name: ClassVar[str] = "levant"
@@ -81,14 +82,14 @@ class LevantDifferentiator(Estimator):
     description: ClassVar[str] = ("Levant's robust exact differentiator (super-twisting), "
                                   "implicit discretization")
     PARAMS: ClassVar[dict[str, Param]] = {
-        "L": Param("rad/s^2", 300.0, "bound of |qddot| (Lipschitz constant of the velocity)"),
+        "L": Param("rad/s^2", 500.0, "bound of |qddot| (Lipschitz constant of the velocity)"),
         "lambda0": Param("", 1.1, "gain of the sign term (> 1)"),
-        "lambda1": Param("", 1.5, "gain of the square-root term"),
-        "feedforward": feedforward_param(False),
+        "lambda1": Param("", 1.0, "gain of the square-root term (Levant: 1.5)"),
+        "feedforward": feedforward_param(True),
     }
 
-    def __init__(self, n: int, L: float | list[float] = 300.0, lambda0: float = 1.1,
-                 lambda1: float = 1.5) -> None:
+    def __init__(self, n: int, L: float | list[float] = 500.0, lambda0: float = 1.1,
+                 lambda1: float = 1.0) -> None:
         super().__init__(n)
         self.L = joint_vector(L, self.n, "estimator.params.L")
         if not lambda0 > 1.0:
