@@ -11,7 +11,9 @@ Protocol (written to RESULTS.md by ``run_all.py``):
 
    (1 N m of chatter, the worse joint's std of the sample-to-sample torque change over the last
    half, costs as much as 0.1 mm of contour error). A run that diverges or does not converge
-   (contour error RMS > 5 mm) is not eligible.
+   (contour error RMS > 5 mm) is not eligible. The omega_d feedforward
+   (``estimator.params.feedforward``, :mod:`pvfc.estimators._feedforward`) is one more axis of
+   the grid, on and off, for the five estimators that take it.
 2. **Test.** The tuned parameters are then run unchanged on the test grid: T in {1, 0.5, 0.25}
    ms x encoder {2^12, 2^14, 2^16 counts, ideal} x noise {0, sigma = 1 count} (ideal encoder:
    0 only) x delay {0, 1 sample}, both robots: the full product, 84 scenario cells x 9
