@@ -11,7 +11,9 @@ Protocol (written to RESULTS.md by ``run_all.py``):
 
    (1 N m of chatter, the worse joint's std of the sample-to-sample torque change over the last
    half, costs as much as 0.1 mm of contour error). A run that diverges or does not converge
-   (contour error RMS > 5 mm) is not eligible.
+   (contour error RMS > 5 mm) is not eligible. The omega_d feedforward
+   (``estimator.params.feedforward``, :mod:`pvfc.estimators._feedforward`) is one more axis of
+   the grid, on and off, for the five estimators that take it.
 2. **Test.** The tuned parameters are then run unchanged on the test grid: T in {1, 0.5, 0.25}
    ms x encoder {2^12, 2^14, 2^16 counts, ideal} x noise {0, sigma = 1 count} (ideal encoder:
    0 only) x delay {0, 1 sample}, both robots: the full product, 84 scenario cells x 9
@@ -64,23 +66,29 @@ PERIODS = (1e-3, 5e-4, 2.5e-4)
 COUNTS: tuple[int | None, ...] = (4096, 16384, 65536, None)
 HELD_BACK = {"T": 8e-4, "counts": 12000, "noise_counts": 0, "delay": 0}
 #: the estimator variants searched on the tuning scenario, per estimator type
+FF = (False, True)  # estimator.params.feedforward (pvfc/estimators/_feedforward.py)
 TUNING_GRID: dict[str, list[dict[str, Any]]] = {
     "filter": [{"A": a} for a in (100.0, 300.0, 1000.0, 3000.0)],
     "dirty_derivative": [{"A": a} for a in (100.0, 300.0, 1000.0, 3000.0)],
     "difference": [{}],
-    "kalman": [{"jerk_psd": q} for q in (1e2, 1e3, 1e4, 1e5, 1e6, 1e7)],
-    "levant": [{"L": L} for L in (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0)],
-    "least_squares": [{"window": w, "order": o} for o in (1, 2)
+    "kalman": [{"jerk_psd": q, "feedforward": f} for f in FF
+               for q in (1e2, 1e3, 1e4, 1e5, 1e6, 1e7)],
+    "levant": [{"L": L, "lambda1": l1, "feedforward": f} for f in FF for l1 in (1.0, 1.5)
+               for L in (10.0, 30.0, 100.0, 200.0, 300.0, 500.0, 1000.0, 3000.0)],
+    "least_squares": [{"window": w, "order": o, "feedforward": f} for f in FF for o in (1, 2)
                       for w in (0.002, 0.005, 0.01, 0.02)],
-    "high_gain": [{"epsilon": e} for e in (0.0005, 0.001, 0.002, 0.005)],
-    "adaptive_window": [{"max_window": w, "fit": f} for f in ("best", "end")
-                        for w in (0.003, 0.005, 0.01, 0.02)],
+    "high_gain": [{"epsilon": e, "feedforward": f} for f in FF
+                  for e in (0.0005, 0.001, 0.002, 0.005, 0.01)],
+    "adaptive_window": [{"max_window": w, "fit": fit, "feedforward": f} for f in FF
+                        for fit in ("best", "end") for w in (0.003, 0.005, 0.01, 0.02)],
     "velocity": [{}],
 }
 TINY_GRID: dict[str, list[dict[str, Any]]] = {
     "filter": [{"A": 1000.0}], "difference": [{}], "kalman": [{"jerk_psd": 1e4}],
-    "levant": [{"L": 300.0}, {"L": 1000.0}], "least_squares": [{"window": 0.005, "order": 1}],
-    "high_gain": [{"epsilon": 0.005}], "adaptive_window": [{"max_window": 0.01}],
+    "levant": [{"L": 300.0}, {"L": 300.0, "feedforward": True}],
+    "least_squares": [{"window": 0.005, "order": 1}],
+    "high_gain": [{"epsilon": 0.005, "feedforward": True}],
+    "adaptive_window": [{"max_window": 0.01}],
 }
 LABELS = {
     "filter": "paper filter", "dirty_derivative": "dirty derivative",
