@@ -41,6 +41,7 @@ import numpy as np
 
 from pvfc.dls import DEFAULT_DAMPING, Damping, damped_gram, gram2_scalar
 from pvfc.estimators import Estimator, positive_gain
+from pvfc import kernels as _kernels
 from pvfc.exceptions import (
     ConfigError,
     ControllerError,
@@ -224,6 +225,7 @@ class VelocityFieldController:
         )
         self._q_shape = (n,)
         self._ready = False
+        self._compiled = None  # the compiled step (pvfc.kernels), set at reset
 
     # ------------------------------------------------------------------ helpers
     def _vector(self, value, name: str) -> np.ndarray:
@@ -396,7 +398,10 @@ class VelocityFieldController:
         self._ready = True
         if self._scalar2:
             self._prepare_step2()
-        return self._finish(q0, k, 0.0, qd0)
+        out = self._finish(q0, k, 0.0, qd0)
+        # the one dispatch point to the compiled kernels (None: this module's NumPy path)
+        self._compiled = _kernels.compiled_step(self)
+        return out
 
     def step(
         self, q_measured: np.ndarray, dt: float, qdot_measured: np.ndarray | None = None
@@ -418,6 +423,8 @@ class VelocityFieldController:
         """
         if not self._ready:
             raise NotResetError("call reset(q0) with the first measurement before step()")
+        if self._compiled is not None:
+            return self._compiled(q_measured, dt, qdot_measured)
         if self._scalar2:  # checks q and dt itself, in the same order as below
             return self._step2(q_measured, dt, qdot_measured)
         q = self._check_q(q_measured)

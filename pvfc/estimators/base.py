@@ -16,7 +16,7 @@ times in [s].
 from __future__ import annotations
 
 import abc
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -71,6 +71,16 @@ class Estimator(abc.ABC):
 
     name: ClassVar[str] = ""
     needs_velocity: ClassVar[bool] = False
+    #: the compiled step (pvfc.kernels.step) that holds this estimator's state, if any: the
+    #: state is handed back (``_kernel_import``) before the Python update runs again
+    _kernel_owner: Any = None
+
+    def _kernel_release(self) -> None:
+        """Take the state back from a compiled step that ran this estimator's kernel."""
+        owner = self._kernel_owner
+        if owner is not None:
+            self._kernel_owner = None
+            owner.release_estimator(self)
 
     def __init__(self, n: int) -> None:
         if int(n) < 1:
@@ -101,6 +111,7 @@ class Estimator(abc.ABC):
                 default zeros (the robot assumed at rest).
         """
         qdot0 = np.zeros(self.n) if qdot0 is None else np.asarray(qdot0, dtype=float)
+        self._kernel_owner = None  # a reset replaces any state a compiled step held
         self._reset(np.asarray(q0, dtype=float), np.asarray(omega_d0, dtype=float), qdot0)
         self._ready = True
         self._first = True
@@ -126,6 +137,8 @@ class Estimator(abc.ABC):
         """
         if not self._ready:
             raise NotResetError(f"estimator '{self.name}': call reset(q0, omega_d0) before update")
+        if self._kernel_owner is not None:
+            self._kernel_release()
         return self._update(q, omega_d, dt, qdot)
 
     # ----- continuous form --------------------------------------------------------------

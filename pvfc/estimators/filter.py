@@ -38,6 +38,7 @@ from typing import ClassVar, Literal
 
 import numpy as np
 
+from pvfc.capabilities import KERNEL
 from pvfc.estimators.base import Estimator, positive_gain
 from pvfc.exceptions import ConfigError, NotResetError
 
@@ -58,6 +59,8 @@ class PositionFilter(Estimator):
     """
 
     name: ClassVar[str] = "filter"
+    capabilities = frozenset({KERNEL})
+    _kernel_evaluations = ("_update_floats", "_solve_implicit")
 
     def __init__(
         self,
@@ -93,6 +96,7 @@ class PositionFilter(Estimator):
     @property
     def state(self) -> np.ndarray:
         """The filter state x of (23), shape (n,) [rad], at the last sample: x = -xi/A - q."""
+        self._kernel_release()
         return -np.array(self._xi) / self.A - np.array(self._q)
 
     def _update(
@@ -153,6 +157,27 @@ class PositionFilter(Estimator):
             _implicit_root(z, z + a * (dt * w - (qk - qp)), ci, tol)
             for z, a, ci, w, qk, qp in state
         ]
+
+    def _kernel_export(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """The compiled update's (code, params, state) (:mod:`pvfc.kernels`).
+
+        params = (A (n), newton_tol); state = (xi (n), q_prev (n), T_prev, a T (n)).
+        """
+        from pvfc.kernels.programs import EST_FILTER_EULER, EST_FILTER_IMPLICIT
+
+        n = self.n
+        c = self._c if len(self._c) == n else [0.0] * n
+        code = EST_FILTER_EULER if self.discretization == "euler" else EST_FILTER_IMPLICIT
+        return (code, np.array([*self._a, self.newton_tol]),
+                np.array([*self._xi, *self._q, self._dt, *c]))
+
+    def _kernel_import(self, state: np.ndarray) -> None:
+        """Take the state of :meth:`_kernel_export` back from the compiled update."""
+        n = self.n
+        self._xi = state[:n].tolist()
+        self._q = state[n : 2 * n].tolist()
+        self._dt = float(state[2 * n])
+        self._c = state[2 * n + 1 : 3 * n + 1].tolist() if self._dt > 0.0 else []
 
     # ----- continuous -----------------------------------------------------------------------
     def initial_state(

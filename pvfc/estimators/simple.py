@@ -19,6 +19,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from pvfc.capabilities import KERNEL
 from pvfc.estimators.base import Estimator, positive_gain
 from pvfc.exceptions import ConfigError, NonFiniteInputError
 
@@ -56,6 +57,7 @@ class BackwardDifference(Estimator):
     """vartheta_k = (q_k - q_{k-1}) / T (discrete only)."""
 
     name: ClassVar[str] = "difference"
+    capabilities = frozenset({KERNEL})
 
     def _reset(self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray) -> None:
         self._q = q0.copy()
@@ -69,6 +71,17 @@ class BackwardDifference(Estimator):
             self._q = q.copy()
         return omega_d - self._theta
 
+    def _kernel_export(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """The compiled update's (code, params, state): state = (q_prev (n), vartheta (n))."""
+        from pvfc.kernels.programs import EST_DIFFERENCE
+
+        return EST_DIFFERENCE, np.zeros(0), np.concatenate([self._q, self._theta])
+
+    def _kernel_import(self, state: np.ndarray) -> None:
+        """Take the state of :meth:`_kernel_export` back from the compiled update."""
+        self._q = state[: self.n].copy()
+        self._theta = state[self.n :].copy()
+
 
 class DirtyDerivative(Estimator):
     """Linear first-order dirty derivative vartheta = s a/(s + a) q.
@@ -79,6 +92,7 @@ class DirtyDerivative(Estimator):
     """
 
     name: ClassVar[str] = "dirty_derivative"
+    capabilities = frozenset({KERNEL})
 
     def __init__(self, n: int, A: float | np.ndarray = 1000.0) -> None:
         super().__init__(n)
@@ -99,6 +113,27 @@ class DirtyDerivative(Estimator):
                 self._den = 1.0 + self._aT
             self._z = (self._z + self._aT * q) / self._den
         return omega_d - self.A * (q - self._z)
+
+    def _kernel_export(self) -> tuple[int, np.ndarray, np.ndarray]:
+        """The compiled update's (code, params, state).
+
+        params = a (n); state = (z (n), T_prev, a T (n), 1 + a T (n)).
+        """
+        from pvfc.kernels.programs import EST_DIRTY_DERIVATIVE
+
+        n = self.n
+        coef = ([*self._aT, *self._den] if self._dt > 0.0 else [0.0] * (2 * n))
+        return (EST_DIRTY_DERIVATIVE, self.A.copy(),
+                np.array([*self._z.tolist(), self._dt, *coef]))
+
+    def _kernel_import(self, state: np.ndarray) -> None:
+        """Take the state of :meth:`_kernel_export` back from the compiled update."""
+        n = self.n
+        self._z = state[:n].copy()
+        self._dt = float(state[n])
+        if self._dt > 0.0:
+            self._aT = state[n + 1 : 2 * n + 1].copy()
+            self._den = state[2 * n + 1 : 3 * n + 1].copy()
 
     def initial_state(
         self, q0: np.ndarray, omega_d0: np.ndarray, qdot0: np.ndarray | None = None

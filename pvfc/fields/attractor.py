@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from pvfc.capabilities import KERNEL
 from pvfc.fields._math import tanh_ratio
 from pvfc.fields.base import Field, Region, check_float, check_vector
 from pvfc.fields.registry import register
@@ -32,6 +33,9 @@ class AttractorField(Field):
         gain: linear rate k near the target [1/s].
         max_speed: saturation speed v_max [m/s].
     """
+
+    capabilities = frozenset({KERNEL})
+    _kernel_evaluations = ("_eval",)
 
     def __init__(
         self, target: Any = (0.26, -0.2), gain: float = 5.0, max_speed: float = 0.2
@@ -81,6 +85,12 @@ class AttractorField(Field):
         jac = -s_r * np.outer(e, e)
         jac[np.diag_indices(self.dim)] -= s
         return -s * e, jac
+
+    def _kernel_leaves(self):
+        """The compiled form (:mod:`pvfc.kernels`): dim, target, v_max, v_max / k."""
+        from pvfc.kernels.programs import ATTRACTOR, Leaf
+
+        return [Leaf(ATTRACTOR, (float(self.dim), *self._target.tolist(), self._vmax, self._w))]
 
     def distance(self, y: Any) -> float:
         """Distance to the target |y - target| [m].

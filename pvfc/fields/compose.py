@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from pvfc.capabilities import KERNEL
 from pvfc.exceptions import FieldParameterError
 from pvfc.fields.base import Field, Region, check_float
 from pvfc.fields.registry import make, register
@@ -33,6 +34,8 @@ class SumField(Field):
     Args:
         fields: list of field mappings (at least one), all with the same kind and dim.
     """
+
+    capabilities = frozenset({KERNEL})
 
     def __init__(self, fields: Any) -> None:
         t = "sum"
@@ -97,6 +100,18 @@ class SumField(Field):
             jac += ji
         return v, jac
 
+    def _kernel_leaves(self):
+        """The terms' leaves, concatenated (None if one term has no kernel)."""
+        from pvfc.kernels.programs import field_leaves
+
+        out = []
+        for term in self._terms:
+            leaves = field_leaves(term)
+            if leaves is None:
+                return None
+            out.extend(leaves)
+        return out
+
     def distance(self, y: Any) -> float:
         """Return the first field's distance [m].
 
@@ -154,6 +169,8 @@ class ScaleField(Field):
         factor: the positive factor (dimensionless).
     """
 
+    capabilities = frozenset({KERNEL})
+
     def __init__(self, field: Any, factor: float = 1.0) -> None:
         t = "scale"
         inner = _nested(t, "field", field)
@@ -197,6 +214,13 @@ class ScaleField(Field):
         """
         v, jac = self._inner.velocity_and_jacobian(y)
         return self._k * v, self._k * jac
+
+    def _kernel_leaves(self):
+        """The inner field's leaves with their weights times the factor."""
+        from pvfc.kernels.programs import field_leaves, shifted
+
+        leaves = field_leaves(self._inner)
+        return None if leaves is None else shifted(leaves, weight=self._k)
 
     def distance(self, y: Any) -> float:
         """Return the inner field's distance [m].

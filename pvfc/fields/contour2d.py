@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from pvfc.capabilities import KERNEL
 from pvfc.exceptions import FieldDomainError, FieldParameterError
 from pvfc.fields._math import golden_section_min
 from pvfc.fields.base import ContourField, Region, check_float, check_vector
@@ -215,6 +216,24 @@ class ImplicitContourField(ContourField):
         return v, jac
 
 
+    # the compiled form (pvfc.kernels): the built-in curves declare the capability and name
+    # their shape; a subclass overriding one of these takes the general path
+    _kernel_evaluations = ("_eval", "_local", "_world", "_to_local", "_profile")
+    _kernel_shape = 0
+
+    def _kernel_shape_params(self) -> tuple[float, ...]:
+        return ()
+
+    def _kernel_leaves(self):
+        """One IMPLICIT2D leaf: frame, profile and the curve's shape parameters."""
+        from pvfc.kernels.programs import IMPLICIT2D, Leaf
+
+        if not self._kernel_shape:
+            return None
+        params = (self._c0, self._c1, self._ca, self._sa, self._g_tiny, self._A, self._B,
+                  self._W, self._Wc, self._sigma, *self._kernel_shape_params())
+        return [Leaf(IMPLICIT2D, params, sub=self._kernel_shape)]
+
     def signed_distance_estimate(self, y: Any) -> float:
         """Return the first-order signed distance d = f / ||grad f|| used by the field [m].
 
@@ -340,6 +359,12 @@ class CircleField(ImplicitContourField):
             :class:`~pvfc.fields.base.ContourField`).
     """
 
+    capabilities = frozenset({KERNEL})
+    _kernel_shape = 1  # programs.SHAPE_CIRCLE
+
+    def _kernel_shape_params(self) -> tuple[float, ...]:
+        return (self._r,)
+
     def __init__(self, center: Any = (0.26, 0.0), radius: float = 0.085, **profile: Any) -> None:
         c = check_vector("circle", "center", center, 2, unit="m")
         self._r = check_float("circle", "radius", radius, unit="m", positive=True)
@@ -377,6 +402,12 @@ class EllipseField(ImplicitContourField):
         **profile: speed, approach_speed, width, circulation_width, direction (see
             :class:`~pvfc.fields.base.ContourField`).
     """
+
+    capabilities = frozenset({KERNEL})
+    _kernel_shape = 2  # programs.SHAPE_ELLIPSE
+
+    def _kernel_shape_params(self) -> tuple[float, ...]:
+        return (self._a, self._b)
 
     def __init__(
         self,
@@ -430,6 +461,12 @@ class SuperellipseField(ImplicitContourField):
         **profile: speed, approach_speed, width, circulation_width, direction (see
             :class:`~pvfc.fields.base.ContourField`).
     """
+
+    capabilities = frozenset({KERNEL})
+    _kernel_shape = 3  # programs.SHAPE_SUPERELLIPSE
+
+    def _kernel_shape_params(self) -> tuple[float, ...]:
+        return (self._p, self._a, self._b)
 
     def __init__(
         self,
@@ -493,6 +530,12 @@ class CassiniField(ImplicitContourField):
         **profile: speed, approach_speed, width, circulation_width, direction (see
             :class:`~pvfc.fields.base.ContourField`).
     """
+
+    capabilities = frozenset({KERNEL})
+    _kernel_shape = 4  # programs.SHAPE_CASSINI
+
+    def _kernel_shape_params(self) -> tuple[float, ...]:
+        return (self._a, self._b**4)
 
     def __init__(
         self,

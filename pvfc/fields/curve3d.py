@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from pvfc.capabilities import KERNEL
 from pvfc.exceptions import FieldDomainError, FieldParameterError
 from pvfc.fields._math import plane_basis, polyline_distance, skew, tanh_ratio
 from pvfc.fields.base import (
@@ -278,6 +279,16 @@ class _PlanarConic3D(ImplicitCurve3DField):
         )
         return self._q @ vl, self._q @ jl @ self._q.T
 
+    _kernel_evaluations = ("_eval",)
+
+    def _kernel_leaves(self):
+        """The compiled form (:mod:`pvfc.kernels`): one CONIC3D leaf."""
+        from pvfc.kernels.programs import CONIC3D, Leaf
+
+        params = (*self._c.tolist(), *self._q.ravel().tolist(), self._ia2, self._ib2,
+                  self._gu_tiny, self._A, self._W, self._B, self._Wc, self._sigma)
+        return [Leaf(CONIC3D, params)]
+
     def _surfaces(self, y: np.ndarray) -> Surfaces:
         p = y - self._c
         u, v = float(self._e1 @ p), float(self._e2 @ p)
@@ -312,6 +323,8 @@ class Circle3DField(_PlanarConic3D):
         **profile: speed, approach_speed, width, circulation_width, direction (see
             :class:`~pvfc.fields.base.ContourField`).
     """
+
+    capabilities = frozenset({KERNEL})
 
     def __init__(
         self,
@@ -356,6 +369,8 @@ class Ellipse3DField(_PlanarConic3D):
         **profile: speed, approach_speed, width, circulation_width, direction (see
             :class:`~pvfc.fields.base.ContourField`).
     """
+
+    capabilities = frozenset({KERNEL})
 
     def __init__(
         self,

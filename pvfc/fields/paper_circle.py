@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from pvfc.capabilities import KERNEL
 from pvfc.exceptions import FieldDomainError
 from pvfc.fields.base import EvaluatedField, Region, check_direction, check_float, check_vector
 from pvfc.fields.registry import register
@@ -50,6 +51,9 @@ class PaperCircleField(EvaluatedField):
         eps: regularisation of k(y), epsilon [m^3].
         direction: "ccw" (counter-clockwise, the paper's) or "cw".
     """
+
+    capabilities = frozenset({KERNEL})
+    _kernel_evaluations = ("_eval", "_eval_floats")
 
     def __init__(
         self,
@@ -159,6 +163,12 @@ class PaperCircleField(EvaluatedField):
             -(gy * ax) + sg * (gx * dcx + 2.0 * c),
             -(gy * ay + 2.0 * kf) + sg * (gx * dcy),
         )
+
+    def _kernel_leaves(self):
+        """The compiled form (:mod:`pvfc.kernels`): one leaf with the parameters."""
+        from pvfc.kernels.programs import PAPER_CIRCLE, Leaf
+
+        return [Leaf(PAPER_CIRCLE, tuple(self._consts))]
 
     # ------------------------------------------------------------------ geometry
     def distance(self, y: Any) -> float:

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from pvfc.capabilities import KERNEL
 from pvfc.exceptions import FieldParameterError
 from pvfc.fields._math import (
     quat_to_matrix,
@@ -56,6 +57,8 @@ class PoseField(Field):
     """
 
     kind = "pose"
+    capabilities = frozenset({KERNEL})
+    _kernel_evaluations = ("_split",)
 
     def __init__(
         self,
@@ -154,6 +157,15 @@ class PoseField(Field):
         jac[:3, :3] = jp
         jac[3:, 3:] = -self._k * so3_left_jacobian_inverse(phi)
         return np.concatenate([vp, -self._k * phi]), jac
+
+    def _kernel_leaves(self):
+        """The position field's leaves, then a ROTATION leaf (k_R, R_t) on y[3:], v[3:]."""
+        from pvfc.kernels.programs import ROTATION, Leaf, field_leaves
+
+        pos = field_leaves(self._pos)
+        if pos is None:
+            return None
+        return [*pos, Leaf(ROTATION, (self._k, *self._Rt.ravel().tolist()), yo=3, vo=3)]
 
     def distance(self, y: Any) -> float:
         """Distance of the position part to the position field's curve [m].

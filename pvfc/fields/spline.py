@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from pvfc.capabilities import KERNEL
 from pvfc.exceptions import FieldDomainError, FieldError, FieldParameterError
 from pvfc.fields._math import golden_section_min, polyline_self_intersects
 from pvfc.fields.base import ContourField, Region
@@ -46,6 +47,9 @@ class SplineField(ContourField):
         **profile: speed, approach_speed, width, circulation_width, direction (see
             :class:`~pvfc.fields.base.ContourField`).
     """
+
+    capabilities = frozenset({KERNEL})
+    _kernel_evaluations = ("_eval", "_closest", "_eval_s", "_golden", "_profile")
 
     def __init__(self, points: Any, closed: bool = True, **profile: Any) -> None:
         t = "spline"
@@ -229,6 +233,17 @@ class SplineField(ContourField):
         )
         return v, jac
 
+
+    def _kernel_leaves(self):
+        """The compiled form (:mod:`pvfc.kernels`): the spline's data in one SPLINE leaf."""
+        from pvfc.kernels.programs import SPLINE, Leaf
+
+        nseg, m = len(self._coef), len(self._S)
+        params = (self._L, float(nseg), float(m), self._ds, self._orient, self._A, self._B,
+                  self._W, self._Wc, self._sigma, *self._knots,
+                  *(c for seg in self._coef for c in seg), *self._S.tolist(),
+                  *self._dense.ravel().tolist())
+        return [Leaf(SPLINE, params)]
 
     def signed_distance(self, y: Any) -> float:
         """Signed distance to the contour, positive outside [m].

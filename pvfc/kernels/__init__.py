@@ -1,0 +1,123 @@
+"""Compiled (Numba) kernels of the control step: one switch, one cache, plug-in points.
+
+The controller's readable NumPy code (:mod:`pvfc.controller`, :mod:`pvfc.dls`, the fields and
+the estimators) is the reference; this package holds the same formulas as a few fused,
+compiled kernels that the step calls once each, between its Pinocchio calls:
+
+1. ``resolve`` -- task rows of J, y = h(q), the field's v and dv/dy (compiled field program),
+   the damped inverse Gram matrix, omega_d = J^+ v and the posture term (15);
+2. ``accelerate`` -- the estimator's update (xi, (20)) and the desired acceleration omega_d*';
+3. ``torque`` -- K_v tanh(xi) + (RNEA) + F_v omega_d, saturation and the finiteness check (19).
+
+Pinocchio's calls stay as they are (:class:`pvfc.kernels.step.CompiledStep`).
+
+Kernels are pure functions over C-contiguous float64 (and int64) arrays, ``numba.njit(cache=
+True)``, with no Python object inside. A kernel that meets a case it does not handle (a field's
+undefined set, a singular Jacobian without damping) returns a status code instead of raising,
+and the Python side re-runs the reference code, which raises the typed error with its message.
+
+**Switch.** ``PVFC_NO_JIT=1`` (any non-empty value other than ``0``) selects the NumPy reference
+everywhere: the controller never imports numba. :func:`jit_enabled` answers it.
+
+**Cache.** Compiled code is cached on disk in :func:`cache_dir`: ``NUMBA_CACHE_DIR`` if the user
+set it, else ``<virtual environment>/var/cache/pvfc-numba`` when Python runs in a writable
+virtual environment, else the user's cache folder (``$XDG_CACHE_HOME`` or ``~/.cache``)
+``/pvfc/numba``; never the working tree (numba's default would be the ``__pycache__`` beside
+the sources). The first run on a fresh install compiles (see ``benchmarks/bench_coldstart.py``
+for the measured cost); later runs load the cache.
+
+**Which objects get a kernel** is decided by declared capability (:mod:`pvfc.capabilities`,
+name ``kernel``): :func:`pvfc.kernels.programs.field_program` and
+:func:`pvfc.kernels.programs.estimator_program` return a program only when the class declares
+``kernel`` and no subclass below the declaring class overrides one of the evaluations the
+kernel stands for. Everything else (user fields, ``type: python``, the measured-velocity
+reference, a subclass with its own ``_local``) runs its Python methods inside the compiled step.
+
+How to plug in
+--------------
+*A field family.* Add a leaf code and a leaf function ``_leaf_<name>(par, p, y, yo, v, Jv, vo,
+w)`` in :mod:`pvfc.kernels._fieldk` (add ``w`` times the field's v and dv/dy at the task slice
+``y[yo:]`` into ``v[vo:]`` and ``Jv[vo:, vo:]``; return 0, or a non-zero status where the field
+is undefined), dispatch it in ``field_eval``, declare ``capabilities = frozenset({"kernel"})``
+in the field class and give it ``_kernel_leaves(self)`` returning
+:class:`pvfc.kernels.programs.Leaf` rows (code, parameters) and ``_kernel_evaluations`` (the
+private methods the kernel stands for). The equivalence test (``tests/test_kernels.py``) then
+needs a sample spec of the type.
+
+*An estimator.* Add a code in :mod:`pvfc.kernels.programs` (``EST_*``), its update in
+``_estimator_update`` of :mod:`pvfc.kernels._lawk` (reads ``params``, updates ``state`` in
+place, writes xi), and in the estimator class ``capabilities`` with ``kernel``,
+``_kernel_export(self) -> (code, params, state)`` and ``_kernel_import(self, state)`` (the
+state round trip, so the Python object and the kernel can hand the state over at any sample).
+
+*A velocity scaling stage (joint velocity limits).* ``resolve`` ends with the hook
+``_velocity_scale`` and ``accelerate`` with its derivative: a limit computes s(q) in (0, 1] and
+its gradient, the kernel scales omega_d by s and adds (ds/dt) omega_d to omega_d*' (ds/dt =
+grad s . omega_d). The stage is selected by ``ctx_i[I_LIMIT]`` (0: none) with its parameters in
+the float context; see the comments at the hook.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["cache_dir", "compiled_step", "jit_enabled", "numba_module"]
+
+#: environment variable that selects the NumPy reference path (no numba import at all)
+NO_JIT_ENV = "PVFC_NO_JIT"
+
+_configured: Any = None
+
+
+def jit_enabled() -> bool:
+    """True unless ``PVFC_NO_JIT`` is set to a non-empty value other than ``0``."""
+    flag = os.environ.get(NO_JIT_ENV, "").strip()
+    return flag in ("", "0")
+
+
+def cache_dir() -> Path:
+    """The folder of numba's on-disk cache for pvfc's kernels (see the module docstring)."""
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    if env:
+        return Path(env)
+    if sys.prefix != sys.base_prefix and os.access(sys.prefix, os.W_OK):
+        return Path(sys.prefix) / "var" / "cache" / "pvfc-numba"
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "pvfc" / "numba"
+
+
+def numba_module() -> Any:
+    """Import numba with its cache pointed at :func:`cache_dir` (once); return the module.
+
+    Raises:
+        RuntimeError: ``PVFC_NO_JIT`` is set (the caller should have taken the NumPy path).
+    """
+    global _configured
+    if _configured is not None:
+        return _configured
+    if not jit_enabled():
+        raise RuntimeError(f"{NO_JIT_ENV} is set: the compiled kernels are disabled")
+    import numba
+
+    # the cache locator reads numba.config.CACHE_DIR when a cached function is decorated
+    if not os.environ.get("NUMBA_CACHE_DIR"):
+        numba.config.CACHE_DIR = str(cache_dir())
+    _configured = numba
+    return numba
+
+
+def compiled_step(ctrl: Any) -> Any:
+    """The compiled step of a (reset) controller, or None for the NumPy reference path.
+
+    None when ``PVFC_NO_JIT`` is set or the controller's options have no compiled form
+    (:func:`pvfc.kernels.step.compiled_step`). Imports numba (and loads or compiles the
+    kernels) on first use.
+    """
+    if not jit_enabled():
+        return None
+    from pvfc.kernels.step import compiled_step as make
+
+    return make(ctrl)

@@ -1,0 +1,483 @@
+"""Compiled kernels of the control law: damped pseudoinverse, omega_d, omega_d*', torque, xi.
+
+The same formulas as :mod:`pvfc.dls` and :class:`pvfc.controller.VelocityFieldController`
+(cited beside each kernel), on the flat arrays laid out by :mod:`pvfc.kernels.step`:
+
+* ``ci`` (int64): sizes, flags and offsets (the ``I_*`` indices below), then the task rows;
+* ``cf`` (float64): damping, gains, limits, the estimator's and the field's parameters;
+* ``work`` (float64): J, G, u, dv/dy, ... of the current step, the estimator's state, and the
+  eigenvectors of J J^T kept from the previous step (the warm start of the m >= 4 solver).
+
+Status codes: 0 ok; 2 singular J with damping off (SingularityError); 10 + s a field status s
+(the caller re-runs the reference, which raises the typed error).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pvfc.kernels import numba_module
+from pvfc.kernels._fieldk import field_eval
+
+_nb = numba_module()
+_jit = _nb.njit(cache=True, error_model="numpy", nogil=True)
+
+# ---- ci layout (pvfc.kernels.step builds it)
+I_N, I_M, I_NY, I_POSE, I_POSTURE, I_EST, I_FIELD, I_LIMIT = 0, 1, 2, 3, 4, 5, 6, 7
+I_FRICTION, I_SATURATE = 8, 9
+I_KV, I_FV, I_LIM, I_EPAR, I_POST = 10, 11, 12, 13, 14  # offsets into cf
+I_WJ, I_WG, I_WU, I_WJV, I_WUM, I_WW0, I_WZ, I_WJD, I_WV, I_WS, I_WEST = (
+    15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25)  # offsets into work
+I_ROWS = 32
+# ---- cf scalars
+C_EPS, C_LAM, C_KN = 0, 1, 2
+# ---- work scalars
+W_SIGMA, W_LAM2, W_COEF, W_LAM2DOT, W_WARM = 0, 1, 2, 3, 4
+
+SINGULAR_RTOL = 1e-14  # pvfc.dls.SINGULAR_RTOL
+_TWO_PI_3 = 2.0 * math.pi / 3.0
+
+
+@_jit
+def _mv(A, x):
+    """A x for small A (plain loops: no BLAS call on a handful of entries)."""
+    r, c = A.shape
+    out = np.empty(r)
+    for i in range(r):
+        acc = 0.0
+        for j in range(c):
+            acc += A[i, j] * x[j]
+        out[i] = acc
+    return out
+
+
+@_jit
+def _mtv(A, x):
+    """A^T x for small A."""
+    r, c = A.shape
+    out = np.zeros(c)
+    for i in range(r):
+        xi = x[i]
+        for j in range(c):
+            out[j] += A[i, j] * xi
+    return out
+
+
+@_jit
+def _aat(J):
+    """J J^T for small J."""
+    m, n = J.shape
+    out = np.empty((m, m))
+    for i in range(m):
+        for k in range(i, m):
+            acc = 0.0
+            for j in range(n):
+                acc += J[i, j] * J[k, j]
+            out[i, k] = acc
+            out[k, i] = acc
+    return out
+
+
+@_jit
+def _vtav(V, A):
+    """V^T A V for small square V, A."""
+    m = V.shape[0]
+    T = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += A[i, k] * V[k, j]
+            T[i, j] = acc
+    B = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += V[k, i] * T[k, j]
+            B[i, j] = acc
+    return B
+
+
+@_jit
+def _schedule(s2, sigma, trace, eps, lam_max):
+    """pvfc.dls._schedule: (lambda^2, dlambda2_coef, status)."""
+    if sigma >= eps:
+        if eps == 0.0 and s2 <= SINGULAR_RTOL * max(trace, 1e-300):
+            return 0.0, 0.0, 2
+        return 0.0, 0.0, 0
+    r = 1.0 - s2 / (eps * eps)
+    return lam_max * lam_max * r * r, -4.0 * lam_max * lam_max * r / (eps * eps), 0
+
+
+@_jit
+def _jacobi(a, V, m):
+    """Cyclic Jacobi on the symmetric a (m, m) in place (-> diagonal), rotations into V."""
+    for _ in range(60):
+        off = 0.0
+        dg = 0.0
+        for p in range(m):
+            dg += a[p, p] * a[p, p]
+            for q in range(p + 1, m):
+                off += a[p, q] * a[p, q]
+        if off <= 1e-34 * dg or off == 0.0:
+            return
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                if abs(theta) > 1e150:
+                    t = 0.5 / theta
+                else:
+                    t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                    if theta < 0.0:
+                        t = -t
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(m):
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p] = c * akp - s * akq
+                    a[k, q] = s * akp + c * akq
+                for k in range(m):
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k] = c * apk - s * aqk
+                    a[q, k] = s * apk + c * aqk
+                for k in range(m):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p] = c * vkp - s * vkq
+                    V[k, q] = s * vkp + c * vkq
+
+
+@_jit
+def _gram_eig(JJt, G, um, work, V, m, eps, lam_max):
+    """m >= 3 general case of pvfc.dls.damped_gram (eigen-decomposition of J J^T).
+
+    Jacobi sweeps on V^T (J J^T) V with V the previous step's eigenvectors (1-2 sweeps in
+    steady operation); from scratch (V = I) on the first call.
+    """
+    if work[W_WARM] == 0.0:
+        for i in range(m):
+            for j in range(m):
+                V[i, j] = 1.0 if i == j else 0.0
+        work[W_WARM] = 1.0
+    B = _vtav(V, JJt)
+    for i in range(m):  # exact symmetry for the sweeps
+        for j in range(i + 1, m):
+            x = 0.5 * (B[i, j] + B[j, i])
+            B[i, j] = x
+            B[j, i] = x
+    _jacobi(B, V, m)
+    imin = 0
+    for i in range(1, m):
+        if B[i, i] < B[imin, imin]:
+            imin = i
+    trace = 0.0
+    for i in range(m):
+        trace += JJt[i, i]
+    s2 = max(B[imin, imin], 0.0)
+    sigma = math.sqrt(s2)
+    lam2, coef, st = _schedule(s2, sigma, trace, eps, lam_max)
+    if st != 0:
+        return sigma, lam2, coef, st
+    for i in range(m):
+        for j in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += V[i, k] * (1.0 / (B[k, k] + lam2)) * V[j, k]
+            G[i, j] = acc
+    for i in range(m):
+        um[i] = V[i, imin]
+    return sigma, lam2, coef, 0
+
+
+@_jit
+def _gram(J, G, um, work, V, m, eps, lam_max):
+    """pvfc.dls.damped_gram into G (m, m) and um (m,); returns (sigma, lambda2, coef, status)."""
+    JJt = _aat(J)
+    if m == 2:  # pvfc.dls.gram2_scalar
+        a, b, c = JJt[0, 0], JJt[0, 1], JJt[1, 1]
+        mean = 0.5 * (a + c)
+        rad = math.hypot(0.5 * (a - c), b)
+        s2 = mean - rad
+        if s2 < 0.0:
+            s2 = 0.0
+        sigma = math.sqrt(s2)
+        if sigma >= eps and eps > 0.0:
+            lam2 = 0.0
+            coef = 0.0
+        else:
+            lam2, coef, st = _schedule(s2, sigma, a + c, eps, lam_max)
+            if st != 0:
+                return sigma, lam2, coef, st
+        a2, c2 = a + lam2, c + lam2
+        det = a2 * c2 - b * b
+        um[0] = 0.0
+        um[1] = 0.0
+        if coef != 0.0:
+            if abs(s2 - a) + abs(b) > abs(s2 - c):
+                v1, v2 = b, s2 - a
+            else:
+                v1, v2 = s2 - c, b
+            nv = math.hypot(v1, v2)
+            if nv > 0:
+                um[0], um[1] = v1 / nv, v2 / nv
+            else:
+                um[0], um[1] = 1.0, 0.0
+        G[0, 0] = c2 / det
+        G[0, 1] = -b / det
+        G[1, 0] = -b / det
+        G[1, 1] = a2 / det
+        return sigma, lam2, coef, 0
+    if m == 1:
+        s2 = JJt[0, 0]
+        sigma = math.sqrt(max(s2, 0.0))
+        lam2, coef, st = _schedule(s2, sigma, s2, eps, lam_max)
+        G[0, 0] = 1.0 / (s2 + lam2)
+        um[0] = 1.0
+        return sigma, lam2, coef, st
+    if m == 3:  # pvfc.dls._gram3_undamped
+        a, d, e = JJt[0, 0], JJt[0, 1], JJt[0, 2]
+        b, f, c = JJt[1, 1], JJt[1, 2], JJt[2, 2]
+        p1 = d * d + e * e + f * f
+        tr = a + b + c
+        if p1 == 0.0:
+            s2 = min(a, b, c)
+        else:
+            qm = tr / 3.0
+            aq, bq, cq = a - qm, b - qm, c - qm
+            p = math.sqrt((aq * aq + bq * bq + cq * cq + 2.0 * p1) / 6.0)
+            detB = (aq * (bq * cq - f * f) - d * (d * cq - f * e) + e * (d * f - bq * e)) / (
+                p * p * p)
+            r = min(max(0.5 * detB, -1.0), 1.0)
+            s2 = qm + 2.0 * p * math.cos(math.acos(r) / 3.0 + _TWO_PI_3)
+        s2 = max(s2, 0.0)
+        sigma = math.sqrt(s2)
+        if sigma >= eps:
+            _, _, st = _schedule(s2, sigma, tr, eps, 0.0)
+            if st != 0:
+                return sigma, 0.0, 0.0, st
+            c00, c01, c02 = b * c - f * f, e * f - d * c, d * f - b * e
+            c11, c12, c22 = a * c - e * e, d * e - a * f, a * b - d * d
+            det = a * c00 + d * c01 + e * c02
+            k = 1.0 / det
+            G[0, 0], G[0, 1], G[0, 2] = c00 * k, c01 * k, c02 * k
+            G[1, 0], G[1, 1], G[1, 2] = c01 * k, c11 * k, c12 * k
+            G[2, 0], G[2, 1], G[2, 2] = c02 * k, c12 * k, c22 * k
+            return sigma, 0.0, 0.0, 0
+    return _gram_eig(JJt, G, um, work, V, m, eps, lam_max)
+
+
+@_jit
+def resolve(ci, cf, work, q, J6, H, fprog, v, y, wd):
+    """Kinematic control (15): J rows, y, field, G, omega_d (+ posture); returns a status.
+
+    ``VelocityFieldController.resolve``. With ``ci[I_FIELD] == 0`` the field was evaluated
+    in Python: v holds v(y) and the work's dv/dy block holds its Jacobian.
+    """
+    n, m = ci[I_N], ci[I_M]
+    J = work[ci[I_WJ] : ci[I_WJ] + m * n].reshape(m, n)
+    for r in range(m):
+        row = ci[I_ROWS + r]
+        for j in range(n):
+            J[r, j] = J6[row, j]
+    if ci[I_POSE]:
+        for i in range(3):
+            y[i] = H[i, 3]
+        for i in range(3):
+            for j in range(3):
+                y[3 + 3 * i + j] = H[i, j]
+    else:
+        for r in range(m):
+            y[r] = H[ci[I_ROWS + r], 3]
+    Jv = work[ci[I_WJV] : ci[I_WJV] + m * m].reshape(m, m)
+    if ci[I_FIELD]:
+        st = field_eval(fprog, cf, y, v, Jv)
+        if st != 0:
+            return 10 + st
+    G = work[ci[I_WG] : ci[I_WG] + m * m].reshape(m, m)
+    um = work[ci[I_WUM] : ci[I_WUM] + m]
+    V = work[ci[I_WV] : ci[I_WV] + m * m].reshape(m, m)
+    sigma, lam2, coef, st = _gram(J, G, um, work, V, m, cf[C_EPS], cf[C_LAM])
+    work[W_SIGMA] = sigma
+    work[W_LAM2] = lam2
+    work[W_COEF] = coef
+    if st != 0:
+        return st
+    u = work[ci[I_WU] : ci[I_WU] + m]
+    w0 = work[ci[I_WW0] : ci[I_WW0] + n]
+    for i in range(m):
+        acc = 0.0
+        for k in range(m):
+            acc += G[i, k] * v[k]
+        u[i] = acc
+    for j in range(n):
+        acc = 0.0
+        for r in range(m):
+            acc += J[r, j] * u[r]
+        w0[j] = acc
+        wd[j] = acc
+    if ci[I_POSTURE]:
+        # omega_d += z - J^T G J z, z = k_N (q_posture - q)
+        z = work[ci[I_WZ] : ci[I_WZ] + n]
+        kn = cf[C_KN]
+        po = ci[I_POST]
+        for j in range(n):
+            z[j] = kn * (cf[po + j] - q[j])
+        t = _mv(G, _mv(J, z))
+        for j in range(n):
+            acc = 0.0
+            for r in range(m):
+                acc += J[r, j] * t[r]
+            wd[j] = wd[j] + z[j] - acc
+    # velocity scaling stage (issue 12, joint velocity limits): with ci[I_LIMIT] != 0 a limit
+    # kernel computes s(q) in (0, 1] and grad s here, stores them in work, and scales wd by s
+    return 0
+
+
+@_jit
+def _implicit_root(z, b, c, tol):
+    """pvfc.estimators.filter._implicit_root: z + c tanh(z) = b by safeguarded Newton."""
+    lo = b / (1.0 + c)
+    if lo > b:
+        lo, hi = b, lo
+    else:
+        hi = b
+    t = math.tanh(z)
+    s = 1.0 - t * t
+    z = (b - c * (t - s * z)) / (1.0 + c * s)
+    left = 60
+    while left:
+        left -= 1
+        z = lo if z < lo else hi if z > hi else z
+        t = math.tanh(z)
+        dz = (z + c * t - b) / (1.0 + c * (1.0 - t * t))
+        z -= dz
+        if abs(dz) <= tol * (1.0 + abs(z)):
+            break
+    return lo if z < lo else hi if z > hi else z
+
+
+@_jit
+def _estimator_update(code, par, st, q, wd, dt, xi, n):
+    """The discrete updates of the kernel-capable estimators (pvfc.estimators)."""
+    if code == 1 or code == 2:  # PositionFilter: st = xi (n), q_prev (n), T_prev, a T (n)
+        if dt > 0.0:
+            if code == 2:  # euler
+                for i in range(n):
+                    z = st[i]
+                    st[i] = z - par[i] * (dt * (math.tanh(z) - wd[i]) + (q[i] - st[n + i]))
+            else:
+                if dt != st[2 * n]:
+                    st[2 * n] = dt
+                    for i in range(n):
+                        st[2 * n + 1 + i] = par[i] * dt
+                tol = par[n]
+                for i in range(n):
+                    z = st[i]
+                    st[i] = _implicit_root(z, z + par[i] * (dt * wd[i] - (q[i] - st[n + i])),
+                                           st[2 * n + 1 + i], tol)
+            for i in range(n):
+                st[n + i] = q[i]
+        for i in range(n):
+            xi[i] = st[i]
+    elif code == 3:  # BackwardDifference: st = q_prev (n), vartheta (n)
+        if dt > 0.0:
+            for i in range(n):
+                st[n + i] = (q[i] - st[i]) / dt
+                st[i] = q[i]
+        for i in range(n):
+            xi[i] = wd[i] - st[n + i]
+    elif code == 4:  # DirtyDerivative: st = z (n), T_prev, a T (n), 1 + a T (n)
+        if dt > 0.0:
+            if dt != st[n]:
+                st[n] = dt
+                for i in range(n):
+                    st[n + 1 + i] = par[i] * dt
+                    st[2 * n + 1 + i] = 1.0 + st[n + 1 + i]
+            for i in range(n):
+                st[i] = (st[i] + st[n + 1 + i] * q[i]) / st[2 * n + 1 + i]
+        for i in range(n):
+            xi[i] = wd[i] - par[i] * (q[i] - st[i])
+
+
+@_jit
+def accelerate(ci, cf, work, q, Jd6, wd, acc, xi, dt):
+    """The estimator's xi (20), then omega_d*' (``desired_acceleration``, analytic J'^+).
+
+    omega_d*' = r + J^T G (Jv ydot_d - Jdot w0 - J r - lambda2' u), r = Jdot^T u, plus the
+    posture term's derivative. With ``ci[I_EST] == 0`` xi was computed in Python.
+    """
+    n, m = ci[I_N], ci[I_M]
+    code = ci[I_EST]
+    if code != 0:
+        ne = ci[I_WEST]
+        _estimator_update(code, cf[ci[I_EPAR] :], work[ne:], q, wd, dt, xi, n)
+    J = work[ci[I_WJ] : ci[I_WJ] + m * n].reshape(m, n)
+    G = work[ci[I_WG] : ci[I_WG] + m * m].reshape(m, m)
+    u = work[ci[I_WU] : ci[I_WU] + m]
+    Jv = work[ci[I_WJV] : ci[I_WJV] + m * m].reshape(m, m)
+    um = work[ci[I_WUM] : ci[I_WUM] + m]
+    w0 = work[ci[I_WW0] : ci[I_WW0] + n]
+    Jd = work[ci[I_WJD] : ci[I_WJD] + m * n].reshape(m, n)
+    for r in range(m):
+        row = ci[I_ROWS + r]
+        for j in range(n):
+            Jd[r, j] = Jd6[row, j]
+    ydot = _mv(J, wd)
+    lam2dot = 0.0
+    coef = work[W_COEF]
+    if coef != 0.0:
+        e = _mtv(J, um)
+        de = _mv(Jd, e)
+        acc2 = 0.0
+        for i in range(m):
+            acc2 += um[i] * de[i]
+        lam2dot = coef * acc2
+    work[W_LAM2DOT] = lam2dot
+    r = _mtv(Jd, u)
+    s = _mv(Jv, ydot) - _mv(Jd, w0) - _mv(J, r)
+    if lam2dot != 0.0:
+        s -= lam2dot * u
+    a = r + _mtv(J, _mv(G, s))
+    if ci[I_POSTURE]:
+        z = work[ci[I_WZ] : ci[I_WZ] + n]
+        zdot = -cf[C_KN] * wd
+        g = _mv(G, _mv(J, z))
+        rz = _mtv(Jd, g)
+        pz = rz - _mtv(J, _mv(G, _mv(Jd, _mtv(J, g)) + _mv(J, rz) + lam2dot * g))
+        a = a - pz - _mtv(J, _mv(G, _mv(Jd, z))) + zdot - _mtv(J, _mv(G, _mv(J, zdot)))
+    # velocity scaling stage (issue 12): add (grad s . omega_d) omega_d / s ... here
+    for j in range(n):
+        acc[j] = a[j]
+    return 0
+
+
+@_jit
+def torque(ci, cf, xi, tau_ff, wd, tau):
+    """tau = K_v tanh(xi) + tau_ff + F_v omega_d (19), saturated; 1 if clipped, -1 if not finite."""
+    n = ci[I_N]
+    kv, fv, lim = ci[I_KV], ci[I_FV], ci[I_LIM]
+    fric = ci[I_FRICTION]
+    total = 0.0
+    for i in range(n):
+        t = math.tanh(xi[i]) * cf[kv + i] + tau_ff[i]
+        if fric:
+            t += cf[fv + i] * wd[i]
+        tau[i] = t
+    sat = 0
+    if ci[I_SATURATE]:
+        for i in range(n):
+            if abs(tau[i]) > cf[lim + i]:
+                sat = 1
+        if sat:
+            for i in range(n):
+                tau[i] = min(max(tau[i], -cf[lim + i]), cf[lim + i])
+    for i in range(n):
+        total += tau[i]
+    if not math.isfinite(total):
+        return -1
+    return sat

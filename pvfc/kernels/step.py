@@ -1,0 +1,232 @@
+"""The compiled controller step: Pinocchio's calls, and the fused kernels between them.
+
+:class:`CompiledStep` is what :meth:`pvfc.controller.VelocityFieldController.step` calls when
+the compiled path applies (``PVFC_NO_JIT`` unset, analytic J'^+; see :func:`compiled_step`). Per
+step it makes the same Pinocchio calls as the NumPy path (frame Jacobian and placement, the
+Jacobian's time variation along omega_d, RNEA or M, C, g) and three kernel calls
+(:mod:`pvfc.kernels._lawk`): ``resolve`` (J, y, the field, G, omega_d), ``accelerate`` (xi,
+omega_d*'), ``torque`` (19). A field or an estimator without a kernel (by declared capability,
+:mod:`pvfc.kernels.programs`) runs its own Python method between the kernels. The outputs are
+the same :class:`~pvfc.controller.StepOutput` as the NumPy path's, fresh arrays each step, equal
+to rounding (``tests/test_kernels.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from pvfc.exceptions import ControllerError, NonFiniteInputError
+from pvfc.kernels import _lawk as K
+from pvfc.kernels.programs import EST_NONE, estimator_program, field_program
+
+__all__ = ["CompiledStep", "compiled_step"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_tuple_new = tuple.__new__
+_empty = np.empty
+_isfinite = math.isfinite
+_f8 = np.float64
+
+
+def compiled_step(ctrl: Any) -> CompiledStep | None:
+    """The compiled step for a controller, or None where the NumPy path must run.
+
+    The compiled path covers the analytic J'^+ (the default) with either torque path, every
+    estimator and every field (those without a kernel run their Python methods inside it).
+    The finite-difference J'^+ (a cross-check option) keeps the NumPy path.
+    """
+    if ctrl.jdot_pinv != "analytic":
+        return None
+    return CompiledStep(ctrl)
+
+
+class CompiledStep:
+    """The controller's step on the compiled kernels (built at each ``reset``).
+
+    Args:
+        ctrl: the :class:`~pvfc.controller.VelocityFieldController` (reset, so that its
+            estimator holds the state at the first sample).
+    """
+
+    def __init__(self, ctrl: Any) -> None:
+        from pvfc.controller import StepOutput
+
+        self._ctrl = ctrl
+        self._out_type = StepOutput
+        robot = ctrl.robot
+        n, m, ny = ctrl.n, ctrl.m, int(robot.ny)
+        self.n, self.m, self.ny = n, m, ny
+        ws = ctrl._ws
+        self._ws = ws
+        self._model, self._data, self._fid = ws._model, ws._data, ws._fid
+        self._cmap = None if ws._identity else ws._cmap
+        self._n1 = n == 1
+        self._explicit = ctrl.torque_path == "explicit"
+        rows = np.array(robot.task.rows, dtype=np.int64)
+        self._rows = rows
+        self._pose = robot.task.kind == "pose"
+        # ---- which parts have kernels (declared capability)
+        self.field_program = field_program(ctrl.field)
+        est = ctrl.estimator
+        eprog = None if est.needs_velocity else estimator_program(est)
+        self._est = est
+        self.estimator_code = EST_NONE if eprog is None else eprog[0]
+        # ---- float context: damping, k_N, posture, K_v, F_v, limits, estimator, field
+        cf: list[float] = [float(ctrl.damping[0]), float(ctrl.damping[1]),
+                           float(ctrl.nullspace_gain or 0.0)] + [0.0] * 5
+        off: dict[str, int] = {}
+
+        def put(name: str, values: Any) -> None:
+            off[name] = len(cf)
+            cf.extend(float(x) for x in np.ravel(values))
+
+        put("post", np.zeros(n) if ctrl.posture is None else ctrl.posture)
+        put("kv", ctrl.Kv)
+        put("fv", ctrl.F_v)
+        put("lim", np.zeros(n) if ctrl.torque_limit is None else ctrl.torque_limit)
+        put("epar", np.zeros(0) if eprog is None else eprog[1])
+        put("fpar", np.zeros(0) if self.field_program is None else self.field_program.par)
+        self._cf = np.array(cf, dtype=np.float64)
+        if self.field_program is not None:
+            prog = self.field_program.prog.copy()
+            prog[:, 1] += off["fpar"]
+        else:
+            prog = np.zeros((0, 5), dtype=np.int64)
+        self._fprog = np.ascontiguousarray(prog, dtype=np.int64)
+        # ---- work layout
+        w = 8
+        lay: dict[str, int] = {}
+        for name, size in (("J", m * n), ("G", m * m), ("u", m), ("Jv", m * m), ("um", m),
+                           ("w0", n), ("z", n), ("Jd", m * n), ("V", m * m), ("S", 0)):
+            lay[name] = w
+            w += size
+        lay["est"] = w
+        est_state = np.zeros(0) if eprog is None else eprog[2]
+        self._est_len = est_state.size
+        work = np.zeros(w + est_state.size)
+        work[w:] = est_state
+        self._work = work
+        self._est_view = work[w:]
+        self._Jv_view = work[lay["Jv"] : lay["Jv"] + m * m].reshape(m, m)
+        # ---- int context
+        ci = np.zeros(K.I_ROWS + m, dtype=np.int64)
+        ci[K.I_N], ci[K.I_M], ci[K.I_NY] = n, m, ny
+        ci[K.I_POSE] = int(self._pose)
+        ci[K.I_POSTURE] = int(ctrl.nullspace_gain is not None)
+        ci[K.I_EST] = self.estimator_code
+        ci[K.I_FIELD] = int(self.field_program is not None)
+        ci[K.I_LIMIT] = 0
+        ci[K.I_FRICTION] = int(ctrl._use_friction)
+        ci[K.I_SATURATE] = int(ctrl.torque_limit is not None)
+        ci[K.I_KV], ci[K.I_FV], ci[K.I_LIM] = off["kv"], off["fv"], off["lim"]
+        ci[K.I_EPAR], ci[K.I_POST] = off["epar"], off["post"]
+        for key, name in ((K.I_WJ, "J"), (K.I_WG, "G"), (K.I_WU, "u"), (K.I_WJV, "Jv"),
+                          (K.I_WUM, "um"), (K.I_WW0, "w0"), (K.I_WZ, "z"), (K.I_WJD, "Jd"),
+                          (K.I_WV, "V"), (K.I_WS, "S"), (K.I_WEST, "est")):
+            ci[key] = lay[name]
+        ci[K.I_ROWS :] = rows
+        self._ci = ci
+        if self.estimator_code != EST_NONE:
+            est._kernel_owner = self
+
+    # ------------------------------------------------------------------ estimator state
+    def release_estimator(self, est: Any) -> None:
+        """Hand the estimator's state back to the Python object (it is updated in Python next)."""
+        est._kernel_import(self._est_view.copy())
+
+    def _claim_estimator(self) -> None:
+        """Take the estimator's state from the Python object (it ran in Python meanwhile)."""
+        code, _, state = estimator_program(self._est)  # type: ignore[misc]
+        self._est_view[:] = state
+        self._est._kernel_owner = self
+
+    # ------------------------------------------------------------------ the step
+    def __call__(self, q: Any, dt: float, qdot: Any = None) -> Any:
+        """One control period (see :meth:`VelocityFieldController.step`)."""
+        n = self.n
+        if type(q) is not np.ndarray or q.dtype != _f8 or q.shape != (n,):
+            q = self._ctrl._check_q(q)
+        if not _isfinite(sum(q.tolist())):
+            self._ctrl._check_q(q)  # raises NonFiniteInputError
+        if not (dt >= 0.0 and _isfinite(dt)):
+            raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
+        q = q.copy()  # C-contiguous, writable: one kernel specialisation
+        ws, model, data, fid = self._ws, self._model, self._data, self._fid
+        if self._cmap is None:
+            ws._qp = qp = q
+        else:
+            qp = ws._qp
+            self._cmap.to_config(q, out=qp)
+        J6 = pin.computeFrameJacobian(model, data, qp, fid, _LWA)
+        ws._oMf = oMf = pin.updateFramePlacement(model, data, fid)
+        if self._n1:
+            J6 = J6.reshape(6, 1)
+        H = oMf.homogeneous
+        ci, cf, work = self._ci, self._cf, self._work
+        v = _empty(self.m)
+        y = _empty(self.ny)
+        wd = _empty(n)
+        if self.field_program is None:
+            self._python_field(H, v)
+        st = K.resolve(ci, cf, work, q, J6, H, self._fprog, v, y, wd)
+        if st:
+            self._resolve_failed(st, q, J6, H, v, y, wd)
+        if self.estimator_code:
+            if self._est._kernel_owner is not self:
+                self._claim_estimator()
+            xi = _empty(n)
+        else:
+            xi = np.ascontiguousarray(self._est.update(q, wd, dt, qdot), dtype=_f8)
+        pin.computeJointJacobiansTimeVariation(model, data, qp, wd)
+        Jd6 = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)
+        if self._n1:
+            Jd6 = Jd6.reshape(6, 1)
+        acc = _empty(n)
+        K.accelerate(ci, cf, work, q, Jd6, wd, acc, xi, dt)
+        if self._explicit:
+            tau_ff = ws.mass() @ acc + ws.coriolis(wd) @ wd + ws.gravity()
+        else:
+            tau_ff = pin.rnea(model, data, qp, wd, acc)
+        tau = _empty(n)
+        sat = K.torque(ci, cf, xi, tau_ff, wd, tau)
+        if sat < 0:
+            raise ControllerError(
+                f"the torque is not finite ({tau.tolist()}) at q = {q.tolist()}: check the field "
+                "and the robot model near this configuration"
+            )
+        return _tuple_new(self._out_type, (tau, wd, acc, v, y, xi, tau_ff, sat == 1,
+                                           float(work[0]), float(work[1])))
+
+    def _task_y(self, H: np.ndarray) -> np.ndarray:
+        if self._pose:
+            return np.concatenate((H[:3, 3], H[:3, :3].ravel()))
+        return H[self._rows, 3]
+
+    def _python_field(self, H: np.ndarray, v: np.ndarray) -> None:
+        """A field without a kernel: its own ``velocity_and_jacobian`` at y, into v and work."""
+        vv, Jv = self._ctrl.field.velocity_and_jacobian(self._task_y(H))
+        v[:] = vv
+        self._Jv_view[...] = Jv
+
+    def _resolve_failed(self, st: int, q, J6, H, v, y, wd) -> None:
+        """A kernel status: re-run the reference part, which raises the typed error."""
+        if st == 2:
+            self._ctrl.resolve(q)  # raises SingularityError
+        if st >= 10:  # the field: the reference raises FieldDomainError where undefined
+            self._python_field(H, v)
+            ci = self._ci
+            ci[K.I_FIELD] = 0
+            try:
+                st = K.resolve(ci, self._cf, self._work, q, J6, H, self._fprog, v, y, wd)
+            finally:
+                ci[K.I_FIELD] = 1
+            if st == 0:
+                return
+            if st == 2:
+                self._ctrl.resolve(q)
+        raise ControllerError(f"internal: compiled resolve returned status {st} at q = "
+                              f"{q.tolist()}")
