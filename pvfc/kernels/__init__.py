@@ -64,7 +64,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["cache_dir", "compiled_step", "jit_enabled", "numba_module"]
+__all__ = ["cache_dir", "compiled_step", "field_kernel", "jit_enabled", "numba_module"]
 
 #: environment variable that selects the NumPy reference path (no numba import at all)
 NO_JIT_ENV = "PVFC_NO_JIT"
@@ -121,3 +121,35 @@ def compiled_step(ctrl: Any) -> Any:
     from pvfc.kernels.step import compiled_step as make
 
     return make(ctrl)
+
+
+def field_kernel(field: Any) -> Any:
+    """A callable ``y -> (v, dv/dy)`` on the field's compiled program, or None.
+
+    None when the field has no kernel (by declared capability) or ``PVFC_NO_JIT`` is set. The
+    callable does not check y (shape (ny,), finite) and raises
+    :class:`~pvfc.exceptions.FieldDomainError` through the field's own method where the
+    kernel reports the field undefined. For tests and batch evaluation; the controller calls
+    the program inside its fused kernel.
+    """
+    if not jit_enabled():
+        return None
+    from pvfc.kernels.programs import field_program
+
+    program = field_program(field)
+    if program is None:
+        return None
+    import numpy as np
+
+    from pvfc.kernels._fieldk import field_eval
+
+    prog, par, m = program.prog, program.par, int(field.dim)
+
+    def evaluate(y: Any) -> tuple[Any, Any]:
+        y = np.ascontiguousarray(y, dtype=np.float64)
+        v, jac = np.empty(m), np.empty((m, m))
+        if field_eval(prog, par, y, v, jac) != 0:
+            return field.velocity_and_jacobian(y)
+        return v, jac
+
+    return evaluate

@@ -4,11 +4,13 @@ The same formulas as :mod:`pvfc.dls` and :class:`pvfc.controller.VelocityFieldCo
 (cited beside each kernel), on the flat arrays laid out by :mod:`pvfc.kernels.step`:
 
 * ``ci`` (int64): sizes, flags and offsets (the ``I_*`` indices below), then the task rows;
-* ``cf`` (float64): damping, gains, limits, the estimator's and the field's parameters;
-* ``work`` (float64): J, G, u, dv/dy, ... of the current step, the estimator's state, and the
-  eigenvectors of J J^T kept from the previous step (the warm start of the m >= 4 solver).
+* ``buf`` (float64): ``cf = buf[:ci[I_CFLEN]]``, the constants (damping, gains, limits, the
+  estimator's and the field's parameters), then ``work``: J, G, u, dv/dy, ... of the current
+  step, the estimator's state, and the eigenvectors of J J^T kept from the previous step (the
+  warm start of the m >= 4 solver). One array: every argument costs the dispatcher ~50 ns.
+* the field program's rows are stored in ``ci`` too (``ci[I_PROG]``, ``ci[I_NPROG]`` rows).
 
-Status codes: 0 ok; 2 singular J with damping off (SingularityError); 10 + s a field status s
+Status codes: 0 ok; 3 non-finite q; 2 singular J with damping off (SingularityError); 10 + s a field status s
 (the caller re-runs the reference, which raises the typed error).
 """
 
@@ -30,6 +32,7 @@ I_FRICTION, I_SATURATE = 8, 9
 I_KV, I_FV, I_LIM, I_EPAR, I_POST = 10, 11, 12, 13, 14  # offsets into cf
 I_WJ, I_WG, I_WU, I_WJV, I_WUM, I_WW0, I_WZ, I_WJD, I_WV, I_WS, I_WEST = (
     15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25)  # offsets into work
+I_CFLEN, I_PROG, I_NPROG = 26, 27, 28  # length of cf in buf; the field program in ci
 I_ROWS = 32
 # ---- cf scalars
 C_EPS, C_LAM, C_KN = 0, 1, 2
@@ -272,13 +275,20 @@ def _gram(J, G, um, work, V, m, eps, lam_max):
 
 
 @_jit
-def resolve(ci, cf, work, q, J6, H, fprog, v, y, wd):
+def resolve(ci, buf, q, J6, H, v, y, wd):
     """Kinematic control (15): J rows, y, field, G, omega_d (+ posture); returns a status.
 
     ``VelocityFieldController.resolve``. With ``ci[I_FIELD] == 0`` the field was evaluated
     in Python: v holds v(y) and the work's dv/dy block holds its Jacobian.
     """
     n, m = ci[I_N], ci[I_M]
+    cf = buf[: ci[I_CFLEN]]
+    work = buf[ci[I_CFLEN] :]
+    total = 0.0
+    for j in range(n):
+        total += q[j]
+    if not math.isfinite(total):
+        return 3
     J = work[ci[I_WJ] : ci[I_WJ] + m * n].reshape(m, n)
     for r in range(m):
         row = ci[I_ROWS + r]
@@ -295,6 +305,7 @@ def resolve(ci, cf, work, q, J6, H, fprog, v, y, wd):
             y[r] = H[ci[I_ROWS + r], 3]
     Jv = work[ci[I_WJV] : ci[I_WJV] + m * m].reshape(m, m)
     if ci[I_FIELD]:
+        fprog = ci[ci[I_PROG] : ci[I_PROG] + 5 * ci[I_NPROG]].reshape(ci[I_NPROG], 5)
         st = field_eval(fprog, cf, y, v, Jv)
         if st != 0:
             return 10 + st
@@ -405,13 +416,15 @@ def _estimator_update(code, par, st, q, wd, dt, xi, n):
 
 
 @_jit
-def accelerate(ci, cf, work, q, Jd6, wd, acc, xi, dt):
+def accelerate(ci, buf, q, Jd6, wd, acc, xi, dt):
     """The estimator's xi (20), then omega_d*' (``desired_acceleration``, analytic J'^+).
 
     omega_d*' = r + J^T G (Jv ydot_d - Jdot w0 - J r - lambda2' u), r = Jdot^T u, plus the
     posture term's derivative. With ``ci[I_EST] == 0`` xi was computed in Python.
     """
     n, m = ci[I_N], ci[I_M]
+    cf = buf[: ci[I_CFLEN]]
+    work = buf[ci[I_CFLEN] :]
     code = ci[I_EST]
     if code != 0:
         ne = ci[I_WEST]
@@ -427,7 +440,13 @@ def accelerate(ci, cf, work, q, Jd6, wd, acc, xi, dt):
         row = ci[I_ROWS + r]
         for j in range(n):
             Jd[r, j] = Jd6[row, j]
-    ydot = _mv(J, wd)
+    S = work[ci[I_WS] : ci[I_WS] + 3 * m + n]
+    ydot, t, sv, r = S[:m], S[m : 2 * m], S[2 * m : 3 * m], S[3 * m :]
+    for i in range(m):
+        acc_ = 0.0
+        for j in range(n):
+            acc_ += J[i, j] * wd[j]
+        ydot[i] = acc_
     lam2dot = 0.0
     coef = work[W_COEF]
     if coef != 0.0:
@@ -438,11 +457,34 @@ def accelerate(ci, cf, work, q, Jd6, wd, acc, xi, dt):
             acc2 += um[i] * de[i]
         lam2dot = coef * acc2
     work[W_LAM2DOT] = lam2dot
-    r = _mtv(Jd, u)
-    s = _mv(Jv, ydot) - _mv(Jd, w0) - _mv(J, r)
-    if lam2dot != 0.0:
-        s -= lam2dot * u
-    a = r + _mtv(J, _mv(G, s))
+    for j in range(n):  # r = Jdot^T u
+        acc_ = 0.0
+        for i in range(m):
+            acc_ += Jd[i, j] * u[i]
+        r[j] = acc_
+    for i in range(m):  # s = Jv ydot - Jdot w0 - J r (- lambda2' u)
+        a1 = 0.0
+        for k in range(m):
+            a1 += Jv[i, k] * ydot[k]
+        a2 = 0.0
+        a3 = 0.0
+        for j in range(n):
+            a2 += Jd[i, j] * w0[j]
+            a3 += J[i, j] * r[j]
+        sv[i] = a1 - a2 - a3
+        if lam2dot != 0.0:
+            sv[i] -= lam2dot * u[i]
+    for i in range(m):  # t = G s
+        acc_ = 0.0
+        for k in range(m):
+            acc_ += G[i, k] * sv[k]
+        t[i] = acc_
+    a = np.empty(n)
+    for j in range(n):  # a = r + J^T t
+        acc_ = 0.0
+        for i in range(m):
+            acc_ += J[i, j] * t[i]
+        a[j] = r[j] + acc_
     if ci[I_POSTURE]:
         z = work[ci[I_WZ] : ci[I_WZ] + n]
         zdot = -cf[C_KN] * wd
@@ -457,9 +499,10 @@ def accelerate(ci, cf, work, q, Jd6, wd, acc, xi, dt):
 
 
 @_jit
-def torque(ci, cf, xi, tau_ff, wd, tau):
+def torque(ci, buf, xi, tau_ff, wd, tau):
     """tau = K_v tanh(xi) + tau_ff + F_v omega_d (19), saturated; 1 if clipped, -1 if not finite."""
     n = ci[I_N]
+    cf = buf
     kv, fv, lim = ci[I_KV], ci[I_FV], ci[I_LIM]
     fric = ci[I_FRICTION]
     total = 0.0

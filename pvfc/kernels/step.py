@@ -30,6 +30,12 @@ _tuple_new = tuple.__new__
 _empty = np.empty
 _isfinite = math.isfinite
 _f8 = np.float64
+_cfj = pin.computeFrameJacobian
+_ufp = pin.updateFramePlacement
+_jjtv = pin.computeJointJacobiansTimeVariation
+_gfjtv = pin.getFrameJacobianTimeVariation
+_rnea = pin.rnea
+_resolve, _accelerate, _torque = K.resolve, K.accelerate, K.torque
 
 
 def compiled_step(ctrl: Any) -> CompiledStep | None:
@@ -90,30 +96,36 @@ class CompiledStep:
         put("lim", np.zeros(n) if ctrl.torque_limit is None else ctrl.torque_limit)
         put("epar", np.zeros(0) if eprog is None else eprog[1])
         put("fpar", np.zeros(0) if self.field_program is None else self.field_program.par)
-        self._cf = np.array(cf, dtype=np.float64)
+        cf_arr = np.array(cf, dtype=np.float64)
         if self.field_program is not None:
             prog = self.field_program.prog.copy()
             prog[:, 1] += off["fpar"]
         else:
             prog = np.zeros((0, 5), dtype=np.int64)
-        self._fprog = np.ascontiguousarray(prog, dtype=np.int64)
         # ---- work layout
         w = 8
         lay: dict[str, int] = {}
         for name, size in (("J", m * n), ("G", m * m), ("u", m), ("Jv", m * m), ("um", m),
-                           ("w0", n), ("z", n), ("Jd", m * n), ("V", m * m), ("S", 0)):
+                           ("w0", n), ("z", n), ("Jd", m * n), ("V", m * m), ("S", 3 * m + n)):
             lay[name] = w
             w += size
         lay["est"] = w
         est_state = np.zeros(0) if eprog is None else eprog[2]
         self._est_len = est_state.size
-        work = np.zeros(w + est_state.size)
-        work[w:] = est_state
-        self._work = work
+        c0 = cf_arr.size
+        buf = np.zeros(c0 + w + est_state.size)
+        buf[:c0] = cf_arr
+        buf[c0 + w :] = est_state
+        self._buf = buf
+        self._work = work = buf[c0:]
         self._est_view = work[w:]
         self._Jv_view = work[lay["Jv"] : lay["Jv"] + m * m].reshape(m, m)
-        # ---- int context
-        ci = np.zeros(K.I_ROWS + m, dtype=np.int64)
+        # ---- int context, then the field program's rows
+        ci = np.zeros(K.I_ROWS + m + prog.size, dtype=np.int64)
+        ci[K.I_CFLEN] = c0
+        ci[K.I_PROG] = K.I_ROWS + m
+        ci[K.I_NPROG] = prog.shape[0]
+        ci[K.I_ROWS + m :] = prog.ravel()
         ci[K.I_N], ci[K.I_M], ci[K.I_NY] = n, m, ny
         ci[K.I_POSE] = int(self._pose)
         ci[K.I_POSTURE] = int(ctrl.nullspace_gain is not None)
@@ -128,10 +140,13 @@ class CompiledStep:
                           (K.I_WUM, "um"), (K.I_WW0, "w0"), (K.I_WZ, "z"), (K.I_WJD, "Jd"),
                           (K.I_WV, "V"), (K.I_WS, "S"), (K.I_WEST, "est")):
             ci[key] = lay[name]
-        ci[K.I_ROWS :] = rows
+        ci[K.I_ROWS : K.I_ROWS + m] = rows
         self._ci = ci
         if self.estimator_code != EST_NONE:
             est._kernel_owner = self
+        # what the step reads, in one tuple (one attribute lookup per step)
+        self._ctx = (n, m, ny, ci, buf, ws, self._model, self._data, self._fid, self._cmap,
+                     self._n1, est, self.estimator_code, self.field_program is None)
 
     # ------------------------------------------------------------------ estimator state
     def release_estimator(self, est: Any) -> None:
@@ -147,57 +162,54 @@ class CompiledStep:
     # ------------------------------------------------------------------ the step
     def __call__(self, q: Any, dt: float, qdot: Any = None) -> Any:
         """One control period (see :meth:`VelocityFieldController.step`)."""
-        n = self.n
+        n, m, ny, ci, buf, ws, model, data, fid, cmap, n1, est, est_code, pyfield = self._ctx
         if type(q) is not np.ndarray or q.dtype != _f8 or q.shape != (n,):
             q = self._ctrl._check_q(q)
-        if not _isfinite(sum(q.tolist())):
-            self._ctrl._check_q(q)  # raises NonFiniteInputError
-        if not (dt >= 0.0 and _isfinite(dt)):
-            raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
         q = q.copy()  # C-contiguous, writable: one kernel specialisation
-        ws, model, data, fid = self._ws, self._model, self._data, self._fid
-        if self._cmap is None:
+        if cmap is None:
             ws._qp = qp = q
         else:
             qp = ws._qp
-            self._cmap.to_config(q, out=qp)
-        J6 = pin.computeFrameJacobian(model, data, qp, fid, _LWA)
-        ws._oMf = oMf = pin.updateFramePlacement(model, data, fid)
-        if self._n1:
+            cmap.to_config(q, out=qp)
+        J6 = _cfj(model, data, qp, fid, _LWA)
+        ws._oMf = oMf = _ufp(model, data, fid)
+        if n1:
             J6 = J6.reshape(6, 1)
         H = oMf.homogeneous
-        ci, cf, work = self._ci, self._cf, self._work
-        v = _empty(self.m)
-        y = _empty(self.ny)
+        v = _empty(m)
+        y = _empty(ny)
         wd = _empty(n)
-        if self.field_program is None:
+        if pyfield:
             self._python_field(H, v)
-        st = K.resolve(ci, cf, work, q, J6, H, self._fprog, v, y, wd)
+        st = _resolve(ci, buf, q, J6, H, v, y, wd)
         if st:
             self._resolve_failed(st, q, J6, H, v, y, wd)
-        if self.estimator_code:
-            if self._est._kernel_owner is not self:
+        if not (dt >= 0.0 and _isfinite(dt)):
+            raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
+        if est_code:
+            if est._kernel_owner is not self:
                 self._claim_estimator()
             xi = _empty(n)
         else:
-            xi = np.ascontiguousarray(self._est.update(q, wd, dt, qdot), dtype=_f8)
-        pin.computeJointJacobiansTimeVariation(model, data, qp, wd)
-        Jd6 = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)
-        if self._n1:
+            xi = np.ascontiguousarray(est.update(q, wd, dt, qdot), dtype=_f8)
+        _jjtv(model, data, qp, wd)
+        Jd6 = _gfjtv(model, data, fid, _LWA)
+        if n1:
             Jd6 = Jd6.reshape(6, 1)
         acc = _empty(n)
-        K.accelerate(ci, cf, work, q, Jd6, wd, acc, xi, dt)
+        _accelerate(ci, buf, q, Jd6, wd, acc, xi, dt)
         if self._explicit:
             tau_ff = ws.mass() @ acc + ws.coriolis(wd) @ wd + ws.gravity()
         else:
-            tau_ff = pin.rnea(model, data, qp, wd, acc)
+            tau_ff = _rnea(model, data, qp, wd, acc)
         tau = _empty(n)
-        sat = K.torque(ci, cf, xi, tau_ff, wd, tau)
+        sat = _torque(ci, buf, xi, tau_ff, wd, tau)
         if sat < 0:
             raise ControllerError(
                 f"the torque is not finite ({tau.tolist()}) at q = {q.tolist()}: check the field "
                 "and the robot model near this configuration"
             )
+        work = self._work
         return _tuple_new(self._out_type, (tau, wd, acc, v, y, xi, tau_ff, sat == 1,
                                            float(work[0]), float(work[1])))
 
@@ -214,6 +226,8 @@ class CompiledStep:
 
     def _resolve_failed(self, st: int, q, J6, H, v, y, wd) -> None:
         """A kernel status: re-run the reference part, which raises the typed error."""
+        if st == 3:
+            self._ctrl._check_q(q)  # raises NonFiniteInputError
         if st == 2:
             self._ctrl.resolve(q)  # raises SingularityError
         if st >= 10:  # the field: the reference raises FieldDomainError where undefined
@@ -221,7 +235,7 @@ class CompiledStep:
             ci = self._ci
             ci[K.I_FIELD] = 0
             try:
-                st = K.resolve(ci, self._cf, self._work, q, J6, H, self._fprog, v, y, wd)
+                st = K.resolve(ci, self._buf, q, J6, H, v, y, wd)
             finally:
                 ci[K.I_FIELD] = 1
             if st == 0:
