@@ -50,6 +50,7 @@ def test_scalar_2x2_step_equals_general_path(kw):
     q = np.array([0.5, 1.2])
     fast.reset(q)
     ref.reset(q)
+    fast._compiled = ref._compiled = None  # both NumPy/Python (the kernels: test_kernels.py)
     saturated = damped = 0
     for _ in range(300):
         q = q + rng.normal(size=2) * 2e-3

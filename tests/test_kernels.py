@@ -1,0 +1,368 @@
+"""The compiled kernels (pvfc.kernels) against the NumPy reference they replace.
+
+Equivalence: the compiled step and the NumPy step on random states of every catalog arm (and
+the pose task), every estimator, every option the compiled path covers; every built-in field's
+compiled program against its ``velocity_and_jacobian``. Norm-wise relative agreement 1e-12
+where sigma_min(J) > epsilon: both sides do the same arithmetic in another order (rounding
+~1e-16 relative), amplified by cond(J J^T) <= (sigma_max / epsilon)^2 ~ 1e3 for these arms.
+
+Path selection by declared capability: subclasses overriding an evaluation without declaring
+``kernel`` (fields and estimators) and user fields run their Python methods, inside the
+compiled step. The switch (PVFC_NO_JIT) and the cache's location.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import CATALOG_ARMS, LinearField, robot
+
+from pvfc import fields, kernels
+from pvfc.controller import VelocityFieldController
+from pvfc.dls import Damping
+from pvfc.estimators import (
+    BackwardDifference,
+    DirtyDerivative,
+    MeasuredVelocity,
+    PositionFilter,
+)
+from pvfc.exceptions import FieldDomainError, NonFiniteInputError, SingularityError
+from pvfc.kernels.programs import estimator_program, field_program
+
+pytestmark = pytest.mark.skipif(not kernels.jit_enabled(), reason="PVFC_NO_JIT is set")
+
+ROOT = Path(__file__).resolve().parents[1]
+RTOL = 1e-12
+
+FIELD_SPECS = {
+    "paper_circle": {"type": "paper_circle"},
+    "circle": {"type": "circle", "center": [0.2, 0.1], "radius": 0.07, "direction": "cw"},
+    "ellipse": {"type": "ellipse", "angle": 0.3},
+    "superellipse": {"type": "superellipse", "angle": -0.2, "exponent": 6.0},
+    "cassini": {"type": "cassini", "angle": 0.5},
+    "spline": {"type": "spline",
+               "points": [[0.3, 0.0], [0.26, 0.05], [0.2, 0.02], [0.22, -0.05], [0.28, -0.04]]},
+    "circle3d": {"type": "circle3d", "normal": [0.2, 0.3, 1.0]},
+    "ellipse3d": {"type": "ellipse3d", "normal": [0.1, -0.3, 1.0], "angle": 0.4},
+    "pose": {"type": "pose", "rpy": [0.1, 0.2, 0.3],
+             "position": {"type": "ellipse3d", "semi_axes": [0.1, 0.05]}},
+    "attractor": {"type": "attractor"},
+    "attractor3d": {"type": "attractor", "target": [0.3, 0.1, 0.2]},
+    "sum": {"type": "sum", "fields": [{"type": "circle"}, {"type": "attractor", "gain": 1.0}]},
+    "scale": {"type": "scale", "field": {"type": "cassini"}, "factor": 2.5},
+    "pose-sum": {"type": "pose", "k_R": 3.0, "position": {
+        "type": "sum", "fields": [{"type": "circle3d"},
+                                  {"type": "scale", "factor": 0.5,
+                                   "field": {"type": "attractor", "target": [0.4, 0.0, 0.4]}}]}},
+}
+
+
+def rel(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300))
+
+
+@pytest.mark.parametrize("name", sorted(FIELD_SPECS))
+def test_compiled_field_equals_numpy_field(name):
+    field = fields.make(FIELD_SPECS[name])
+    evaluate = kernels.field_kernel(field)
+    assert evaluate is not None, "every built-in field has a kernel"
+    rng = np.random.default_rng(7)
+    ys = field.sample(rng, 150)
+    for y in ys:
+        v, jac = field.velocity_and_jacobian(y)
+        kv, kj = evaluate(y)
+        # the spline's closest point: the same Newton iteration from the same start on both
+        # sides (solver tolerance 1e-13 L), so rounding-level agreement as the others
+        assert rel(kv, v) <= RTOL and rel(kj, jac) <= RTOL, (name, y)
+    if field.kind == "pose":
+        # rotations within 1e-4 rad of pi from the target (log3's third branch): the log is
+        # ill-conditioned there (axis from differences ~ pi - angle), rounding grows by
+        # 1 / (pi - angle) ~ 2e4
+        for k, axis in enumerate(np.eye(3)):
+            y = ys[k].copy()
+            y[3:] = (fields.pose.so3_exp(axis * (np.pi - 5e-5)) @ field.target_rotation).ravel()
+            v, jac = field.velocity_and_jacobian(y)
+            kv, kj = evaluate(y)
+            assert rel(kv, v) <= 1e-9 and rel(kj, jac) <= 1e-9, (name, y)
+
+
+def test_compiled_field_raises_the_reference_error_where_undefined():
+    field = fields.make({"type": "circle", "center": [0.2, 0.1]})
+    evaluate = kernels.field_kernel(field)
+    with pytest.raises(FieldDomainError):
+        evaluate(np.array([0.2, 0.1]))
+
+
+def _arm_case(name: str, task: str | None = None):
+    r = robot(name, task)
+    q0 = np.asarray(r.q_ref, float)
+    if r.task.kind == "pose":
+        p0 = r.ee_position(q0)
+        circle = {"type": "circle3d", "center": (p0 + [0.0, 0.06, 0.0]).tolist(), "radius": 0.05}
+        f = fields.make({"type": "pose", "position": circle,
+                         "matrix": r.ee_rotation(q0).tolist()})
+    elif r.m == 2:
+        y0 = r.h(q0)
+        f = fields.make({"type": "circle", "center": (y0 + [0.0, 0.06]).tolist(),
+                         "radius": 0.05})
+    else:
+        p0 = r.ee_position(q0)
+        f = fields.make({"type": "circle3d", "center": (p0 + [0.0, 0.06, 0.0]).tolist(),
+                         "radius": 0.05})
+    return r, f, q0
+
+
+def _estimator(kind: str, n: int):
+    return {
+        "filter": lambda: PositionFilter(n, 1000.0),
+        "euler": lambda: PositionFilter(n, 500.0, discretization="euler"),
+        "difference": lambda: BackwardDifference(n),
+        "dirty": lambda: DirtyDerivative(n, 300.0),
+        "velocity": lambda: MeasuredVelocity(n),
+    }[kind]()
+
+
+def _pair(r, f, est_kind, **kw):
+    def make():
+        return VelocityFieldController(r, f, _estimator(est_kind, r.n), 5.0, **kw)
+
+    return make(), make()
+
+
+def _compare_runs(fast, ref, q0, rng, steps=40, scale=2e-3, check_sigma=True):
+    fast.reset(q0)
+    ref.reset(q0)
+    ref._compiled = None  # the NumPy reference
+    ref._scalar2 = False
+    assert fast._compiled is not None
+    eps = fast.damping.epsilon
+    q = q0.copy()
+    compared = 0
+    for _ in range(steps):
+        q = q + rng.normal(size=q.size) * scale
+        qd = rng.normal(size=q.size)
+        a, b = fast.step(q, 1e-3, qd), ref.step(q, 1e-3, qd)
+        if check_sigma and not b.sigma_min > eps:
+            continue
+        compared += 1
+        for name in a._fields:
+            x, y = getattr(a, name), getattr(b, name)
+            if isinstance(y, np.ndarray):
+                assert rel(x, y) <= RTOL, (name, x, y)
+            else:
+                assert x == pytest.approx(y, rel=RTOL, abs=1e-300), name
+    return compared
+
+
+@pytest.mark.parametrize("name", [*CATALOG_ARMS, "ur5-pose"])
+def test_compiled_step_equals_numpy_step_on_every_catalog_arm(name):
+    arm, _, task = name.partition("-")
+    r, f, q0 = _arm_case(arm, task or None)
+    fast, ref = _pair(r, f, "filter")
+    assert _compare_runs(fast, ref, q0, np.random.default_rng(1)) >= 20
+
+
+@pytest.mark.parametrize("est", ["filter", "euler", "difference", "dirty", "velocity"])
+@pytest.mark.parametrize("name", ["paper_2link", "panda"])
+def test_compiled_step_equals_numpy_step_for_every_estimator(name, est):
+    r, f, q0 = _arm_case(name)
+    fast, ref = _pair(r, f, est)
+    assert _compare_runs(fast, ref, q0, np.random.default_rng(2)) >= 20
+    want = "velocity" != est
+    assert (fast._compiled.estimator_code != 0) == want
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [{"torque_limit": 0.5}, {"torque_path": "explicit"}, {"friction": 0.0},
+     {"nullspace_gain": 2.0}, {"nullspace_gain": 2.0, "damping": Damping(10.0, 0.05)},
+     {"damping": Damping(10.0, 0.05)}],
+    ids=["saturated", "explicit", "no-friction", "posture", "posture-damped", "damped"],
+)
+def test_compiled_step_options_equal_numpy_step(kw):
+    r, f, q0 = _arm_case("panda")
+    fast, ref = _pair(r, f, "filter", **kw)
+    damped = "damping" in kw
+    # damped everywhere (epsilon = 10 m): the eigen-solvers differ (Jacobi here, LAPACK there),
+    # the formulas are the same; agreement is still at rounding level
+    n = _compare_runs(fast, ref, q0, np.random.default_rng(3), check_sigma=not damped)
+    assert n >= 20
+
+
+@pytest.mark.parametrize("name", ["paper_2link", "ur5-pose"])
+def test_compiled_step_damped_zone_equals_numpy(name):
+    arm, _, task = name.partition("-")
+    r, f, q0 = _arm_case(arm, task or None)
+    fast, ref = _pair(r, f, "filter", damping=Damping(10.0, 0.05))
+    assert _compare_runs(fast, ref, q0, np.random.default_rng(4), check_sigma=False) >= 20
+    assert ref.step(q0, 1e-3).lambda2 > 0
+
+
+def test_python_field_runs_inside_the_compiled_step():
+    r = robot("panda")
+    f = LinearField(3, 3, seed=1, p0=r.ee_position(r.q_ref) + 0.05)
+    assert field_program(f) is None
+    fast, ref = _pair(r, f, "filter")
+    assert _compare_runs(fast, ref, np.asarray(r.q_ref, float), np.random.default_rng(5)) >= 20
+
+
+def test_user_python_field_takes_the_general_path(tmp_path, monkeypatch):
+    mod = tmp_path / "my_kernel_field.py"
+    mod.write_text("import numpy as np\n"
+                   "def v(y):\n    return -(np.asarray(y) - [0.3, 0.1])\n"
+                   "def jac(y):\n    return -np.eye(2)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    f = fields.make({"type": "python", "target": "my_kernel_field:v",
+                     "jacobian": "my_kernel_field:jac", "dim": 2})
+    assert field_program(f) is None
+    r = robot("paper_2link")
+    fast, ref = _pair(r, f, "filter")
+    assert _compare_runs(fast, ref, np.array([0.5, 1.2]), np.random.default_rng(6)) >= 20
+
+
+class _DoubledCircle(fields.contour2d.CircleField):
+    """Overrides an evaluation without declaring the kernel: must take the general path."""
+
+    def _local(self, u, v):
+        f, fu, fv, fuu, fuv, fvv = super()._local(u, v)
+        return 2 * f, 2 * fu, 2 * fv, 2 * fuu, 2 * fuv, 2 * fvv
+
+
+class _FastCircleVelocity(fields.contour2d.CircleField):
+    def velocity_and_jacobian(self, y):
+        v, jac = super().velocity_and_jacobian(y)
+        return 2.0 * v, 2.0 * jac
+
+
+class _DeclaredCircle(fields.contour2d.CircleField):
+    capabilities = frozenset({"kernel"})  # declares again: keeps the kernel (its duty)
+
+
+class _FilterOverride(PositionFilter):
+    def _update(self, q, omega_d, dt, qdot):
+        return 0.5 * super()._update(q, omega_d, dt, qdot)
+
+
+def test_declared_capability_selects_the_path_for_fields():
+    base = {"center": [0.26, 0.0], "radius": 0.085}
+    assert field_program(fields.contour2d.CircleField(**base)) is not None
+    assert field_program(_DoubledCircle(**base)) is None
+    assert field_program(_FastCircleVelocity(**base)) is None
+    assert field_program(_DeclaredCircle(**base)) is not None
+    # a composite with a term that has no kernel runs every term in Python
+    s = fields.compose.SumField([fields.make({"type": "circle"}), _DoubledCircle(**base)])
+    assert field_program(s) is None
+    # the example family (a user subclass of the implicit base, without a declaration)
+    from pvfc.fields.examples import QuarticOvalField
+
+    assert field_program(QuarticOvalField()) is None
+
+
+def test_overriding_field_subclass_is_honoured_by_the_compiled_step():
+    r = robot("paper_2link")
+    f = _FastCircleVelocity(center=[0.26, 0.0], radius=0.085)
+    fast, ref = _pair(r, f, "filter")
+    assert _compare_runs(fast, ref, np.array([0.5, 1.2]), np.random.default_rng(8)) >= 20
+    out = fast.step(np.array([0.5, 1.2]), 1e-3)
+    y = r.h(np.array([0.5, 1.2]))
+    np.testing.assert_allclose(out.v, 2.0 * fields.contour2d.CircleField(
+        center=[0.26, 0.0], radius=0.085).velocity(y), rtol=1e-14)
+
+
+def test_declared_capability_selects_the_path_for_estimators():
+    def started(est):
+        est.reset(np.zeros(3), np.zeros(3))
+        return est
+
+    for cls in (PositionFilter, BackwardDifference, DirtyDerivative):
+        assert estimator_program(started(cls(3))) is not None, cls
+    assert estimator_program(started(MeasuredVelocity(3))) is None
+    assert estimator_program(started(_FilterOverride(3))) is None
+    r, f, q0 = _arm_case("panda")
+    ctrl = VelocityFieldController(r, f, _FilterOverride(r.n, 1000.0), 5.0)
+    ref = VelocityFieldController(r, f, _FilterOverride(r.n, 1000.0), 5.0)
+    assert _compare_runs(ctrl, ref, q0, np.random.default_rng(9)) >= 20
+    assert ctrl._compiled.estimator_code == 0
+
+
+def test_estimator_state_hand_over_between_kernel_and_python():
+    """Compiled steps, a direct Python update, compiled steps again: same as all-Python."""
+    r, f, q0 = _arm_case("panda")
+    fast, ref = _pair(r, f, "filter")
+    fast.reset(q0)
+    ref.reset(q0)
+    ref._compiled = None
+    rng = np.random.default_rng(10)
+    q = q0.copy()
+    for k in range(30):
+        q = q + rng.normal(size=q.size) * 1e-3
+        a, b = fast.step(q, 1e-3), ref.step(q, 1e-3)
+        if k == 15:  # the Python object takes the state back, then hands it over again
+            np.testing.assert_allclose(fast.estimator.state, ref.estimator.state, rtol=1e-13)
+            wd = a.omega_d
+            xa = fast.estimator.update(q, wd, 0.0)
+            xb = ref.estimator.update(q, wd, 0.0)
+            np.testing.assert_allclose(xa, xb, rtol=1e-13)
+        assert rel(a.tau, b.tau) <= RTOL
+
+
+def test_compiled_step_raises_the_reference_errors():
+    r = robot("paper_2link")
+    f = fields.make({"type": "paper_circle"})
+    ctrl = VelocityFieldController(r, f, PositionFilter(2), 5.0, damping=Damping(0.0, 0.0))
+    ctrl.reset(np.array([0.5, 1.2]))
+    assert ctrl._compiled is not None
+    with pytest.raises(NonFiniteInputError):
+        ctrl.step(np.array([0.5, np.nan]), 1e-3)
+    with pytest.raises(NonFiniteInputError):
+        ctrl.step(np.array([0.5, 1.2]), -1.0)
+    with pytest.raises(SingularityError):
+        ctrl.step(np.array([0.5, 0.0]), 1e-3)  # stretched arm: J singular, damping off
+    # the field's centre: the reference raises its FieldDomainError
+    q1 = np.array([0.6, 1.1])
+    circ = fields.make({"type": "circle", "center": r.h(q1).tolist()})
+    c2 = VelocityFieldController(r, circ, PositionFilter(2), 5.0)
+    c2.reset(np.array([0.5, 1.2]))
+    with pytest.raises(FieldDomainError):
+        c2.step(q1, 1e-3)
+
+
+def test_no_jit_switch_selects_the_numpy_path(monkeypatch):
+    monkeypatch.setenv("PVFC_NO_JIT", "1")
+    assert not kernels.jit_enabled()
+    r = robot("paper_2link")
+    ctrl = VelocityFieldController(r, fields.make({"type": "paper_circle"}), PositionFilter(2))
+    ctrl.reset(np.array([0.5, 1.2]))
+    assert ctrl._compiled is None
+    assert kernels.field_kernel(fields.make({"type": "circle"})) is None
+
+
+def test_no_jit_process_never_imports_numba():
+    code = ("import sys, numpy as np\n"
+            "from pvfc.robot import load_robot\nfrom pvfc import fields\n"
+            "from pvfc.controller import VelocityFieldController\n"
+            "from pvfc.estimators import PositionFilter\n"
+            "r = load_robot('paper_2link')\n"
+            "c = VelocityFieldController(r, fields.make({'type': 'paper_circle'}), "
+            "PositionFilter(2))\n"
+            "c.reset(np.array([0.5, 1.2])); c.step(np.array([0.5, 1.21]), 1e-3)\n"
+            "assert 'numba' not in sys.modules, 'numba imported'\n")
+    env = {**os.environ, "PVFC_NO_JIT": "1", "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_numba_cache_is_outside_the_working_tree():
+    numba = kernels.numba_module()
+    where = Path(numba.config.CACHE_DIR or kernels.cache_dir()).resolve()
+    assert ROOT not in where.parents and where != ROOT
+    if not os.environ.get("NUMBA_CACHE_DIR"):
+        assert where == kernels.cache_dir().resolve()
+    assert not list((ROOT / "pvfc" / "kernels").glob("__pycache__/*.nbi"))
