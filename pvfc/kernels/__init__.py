@@ -64,7 +64,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["cache_dir", "compiled_step", "field_kernel", "jit_enabled", "numba_module"]
+__all__ = ["cache_dir", "compiled_step", "field_kernel", "jit_enabled", "numba_module", "plant_rk4"]
 
 #: environment variable that selects the NumPy reference path (no numba import at all)
 NO_JIT_ENV = "PVFC_NO_JIT"
@@ -153,3 +153,12 @@ def field_kernel(field: Any) -> Any:
         return v, jac
 
     return evaluate
+
+
+def plant_rk4(plant: Any) -> Any:
+    """The plant's compiled RK4 (:class:`pvfc.kernels.plant.CompiledRK4`), or None (no JIT)."""
+    if not jit_enabled():
+        return None
+    from pvfc.kernels.plant import CompiledRK4
+
+    return CompiledRK4(plant)

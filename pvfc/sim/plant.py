@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from pvfc import kernels as _kernels
 from pvfc.exceptions import ConfigError
 
 
@@ -55,6 +56,7 @@ class Plant:
         self._ws = robot.workspace()
         self._fv = self.F_v.tolist()
         self._fc = self.F_c.tolist()
+        self._compiled_rk4 = _kernels.plant_rk4(self)  # None: the NumPy / plain-float forms
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """qddot [rad/s^2] from (2) at state (q [rad], qd [rad/s]) under torque tau [N m]."""
@@ -71,6 +73,8 @@ class Plant:
         Returns:
             The new (q [rad], qd [rad/s]), new arrays.
         """
+        if self._compiled_rk4 is not None:
+            return self._compiled_rk4(q, qd, tau, h, steps)
         if self.n == 2 and not self._coulomb:
             return self._rk4_two(q, qd, tau, h, steps)
         if self.n <= SCALAR_MAX_N:
