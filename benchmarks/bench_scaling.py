@@ -13,9 +13,12 @@ it splits the median into
 * ``field_us`` and ``estimator_us``: the field evaluation and the estimator update alone;
 * ``python_us``: the rest (interpreter work: calls, attribute look-ups, scalar math).
 
-and fits the growth exponent b of median ~ n^b by least squares in log-log. The rows use the
-general (NumPy) path at every n; the shipped n = 2 step uses the scalar 2 x 2 path and is shown
-in its own row (``path``).
+and fits the growth exponent b of median ~ n^b by least squares in log-log. ``path``:
+``compiled`` (the shipped step, :mod:`pvfc.kernels`) and ``numpy`` (the NumPy reference that
+``PVFC_NO_JIT=1`` runs; its ``numpy_us`` column is the replay estimate) at every n, and the
+NumPy-only scalar 2 x 2 path at n = 2. ``pinocchio_share`` = pinocchio_us / median_us.
+
+Gate (issue 14): on the compiled path Pinocchio's share is >= 50 % of the median from n = 8 on.
 
 Usage: ``python benchmarks/bench_scaling.py [--tiny] [--json FILE] [--compare OLD.json]``
 """
@@ -34,8 +37,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 from bench_step import pinocchio_floor  # noqa: E402
 
-COLUMNS = ("n", "path", "median_us", "p95_us", "pinocchio_us", "numpy_us", "field_us",
-           "estimator_us", "python_us")
+COLUMNS = ("n", "path", "median_us", "p95_us", "pinocchio_us", "pinocchio_share", "numpy_us",
+           "field_us", "estimator_us", "python_us", "load_1min")
+SHARE_LIMIT = 0.5
 KEYS = ("n", "path")
 
 
@@ -155,16 +159,23 @@ def numpy_ops(ctrl: Any, q: np.ndarray, k: Any, a: np.ndarray, xi: np.ndarray) -
 
 
 def bench_chain(n: int, robot: Any, field: Any, seq: np.ndarray, repeats: int,
-                general: bool, period: float = 1e-3) -> dict[str, Any]:
-    """One row: the step median over ``seq`` and where its time goes."""
+                general: bool, period: float = 1e-3, path: str = "compiled") -> dict[str, Any]:
+    """One row: the step median over ``seq`` and where its time goes.
+
+    ``path``: "compiled" (the shipped step), "numpy" (the reference) or, with
+    ``general=False`` at n = 2, the NumPy-only scalar 2 x 2 path.
+    """
     ctrl = C.make_controller(robot, field)
     scalar = bool(getattr(ctrl, "_scalar2", False)) and not general
     if general:
         ctrl._scalar2 = False  # benchmark only: time the general path at n = 2 as well
+    compiled = path == "compiled" and general
     qs = list(seq[1:])
 
     def reset() -> None:
         ctrl.reset(seq[0])
+        if not compiled:
+            ctrl._compiled = None
 
     def step(q: np.ndarray) -> None:
         ctrl.step(q, period)
@@ -183,17 +194,23 @@ def bench_chain(n: int, robot: Any, field: Any, seq: np.ndarray, repeats: int,
     est, wd = ctrl.estimator, out.omega_d
     est_us = C.time_call(lambda: est.update(qm, wd, period))
     np_us = None
-    if not scalar:  # minus the cost of calling as many empty lambdas (the replay's own loop)
+    if not scalar and not compiled:  # minus the cost of calling as many empty lambdas (the replay's own loop)
         ops = numpy_ops(ctrl, qm, k, a, out.xi)
         empty = [lambda: None] * len(ops)
         np_us = max(C.time_sequence(ops) - C.time_sequence(empty), 0.0)
-    rest = stats["median_us"] - pin_us - field_us - est_us - (np_us or 0.0)
+    # on the compiled path the field and the estimator run inside the kernels: their columns
+    # are the Python methods' costs (reference) and python_us is the rest of the median
+    inside = 0.0 if compiled else field_us + est_us
+    rest = stats["median_us"] - pin_us - inside - (np_us or 0.0)
+    load = C._loadavg()
     return {
         "robot": f"chain{n}", "dof": n, "n": n, "m": 2,
-        "path": "scalar 2x2" if scalar else "general",
+        "path": "scalar 2x2" if scalar else ("compiled" if compiled else "numpy"),
         **stats,
-        "pinocchio_us": pin_us, "numpy_us": np_us, "field_us": field_us,
+        "pinocchio_us": pin_us, "pinocchio_share": pin_us / stats["median_us"],
+        "numpy_us": np_us, "field_us": field_us,
         "estimator_us": est_us, "python_us": rest,
+        "load_1min": None if load is None else load[0],
     }
 
 
@@ -217,20 +234,30 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             seq = kinematic_sequence(C.make_controller(robot, field), q0, duration)
             C.log(f"scaling: n = {n} ({len(seq)} samples)")
             if n == 2:
-                rows.append(bench_chain(n, robot, field, seq, repeats, general=False))
-            rows.append(bench_chain(n, robot, field, seq, repeats, general=True))
-    gen = [r for r in rows if r["path"] == "general"]
-    ns = [r["n"] for r in gen]
-    fits = {
-        key: growth_exponent(ns, [r[key] for r in gen])
-        for key in ("median_us", "pinocchio_us", "numpy_us", "python_us")
-        if all(r[key] is not None and r[key] > 0 for r in gen)
-    }
+                rows.append(bench_chain(n, robot, field, seq, repeats, general=False,
+                                        path="numpy"))
+            rows.append(bench_chain(n, robot, field, seq, repeats, general=True,
+                                    path="compiled"))
+            rows.append(bench_chain(n, robot, field, seq, repeats, general=True, path="numpy"))
+    fits = {}
+    for path in ("compiled", "numpy"):
+        gen = [r for r in rows if r["path"] == path]
+        ns = [r["n"] for r in gen]
+        for key in ("median_us", "pinocchio_us", "numpy_us", "python_us"):
+            if all(r[key] is not None and r[key] > 0 for r in gen):
+                fits[f"{path} {key}"] = growth_exponent(ns, [r[key] for r in gen])
+    targets = [
+        C.target(f"Pinocchio share of the compiled step median, n = {r['n']}",
+                 r["pinocchio_share"], f">= {SHARE_LIMIT:g}",
+                 r["pinocchio_share"] >= SHARE_LIMIT)
+        for r in rows if r["path"] == "compiled" and r["n"] >= 8
+    ]
     print("growth exponents (median ~ n^b):", {k: None if v is None else round(v, 3)
                                                for k, v in fits.items()})
     if not all(math.isfinite(v) for v in fits.values() if v is not None):
         fits = {}
-    return C.finish(args, "scaling", rows, COLUMNS, KEYS, {"growth_exponent": fits}, info)
+    return C.finish(args, "scaling", rows, COLUMNS, KEYS,
+                    {"growth_exponent": fits, "targets": targets}, info)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,14 @@ wall time (``rtf_cpu``: the same with the CPU time), and the plant accuracy it w
 ``plant_error_rad`` = max |q - q_fine| against the same run with a 10x finer plant step
 (``simulation.substeps = 10``).
 
-Targets (issue): rtf >= 25 for the paper example at T = 1 ms, >= 10 for panda.
+Per sampled run also ``period_us`` = the closed loop's wall time per control period,
+``floor_period_us`` = the Pinocchio calls one period makes (the step's floor as in
+``bench_step.py`` plus the plant's 4 x substeps ABA calls), each timed alone at a state from the
+middle of the run, and ``ratio`` = period_us / floor_period_us; ``load_1min`` the load average.
+
+Gates (issue 14): ratio <= 2 for the paper example and panda at T = 1 ms (closed loop; the
+post-processing ``finish_s`` is reported beside it). Earlier targets: rtf >= 25 (paper at
+T = 1 ms) and >= 10 (panda), kept in the table.
 
 Usage: ``python benchmarks/bench_simulate.py [--tiny] [--json FILE] [--compare OLD.json]``
 """
@@ -32,7 +39,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
 COLUMNS = ("run", "robot", "dof", "mode", "T_ms", "duration_s", "wall_s", "loop_s", "finish_s",
-           "cpu_s", "rtf", "rtf_cpu", "plant_error_rad")
+           "cpu_s", "rtf", "rtf_cpu", "period_us", "floor_period_us", "ratio",
+           "plant_error_rad", "load_1min")
+RATIO_LIMIT = 2.0
+GATED = ("paper T=1ms", "panda T=1ms")
 KEYS = ("run",)
 TARGETS = {"paper T=1ms": 25.0, "panda T=1ms": 10.0}
 
@@ -63,6 +73,21 @@ def timed(setup: Any, repeats: int) -> tuple[Any, float, float]:
     return best
 
 
+def period_floor(setup: Any, res: Any) -> float:
+    """The Pinocchio calls of one control period [us]: step floor + 4 x substeps ABA calls."""
+    from bench_step import pinocchio_floor
+
+    ctrl, plant = setup.controller, setup.plant
+    i = res.t.size // 2
+    q, qd, tau = res.q[i].copy(), res.qd[i].copy(), res.tau[i].copy()
+    k = ctrl.resolve(q)
+    a = ctrl.desired_acceleration(q, k)
+    floor = sum(pinocchio_floor(ctrl, q, k.omega_d, a).values())
+    fd = plant._ws.forward_dynamics_at
+    aba = C.time_call(lambda: fd(q, qd, tau), number=2000, repeat=5)
+    return floor + 4 * setup.sim.substeps * aba
+
+
 def run_case(name: str, overrides: list[str], repeats: int, accuracy: bool) -> dict[str, Any]:
     """One row: build the scenario, time simulate(), compare with a 10x finer plant step."""
     from pvfc.config import load_scenario
@@ -79,12 +104,21 @@ def run_case(name: str, overrides: list[str], repeats: int, accuracy: bool) -> d
         k = min(res.q.shape[0], rf.q.shape[0])
         err = float(np.max(np.abs(res.q[:k] - rf.q[:k])))
     dur = float(res.t[-1])
+    period = floor_period = ratio = None
+    if setup.sim.mode == "sampled":
+        steps = max(res.t.size - 1, 1)
+        period = m.wall_time / steps * 1e6
+        floor_period = period_floor(setup, res)
+        ratio = period / floor_period
+    load = C._loadavg()
     return {
         "run": name, "robot": setup.robot.name, "dof": setup.robot.n, "mode": setup.sim.mode,
         "T_ms": setup.sim.control_period * 1e3, "duration_s": dur,
         "wall_s": wall, "loop_s": m.wall_time, "finish_s": wall - m.wall_time, "cpu_s": cpu,
         "rtf": dur / wall, "rtf_cpu": dur / cpu if cpu > 0 else None,
         "rtf_loop": m.real_time_factor, "plant_error_rad": err,
+        "period_us": period, "floor_period_us": floor_period, "ratio": ratio,
+        "load_1min": None if load is None else load[0],
         "samples": int(res.t.size), "diverged": bool(res.diverged),
         "contour_error_rms_m": m.contour_error_rms,
     }
@@ -102,11 +136,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ("panda T=1ms", [*sampled, "simulation.control_period=0.001", *panda_overrides()], True),
         ("paper continuous", [f"simulation.duration={0.05 if args.tiny else 3.0}"], False),
     ]
+    # warm-up: the compiled kernels' first call loads (or compiles) them once per process
+    run_case("warm-up", [*sampled[:1], "simulation.duration=0.01", *panda_overrides()], 1, False)
+    run_case("warm-up", [*sampled[:1], "simulation.duration=0.01"], 1, False)
     rows = []
     for name, over, acc in cases:
         C.log(f"simulate: {name}")
         rows.append(run_case(name, over, repeats, acc))
     targets = [
+        C.target(f"closed-loop period / Pinocchio calls, {r['run']} ({r['period_us']:.2f} us vs "
+                 f"{r['floor_period_us']:.2f} us)", r["ratio"], f"<= {RATIO_LIMIT:g}",
+                 r["ratio"] <= RATIO_LIMIT)
+        for r in rows if r["run"] in GATED
+    ] + [
         C.target(f"real-time factor, {r['run']}", r["rtf"], f">= {TARGETS[r['run']]:g}",
                  r["rtf"] >= TARGETS[r["run"]])
         for r in rows if r["run"] in TARGETS

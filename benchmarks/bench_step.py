@@ -10,10 +10,16 @@ a warm-up pass). Beside the median, p95 and p99:
 * ``field_us``: the field's ``velocity_and_jacobian`` alone (the field is not the
   controller's code, but the step cannot be faster than it);
 * ``estimator_us``: the estimator's update alone;
-* ``rest_us``: what remains, the controller's own NumPy/Python work.
+* ``rest_us``: what remains (the compiled kernels and the Python around them; on the compiled
+  path the field and the estimator run inside the kernels, so ``field_us`` and
+  ``estimator_us`` are their *Python* methods' costs, for reference, not parts of the median);
+* ``ratio`` = median / floor, the gate; ``numpy_median_us``: the NumPy reference step (what
+  ``PVFC_NO_JIT=1`` runs) on the same sequence, for the default options;
+* ``load_1min``: the load average when the row was timed.
 
-Targets (issue): median <= 10 us for the paper arm and <= 15 us for panda (RNEA path,
-analytic J^+, the defaults).
+Gate (issue 14): median <= 4 x the Pinocchio floor of the same run for the paper arm, panda,
+xarm7 and ur5 (pose) with the default options (RNEA path, analytic J^+). Absolute times moved
+2.2x between days on this shared machine; the ratio is what is compared.
 
 Usage: ``python benchmarks/bench_step.py [--tiny] [--json FILE] [--compare OLD.json]``
 """
@@ -33,9 +39,11 @@ import pinocchio as pin  # noqa: E402
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 OPTIONS = (("rnea", "analytic"), ("explicit", "analytic"), ("rnea", "finite_difference"),
            ("explicit", "finite_difference"))
-TARGETS = {"paper_2link": 10.0, "panda": 15.0}
-COLUMNS = ("robot", "dof", "m", "torque_path", "jdot_pinv", "median_us", "p95_us", "p99_us",
-           "floor_us", "field_us", "estimator_us", "rest_us")
+GATED = ("paper_2link", "panda", "xarm7", "ur5 (pose)")
+RATIO_LIMIT = 4.0
+COLUMNS = ("robot", "dof", "m", "torque_path", "jdot_pinv", "path", "median_us", "p95_us",
+           "floor_us", "ratio", "numpy_median_us", "field_us", "estimator_us", "rest_us",
+           "load_1min")
 KEYS = ("robot", "torque_path", "jdot_pinv")
 
 
@@ -73,16 +81,29 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
     """One row: the step timed over ``seq`` (``repeats`` passes) plus its floor and parts."""
     ctrl = C.make_controller(robot, field, torque_path=torque_path, jdot_pinv=jdot_pinv)
     qs = list(seq[1:])
+    reference = [False]  # True: time the NumPy reference path (PVFC_NO_JIT=1's)
 
     def reset() -> None:
         ctrl.reset(seq[0])
+        if reference[0]:
+            ctrl._compiled = None
 
     def step(q: np.ndarray) -> None:
         ctrl.step(q, period)
 
-    C.time_each(step, qs, 1, reset)  # warm-up pass
+    C.time_each(step, qs, 1, reset)  # warm-up pass (and the kernels' compile or cache load)
     ns = C.time_each(step, qs, repeats, reset)
     stats = C.percentiles(ns)
+    load = C._loadavg()
+    path = ("compiled" if ctrl._compiled is not None else
+            "scalar 2x2" if getattr(ctrl, "_scalar2", False) else "general (NumPy)")
+    numpy_median = None
+    if torque_path == "rnea" and jdot_pinv == "analytic" and ctrl._compiled is not None:
+        reference[0] = True
+        C.time_each(step, qs, 1, reset)
+        numpy_median = C.percentiles(C.time_each(step, qs, max(1, repeats // 2), reset))[
+            "median_us"]
+        reference[0] = False
     # the parts, at a state from the middle of the sequence
     reset()
     for q in qs[: len(qs) // 2]:
@@ -105,11 +126,15 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
         "jdot_pinv": jdot_pinv,
         **stats,
         "floor_us": floor_us,
+        "ratio": stats["median_us"] / floor_us,
+        "numpy_median_us": numpy_median,
         "field_us": field_us,
         "estimator_us": est_us,
-        "rest_us": stats["median_us"] - floor_us - field_us - est_us,
+        "rest_us": stats["median_us"] - floor_us - (0.0 if path == "compiled" else
+                                                    field_us + est_us),
         "floor_calls_us": floor,
-        "path": "scalar 2x2" if getattr(ctrl, "_scalar2", False) else "general (NumPy)",
+        "path": path,
+        "load_1min": None if load is None else load[0],
         "field": field.type_name,
         "calls": int(ns.size),
     }
@@ -132,11 +157,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                   repeats, period))
     targets = []
     for row in rows:
-        base = row["robot"].split(" ")[0]
-        if base in TARGETS and row["torque_path"] == "rnea" and row["jdot_pinv"] == "analytic":
-            lim = TARGETS[base]
-            targets.append(C.target(f"step median, {base} (rnea, analytic) [us]",
-                                    row["median_us"], f"<= {lim:g}", row["median_us"] <= lim))
+        if row["robot"] in GATED and row["torque_path"] == "rnea" and row["jdot_pinv"] == "analytic":
+            targets.append(C.target(
+                f"step median / Pinocchio floor, {row['robot']} (rnea, analytic; median "
+                f"{row['median_us']:.2f} us, floor {row['floor_us']:.2f} us)",
+                row["ratio"], f"<= {RATIO_LIMIT:g}", row["ratio"] <= RATIO_LIMIT))
     return C.finish(args, "step", rows, COLUMNS, KEYS, {"targets": targets}, info)
 
 

@@ -23,6 +23,7 @@ FIGURES = {
     "memory": ("peak_rss_mb", "log_every", "samples_logged"),
     "estimators": ("contour_error_rms_mm", "field_error_rms", "torque_chatter", "diverged",
                    "T_ms", "counts", "estimator"),
+    "coldstart": ("case", "cache", "process_s", "first_step_s"),
 }
 MACHINE = ("cpu", "cores", "python", "numpy", "pinocchio", "date")
 
@@ -37,7 +38,7 @@ def test_benchmark_script_tiny_writes_its_json(name, tmp_path):
     out = tmp_path / f"{name}.json"
     extra = ["--png", str(tmp_path / "est.png")] if name == "estimators" else []
     if name == "scaling":  # --compare against a saved row: old, new and ratio are printed
-        old = {"rows": [{"n": 2, "path": "general", "median_us": 1.0}]}
+        old = {"rows": [{"n": 2, "path": "compiled", "median_us": 1.0}]}
         (tmp_path / "old.json").write_text(json.dumps(old))
         extra = ["--compare", str(tmp_path / "old.json")]
     proc = run_script(name, "--json", str(out), *extra)

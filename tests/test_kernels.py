@@ -359,10 +359,25 @@ def test_no_jit_process_never_imports_numba():
     assert proc.returncode == 0, proc.stderr[-2000:]
 
 
-def test_numba_cache_is_outside_the_working_tree():
+def test_numba_cache_is_under_the_venv_or_the_user_cache_never_beside_the_sources():
     numba = kernels.numba_module()
     where = Path(numba.config.CACHE_DIR or kernels.cache_dir()).resolve()
-    assert ROOT not in where.parents and where != ROOT
-    if not os.environ.get("NUMBA_CACHE_DIR"):
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        assert where == Path(os.environ["NUMBA_CACHE_DIR"]).resolve()
+    else:
         assert where == kernels.cache_dir().resolve()
+        venv = Path(sys.prefix).resolve()
+        user = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache").resolve()
+        assert venv in where.parents or user in where.parents, where
+    # numba's default (an __pycache__ beside the kernels' sources) is never used
+    assert (ROOT / "pvfc") not in where.parents
     assert not list((ROOT / "pvfc" / "kernels").glob("__pycache__/*.nbi"))
+
+
+def test_cache_dir_choice(monkeypatch, tmp_path):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "c"))
+    assert kernels.cache_dir() == tmp_path / "c"
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    monkeypatch.setattr(sys, "prefix", sys.base_prefix)  # not in a virtual environment
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert kernels.cache_dir() == tmp_path / "xdg" / "pvfc" / "numba"
