@@ -194,7 +194,8 @@ def bench_chain(n: int, robot: Any, field: Any, seq: np.ndarray, repeats: int,
     est, wd = ctrl.estimator, out.omega_d
     est_us = C.time_call(lambda: est.update(qm, wd, period))
     np_us = None
-    if not scalar and not compiled:  # minus the cost of calling as many empty lambdas (the replay's own loop)
+    # the NumPy replay, minus the cost of calling as many empty lambdas (its own loop)
+    if not scalar and not compiled:
         ops = numpy_ops(ctrl, qm, k, a, out.xi)
         empty = [lambda: None] * len(ops)
         np_us = max(C.time_sequence(ops) - C.time_sequence(empty), 0.0)

@@ -13,7 +13,10 @@ a warm-up pass). Beside the median, p95 and p99:
 * ``rest_us``: what remains (the compiled kernels and the Python around them; on the compiled
   path the field and the estimator run inside the kernels, so ``field_us`` and
   ``estimator_us`` are their *Python* methods' costs, for reference, not parts of the median);
-* ``ratio`` = median / floor, the gate; ``numpy_median_us``: the NumPy reference step (what
+* ``ratio`` = median / floor, the gate; ``median_best_us`` / ``ratio_best``: per sample the
+  fastest of the timed passes, then the median (like the floor, a least-disturbed figure: on
+  a loaded machine the median includes preemption the floor's minimum does not);
+  ``numpy_median_us``: the NumPy reference step (what
   ``PVFC_NO_JIT=1`` runs) on the same sequence, for the default options;
 * ``load_1min``: the load average when the row was timed.
 
@@ -42,8 +45,8 @@ OPTIONS = (("rnea", "analytic"), ("explicit", "analytic"), ("rnea", "finite_diff
 GATED = ("paper_2link", "panda", "xarm7", "ur5 (pose)")
 RATIO_LIMIT = 4.0
 COLUMNS = ("robot", "dof", "m", "torque_path", "jdot_pinv", "path", "median_us", "p95_us",
-           "floor_us", "ratio", "numpy_median_us", "field_us", "estimator_us", "rest_us",
-           "load_1min")
+           "floor_us", "ratio", "median_best_us", "ratio_best", "numpy_median_us", "field_us",
+           "estimator_us", "rest_us", "load_1min")
 KEYS = ("robot", "torque_path", "jdot_pinv")
 
 
@@ -94,6 +97,9 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
     C.time_each(step, qs, 1, reset)  # warm-up pass (and the kernels' compile or cache load)
     ns = C.time_each(step, qs, repeats, reset)
     stats = C.percentiles(ns)
+    # the least-disturbed median: per sample the fastest of the passes, then the median (the
+    # floor is a minimum over timing loops, so this is its like-for-like comparison)
+    best = float(np.median(ns.reshape(repeats, len(qs)).min(axis=0))) / 1e3
     load = C._loadavg()
     path = ("compiled" if ctrl._compiled is not None else
             "scalar 2x2" if getattr(ctrl, "_scalar2", False) else "general (NumPy)")
@@ -127,6 +133,8 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
         **stats,
         "floor_us": floor_us,
         "ratio": stats["median_us"] / floor_us,
+        "median_best_us": best,
+        "ratio_best": best / floor_us,
         "numpy_median_us": numpy_median,
         "field_us": field_us,
         "estimator_us": est_us,
@@ -157,7 +165,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                   repeats, period))
     targets = []
     for row in rows:
-        if row["robot"] in GATED and row["torque_path"] == "rnea" and row["jdot_pinv"] == "analytic":
+        default = row["torque_path"] == "rnea" and row["jdot_pinv"] == "analytic"
+        if row["robot"] in GATED and default:
             targets.append(C.target(
                 f"step median / Pinocchio floor, {row['robot']} (rnea, analytic; median "
                 f"{row['median_us']:.2f} us, floor {row['floor_us']:.2f} us)",

@@ -26,7 +26,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
-NAMES = ("step", "scaling", "simulate", "memory", "estimators")
+NAMES = ("step", "scaling", "simulate", "coldstart", "memory", "estimators")
 
 
 def run(names: list[str], results: Path, tiny: bool) -> None:
@@ -101,137 +101,118 @@ def targets_section(data: dict[str, dict[str, Any]]) -> list[str]:
     return out + [""]
 
 
+def _load_note(rows: list[dict[str, Any]]) -> str:
+    loads = [r["load_1min"] for r in rows if r.get("load_1min") is not None]
+    if not loads:
+        return ""
+    return (f"Load average (1 min) while the rows were timed: {min(loads):.1f}-{max(loads):.1f} "
+            "on 2 cores. Above ~2 the step medians include preemption while the floors (minimum "
+            "of 5 timing loops) mostly do not, so the ratios are pessimistic then.")
+
+
 def step_section(d: dict[str, Any]) -> list[str]:
-    """Step table and where its time goes."""
+    """Step table, the ratio gate and where its time goes."""
     rows = d["rows"]
     out = ["## Controller step (`bench_step.py`)", "",
            "`step(q, T)`, positions in, torque out, timed per call over a recorded closed-loop "
-           "sequence (after a warm-up pass, gc off). `floor_us` = the bare Pinocchio calls the "
-           "step makes, `field_us` = the field's `velocity_and_jacobian`, `estimator_us` = the "
-           "estimator update, each timed alone; `rest_us` = median minus those = the "
-           "controller's own NumPy/Python work.", "",
-           C.markdown_table(rows, d["columns"]), ""]
+           "sequence (after a warm-up pass, gc off). `path`: `compiled` is the shipped step "
+           "(`pvfc.kernels`: three Numba kernels between the Pinocchio calls). `floor_us` = the "
+           "bare Pinocchio calls the step makes, timed alone; `ratio` = median / floor (the "
+           "gate: <= 4 with the default options); `numpy_median_us` = the NumPy reference step "
+           "(`PVFC_NO_JIT=1`) on the same sequence; `field_us` / `estimator_us` = the field's "
+           "and the estimator's *Python* methods alone (inside the compiled step they run as "
+           "kernels, so they are not parts of its median); `rest_us` = median - floor on the "
+           "compiled path (kernels and the Python around them).", "",
+           C.markdown_table(rows, d["columns"]), "", _load_note(rows), ""]
     main = [r for r in rows if r["torque_path"] == "rnea" and r["jdot_pinv"] == "analytic"]
-    out += ["### Where the time goes (default options: RNEA path, analytic J^+ derivative)", ""]
+    out += ["### Default options (RNEA path, analytic J^+ derivative)", ""]
     for r in main:
-        med = r["median_us"]
+        ref = r.get("numpy_median_us")
+        speed = f"; NumPy reference {f(ref)} us ({ref / r['median_us']:.1f}x slower)" if ref else ""
         out.append(
-            f"- **{r['robot']}** ({r['path']}, field `{r['field']}`): median {f(med)} us = "
-            f"Pinocchio {f(r['floor_us'])} + field {f(r['field_us'])} "
-            f"({100 * r['field_us'] / med:.0f} %) + estimator {f(r['estimator_us'])} + "
-            f"controller glue {f(r['rest_us'])} us.")
-    out += ["", STEP_NOTES.strip(), "", "### Where the step targets stand", ""]
-    targets = {"paper_2link": 10.0, "panda": 15.0}
-    for r in main:
-        base = r["robot"].split(" ")[0]
-        if base not in targets:
-            continue
-        lim, med = targets[base], r["median_us"]
-        fixed = r["floor_us"] + r["field_us"] + r["estimator_us"]
-        verdict = "met" if med <= lim else "not met"
-        room = (f"which leaves {f(lim - fixed)} us of the target for the rest" if fixed < lim
-                else f"already {f(fixed - lim)} us over the target")
-        out.append(
-            f"- **{base}** (target {lim:g} us, {verdict}): Pinocchio, field and estimator alone "
-            f"take {f(fixed)} us, {room}; the rest costs {f(r['rest_us'])} us.")
-    out += ["", STEP_WHY, ""]
+            f"- **{r['robot']}** ({r['path']}, field `{r['field']}`): median "
+            f"{f(r['median_us'])} us = {r['ratio']:.2f} x the Pinocchio floor "
+            f"{f(r['floor_us'])} us{speed}.")
+    out += ["", STEP_NOTES.strip(), ""]
     return out
 
 
-STEP_NOTES = """What was done (same numbers to rounding; the controller, estimator, simulation and
-robot tests pass unchanged):
+STEP_NOTES = """How the compiled step works (`pvfc/kernels/`, equal to the NumPy reference to
+~1e-15 relative, `tests/test_kernels.py`):
 
-- `Workspace.kinematics` is one `computeFrameJacobian` (forward kinematics of the supporting
-  chain plus the frame Jacobian) and one `updateFramePlacement`, instead of
-  `computeJointJacobians` + `updateFramePlacement` + `getFrameJacobian`; the task rows are a
-  basic slice (a view) instead of `np.take` (~3 us per call on this machine).
-  `computeJointJacobiansTimeVariation` does also fill `data.J`, but it needs omega_d, which
-  needs J first, so the first pass cannot be dropped.
-- `pvfc.dls.damped_gram`: closed forms for m = 2 and m = 3 (trigonometric smallest
-  eigenvalue of J J^T, adjugate inverse) instead of `numpy.linalg.eigh` (4-15 us here); `eigh`
-  stays for the damped m = 3 case (rare) and m >= 4 (the 6-D pose task).
-- The analytic J^+ derivative and the field term are fused into one expression
-  (omega_d*' = r + J^T G (Jv ydot_d - Jdot omega_d - J r - lambda2' u), r = Jdot^T u, using
-  J^T u = omega_d): 10 small NumPy calls instead of ~16, no closure per step.
-- Planar two-joint arms (n = m = 2, RNEA, analytic) take a scalar path: every 2 x 2 product
-  written out in plain floats; the workspace hands Pinocchio's results over as lists
-  (`kinematics_lists`, `jacobian_dot_list`), the field and the filter take and return floats
-  where they offer it (`_eval_floats`, `_update_floats`; others fall back to their array
-  calls), the bound methods and gains are looked up once per `reset`, and each output array is
-  built once.
-- `Field._check_y` tests finiteness with `math.isfinite(sum(y.tolist()))` (~0.4 us) instead of
-  `np.isfinite(y).all()` (~2-3 us).
-- The filter keeps its state as Python floats (one list pass for the implicit Newton solve);
-  the torque is assembled in place; finiteness checks are `math.isfinite(sum(x.tolist()))`
-  (~0.4 us) instead of `ndarray.sum()` / `np.isfinite(x).all()` (~1.5-3 us); no defensive
-  copies of arrays that are freshly allocated anyway (RNEA's result).
-
-"""
-
-
-STEP_WHY = """The rest is interpreter work, not arithmetic. In the scalar 2 x 2 path it is about
-20 Python-level calls and conversions (the workspace, field and estimator calls, list/array
-conversions, the `StepOutput` tuple, the input and output checks) at 0.1-0.5 us each; the 2 x 2
-arithmetic itself is ~100 float operations (~2 us). The paper arm meets its 10 us target by a
-small margin (repeated runs on this shared machine gave 9.8-10.3 us). In the general path the
-rest is ~25 NumPy calls on 3- to 7-element arrays (matrix-vector products, the torque
-assembly, slicing) at 0.5-1 us each: the NumPy dispatch cost, not the flops. The estimator is the
-implicit filter's per-joint safeguarded Newton solve in Python (~0.7 us per joint).
-`circle3d._eval` (the Panda's field) is scalar Python over two implicit surfaces with gradients
-and Hessians (~10 us); `pose` adds an SO(3) log and its left-Jacobian inverse. For the Panda,
-Pinocchio + field + filter alone exceed 15 us: meeting that target needs the field and the
-control law compiled (a C++/Numba kernel for resolve + acceleration + torque)."""
+- Per step, the same Pinocchio calls as before (`computeFrameJacobian`, `updateFramePlacement`,
+  `computeJointJacobiansTimeVariation` + `getFrameJacobianTimeVariation`, `rnea`) and three
+  Numba kernels between them: `resolve` (task rows of J, y, the field program, the damped
+  inverse Gram matrix, omega_d and the posture term), `accelerate` (the estimator's update and
+  omega_d*'), `torque` (K_v tanh(xi) + RNEA + F_v omega_d, saturation, finiteness).
+- Every built-in field compiles to a *field program* (leaves with their parameters; `sum`,
+  `scale`, `pose` combine their terms' leaves) evaluated by one interpreter kernel: no
+  per-field specialisation, one compile for all fields. A field or estimator without a kernel
+  (user fields, a subclass that overrides an evaluation, the measured-velocity reference) runs
+  its Python method inside the compiled step.
+- The constants, the step's work arrays and the estimator's state are one float64 buffer and
+  the sizes, offsets and the field program one int64 array: every kernel argument costs the
+  dispatcher ~50 ns, and the kernels take five to eight of them. The J J^T eigen-solver for
+  m >= 4 (the pose task) is Jacobi warm-started from the previous step's eigenvectors.
+- What remains above the floor is the Python around the calls: the input check, six output
+  arrays (fresh each step, as before), the three kernel dispatches and the `StepOutput`."""
 
 
 def scaling_section(d: dict[str, Any]) -> list[str]:
-    """Scaling table and fitted exponents."""
+    """Scaling table, Pinocchio's share and the fitted exponents."""
     fits = d.get("growth_exponent", {})
     out = ["## Scaling with the number of joints (`bench_scaling.py`)", "",
-           "Planar n-link chains generated as URDF, 2-D task (x, z), `circle` field; "
-           "general (NumPy) path at every n (the shipped n = 2 step takes the scalar path: "
-           "its own row). `numpy_us` is the step's NumPy calls replayed alone (an estimate), "
-           "`python_us` the remainder.", "",
-           C.markdown_table(d["rows"], d["columns"]), ""]
+           "Planar n-link chains generated as URDF, 2-D task (x, z), `circle` field. `compiled`: "
+           "the shipped step; `numpy`: the NumPy reference (its `numpy_us` is the step's NumPy "
+           "calls replayed alone, an estimate); `scalar 2x2`: the NumPy-only hand-written n = 2 "
+           "path. `pinocchio_share` = Pinocchio's calls / median (gate: >= 50 % from n = 8 on, "
+           "compiled).", "",
+           C.markdown_table(d["rows"], d["columns"]), "", _load_note(d["rows"]), ""]
     if fits:
         out.append("Fitted growth exponents b (cost ~ n^b, log-log least squares over n): "
                    + ", ".join(f"{k.replace('_us', '')} {v:.2f}" for k, v in fits.items()
                                if v is not None) + ".")
-        out += ["", "The step is dominated by per-call overheads that do not depend on n "
-                "(Python calls, NumPy dispatch ~0.5 us per call, the field): at these sizes "
-                "the cost grows far slower than linearly. Pinocchio's recursive algorithms are "
-                "O(n) and become the larger share only for long chains.", ""]
+        out += ["", "On the compiled path the step's own cost is a few microseconds of "
+                "per-call overhead that does not grow with n, so Pinocchio's O(n) recursions "
+                "take over as the chain grows.", ""]
     return out
 
 
 def simulate_section(d: dict[str, Any]) -> list[str]:
-    """Whole-simulation table."""
+    """Whole-simulation table and the per-period ratio."""
     out = ["## Simulation (`bench_simulate.py`)", "",
            "`simulate()` of whole runs (best of 5): `loop_s` is the closed loop, `finish_s` "
            "the post-processing (kinematics, field velocity and distance per logged sample), "
-           "`cpu_s` the process CPU time; `rtf` = simulated time / wall time (the target's "
-           "figure), `rtf_cpu` = simulated time / CPU time; "
-           "`plant_error_rad` = max |q - q_fine| against the same run with a 10x finer plant "
-           "step.", "", C.markdown_table(d["rows"], d["columns"]), "", SIM_NOTES, ""]
+           "`cpu_s` the process CPU time; `rtf` = simulated time / wall time, `rtf_cpu` = "
+           "simulated time / CPU time; `period_us` = the closed loop per control period, "
+           "`floor_period_us` = the Pinocchio calls of one period (the step's floor + 4 ABA "
+           "calls per plant substep, timed alone), `ratio` = period_us / floor_period_us (gate: "
+           "<= 2 at T = 1 ms); `plant_error_rad` = max |q - q_fine| against the same run with a "
+           "10x finer plant step.", "", C.markdown_table(d["rows"], d["columns"]), "",
+           _load_note(d["rows"]), "", SIM_NOTES, ""]
     return out
 
 
-SIM_NOTES = """What was done (the same trajectories bit for bit: `plant_error_rad` and the
-contour errors are unchanged): the plant's RK4 does its stage arithmetic in plain floats (written
-out for two joints, list comprehensions up to four; NumPy above, where the vector length repays
-NumPy's per-call cost) and passes the stage configuration to ABA without a copy; the loop's
-divergence check is one pass over floats and its bound methods are looked up once; the running
-torque statistics are buffered a block (1024 samples) at a time and reduced with vectorised
-NumPy (one row copy per sample instead of ~6 small-array operations; bounded memory);
-`_finish` evaluates h, J and the end-effector position per logged sample with one unchecked
-`Workspace` pass instead of four validated `Robot` calls, and reuses the field velocity that the
-controller computed wherever it measured the true state (ideal sensor, continuous mode).
+SIM_NOTES = """Per control period the loop makes the controller step (compiled, see above), the
+plant's RK4 (`pvfc/kernels/plant.py`: the four ABA calls with one compiled stage kernel after
+each, bit-equal to the NumPy formula), the sensor read, the divergence check and the log's row
+copies. The continuous mode calls the NumPy controller path for every right-hand-side
+evaluation of DOP853 at rtol 1e-9; it is the paper's reference, not a real-time mode."""
 
-What remains per control period: the controller step (see above), the four ABA calls with
-their array conversions (~8 us for the paper arm), the log's row copies (~2 us) and, in
-`_finish`, one kinematics pass and the field's `distance` per logged sample (field code). The
-continuous mode calls the general (NumPy) controller path for every right-hand-side
-evaluation of DOP853 at rtol 1e-9; it is the paper's reference, not a real-time mode. Wall
-times include waiting for a core on the shared machine (compare `cpu_s`)."""
+
+def coldstart_section(d: dict[str, Any]) -> list[str]:
+    """The kernels' compile on a fresh install and the cache load afterwards."""
+    out = ["## Cold start of the compiled kernels (`bench_coldstart.py`)", "",
+           "Fresh processes with an empty numba cache (`cold`) and with the cache it left "
+           "(`warm`: every later run, test worker and Dask worker). `first_step_s` = reset + "
+           "one step, i.e. the kernels' compile (cold) or cache load (warm).", "",
+           C.markdown_table(d["rows"], d["columns"]), ""]
+    if d.get("compile_s") is not None:
+        out.append(f"Compile on a fresh install: **{d['compile_s']:.1f} s** (once; `./run tests` "
+                   "runs `python -m pvfc.kernels.warm` first so that the test workers only "
+                   f"load the cache); cache load per process: {d['cache_load_s']:.2f} s. "
+                   + _load_note(d["rows"]))
+    return out + [""]
 
 
 def memory_section(d: dict[str, Any]) -> list[str]:
@@ -448,7 +429,8 @@ def write_report(results: Path, out: Path) -> Path:
         lines += ["**Smoke-size (`--tiny`) figures: not representative.**", ""]
     lines += targets_section(data) + machine_section(data)
     sections = {"step": step_section, "scaling": scaling_section,
-                "simulate": simulate_section, "memory": memory_section,
+                "simulate": simulate_section, "coldstart": coldstart_section,
+                "memory": memory_section,
                 "estimators": estimators_section}
     for name, fn in sections.items():
         if name in data:

@@ -39,9 +39,9 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
+from pvfc import kernels as _kernels
 from pvfc.dls import DEFAULT_DAMPING, Damping, damped_gram, gram2_scalar
 from pvfc.estimators import Estimator, positive_gain
-from pvfc import kernels as _kernels
 from pvfc.exceptions import (
     ConfigError,
     ControllerError,

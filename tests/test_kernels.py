@@ -381,3 +381,22 @@ def test_cache_dir_choice(monkeypatch, tmp_path):
     monkeypatch.setattr(sys, "prefix", sys.base_prefix)  # not in a virtual environment
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert kernels.cache_dir() == tmp_path / "xdg" / "pvfc" / "numba"
+
+
+def test_controller_with_an_unknown_option_or_override_takes_the_numpy_path():
+    r, f, q0 = _arm_case("panda")
+
+    class Custom(VelocityFieldController):
+        def desired_acceleration(self, q, k):
+            return super().desired_acceleration(q, k)
+
+    c = Custom(r, f, PositionFilter(r.n), 5.0)
+    c.reset(q0)
+    assert c._compiled is None
+    c2 = VelocityFieldController(r, f, PositionFilter(r.n), 5.0)
+    c2.some_future_stage = object()  # e.g. a law stage the kernels do not implement yet
+    c2.reset(q0)
+    assert c2._compiled is None
+    c2.some_future_stage = None  # switched off: the compiled path is exact again
+    c2.reset(q0)
+    assert c2._compiled is not None

@@ -10,8 +10,8 @@ The same formulas as :mod:`pvfc.dls` and :class:`pvfc.controller.VelocityFieldCo
   warm start of the m >= 4 solver). One array: every argument costs the dispatcher ~50 ns.
 * the field program's rows are stored in ``ci`` too (``ci[I_PROG]``, ``ci[I_NPROG]`` rows).
 
-Status codes: 0 ok; 3 non-finite q; 2 singular J with damping off (SingularityError); 10 + s a field status s
-(the caller re-runs the reference, which raises the typed error).
+Status codes: 0 ok; 3 non-finite q; 2 singular J with damping off (SingularityError); 10 + s
+a field status s (the caller re-runs the reference, which raises the typed error).
 """
 
 from __future__ import annotations

@@ -23,38 +23,40 @@ __all__ = ["CompiledRK4"]
 
 
 @_jit
-def _net(tau, v, fv, fc, veps, coulomb, out):
+def _net(tau, v, P, out):
+    """out = tau - F_v v (- F_c tanh(v / v_eps)); P rows: F_v, F_c, (v_eps, coulomb, ...)."""
     n = tau.shape[0]
+    veps = P[2, 0]
+    coulomb = P[2, 1] != 0.0
     for i in range(n):
-        t = tau[i] - fv[i] * v[i]
+        t = tau[i] - P[0, i] * v[i]
         if coulomb:
-            t = t - fc[i] * math.tanh(v[i] / veps)
+            t = t - P[1, i] * math.tanh(v[i] / veps)
         out[i] = t
 
 
 @_jit
-def _start(q, qd, tau, fv, fc, veps, coulomb, S, qs, vs, ts):
-    """Stage 1's inputs: (q, qd, net torque); S rows: q, qd, v2, v3, v4, a1, a2, a3."""
+def _start(q, qd, tau, S, P):
+    """Stage 1's inputs. S rows: q, qd, v2, v3, v4, a1, a2, a3, then the stage's q, v, tau."""
     n = q.shape[0]
     for i in range(n):
         S[0, i] = q[i]
         S[1, i] = qd[i]
-        qs[i] = q[i]
-        vs[i] = qd[i]
-    _net(tau, vs, fv, fc, veps, coulomb, ts)
+        S[8, i] = q[i]
+        S[9, i] = qd[i]
+    _net(tau, S[9], P, S[10])
 
 
 @_jit
-def _stage(k, a, h, tau, fv, fc, veps, coulomb, S, qs, vs, ts):
-    """After stage k's acceleration a: the next stage's (q, v, net torque), or the RK4 update.
+def _stage(k, a, tau, h, S, P):
+    """After stage k's acceleration a: the next stage's (q, v, net torque) in S[8:11].
 
-    Returns 1 after stage 4 (S[0], S[1] hold the new q, qd; qs, vs, ts stage 1 of the next
-    step), else 0.
+    After stage 4 (k = 3) S[0], S[1] hold the new q, qd and S[8:11] the next step's stage 1.
     """
     n = a.shape[0]
     h2 = 0.5 * h
     h6 = h / 6.0
-    q, qd = S[0], S[1]
+    q, qd, qs, vs = S[0], S[1], S[8], S[9]
     if k == 0:
         for i in range(n):
             S[5, i] = a[i]
@@ -81,8 +83,7 @@ def _stage(k, a, h, tau, fv, fc, veps, coulomb, S, qs, vs, ts):
             S[1, i] = vn
             qs[i] = qn
             vs[i] = vn
-    _net(tau, vs, fv, fc, veps, coulomb, ts)
-    return 1 if k == 3 else 0
+    _net(tau, vs, P, S[10])
 
 
 class CompiledRK4:
@@ -95,25 +96,28 @@ class CompiledRK4:
     def __init__(self, plant: Any) -> None:
         n = plant.n
         self._aba = plant._ws.forward_dynamics_at
-        self._fv = np.ascontiguousarray(plant.F_v, dtype=np.float64)
-        self._fc = np.ascontiguousarray(plant.F_c, dtype=np.float64)
-        self._veps = float(plant.v_eps)
-        self._coulomb = bool(plant._coulomb)
-        self._S = np.zeros((8, n))
-        self._n = n
+        P = np.zeros((3, max(n, 2)))
+        P[0, :n] = plant.F_v
+        P[1, :n] = plant.F_c
+        P[2, 0] = float(plant.v_eps)
+        P[2, 1] = 1.0 if plant._coulomb else 0.0
+        self._P = P
+        self._S = S = np.zeros((11, n))
+        self._stage_views = (S[8], S[9], S[10])  # ABA's inputs: rows of S, made once
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float,
                  steps: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Advance (q [rad], qd [rad/s]) by ``steps`` RK4 steps of h [s] under tau [N m]."""
-        n = self._n
-        S, fv, fc, veps, cl, aba = self._S, self._fv, self._fc, self._veps, self._coulomb, self._aba
+        S, P, aba = self._S, self._P, self._aba
+        qs, vs, ts = self._stage_views
         f8 = np.float64
         tau = np.ascontiguousarray(tau, dtype=f8)
-        qs, vs, ts = np.empty(n), np.empty(n), np.empty(n)
-        _start(np.ascontiguousarray(q, dtype=f8), np.ascontiguousarray(qd, dtype=f8), tau,
-               fv, fc, veps, cl, S, qs, vs, ts)
+        _start(np.ascontiguousarray(q, dtype=f8), np.ascontiguousarray(qd, dtype=f8), tau, S, P)
+        h = float(h)
         for _ in range(steps):
-            for k in range(4):
-                # ABA reads its inputs before returning: the buffers are rewritten next
-                _stage(k, aba(qs, vs, ts), h, tau, fv, fc, veps, cl, S, qs, vs, ts)
+            # ABA reads its inputs before returning: the stage rows are rewritten next
+            _stage(0, aba(qs, vs, ts), tau, h, S, P)
+            _stage(1, aba(qs, vs, ts), tau, h, S, P)
+            _stage(2, aba(qs, vs, ts), tau, h, S, P)
+            _stage(3, aba(qs, vs, ts), tau, h, S, P)
         return S[0].copy(), S[1].copy()

@@ -45,9 +45,35 @@ def compiled_step(ctrl: Any) -> CompiledStep | None:
     estimator and every field (those without a kernel run their Python methods inside it).
     The finite-difference J'^+ (a cross-check option) keeps the NumPy path.
     """
-    if ctrl.jdot_pinv != "analytic":
+    if ctrl.jdot_pinv != "analytic" or not _stands_for(ctrl):
         return None
     return CompiledStep(ctrl)
+
+
+#: the controller's attributes the kernels implement (this version's options and state)
+KNOWN_ATTRIBUTES = frozenset({
+    "robot", "field", "n", "m", "estimator", "Kv", "damping", "torque_path", "jdot_pinv",
+    "F_v", "_use_friction", "torque_limit", "nullspace_gain", "posture", "_ws", "_ws_fd",
+    "_scalar2", "_q_shape", "_ready", "_compiled", "_fast2",
+})
+#: the controller methods the kernels stand for (a subclass overriding one: NumPy path)
+EVALUATIONS = ("resolve", "desired_acceleration", "torque", "_finish", "_check_q")
+
+
+def _stands_for(ctrl: Any) -> bool:
+    """Whether the kernels implement everything this controller does.
+
+    False for a subclass that overrides one of :data:`EVALUATIONS`, and for a controller
+    with an option the kernels do not know (an attribute outside :data:`KNOWN_ATTRIBUTES`
+    that is set, e.g. a velocity-limit stage added to the NumPy law before its kernel stage
+    exists): those run the NumPy path, never a kernel that ignores a part of the law.
+    """
+    from pvfc.controller import VelocityFieldController as Base
+
+    cls = type(ctrl)
+    if any(getattr(cls, name) is not getattr(Base, name) for name in EVALUATIONS):
+        return False
+    return all(key in KNOWN_ATTRIBUTES or not value for key, value in vars(ctrl).items())
 
 
 class CompiledStep:
