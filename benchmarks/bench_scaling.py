@@ -15,8 +15,9 @@ it splits the median into
 
 and fits the growth exponent b of median ~ n^b by least squares in log-log. ``path``:
 ``compiled`` (the shipped step, :mod:`pvfc.kernels`) and ``numpy`` (the NumPy reference that
-``PVFC_NO_JIT=1`` runs; its ``numpy_us`` column is the replay estimate) at every n, and the
-NumPy-only scalar 2 x 2 path at n = 2. ``pinocchio_share`` = pinocchio_us / median_us.
+``PVFC_NO_JIT=1`` runs; its ``numpy_us`` column is the replay estimate) at every n (the
+hand-written scalar 2 x 2 path is retired: the compiled step was faster at n = 2).
+``pinocchio_share`` = pinocchio_us / median_us.
 
 Gate (issue 14): on the compiled path Pinocchio's share is >= 50 % of the median from n = 8 on.
 
@@ -234,9 +235,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             robot, field, q0 = chain_setup(n, Path(tmp))
             seq = kinematic_sequence(C.make_controller(robot, field), q0, duration)
             C.log(f"scaling: n = {n} ({len(seq)} samples)")
-            if n == 2:
-                rows.append(bench_chain(n, robot, field, seq, repeats, general=False,
-                                        path="numpy"))
             rows.append(bench_chain(n, robot, field, seq, repeats, general=True,
                                     path="compiled"))
             rows.append(bench_chain(n, robot, field, seq, repeats, general=True, path="numpy"))

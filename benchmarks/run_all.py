@@ -164,9 +164,8 @@ def scaling_section(d: dict[str, Any]) -> list[str]:
     out = ["## Scaling with the number of joints (`bench_scaling.py`)", "",
            "Planar n-link chains generated as URDF, 2-D task (x, z), `circle` field. `compiled`: "
            "the shipped step; `numpy`: the NumPy reference (its `numpy_us` is the step's NumPy "
-           "calls replayed alone, an estimate); `scalar 2x2`: the NumPy-only hand-written n = 2 "
-           "path. `pinocchio_share` = Pinocchio's calls / median (gate: >= 50 % from n = 8 on, "
-           "compiled).", "",
+           "calls replayed alone, an estimate). `pinocchio_share` = Pinocchio's calls / "
+           "median (gate: >= 50 % from n = 8 on, compiled).", "",
            C.markdown_table(d["rows"], d["columns"]), "", _load_note(d["rows"]), ""]
     if fits:
         out.append("Fitted growth exponents b (cost ~ n^b, log-log least squares over n): "

@@ -40,7 +40,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 
 from pvfc import kernels as _kernels
-from pvfc.dls import DEFAULT_DAMPING, Damping, damped_gram, gram2_scalar
+from pvfc.dls import DEFAULT_DAMPING, Damping, damped_gram
 from pvfc.estimators import Estimator, positive_gain
 from pvfc.exceptions import (
     ConfigError,
@@ -120,11 +120,6 @@ class StepOutput(NamedTuple):
     lambda2: float
 
 
-# module-level aliases for the scalar step (a global lookup instead of global + attribute)
-_tuple_new = tuple.__new__
-_array = np.array
-_tanh = math.tanh
-_isfinite = math.isfinite
 
 
 class VelocityFieldController:
@@ -219,10 +214,6 @@ class VelocityFieldController:
             self.posture = None
         self._ws = robot.workspace()
         self._ws_fd = robot.workspace()  # the finite-difference J^+ derivative's evaluations
-        # planar two-joint arms (the paper's): a scalar-arithmetic step, see _step2
-        self._scalar2 = (
-            n == 2 and self.m == 2 and jdot_pinv == "analytic" and torque_path == "rnea"
-        )
         self._q_shape = (n,)
         self._ready = False
         self._compiled = None  # the compiled step (pvfc.kernels), set at reset
@@ -396,8 +387,6 @@ class VelocityFieldController:
         k = self.resolve(q0)
         self.estimator.reset(q0, k.omega_d, qd0)
         self._ready = True
-        if self._scalar2:
-            self._prepare_step2()
         out = self._finish(q0, k, 0.0, qd0)
         # the one dispatch point to the compiled kernels (None: this module's NumPy path)
         self._compiled = _kernels.compiled_step(self)
@@ -425,126 +414,10 @@ class VelocityFieldController:
             raise NotResetError("call reset(q0) with the first measurement before step()")
         if self._compiled is not None:
             return self._compiled(q_measured, dt, qdot_measured)
-        if self._scalar2:  # checks q and dt itself, in the same order as below
-            return self._step2(q_measured, dt, qdot_measured)
         q = self._check_q(q_measured)
         if not (dt >= 0.0 and math.isfinite(dt)):
             raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
         return self._finish(q, self.resolve(q), dt, qdot_measured)
-
-    def _prepare_step2(self) -> None:
-        """Everything :meth:`_step2` reads from ``self``, in one tuple ``_fast2`` (at each reset).
-
-        Bound methods, and plain-float copies of the gains (K_v, F_v, the torque limits, the
-        damping schedule): one attribute lookup per step instead of a dozen. Taken at
-        :meth:`reset`, so options changed between runs are picked up. The field's
-        ``_eval_floats`` and the estimator's ``_update_floats`` are private float entries (e.g.
-        :class:`pvfc.fields.PaperCircleField`, :class:`pvfc.estimators.PositionFilter`); other
-        fields and estimators (``None`` here) go through their public array methods.
-        """
-        ws, est, lim = self._ws, self.estimator, self.torque_limit
-        self._fast2 = (
-            ws.kinematics_lists,
-            getattr(self.field, "_eval_floats", None),
-            None if getattr(est, "needs_velocity", False) else getattr(est, "_update_floats", None),
-            ws.jacobian_dot_list,
-            ws.rnea,
-            float(self.damping[0]),
-            float(self.damping[1]),
-            tuple(self.Kv.tolist()),
-            tuple(self.F_v.tolist()) if self._use_friction else (0.0, 0.0),
-            None if lim is None else tuple(lim.tolist()),
-        )
-
-    def _step2(self, q: np.ndarray, dt: float, qdot) -> StepOutput:
-        """The step for n = m = 2 (planar two-joint arms) in plain-float arithmetic.
-
-        The same checks as :meth:`step` and the same formulas as :meth:`resolve`,
-        :meth:`desired_acceleration` and :meth:`torque` (RNEA path, analytic Jdot^+), with every
-        2 x 2 product written out: at this size a NumPy call (~0.2-1 us) costs ten times the
-        arithmetic it does. Pinocchio's results come back as lists
-        (:meth:`pvfc.robot.model.Workspace.kinematics_lists`), and floats go straight to the
-        field and the estimator through their float entries where they have one (see
-        :meth:`_prepare_step2`); each output is one fresh array. Equal to the general path to
-        rounding (``tests/test_fast_paths.py``).
-        """
-        # _check_q (its typed errors raised by calling it), keeping the floats for the filter
-        if type(q) is not np.ndarray or q.dtype != np.float64 or q.shape != (2,):
-            q = self._check_q(q)
-        ql = q.tolist()
-        if not _isfinite(ql[0] + ql[1]):
-            self._check_q(q)  # raises NonFiniteInputError
-        if not (dt >= 0.0 and _isfinite(dt)):
-            raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
-        kin_lists, field_floats, est_floats, jdot_list, rnea, eps, lam_max, kv, fv, lim = (
-            self._fast2
-        )
-        # resolve (15): y, J, v, Jv, G
-        yl, ((j11, j12), (j21, j22)) = kin_lists(q)
-        y = _array(yl)
-        if field_floats is not None:
-            v1, v2, f11, f12, f21, f22 = field_floats(yl[0], yl[1])
-            v = _array((v1, v2))
-        else:
-            v, Jv = self.field.velocity_and_jacobian(y)
-            v1, v2 = v.tolist()
-            (f11, f12), (f21, f22) = Jv.tolist()
-        g11, g12, g22, sigma, lam2, coef, um1, um2 = gram2_scalar(
-            j11 * j11 + j12 * j12, j11 * j21 + j12 * j22, j21 * j21 + j22 * j22, eps, lam_max
-        )
-        # omega_d = J^T u, u = G v
-        u1 = g11 * v1 + g12 * v2
-        u2 = g12 * v1 + g22 * v2
-        w1 = j11 * u1 + j21 * u2
-        w2 = j12 * u1 + j22 * u2
-        wd = _array((w1, w2))
-        # _finish: the estimator's xi (20) at this sample's omega_d
-        if est_floats is not None:
-            x1, x2 = est_floats(ql, [w1, w2], dt)
-            xi = _array((x1, x2))
-        else:
-            xi = self.estimator.update(q, wd, dt, qdot)
-            x1, x2 = xi.tolist()
-        # desired_acceleration: omega_d*' = r + J^T G (Jv ydot_d - Jdot omega_d - J r
-        # - lambda2' u), r = Jdot^T u
-        (d11, d12), (d21, d22) = jdot_list(wd)
-        yd1 = j11 * w1 + j12 * w2
-        yd2 = j21 * w1 + j22 * w2
-        r1 = d11 * u1 + d21 * u2
-        r2 = d12 * u1 + d22 * u2
-        s1 = f11 * yd1 + f12 * yd2 - (d11 * w1 + d12 * w2) - (j11 * r1 + j12 * r2)
-        s2 = f21 * yd1 + f22 * yd2 - (d21 * w1 + d22 * w2) - (j21 * r1 + j22 * r2)
-        if coef != 0.0:  # lambda2' = coef u_min^T Jdot J^T u_min
-            e1 = j11 * um1 + j21 * um2
-            e2 = j12 * um1 + j22 * um2
-            lam2dot = coef * (um1 * (d11 * e1 + d12 * e2) + um2 * (d21 * e1 + d22 * e2))
-            s1 -= lam2dot * u1
-            s2 -= lam2dot * u2
-        t1 = g11 * s1 + g12 * s2
-        t2 = g12 * s1 + g22 * s2
-        acc = _array((r1 + (j11 * t1 + j21 * t2), r2 + (j12 * t1 + j22 * t2)))
-        # torque (19): tau = M a + C w + g (RNEA) + K_v tanh(xi) + F_v omega_d
-        tau_ff = rnea(wd, acc)
-        tf1, tf2 = tau_ff.tolist()
-        k1, k2 = kv
-        fv1, fv2 = fv
-        tau1 = _tanh(x1) * k1 + tf1 + fv1 * w1
-        tau2 = _tanh(x2) * k2 + tf2 + fv2 * w2
-        saturated = False
-        if lim is not None and (abs(tau1) > lim[0] or abs(tau2) > lim[1]):
-            tau1 = min(max(tau1, -lim[0]), lim[0])
-            tau2 = min(max(tau2, -lim[1]), lim[1])
-            saturated = True
-        if not _isfinite(tau1 + tau2):
-            raise ControllerError(
-                f"the torque is not finite ({[tau1, tau2]}) at q = {ql}: check the "
-                "field and the robot model near this configuration"
-            )
-        # StepOutput(...) without the generated __new__'s argument handling (~0.15 us)
-        return _tuple_new(
-            StepOutput,
-            (_array((tau1, tau2)), wd, acc, v, y, xi, tau_ff, saturated, sigma, lam2),
-        )
 
     def _finish(self, q, k: KinematicState, dt: float, qdot) -> StepOutput:
         xi = self.estimator.update(q, k.omega_d, dt, qdot)

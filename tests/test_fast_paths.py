@@ -1,8 +1,8 @@
 """The hot-path specialisations checked against the general code they replace.
 
-The scalar 2 x 2 controller step, the row-slice selection of the workspace, the blocked torque
-statistics of the simulation loop and the plant's plain-float RK4 must equal the general NumPy
-formulas to rounding.
+The row-slice selection of the workspace, the blocked torque statistics of the simulation loop
+and the plant's plain-float and compiled RK4 must equal the general NumPy formulas to rounding
+(the compiled controller step: ``test_kernels.py``).
 """
 
 from __future__ import annotations
@@ -11,65 +11,6 @@ from itertools import combinations, permutations
 
 import numpy as np
 import pytest
-
-
-def _pair(**kw):
-    from conftest import robot
-
-    from pvfc import fields
-    from pvfc.controller import VelocityFieldController
-    from pvfc.estimators import BackwardDifference, PositionFilter
-
-    r = robot("paper_2link")
-    f = fields.make({"type": "paper_circle"})
-    est = kw.pop("est", "filter")
-
-    def make():
-        e = PositionFilter(2, 1000.0) if est == "filter" else BackwardDifference(2)
-        return VelocityFieldController(r, f, e, 5.0, **kw)
-
-    fast, ref = make(), make()
-    ref._scalar2 = False  # the general NumPy path
-    return fast, ref
-
-
-@pytest.mark.parametrize(
-    "kw",
-    [{}, {"est": "difference"}, {"torque_limit": [0.5, 0.2]},
-     {"damping": (1.0, 0.05)}, {"friction": 0.0}],
-    ids=["filter", "difference", "saturated", "damped", "no-friction"],
-)
-def test_scalar_2x2_step_equals_general_path(kw):
-    from pvfc.dls import Damping
-
-    if "damping" in kw:
-        kw["damping"] = Damping(*kw["damping"])
-    fast, ref = _pair(**kw)
-    assert fast._scalar2
-    rng = np.random.default_rng(11)
-    q = np.array([0.5, 1.2])
-    fast.reset(q)
-    ref.reset(q)
-    fast._compiled = ref._compiled = None  # both NumPy/Python (the kernels: test_kernels.py)
-    saturated = damped = 0
-    for _ in range(300):
-        q = q + rng.normal(size=2) * 2e-3
-        a, b = fast.step(q, 1e-3), ref.step(q, 1e-3)
-        saturated += b.saturated
-        damped += b.lambda2 > 0
-        for name in a._fields:
-            x, y = getattr(a, name), getattr(b, name)
-            if isinstance(y, np.ndarray):
-                # the same formulas in another order: rounding ~1e-16 relative, amplified by
-                # the Gram inverse's condition number (< 1e3 here)
-                np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-11 * np.abs(y).max(),
-                                           err_msg=name)
-            else:
-                assert x == pytest.approx(y, rel=1e-12, abs=1e-15), name
-    if "torque_limit" in kw:
-        assert saturated > 0
-    if "damping" in kw:
-        assert damped > 0
 
 
 def test_workspace_row_slices_select_the_task_rows():
@@ -118,8 +59,10 @@ def test_plant_rk4_fast_paths_equal_the_array_formula(name):
     rng = np.random.default_rng(3)
     q = np.asarray(r.q_ref) + rng.uniform(-0.2, 0.2, r.n)
     qd, tau = rng.normal(size=r.n), rng.normal(size=r.n)
-    for coulomb in (None, 0.3):
+    for coulomb, compiled in ((None, True), (0.3, True), (None, False), (0.3, False)):
         p = Plant(r, friction_coulomb=coulomb)
+        if not compiled:  # the plain-float / NumPy forms (what PVFC_NO_JIT=1 runs)
+            p._compiled_rk4 = None
         ref_q, ref_qd = q, qd
         for _ in range(3):  # the NumPy formula, written as the module's fallback
             a1 = p.acceleration(ref_q, ref_qd, tau)

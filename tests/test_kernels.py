@@ -139,7 +139,6 @@ def _compare_runs(fast, ref, q0, rng, steps=40, scale=2e-3, check_sigma=True):
     fast.reset(q0)
     ref.reset(q0)
     ref._compiled = None  # the NumPy reference
-    ref._scalar2 = False
     assert fast._compiled is not None
     eps = fast.damping.epsilon
     q = q0.copy()

@@ -105,9 +105,8 @@ class PaperCircleField(EvaluatedField):
     def _eval_floats(self, y1: float, y2: float, want_jac: bool = True) -> tuple[float, ...]:
         """The evaluation of :meth:`_eval` on plain floats, unchecked (y must be finite).
 
-        The scalar controller step (``VelocityFieldController._step2``) calls it directly with
-        the task position it got from Pinocchio, saving the array round trips of the public
-        methods (which check y, then call this).
+        The one implementation of the evaluation (the public methods check y, then call
+        this); the compiled form (:mod:`pvfc.kernels`) repeats these formulas.
 
         Returns:
             ``(v1, v2)`` [m/s], then, if ``want_jac``, ``j11, j12, j21, j22`` of dv/dy [1/s]

@@ -54,7 +54,7 @@ def compiled_step(ctrl: Any) -> CompiledStep | None:
 KNOWN_ATTRIBUTES = frozenset({
     "robot", "field", "n", "m", "estimator", "Kv", "damping", "torque_path", "jdot_pinv",
     "F_v", "_use_friction", "torque_limit", "nullspace_gain", "posture", "_ws", "_ws_fd",
-    "_scalar2", "_q_shape", "_ready", "_compiled", "_fast2",
+    "_q_shape", "_ready", "_compiled",
 })
 #: the controller methods the kernels stand for (a subclass overriding one: NumPy path)
 EVALUATIONS = ("resolve", "desired_acceleration", "torque", "_finish", "_check_q")

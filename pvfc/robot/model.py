@@ -598,8 +598,8 @@ class Workspace:
         """:meth:`kinematics` with y and J returned as plain Python lists (scalar hot paths).
 
         The same Pinocchio calls and the same stored q as :meth:`kinematics`, for callers that
-        do their algebra in plain floats (:meth:`pvfc.controller.VelocityFieldController
-        ._step2`): it saves the array round trips. The internal y buffer is not written.
+        do their algebra in plain floats: it saves the array round trips. The internal y
+        buffer is not written.
 
         Returns:
             ``(y, J)``: y = h(q) as a list of ny floats, J(q) as m rows of n floats (world
