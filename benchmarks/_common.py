@@ -291,6 +291,51 @@ def time_call(fn: Callable[[], Any], number: int = 2000, repeat: int = 5) -> flo
     return best / 1e3
 
 
+def cpu_call(fn: Callable[[], Any], number: int = 2000, repeat: int = 5) -> float:
+    """Per-call *CPU* time [us] of this thread (``time.thread_time_ns``), minimum over loops.
+
+    Unlike the wall-clock :func:`time_call` it does not count the time the process waited for
+    a core, so on a loaded shared machine it is the cost of the call itself.
+    """
+    clock = time.thread_time_ns
+    number = max(1, number // SCALE)
+    repeat = max(1, repeat if SCALE == 1 else 2)
+    best = math.inf
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(repeat):
+            t0 = clock()
+            for _ in range(number):
+                fn()
+            best = min(best, (clock() - t0) / number)
+    finally:
+        if enabled:
+            gc.enable()
+    return best / 1e3
+
+
+def cpu_each(fn: Callable[[Any], Any], inputs: Sequence[Any], repeats: int = 1,
+             before: Callable[[], Any] | None = None) -> float:
+    """Mean CPU time [us] per ``fn(x)`` over ``inputs``, the best of ``repeats`` passes."""
+    clock = time.thread_time_ns
+    best = math.inf
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(max(1, repeats)):
+            if before is not None:
+                before()
+            t0 = clock()
+            for x in inputs:
+                fn(x)
+            best = min(best, (clock() - t0) / max(len(inputs), 1))
+    finally:
+        if enabled:
+            gc.enable()
+    return best / 1e3
+
+
 def time_sequence(fns: Sequence[Callable[[], Any]], number: int = 2000, repeat: int = 5) -> float:
     """Per-pass time [us] of calling every function of ``fns`` once (see :func:`time_call`)."""
 

@@ -17,7 +17,8 @@ and fits the growth exponent b of median ~ n^b by least squares in log-log. ``pa
 ``compiled`` (the shipped step, :mod:`pvfc.kernels`) and ``numpy`` (the NumPy reference that
 ``PVFC_NO_JIT=1`` runs; its ``numpy_us`` column is the replay estimate) at every n (the
 hand-written scalar 2 x 2 path is retired: the compiled step was faster at n = 2).
-``pinocchio_share`` = pinocchio_us / median_us.
+``pinocchio_share`` = pinocchio_us / median_us; ``cpu_us``, ``pinocchio_cpu_us`` and
+``pinocchio_share_cpu`` the same by the thread's CPU time (blind to waiting for a core).
 
 Gate (issue 14): on the compiled path Pinocchio's share is >= 50 % of the median from n = 8 on.
 
@@ -38,8 +39,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 from bench_step import pinocchio_floor  # noqa: E402
 
-COLUMNS = ("n", "path", "median_us", "p95_us", "pinocchio_us", "pinocchio_share", "numpy_us",
-           "field_us", "estimator_us", "python_us", "load_1min")
+COLUMNS = ("n", "path", "median_us", "p95_us", "pinocchio_us", "pinocchio_share", "cpu_us",
+           "pinocchio_cpu_us", "pinocchio_share_cpu", "numpy_us", "field_us", "estimator_us",
+           "python_us", "load_1min")
 SHARE_LIMIT = 0.5
 KEYS = ("n", "path")
 
@@ -190,6 +192,8 @@ def bench_chain(n: int, robot: Any, field: Any, seq: np.ndarray, repeats: int,
     k = ctrl.resolve(qm)
     a = ctrl.desired_acceleration(qm, k)
     pin_us = sum(pinocchio_floor(ctrl, qm, k.omega_d, a).values())
+    pin_cpu = sum(pinocchio_floor(ctrl, qm, k.omega_d, a, timer=C.cpu_call).values())
+    step_cpu = C.cpu_each(step, qs, repeats, reset)
     y = k.y.copy()
     field_us = C.time_call(lambda: field.velocity_and_jacobian(y))
     est, wd = ctrl.estimator, out.omega_d
@@ -210,6 +214,7 @@ def bench_chain(n: int, robot: Any, field: Any, seq: np.ndarray, repeats: int,
         "path": "scalar 2x2" if scalar else ("compiled" if compiled else "numpy"),
         **stats,
         "pinocchio_us": pin_us, "pinocchio_share": pin_us / stats["median_us"],
+        "cpu_us": step_cpu, "pinocchio_cpu_us": pin_cpu, "pinocchio_share_cpu": pin_cpu / step_cpu,
         "numpy_us": np_us, "field_us": field_us,
         "estimator_us": est_us, "python_us": rest,
         "load_1min": None if load is None else load[0],
@@ -249,6 +254,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         C.target(f"Pinocchio share of the compiled step median, n = {r['n']}",
                  r["pinocchio_share"], f">= {SHARE_LIMIT:g}",
                  r["pinocchio_share"] >= SHARE_LIMIT)
+        for r in rows if r["path"] == "compiled" and r["n"] >= 8
+    ] + [
+        C.target(f"the same by CPU time, n = {r['n']}", r["pinocchio_share_cpu"],
+                 f">= {SHARE_LIMIT:g}", r["pinocchio_share_cpu"] >= SHARE_LIMIT)
         for r in rows if r["path"] == "compiled" and r["n"] >= 8
     ]
     print("growth exponents (median ~ n^b):", {k: None if v is None else round(v, 3)

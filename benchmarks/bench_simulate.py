@@ -17,7 +17,10 @@ wall time (``rtf_cpu``: the same with the CPU time), and the plant accuracy it w
 Per sampled run also ``period_us`` = the closed loop's wall time per control period,
 ``floor_period_us`` = the Pinocchio calls one period makes (the step's floor as in
 ``bench_step.py`` plus the plant's 4 x substeps ABA calls), each timed alone at a state from the
-middle of the run, and ``ratio`` = period_us / floor_period_us; ``load_1min`` the load average.
+middle of the run, and ``ratio`` = period_us / floor_period_us; the same by CPU time
+(``period_cpu_us``: the process CPU time of the whole ``simulate()``, post-processing
+included, per period: an upper bound; the floor by the thread's CPU time), blind to waiting
+for a core on a loaded machine; ``load_1min`` the load average.
 
 Gates (issue 14): ratio <= 2 for the paper example and panda at T = 1 ms (closed loop; the
 post-processing ``finish_s`` is reported beside it). Earlier targets: rtf >= 25 (paper at
@@ -39,8 +42,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
 COLUMNS = ("run", "robot", "dof", "mode", "T_ms", "duration_s", "wall_s", "loop_s", "finish_s",
-           "cpu_s", "rtf", "rtf_cpu", "period_us", "floor_period_us", "ratio",
-           "plant_error_rad", "load_1min")
+           "cpu_s", "rtf", "rtf_cpu", "period_us", "floor_period_us", "ratio", "period_cpu_us",
+           "floor_period_cpu_us", "ratio_cpu", "plant_error_rad", "load_1min")
 RATIO_LIMIT = 2.0
 GATED = ("paper T=1ms", "panda T=1ms")
 KEYS = ("run",)
@@ -73,8 +76,9 @@ def timed(setup: Any, repeats: int) -> tuple[Any, float, float]:
     return best
 
 
-def period_floor(setup: Any, res: Any) -> float:
+def period_floor(setup: Any, res: Any, timer: Any = None) -> float:
     """The Pinocchio calls of one control period [us]: step floor + 4 x substeps ABA calls."""
+    timer = timer or C.time_call
     from bench_step import pinocchio_floor
 
     ctrl, plant = setup.controller, setup.plant
@@ -82,9 +86,9 @@ def period_floor(setup: Any, res: Any) -> float:
     q, qd, tau = res.q[i].copy(), res.qd[i].copy(), res.tau[i].copy()
     k = ctrl.resolve(q)
     a = ctrl.desired_acceleration(q, k)
-    floor = sum(pinocchio_floor(ctrl, q, k.omega_d, a).values())
+    floor = sum(pinocchio_floor(ctrl, q, k.omega_d, a, timer=timer).values())
     fd = plant._ws.forward_dynamics_at
-    aba = C.time_call(lambda: fd(q, qd, tau), number=2000, repeat=5)
+    aba = timer(lambda: fd(q, qd, tau), number=2000, repeat=5)
     return floor + 4 * setup.sim.substeps * aba
 
 
@@ -104,12 +108,16 @@ def run_case(name: str, overrides: list[str], repeats: int, accuracy: bool) -> d
         k = min(res.q.shape[0], rf.q.shape[0])
         err = float(np.max(np.abs(res.q[:k] - rf.q[:k])))
     dur = float(res.t[-1])
-    period = floor_period = ratio = None
+    period = floor_period = ratio = period_cpu = floor_cpu = ratio_cpu = None
     if setup.sim.mode == "sampled":
         steps = max(res.t.size - 1, 1)
         period = m.wall_time / steps * 1e6
         floor_period = period_floor(setup, res)
         ratio = period / floor_period
+        # CPU time of the whole simulate() (finish included: an upper bound) per period
+        period_cpu = cpu / steps * 1e6
+        floor_cpu = period_floor(setup, res, timer=C.cpu_call)
+        ratio_cpu = period_cpu / floor_cpu
     load = C._loadavg()
     return {
         "run": name, "robot": setup.robot.name, "dof": setup.robot.n, "mode": setup.sim.mode,
@@ -118,6 +126,7 @@ def run_case(name: str, overrides: list[str], repeats: int, accuracy: bool) -> d
         "rtf": dur / wall, "rtf_cpu": dur / cpu if cpu > 0 else None,
         "rtf_loop": m.real_time_factor, "plant_error_rad": err,
         "period_us": period, "floor_period_us": floor_period, "ratio": ratio,
+        "period_cpu_us": period_cpu, "floor_period_cpu_us": floor_cpu, "ratio_cpu": ratio_cpu,
         "load_1min": None if load is None else load[0],
         "samples": int(res.t.size), "diverged": bool(res.diverged),
         "contour_error_rms_m": m.contour_error_rms,
@@ -147,6 +156,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         C.target(f"closed-loop period / Pinocchio calls, {r['run']} ({r['period_us']:.2f} us vs "
                  f"{r['floor_period_us']:.2f} us)", r["ratio"], f"<= {RATIO_LIMIT:g}",
                  r["ratio"] <= RATIO_LIMIT)
+        for r in rows if r["run"] in GATED
+    ] + [
+        C.target(f"the same by CPU time (post-processing included), {r['run']}",
+                 r["ratio_cpu"], f"<= {RATIO_LIMIT:g}", r["ratio_cpu"] <= RATIO_LIMIT)
         for r in rows if r["run"] in GATED
     ] + [
         C.target(f"real-time factor, {r['run']}", r["rtf"], f">= {TARGETS[r['run']]:g}",

@@ -16,7 +16,9 @@ a warm-up pass). Beside the median, p95 and p99:
 * ``ratio`` = median / floor, the gate; ``median_best_us`` / ``ratio_best``: per sample the
   fastest of the timed passes, then the median (like the floor, a least-disturbed figure: on
   a loaded machine the median includes preemption the floor's minimum does not);
-  ``numpy_median_us``: the NumPy reference step (what
+  ``cpu_us`` / ``floor_cpu_us`` / ``ratio_cpu``: the same by the thread's CPU time (the
+  step's mean over a pass, best of the passes; the floor's calls likewise), blind to waiting
+  for a core; ``numpy_median_us``: the NumPy reference step (what
   ``PVFC_NO_JIT=1`` runs) on the same sequence, for the default options;
 * ``load_1min``: the load average when the row was timed.
 
@@ -45,13 +47,18 @@ OPTIONS = (("rnea", "analytic"), ("explicit", "analytic"), ("rnea", "finite_diff
 GATED = ("paper_2link", "panda", "xarm7", "ur5 (pose)")
 RATIO_LIMIT = 4.0
 COLUMNS = ("robot", "dof", "m", "torque_path", "jdot_pinv", "path", "median_us", "p95_us",
-           "floor_us", "ratio", "median_best_us", "ratio_best", "numpy_median_us", "field_us",
-           "estimator_us", "rest_us", "load_1min")
+           "floor_us", "ratio", "median_best_us", "ratio_best", "cpu_us", "floor_cpu_us",
+           "ratio_cpu", "numpy_median_us", "field_us", "estimator_us", "rest_us", "load_1min")
 KEYS = ("robot", "torque_path", "jdot_pinv")
 
 
-def pinocchio_floor(ctrl: Any, q: np.ndarray, wd: np.ndarray, a: np.ndarray) -> dict[str, float]:
-    """The bare Pinocchio calls one step makes at (q, omega_d, omega_d*'), each timed alone [us]."""
+def pinocchio_floor(ctrl: Any, q: np.ndarray, wd: np.ndarray, a: np.ndarray,
+                    timer: Any = None) -> dict[str, float]:
+    """The bare Pinocchio calls one step makes at (q, omega_d, omega_d*'), each timed alone [us].
+
+    ``timer``: :func:`_common.time_call` (wall clock, default) or :func:`_common.cpu_call`.
+    """
+    timer = timer or C.time_call
     ws = ctrl._ws
     model, data, fid = ws._model, ws._data, ws._fid
     qp = np.array(ws.q_config)
@@ -76,7 +83,7 @@ def pinocchio_floor(ctrl: Any, q: np.ndarray, wd: np.ndarray, a: np.ndarray) -> 
         calls["crba"] = lambda: pin.crba(model, data, qp)
         calls["computeCoriolisMatrix"] = lambda: pin.computeCoriolisMatrix(model, data, qp, wd)
         calls["computeGeneralizedGravity"] = lambda: pin.computeGeneralizedGravity(model, data, qp)
-    return {name: C.time_call(f, number=2000, repeat=5) for name, f in calls.items()}
+    return {name: timer(f, number=2000, repeat=5) for name, f in calls.items()}
 
 
 def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: Any,
@@ -97,6 +104,7 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
     C.time_each(step, qs, 1, reset)  # warm-up pass (and the kernels' compile or cache load)
     ns = C.time_each(step, qs, repeats, reset)
     stats = C.percentiles(ns)
+    step_cpu = C.cpu_each(step, qs, repeats, reset)
     # the least-disturbed median: per sample the fastest of the passes, then the median (the
     # floor is a minimum over timing loops, so this is its like-for-like comparison)
     best = float(np.median(ns.reshape(repeats, len(qs)).min(axis=0))) / 1e3
@@ -118,6 +126,7 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
     k = ctrl.resolve(qm)
     a = ctrl.desired_acceleration(qm, k)
     floor = pinocchio_floor(ctrl, qm, k.omega_d, a)
+    floor_cpu = sum(pinocchio_floor(ctrl, qm, k.omega_d, a, timer=C.cpu_call).values())
     y = k.y.copy()
     field_us = C.time_call(lambda: field.velocity_and_jacobian(y), number=2000, repeat=5)
     est = ctrl.estimator
@@ -135,6 +144,9 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
         "ratio": stats["median_us"] / floor_us,
         "median_best_us": best,
         "ratio_best": best / floor_us,
+        "cpu_us": step_cpu,
+        "floor_cpu_us": floor_cpu,
+        "ratio_cpu": step_cpu / floor_cpu,
         "numpy_median_us": numpy_median,
         "field_us": field_us,
         "estimator_us": est_us,
@@ -171,6 +183,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 f"step median / Pinocchio floor, {row['robot']} (rnea, analytic; median "
                 f"{row['median_us']:.2f} us, floor {row['floor_us']:.2f} us)",
                 row["ratio"], f"<= {RATIO_LIMIT:g}", row["ratio"] <= RATIO_LIMIT))
+            targets.append(C.target(
+                f"the same by CPU time, {row['robot']} (step {row['cpu_us']:.2f} us, floor "
+                f"{row['floor_cpu_us']:.2f} us)",
+                row["ratio_cpu"], f"<= {RATIO_LIMIT:g}", row["ratio_cpu"] <= RATIO_LIMIT))
     return C.finish(args, "step", rows, COLUMNS, KEYS, {"targets": targets}, info)
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from pvfc.kernels import numba_module
 
 _nb = numba_module()
-_jit = _nb.njit(cache=True, error_model="numpy", nogil=True)
+_jit = _nb.njit(cache=True, error_model="numpy")
 
 # leaf codes (keep in step with pvfc.kernels.programs)
 PAPER_CIRCLE = 1

@@ -24,7 +24,7 @@ from pvfc.kernels import numba_module
 from pvfc.kernels._fieldk import field_eval
 
 _nb = numba_module()
-_jit = _nb.njit(cache=True, error_model="numpy", nogil=True)
+_jit = _nb.njit(cache=True, error_model="numpy")
 
 # ---- ci layout (pvfc.kernels.step builds it)
 I_N, I_M, I_NY, I_POSE, I_POSTURE, I_EST, I_FIELD, I_LIMIT = 0, 1, 2, 3, 4, 5, 6, 7

@@ -17,7 +17,7 @@ import numpy as np
 from pvfc.kernels import numba_module
 
 _nb = numba_module()
-_jit = _nb.njit(cache=True, error_model="numpy", nogil=True)
+_jit = _nb.njit(cache=True, error_model="numpy")
 
 __all__ = ["CompiledRK4"]
 

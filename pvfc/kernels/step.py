@@ -30,6 +30,7 @@ _tuple_new = tuple.__new__
 _empty = np.empty
 _isfinite = math.isfinite
 _f8 = np.float64
+_f8d = np.dtype(np.float64)
 _cfj = pin.computeFrameJacobian
 _ufp = pin.updateFramePlacement
 _jjtv = pin.computeJointJacobiansTimeVariation
@@ -172,7 +173,8 @@ class CompiledStep:
             est._kernel_owner = self
         # what the step reads, in one tuple (one attribute lookup per step)
         self._ctx = (n, m, ny, ci, buf, ws, self._model, self._data, self._fid, self._cmap,
-                     self._n1, est, self.estimator_code, self.field_program is None)
+                     self._n1, est, self.estimator_code, self.field_program is None, (n,),
+                     self._explicit, work, StepOutput)
 
     # ------------------------------------------------------------------ estimator state
     def release_estimator(self, est: Any) -> None:
@@ -188,8 +190,9 @@ class CompiledStep:
     # ------------------------------------------------------------------ the step
     def __call__(self, q: Any, dt: float, qdot: Any = None) -> Any:
         """One control period (see :meth:`VelocityFieldController.step`)."""
-        n, m, ny, ci, buf, ws, model, data, fid, cmap, n1, est, est_code, pyfield = self._ctx
-        if type(q) is not np.ndarray or q.dtype != _f8 or q.shape != (n,):
+        (n, m, ny, ci, buf, ws, model, data, fid, cmap, n1, est, est_code, pyfield, shape,
+         explicit, work, out_type) = self._ctx
+        if type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape:
             q = self._ctrl._check_q(q)
         q = q.copy()  # C-contiguous, writable: one kernel specialisation
         if cmap is None:
@@ -224,7 +227,7 @@ class CompiledStep:
             Jd6 = Jd6.reshape(6, 1)
         acc = _empty(n)
         _accelerate(ci, buf, q, Jd6, wd, acc, xi, dt)
-        if self._explicit:
+        if explicit:
             tau_ff = ws.mass() @ acc + ws.coriolis(wd) @ wd + ws.gravity()
         else:
             tau_ff = _rnea(model, data, qp, wd, acc)
@@ -235,9 +238,8 @@ class CompiledStep:
                 f"the torque is not finite ({tau.tolist()}) at q = {q.tolist()}: check the field "
                 "and the robot model near this configuration"
             )
-        work = self._work
-        return _tuple_new(self._out_type, (tau, wd, acc, v, y, xi, tau_ff, sat == 1,
-                                           float(work[0]), float(work[1])))
+        return _tuple_new(out_type, (tau, wd, acc, v, y, xi, tau_ff, sat == 1, work.item(0),
+                                     work.item(1)))
 
     def _task_y(self, H: np.ndarray) -> np.ndarray:
         if self._pose:
