@@ -95,7 +95,15 @@ class CompiledRK4:
 
     def __init__(self, plant: Any) -> None:
         n = plant.n
-        self._aba = plant._ws.forward_dynamics_at
+        ws = plant._ws
+        if ws._identity:  # angles are Pinocchio's configuration: call ABA itself
+            import functools
+
+            import pinocchio as pin
+
+            self._aba = functools.partial(pin.aba, ws._model, ws._data)
+        else:
+            self._aba = ws.forward_dynamics_at
         P = np.zeros((3, max(n, 2)))
         P[0, :n] = plant.F_v
         P[1, :n] = plant.F_c
