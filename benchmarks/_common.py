@@ -404,9 +404,14 @@ def record_measurements(robot: Any, field: Any, q0: np.ndarray, duration: float,
     Timing the controller on them makes the estimator's Newton iteration see realistic motion.
     ``controller_kw`` go to :func:`make_controller`.
     """
+    from pvfc.runner import auto_substeps
     from pvfc.sim import Plant, SimulationConfig, simulate
 
     ctrl = make_controller(robot, field, **controller_kw)
-    cfg = SimulationConfig(mode="sampled", duration=duration, control_period=period)
-    res = simulate(ctrl, Plant(robot), q0, None, cfg)
+    plant = Plant(robot)
+    # the plant substeps a scenario's `substeps: auto` chooses (stiff joint damping, e.g. the
+    # xArm7's wrist): with one substep such an arm diverges within a few samples
+    cfg = SimulationConfig(mode="sampled", duration=duration, control_period=period,
+                           substeps=auto_substeps(plant, q0, period))
+    res = simulate(ctrl, plant, q0, None, cfg)
     return np.array(res.q_meas)

@@ -7,7 +7,9 @@ pays). Per case: the process's wall time, and inside it the import time and the 
 controller step (reset + step: the kernels' compile or cache load). Cases:
 
 * ``step``: import pvfc, build the paper controller, reset, one step (the kernels a run needs);
-* ``run``: ``python -m pvfc run`` of the paper example (what ``./run`` does after installing);
+* ``pvfc run``: ``python -m pvfc run`` of the paper example (what ``./run`` does after
+  installing; its scenario runs in continuous mode, which uses the NumPy law, so it compiles
+  nothing), and the same in sampled mode (``--set simulation.mode=sampled``: the compiled step);
 * ``worker``: a Dask-worker-like process: import, build a panda pose controller, one step
   (warm only differs from ``step`` by the arm: the kernels are the same specialisations).
 
@@ -105,14 +107,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             rows.append(case_step("worker", PANDA_POSE, env, "warm"))
             out_dir = Path(tmp) / "out"
             cmd = [sys.executable, "-m", "pvfc", "run", "--out", str(out_dir)]
-            cold_env = {**env, "NUMBA_CACHE_DIR": str(Path(tmp) / "cache2")}
-            for cache, e in (("cold", cold_env), ("warm", cold_env)):
-                C.log(f"coldstart: pvfc run ({cache})")
-                wall, _ = run(cmd, e)
-                load = C._loadavg()
-                rows.append({"case": "pvfc run", "cache": cache, "process_s": wall,
-                             "import_s": None, "first_step_s": None, "robot": "paper_2link",
-                             "dof": 2, "load_1min": None if load is None else load[0]})
+            for label, extra_args in (("pvfc run", []),
+                                      ("pvfc run, sampled", ["--set", "simulation.mode=sampled"])):
+                cold_env = {**env, "NUMBA_CACHE_DIR": str(Path(tmp) / f"cache-{len(rows)}")}
+                for cache in ("cold", "warm"):
+                    C.log(f"coldstart: {label} ({cache})")
+                    wall, _ = run([*cmd, *extra_args], cold_env)
+                    load = C._loadavg()
+                    rows.append({"case": label, "cache": cache, "process_s": wall,
+                                 "import_s": None, "first_step_s": None, "robot": "paper_2link",
+                                 "dof": 2, "load_1min": None if load is None else load[0]})
     cold = next((r for r in rows if r["case"] == "step" and r["cache"] == "cold"), None)
     warm = next(r for r in rows if r["case"] == "step" and r["cache"] == "warm")
     extra = {"compile_s": None if cold is None else cold["first_step_s"] - warm["first_step_s"],

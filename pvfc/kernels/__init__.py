@@ -156,9 +156,26 @@ def field_kernel(field: Any) -> Any:
 
 
 def plant_rk4(plant: Any) -> Any:
-    """The plant's compiled RK4 (:class:`pvfc.kernels.plant.CompiledRK4`), or None (no JIT)."""
+    """The plant's compiled RK4 (:class:`pvfc.kernels.plant.CompiledRK4`), or None (no JIT).
+
+    Built on its first call, so a plant that never steps (continuous mode) imports no numba.
+    """
     if not jit_enabled():
         return None
-    from pvfc.kernels.plant import CompiledRK4
+    return _LazyRK4(plant)
 
-    return CompiledRK4(plant)
+
+class _LazyRK4:
+    """Builds the :class:`~pvfc.kernels.plant.CompiledRK4` of a plant on first use."""
+
+    def __init__(self, plant: Any) -> None:
+        self._plant = plant
+        self._impl: Any = None
+
+    def __call__(self, *args: Any) -> Any:
+        impl = self._impl
+        if impl is None:
+            from pvfc.kernels.plant import CompiledRK4
+
+            impl = self._impl = CompiledRK4(self._plant)
+        return impl(*args)
