@@ -10,6 +10,9 @@ controller step (reset + step: the kernels' compile or cache load). Cases:
 * ``pvfc run``: ``python -m pvfc run`` of the paper example (what ``./run`` does after
   installing; its scenario runs in continuous mode, which uses the NumPy law, so it compiles
   nothing), and the same in sampled mode (``--set simulation.mode=sampled``: the compiled step);
+* ``tests' warm-up``: ``python -m pvfc.kernels.warm``, what ``./run tests`` runs before
+  pytest (the first test run pays the compile there, once; each test worker then loads the
+  cache);
 * ``worker``: a Dask-worker-like process: import, build a panda pose controller, one step
   (warm only differs from ``step`` by the arm: the kernels are the same specialisations).
 
@@ -105,6 +108,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if not args.tiny:
             C.log("coldstart: worker (warm)")
             rows.append(case_step("worker", PANDA_POSE, env, "warm"))
+            # the first test run: ./run tests compiles (or loads) the kernels once first
+            warm_env = {**env, "NUMBA_CACHE_DIR": str(Path(tmp) / "cache-tests")}
+            for cache in ("cold", "warm"):
+                C.log(f"coldstart: python -m pvfc.kernels.warm ({cache})")
+                wall, _ = run([sys.executable, "-m", "pvfc.kernels.warm"], warm_env)
+                load = C._loadavg()
+                rows.append({"case": "tests' warm-up (pvfc.kernels.warm)", "cache": cache,
+                             "process_s": wall, "import_s": None, "first_step_s": None,
+                             "robot": "paper_2link", "dof": 2,
+                             "load_1min": None if load is None else load[0]})
             out_dir = Path(tmp) / "out"
             cmd = [sys.executable, "-m", "pvfc", "run", "--out", str(out_dir)]
             for label, extra_args in (("pvfc run", []),

@@ -80,6 +80,11 @@ def _stands_for(ctrl: Any) -> bool:
 class CompiledStep:
     """The controller's step on the compiled kernels (built at each ``reset``).
 
+    The controller's options (gains, limits, damping, posture) are read when it is built, at
+    :meth:`~pvfc.controller.VelocityFieldController.reset`: change them between runs, then
+    reset. Pinocchio's matrices are passed as they come (C-ordered in Pinocchio 3/4; another
+    layout would only cost one more compiled specialisation).
+
     Args:
         ctrl: the :class:`~pvfc.controller.VelocityFieldController` (reset, so that its
             estimator holds the state at the first sample).
