@@ -17,8 +17,8 @@ controller step (reset + step: the kernels' compile or cache load). Cases:
   (warm only differs from ``step`` by the arm: the kernels are the same specialisations).
 
 ``--tiny`` (the test suite's smoke run) runs only ``step`` against the usual cache (warm after
-the first run: a cold compile takes tens of seconds) and the NumPy reference path's
-(``PVFC_NO_JIT=1``) first step, which is also reported in the full run for comparison.
+the first run: a cold compile takes tens of seconds). The full run also reports the NumPy
+reference path's (``PVFC_NO_JIT=1``) first step, for comparison.
 
 Usage: ``python benchmarks/bench_coldstart.py [--tiny] [--json FILE] [--compare OLD.json]``
 """
@@ -104,8 +104,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             rows.append(case_step("step", PAPER, env, "cold"))
         C.log("coldstart: step (warm)")
         rows.append(case_step("step", PAPER, env, "warm"))
-        rows.append(case_step("step", PAPER, {**env, "PVFC_NO_JIT": "1"}, "none (PVFC_NO_JIT)"))
         if not args.tiny:
+            rows.append(case_step("step", PAPER, {**env, "PVFC_NO_JIT": "1"},
+                                  "none (PVFC_NO_JIT)"))
             C.log("coldstart: worker (warm)")
             rows.append(case_step("worker", PANDA_POSE, env, "warm"))
             # the first test run: ./run tests compiles (or loads) the kernels once first

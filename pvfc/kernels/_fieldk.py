@@ -404,16 +404,27 @@ def _so3_log(r, out):
         k = th / (2.0 * math.sin(th))
         out[0], out[1], out[2] = k * vx, k * vy, k * vz
         return
-    b = 0.5 * (r + r.T) - cos_t * np.eye(3)
+    # near pi: (R + R^T)/2 - cos(th) I = (1 - cos th) a a^T (scalar loops: no array
+    # expressions, which numba compiles slowly)
+    b = np.empty((3, 3))
+    for j in range(3):
+        for k in range(3):
+            b[j, k] = 0.5 * (r[j, k] + r[k, j]) - (cos_t if j == k else 0.0)
     i = 0
     for j in range(1, 3):
         if b[j, j] > b[i, i]:
             i = j
-    axis = b[:, i] / math.sqrt(max(b[i, i], 1e-300))
-    axis = axis / math.sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2])
+    axis = np.empty(3)
+    d0 = math.sqrt(max(b[i, i], 1e-300))
+    for j in range(3):
+        axis[j] = b[j, i] / d0
+    nrm = math.sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2])
+    for j in range(3):
+        axis[j] = axis[j] / nrm
     s = axis[0] * vx + axis[1] * vy + axis[2] * vz
     if s < 0.0 or (s == 0.0 and axis[i] < 0.0):
-        axis = -axis
+        for j in range(3):
+            axis[j] = -axis[j]
     out[0], out[1], out[2] = th * axis[0], th * axis[1], th * axis[2]
 
 

@@ -486,12 +486,25 @@ def accelerate(ci, buf, q, Jd6, wd, acc, xi, dt):
             acc_ += J[i, j] * t[i]
         a[j] = r[j] + acc_
     if ci[I_POSTURE]:
+        # d/dt[(I - J^+ J) z] = -(Jdot^+ J + J^+ Jdot) z + (I - J^+ J) zdot, zdot = -k_N wd;
+        # Jdot^+ p = Jdot^T g - J^T G (Jdot J^T g + J Jdot^T g + lambda2' g), g = G p
         z = work[ci[I_WZ] : ci[I_WZ] + n]
-        zdot = -cf[C_KN] * wd
+        kn = cf[C_KN]
+        zdot = np.empty(n)
+        for j in range(n):
+            zdot[j] = -kn * wd[j]
         g = _mv(G, _mv(J, z))
         rz = _mtv(Jd, g)
-        pz = rz - _mtv(J, _mv(G, _mv(Jd, _mtv(J, g)) + _mv(J, rz) + lam2dot * g))
-        a = a - pz - _mtv(J, _mv(G, _mv(Jd, z))) + zdot - _mtv(J, _mv(G, _mv(J, zdot)))
+        h1 = _mv(Jd, _mtv(J, g))
+        h2 = _mv(J, rz)
+        for i in range(m):
+            h1[i] = h1[i] + h2[i] + lam2dot * g[i]
+        pz2 = _mtv(J, _mv(G, h1))
+        t1 = _mtv(J, _mv(G, _mv(Jd, z)))
+        t2 = _mtv(J, _mv(G, _mv(J, zdot)))
+        for j in range(n):
+            pz = rz[j] - pz2[j]
+            a[j] = a[j] - pz - t1[j] + zdot[j] - t2[j]
     # velocity scaling stage (issue 12): add (grad s . omega_d) omega_d / s ... here
     for j in range(n):
         acc[j] = a[j]
