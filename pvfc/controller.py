@@ -120,8 +120,6 @@ class StepOutput(NamedTuple):
     lambda2: float
 
 
-
-
 class VelocityFieldController:
     """The paper's controller (15), (19)-(20) for any n-DOF arm and any field.
 
