@@ -26,6 +26,7 @@ FIGURES = {
                    "T_ms", "counts", "estimator"),
     "robustness": ("kind", "size", "status", "contour_error_rms_mm", "contour_ratio"),
     "realtime": ("T_us", "compute_p99_us", "overruns", "jitter_p99_us", "load_start"),
+    "coldstart": ("case", "cache", "process_s", "first_step_s"),
 }
 MACHINE = ("cpu", "cores", "python", "numpy", "pinocchio", "date")
 
@@ -40,7 +41,7 @@ def test_benchmark_script_tiny_writes_its_json(name, tmp_path):
     out = tmp_path / f"{name}.json"
     extra = ["--png", str(tmp_path / "est.png")] if name in ("estimators", "robustness") else []
     if name == "scaling":  # --compare against a saved row: old, new and ratio are printed
-        old = {"rows": [{"n": 2, "path": "general", "median_us": 1.0}]}
+        old = {"rows": [{"n": 2, "path": "compiled", "median_us": 1.0}]}
         (tmp_path / "old.json").write_text(json.dumps(old))
         extra = ["--compare", str(tmp_path / "old.json")]
     proc = run_script(name, "--json", str(out), *extra)

@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from pvfc.capabilities import FLOATS2
+from pvfc.capabilities import FLOATS2, KERNEL
 from pvfc.exceptions import FieldDomainError
 from pvfc.fields.base import EvaluatedField, Region, check_direction, check_float, check_vector
 from pvfc.fields.registry import register
@@ -52,8 +52,9 @@ class PaperCircleField(EvaluatedField):
         direction: "ccw" (counter-clockwise, the paper's) or "cw".
     """
 
-    #: the plain-float entry ``_eval_floats`` for the controller's 2 x 2 step
-    capabilities: ClassVar[frozenset[str]] = frozenset({FLOATS2})
+    #: the plain-float entry ``_eval_floats`` (2 x 2 fast entry) and a compiled kernel
+    capabilities: ClassVar[frozenset[str]] = frozenset({FLOATS2, KERNEL})
+    _kernel_evaluations = ("_eval", "_eval_floats")
 
     def __init__(
         self,
@@ -105,9 +106,8 @@ class PaperCircleField(EvaluatedField):
     def _eval_floats(self, y1: float, y2: float, want_jac: bool = True) -> tuple[float, ...]:
         """The evaluation of :meth:`_eval` on plain floats, unchecked (y must be finite).
 
-        The scalar controller step (``VelocityFieldController._step2``) calls it directly with
-        the task position it got from Pinocchio, saving the array round trips of the public
-        methods (which check y, then call this).
+        The one implementation of the evaluation (the public methods check y, then call
+        this); the compiled form (:mod:`pvfc.kernels`) repeats these formulas.
 
         Returns:
             ``(v1, v2)`` [m/s], then, if ``want_jac``, ``j11, j12, j21, j22`` of dv/dy [1/s]
@@ -163,6 +163,12 @@ class PaperCircleField(EvaluatedField):
             -(gy * ax) + sg * (gx * dcx + 2.0 * c),
             -(gy * ay + 2.0 * kf) + sg * (gx * dcy),
         )
+
+    def _kernel_leaves(self):
+        """The compiled form (:mod:`pvfc.kernels`): one leaf with the parameters."""
+        from pvfc.kernels.programs import PAPER_CIRCLE, Leaf
+
+        return [Leaf(PAPER_CIRCLE, tuple(self._consts))]
 
     # ------------------------------------------------------------------ geometry
     def distance(self, y: Any) -> float:
