@@ -1,8 +1,9 @@
 """Declared capabilities (pvfc/capabilities.py): continuous-time estimators and the 2 x 2 path.
 
 An estimator without a continuous-time form is refused in ``simulation.mode: continuous`` at
-validation (exit 2, one line); the controller's 2 x 2 step takes a plug-in's float entry only
-when the class declares ``floats2`` and no subclass overrides what the entry stands for.
+validation (exit 2, one line); a plug-in's fast entry (the ``floats2`` float entry, the compiled
+step's ``kernel``, :mod:`pvfc.kernels`) is taken only when the class declares it and no subclass
+overrides what the entry stands for.
 """
 
 from __future__ import annotations
@@ -12,8 +13,8 @@ import pytest
 from conftest import robot
 
 from pvfc import cli, estimators, fields
-from pvfc.capabilities import CONTINUOUS, FLOATS2, supports
-from pvfc.controller import VelocityFieldController
+from pvfc.capabilities import CONTINUOUS, FLOATS2, fast_entry, supports
+from pvfc.controller import ESTIMATOR_EVALUATIONS, FIELD_EVALUATIONS, VelocityFieldController
 from pvfc.estimators import BackwardDifference, PositionFilter
 from pvfc.exceptions import ConfigError
 from pvfc.fields.paper_circle import PaperCircleField
@@ -109,11 +110,28 @@ def _run(field, est, steps=50):
     return ctrl, outs
 
 
+def _entries(ctrl):
+    """The field's and the estimator's ``floats2`` entries (None: their public methods).
+
+    With the compiled step (pvfc.kernels) an override without a declaration also loses the
+    kernel: checked beside (a field program / estimator kernel only where the entry is kept).
+    """
+    from pvfc.kernels.programs import estimator_program, field_program
+
+    f = fast_entry(ctrl.field, FLOATS2, "_eval_floats", FIELD_EVALUATIONS)
+    e = fast_entry(ctrl.estimator, FLOATS2, "_update_floats", ESTIMATOR_EVALUATIONS)
+    if f is None:
+        assert field_program(ctrl.field) is None
+    if e is None and isinstance(ctrl.estimator, PositionFilter):
+        assert estimator_program(ctrl.estimator) is None
+    return f, e
+
+
 def _general(field, est, steps=50):
     ctrl = VelocityFieldController(robot("paper_2link"), field, est, 5.0)
-    ctrl._scalar2 = False  # the general NumPy path, the reference
     q = np.array([0.5, 1.2])
     outs = [ctrl.reset(q)]
+    ctrl._compiled = None  # the general NumPy path, the reference
     for k in range(steps):
         q = q + 1e-3 * np.array([np.sin(k), np.cos(k)])
         outs.append(ctrl.step(q, 1e-3))
@@ -133,13 +151,17 @@ CASES = {  # case: (field class, estimator class)
 def test_an_overriding_subclass_takes_the_general_path(case):
     field, est_cls = CASES[case]
     ctrl, fast = _run(field(), est_cls(2, 1000.0))
-    field_entry, est_entry = ctrl._fast2[1], ctrl._fast2[2]
+    field_entry, est_entry = _entries(ctrl)
     if case.startswith("field-") and case != "field-redeclared":
         assert field_entry is None and est_entry is not None
     elif case.startswith("estimator-"):
         assert field_entry is not None and est_entry is None
     else:  # declared again in its own body: keeps its (own) float entry
         assert field_entry.__func__ is _ScaledCircleDeclared._eval_floats
+        # and, declaring floats2 but not kernel, it runs its Python methods in the compiled step
+        from pvfc.kernels.programs import field_program
+
+        assert field_program(ctrl.field) is None
     ref = _general(field(), est_cls(2, 1000.0))
     for a, b in zip(fast, ref, strict=True):
         # the same formulas in another order (tests/test_fast_paths.py): rounding only
@@ -153,6 +175,12 @@ def test_an_overriding_subclass_takes_the_general_path(case):
 
 def test_the_plain_classes_keep_their_float_entries():
     ctrl, _ = _run(PaperCircleField(), PositionFilter(2, 1000.0), steps=1)
-    assert ctrl._fast2[1] is not None and ctrl._fast2[2] is not None
+    f_entry, e_entry = _entries(ctrl)
+    assert f_entry is not None and e_entry is not None
     ctrl, _ = _run(PaperCircleField(), BackwardDifference(2), steps=1)
-    assert ctrl._fast2[2] is None  # no floats2 declared
+    assert _entries(ctrl)[1] is None  # no floats2 declared
+    from pvfc.kernels.programs import estimator_program, field_program
+
+    # the compiled step's kernels (declared ``kernel``): the paper field and both estimators
+    assert field_program(ctrl.field) is not None
+    assert estimator_program(ctrl.estimator) is not None

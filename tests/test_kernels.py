@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from conftest import CATALOG_ARMS, LinearField, robot
 
-from pvfc import fields, kernels
+from pvfc import estimators, fields, kernels
 from pvfc.controller import VelocityFieldController
 from pvfc.dls import Damping
 from pvfc.estimators import (
@@ -125,7 +125,13 @@ def _estimator(kind: str, n: int):
         "difference": lambda: BackwardDifference(n),
         "dirty": lambda: DirtyDerivative(n, 300.0),
         "velocity": lambda: MeasuredVelocity(n),
-    }[kind]()
+    }[kind]() if kind in _KERNEL_ESTIMATORS else estimators.make({"type": kind}, n)
+
+
+#: estimators with a compiled update; the others (issue 13's baselines) run their Python
+#: update inside the compiled step
+_KERNEL_ESTIMATORS = ("filter", "euler", "difference", "dirty", "velocity")
+_PYTHON_ESTIMATORS = ("kalman", "levant", "least_squares", "high_gain", "adaptive_window")
 
 
 def _pair(r, f, est_kind, **kw):
@@ -150,13 +156,29 @@ def _compare_runs(fast, ref, q0, rng, steps=40, scale=2e-3, check_sigma=True):
         if check_sigma and not b.sigma_min > eps:
             continue
         compared += 1
+        terms = _limit_terms(ref, q) if b.velocity_scale < 1.0 else None
         for name in a._fields:
             x, y = getattr(a, name), getattr(b, name)
-            if isinstance(y, np.ndarray):
+            if name == "omega_d_dot" and terms is not None:
+                # the velocity limit's s^2 a + s (grad s . a) omega_d: its two terms cancel
+                # in part (the limit holds the speed ratio), so the rounding of a (~1e-15
+                # relative) is relative to the terms' size, not to the (smaller) sum
+                assert np.linalg.norm(x - y) <= RTOL * max(terms, np.linalg.norm(y)), (x, y)
+            elif isinstance(y, np.ndarray):
                 assert rel(x, y) <= RTOL, (name, x, y)
             else:
                 assert x == pytest.approx(y, rel=RTOL, abs=1e-300), name
     return compared
+
+
+def _limit_terms(ctrl, q):
+    """||s^2 a|| + ||s (grad s . a) omega_d|| of the velocity limit's omega_s*' at q (NumPy)."""
+    k = ctrl.resolve(q)
+    free = k._replace(omega_d=k.omega_free, scale=1.0, omega_free=None, scaling=None)
+    a = ctrl.desired_acceleration(q, free)
+    s = k.scale
+    return float(np.linalg.norm(s * s * a)
+                 + abs(s * float(k.scaling.grad @ a)) * np.linalg.norm(k.omega_free))
 
 
 @pytest.mark.parametrize("name", [*CATALOG_ARMS, "ur5-pose"])
@@ -167,13 +189,13 @@ def test_compiled_step_equals_numpy_step_on_every_catalog_arm(name):
     assert _compare_runs(fast, ref, q0, np.random.default_rng(1)) >= 20
 
 
-@pytest.mark.parametrize("est", ["filter", "euler", "difference", "dirty", "velocity"])
+@pytest.mark.parametrize("est", [*_KERNEL_ESTIMATORS, *_PYTHON_ESTIMATORS])
 @pytest.mark.parametrize("name", ["paper_2link", "panda"])
 def test_compiled_step_equals_numpy_step_for_every_estimator(name, est):
     r, f, q0 = _arm_case(name)
     fast, ref = _pair(r, f, est)
     assert _compare_runs(fast, ref, q0, np.random.default_rng(2)) >= 20
-    want = "velocity" != est
+    want = est in _KERNEL_ESTIMATORS and est != "velocity"
     assert (fast._compiled.estimator_code != 0) == want
 
 
@@ -399,3 +421,87 @@ def test_controller_with_an_unknown_option_or_override_takes_the_numpy_path():
     c2.some_future_stage = None  # switched off: the compiled path is exact again
     c2.reset(q0)
     assert c2._compiled is not None
+
+
+def _binding_limit(r, f, q0, frac=0.7, free_joint=True):
+    """Per-joint speed limits at ``frac`` of the largest |omega_d(q0)|: the limit binds."""
+    free = VelocityFieldController(r, f, PositionFilter(r.n), 5.0, velocity_limit=None)
+    lim = np.full(r.n, frac * float(np.abs(free.desired_velocity(q0)).max()))
+    if free_joint:
+        lim[0] = np.inf  # a joint without a limit (1 / omega_max = 0 in the kernel)
+    return lim
+
+
+def _compare_scaled(fast, ref, q0, rng, **kw):
+    """_compare_runs, and the count of steps where the limit scaled omega_d (s < 1)."""
+    scaled = []
+    orig = ref.step
+
+    def step(q, dt, qd=None):
+        out = orig(q, dt, qd)
+        scaled.append(out.velocity_scale < 1.0)
+        return out
+
+    ref.step = step
+    compared = _compare_runs(fast, ref, q0, rng, **kw)
+    return compared, sum(scaled)
+
+
+@pytest.mark.parametrize("name", [*CATALOG_ARMS, "ur5-pose"])
+def test_compiled_step_with_the_velocity_limit_binding_equals_numpy(name):
+    """The joint velocity limit (issue 12) in the kernels: s(q) < 1 at most samples."""
+    arm, _, task = name.partition("-")
+    r, f, q0 = _arm_case(arm, task or None)
+    fast, ref = _pair(r, f, "filter", velocity_limit=_binding_limit(r, f, q0))
+    compared, scaled = _compare_scaled(fast, ref, q0, np.random.default_rng(12))
+    assert compared >= 20 and scaled >= 20, (compared, scaled)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [{"nullspace_gain": 2.0}, {"nullspace_gain": 2.0, "joint_limit_gain": 1.0},
+     {"joint_limit_gain": 1.5}, {"damping": Damping(10.0, 0.05)},
+     {"torque_path": "explicit", "torque_limit": 0.5}],
+    ids=["posture", "posture-joint-limits", "joint-limits", "damped", "explicit-saturated"],
+)
+@pytest.mark.parametrize("est", ["filter", "dirty"])
+def test_compiled_step_velocity_limit_with_options_equals_numpy(kw, est):
+    r, f, q0 = _arm_case("panda")
+    fast, ref = _pair(r, f, est, velocity_limit=_binding_limit(r, f, q0, 0.5), **kw)
+    damped = "damping" in kw
+    compared, scaled = _compare_scaled(fast, ref, q0, np.random.default_rng(13),
+                                       check_sigma=not damped)
+    assert compared >= 20 and scaled >= 20, (compared, scaled)
+
+
+def test_compiled_step_joint_limit_avoidance_equals_numpy():
+    """joint_limit_gain without a binding velocity limit (the null-space term alone)."""
+    r, f, q0 = _arm_case("xarm7")
+    fast, ref = _pair(r, f, "filter", joint_limit_gain=2.0)
+    assert fast._z_gain is not None
+    assert _compare_runs(fast, ref, q0, np.random.default_rng(14)) >= 20
+
+
+@pytest.mark.parametrize("name", ["paper_2link", "panda", "xarm7", "ur5-pose"])
+def test_default_controller_takes_the_compiled_path(name):
+    """Default options (velocity limit from the robot's file on): the compiled step."""
+    arm, _, task = name.partition("-")
+    r, f, q0 = _arm_case(arm, task or None)
+    ctrl = VelocityFieldController(r, f, PositionFilter(r.n), 5.0)
+    ctrl.reset(q0)
+    assert ctrl._compiled is not None
+    assert (ctrl.velocity_limit is not None) == bool(np.isfinite(r.velocity_limit).any())
+
+
+@pytest.mark.parametrize("est", ["filter", "dirty", "difference"])
+def test_wrapping_joints_take_the_python_estimator_update(est):
+    """Continuous joints (increments on the circle, issue 13): no kernel, Python update."""
+    r, f, q0 = _arm_case("panda")
+    fast, ref = _pair(r, f, est)
+    mask = np.zeros(r.n, dtype=bool)
+    mask[[0, 6]] = True
+    for c in (fast, ref):
+        c.estimator.set_continuous_joints(mask)
+    assert estimator_program(fast.estimator) is None
+    assert _compare_runs(fast, ref, q0, np.random.default_rng(15)) >= 20
+    assert fast._compiled.estimator_code == 0

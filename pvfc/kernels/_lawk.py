@@ -392,13 +392,13 @@ def _velocity_scale(par, w, grad, n):
     acc = 0.0
     for j in range(n):
         xn = w[j] * par[j] / mx
-        xp = xn ** (P_NORM - 1)
+        xp = xn ** (P_NORM - 1.0)
         grad[j] = xp
         acc += xp * xn
     r = mx * acc ** (1.0 / P_NORM)
     if r <= R_ONSET:
         return 1.0
-    k = (mx / r) ** (P_NORM - 1)
+    k = (mx / r) ** (P_NORM - 1.0)
     wid = CEILING - R_ONSET
     th = math.tanh((r - R_ONSET) / wid)
     sig = R_ONSET + wid * th

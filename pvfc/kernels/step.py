@@ -77,7 +77,18 @@ def _stands_for(ctrl: Any) -> bool:
     cls = type(ctrl)
     if any(getattr(cls, name) is not getattr(Base, name) for name in EVALUATIONS):
         return False
-    return all(key in KNOWN_ATTRIBUTES or _unset(value) for key, value in vars(ctrl).items())
+    return all(key in KNOWN_ATTRIBUTES or _unset(value) or _wraps_api(key, value)
+               for key, value in vars(ctrl).items())
+
+
+def _wraps_api(key: str, value: Any) -> bool:
+    """An instance attribute that wraps a public method outside the law (e.g. a spy on
+    ``step``): the kernels still implement the law; a patched law method (:data:`EVALUATIONS`)
+    does not qualify."""
+    from pvfc.controller import VelocityFieldController as Base
+
+    return (callable(value) and key not in EVALUATIONS and not key.startswith("_")
+            and callable(getattr(Base, key, None)))
 
 
 def _unset(value: Any) -> bool:
