@@ -82,9 +82,11 @@ def _stands_for(ctrl: Any) -> bool:
 
 
 def _wraps_api(key: str, value: Any) -> bool:
-    """An instance attribute that wraps a public method outside the law (e.g. a spy on
-    ``step``): the kernels still implement the law; a patched law method (:data:`EVALUATIONS`)
-    does not qualify."""
+    """Whether an instance attribute wraps a public method outside the law (e.g. a spy on step).
+
+    The kernels still implement the law then; a patched law method (:data:`EVALUATIONS`) does
+    not qualify.
+    """
     from pvfc.controller import VelocityFieldController as Base
 
     return (callable(value) and key not in EVALUATIONS and not key.startswith("_")
