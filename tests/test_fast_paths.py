@@ -165,3 +165,26 @@ def test_plant_rk4_converges_at_fourth_order_on_a_7_joint_arm():
     # halving h divides the global error by ~2^4 = 16 (12-20 allows for the next order term)
     assert 12.0 < errs[0] / errs[1] < 20.0, errs
     assert errs[1] < 1e-10
+
+
+def test_plant_subclass_overriding_acceleration_takes_the_numpy_rk4():
+    """The compiled RK4 stands for Plant.acceleration (declared ``kernel``): an override
+    without the declaration integrates in NumPy, so the override is honoured."""
+    from conftest import robot
+
+    from pvfc import kernels
+    from pvfc.sim import Plant
+
+    class Braked(Plant):
+        def acceleration(self, q, qd, tau):
+            return super().acceleration(q, qd, tau) - 3.0 * qd
+
+    r = robot("panda")
+    q, qd, tau = np.asarray(r.q_ref, float), np.full(r.n, 0.2), np.zeros(r.n)
+    plain, braked = Plant(r), Braked(r)
+    assert braked._compiled_rk4 is None
+    assert (plain._compiled_rk4 is not None) == kernels.jit_enabled()
+    _, v_plain = plain.rk4(q, qd, tau, 1e-3, 5)
+    _, v_braked = braked.rk4(q, qd, tau, 1e-3, 5)
+    # the brake's -3 qd over 5 ms: qd lower by ~3 * 0.2 * 5e-3 = 3e-3 on every joint
+    np.testing.assert_allclose(v_plain - v_braked, 3e-3, rtol=0.05)

@@ -159,8 +159,15 @@ def plant_rk4(plant: Any) -> Any:
     """The plant's compiled RK4 (:class:`pvfc.kernels.plant.CompiledRK4`), or None (no JIT).
 
     Built on its first call, so a plant that never steps (continuous mode) imports no numba.
+    None also when the plant's class does not declare ``kernel`` or a subclass overrides
+    ``acceleration`` without declaring it again (:func:`pvfc.capabilities.fast_entry`): the
+    compiled stages would bypass the override.
     """
     if not jit_enabled():
+        return None
+    from pvfc.capabilities import KERNEL, fast_entry
+
+    if fast_entry(plant, KERNEL, "rk4", ("acceleration",)) is None:
         return None
     return _LazyRK4(plant)
 

@@ -34,7 +34,9 @@ class Plant(PlantBase):
     """
 
     name = "pinocchio"
-    capabilities = frozenset({"continuous"})
+    #: ``kernel``: the compiled RK4 stages (pvfc.kernels.plant) stand for :meth:`acceleration`;
+    #: a subclass overriding it without declaring ``kernel`` again integrates in NumPy
+    capabilities = frozenset({"continuous", "kernel"})
 
     def __init__(
         self,
