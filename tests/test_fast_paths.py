@@ -186,5 +186,18 @@ def test_plant_subclass_overriding_acceleration_takes_the_numpy_rk4():
     assert (plain._compiled_rk4 is not None) == kernels.jit_enabled()
     _, v_plain = plain.rk4(q, qd, tau, 1e-3, 5)
     _, v_braked = braked.rk4(q, qd, tau, 1e-3, 5)
-    # the brake's -3 qd over 5 ms: qd lower by ~3 * 0.2 * 5e-3 = 3e-3 on every joint
-    np.testing.assert_allclose(v_plain - v_braked, 3e-3, rtol=0.05)
+    h = 1e-3
+    ref_q, ref_qd = q, qd
+    for _ in range(5):  # the RK4 formula on the override
+        a1 = braked.acceleration(ref_q, ref_qd, tau)
+        v2 = ref_qd + 0.5 * h * a1
+        a2 = braked.acceleration(ref_q + 0.5 * h * ref_qd, v2, tau)
+        v3 = ref_qd + 0.5 * h * a2
+        a3 = braked.acceleration(ref_q + 0.5 * h * v2, v3, tau)
+        v4 = ref_qd + h * a3
+        a4 = braked.acceleration(ref_q + h * v3, v4, tau)
+        ref_q = ref_q + (h / 6) * (ref_qd + 2.0 * (v2 + v3) + v4)
+        ref_qd = ref_qd + (h / 6) * (a1 + 2.0 * (a2 + a3) + a4)
+    np.testing.assert_allclose(v_braked, ref_qd, rtol=1e-15, atol=1e-15)
+    # and the brake changed the run (~3 * 0.2 * 5e-3 = 3e-3 rad/s on the joints' speeds)
+    assert np.abs(v_plain - v_braked).max() > 1e-3
