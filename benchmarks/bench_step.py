@@ -10,10 +10,21 @@ a warm-up pass). Beside the median, p95 and p99:
 * ``field_us``: the field's ``velocity_and_jacobian`` alone (the field is not the
   controller's code, but the step cannot be faster than it);
 * ``estimator_us``: the estimator's update alone;
-* ``rest_us``: what remains, the controller's own NumPy/Python work.
+* ``rest_us``: what remains (the compiled kernels and the Python around them; on the compiled
+  path the field and the estimator run inside the kernels, so ``field_us`` and
+  ``estimator_us`` are their *Python* methods' costs, for reference, not parts of the median);
+* ``ratio`` = median / floor, the gate; ``median_best_us`` / ``ratio_best``: per sample the
+  fastest of the timed passes, then the median (like the floor, a least-disturbed figure: on
+  a loaded machine the median includes preemption the floor's minimum does not);
+  ``cpu_us`` / ``floor_cpu_us`` / ``ratio_cpu``: the same by the thread's CPU time (the
+  step's mean over a pass, best of the passes; the floor's calls likewise), blind to waiting
+  for a core; ``numpy_median_us``: the NumPy reference step (what
+  ``PVFC_NO_JIT=1`` runs) on the same sequence, for the default options;
+* ``load_1min``: the load average when the row was timed.
 
-Targets (issue): median <= 10 us for the paper arm and <= 15 us for panda (RNEA path,
-analytic J^+, the defaults).
+Gate (issue 14): median <= 4 x the Pinocchio floor of the same run for the paper arm, panda,
+xarm7 and ur5 (pose) with the default options (RNEA path, analytic J^+). Absolute times moved
+2.2x between days on this shared machine; the ratio is what is compared.
 
 Usage: ``python benchmarks/bench_step.py [--tiny] [--json FILE] [--compare OLD.json]``
 """
@@ -33,14 +44,21 @@ import pinocchio as pin  # noqa: E402
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 OPTIONS = (("rnea", "analytic"), ("explicit", "analytic"), ("rnea", "finite_difference"),
            ("explicit", "finite_difference"))
-TARGETS = {"paper_2link": 10.0, "panda": 15.0}
-COLUMNS = ("robot", "dof", "m", "torque_path", "jdot_pinv", "median_us", "p95_us", "p99_us",
-           "floor_us", "field_us", "estimator_us", "rest_us")
+GATED = ("paper_2link", "panda", "xarm7", "ur5 (pose)")
+RATIO_LIMIT = 4.0
+COLUMNS = ("robot", "dof", "m", "torque_path", "jdot_pinv", "path", "median_us", "p95_us",
+           "floor_us", "ratio", "median_best_us", "ratio_best", "cpu_us", "floor_cpu_us",
+           "ratio_cpu", "numpy_median_us", "field_us", "estimator_us", "rest_us", "load_1min")
 KEYS = ("robot", "torque_path", "jdot_pinv")
 
 
-def pinocchio_floor(ctrl: Any, q: np.ndarray, wd: np.ndarray, a: np.ndarray) -> dict[str, float]:
-    """The bare Pinocchio calls one step makes at (q, omega_d, omega_d*'), each timed alone [us]."""
+def pinocchio_floor(ctrl: Any, q: np.ndarray, wd: np.ndarray, a: np.ndarray,
+                    timer: Any = None) -> dict[str, float]:
+    """The bare Pinocchio calls one step makes at (q, omega_d, omega_d*'), each timed alone [us].
+
+    ``timer``: :func:`_common.time_call` (wall clock, default) or :func:`_common.cpu_call`.
+    """
+    timer = timer or C.time_call
     ws = ctrl._ws
     model, data, fid = ws._model, ws._data, ws._fid
     qp = np.array(ws.q_config)
@@ -65,7 +83,7 @@ def pinocchio_floor(ctrl: Any, q: np.ndarray, wd: np.ndarray, a: np.ndarray) -> 
         calls["crba"] = lambda: pin.crba(model, data, qp)
         calls["computeCoriolisMatrix"] = lambda: pin.computeCoriolisMatrix(model, data, qp, wd)
         calls["computeGeneralizedGravity"] = lambda: pin.computeGeneralizedGravity(model, data, qp)
-    return {name: C.time_call(f, number=2000, repeat=5) for name, f in calls.items()}
+    return {name: timer(f, number=2000, repeat=5) for name, f in calls.items()}
 
 
 def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: Any,
@@ -73,16 +91,33 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
     """One row: the step timed over ``seq`` (``repeats`` passes) plus its floor and parts."""
     ctrl = C.make_controller(robot, field, torque_path=torque_path, jdot_pinv=jdot_pinv)
     qs = list(seq[1:])
+    reference = [False]  # True: time the NumPy reference path (PVFC_NO_JIT=1's)
 
     def reset() -> None:
         ctrl.reset(seq[0])
+        if reference[0]:
+            ctrl._compiled = None
 
     def step(q: np.ndarray) -> None:
         ctrl.step(q, period)
 
-    C.time_each(step, qs, 1, reset)  # warm-up pass
+    C.time_each(step, qs, 1, reset)  # warm-up pass (and the kernels' compile or cache load)
     ns = C.time_each(step, qs, repeats, reset)
     stats = C.percentiles(ns)
+    step_cpu = C.cpu_each(step, qs, repeats, reset)
+    # the least-disturbed median: per sample the fastest of the passes, then the median (the
+    # floor is a minimum over timing loops, so this is its like-for-like comparison)
+    best = float(np.median(ns.reshape(repeats, len(qs)).min(axis=0))) / 1e3
+    load = C._loadavg()
+    path = ("compiled" if ctrl._compiled is not None else
+            "scalar 2x2" if getattr(ctrl, "_scalar2", False) else "general (NumPy)")
+    numpy_median = None
+    if torque_path == "rnea" and jdot_pinv == "analytic" and ctrl._compiled is not None:
+        reference[0] = True
+        C.time_each(step, qs, 1, reset)
+        numpy_median = C.percentiles(C.time_each(step, qs, max(1, repeats // 2), reset))[
+            "median_us"]
+        reference[0] = False
     # the parts, at a state from the middle of the sequence
     reset()
     for q in qs[: len(qs) // 2]:
@@ -91,6 +126,7 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
     k = ctrl.resolve(qm)
     a = ctrl.desired_acceleration(qm, k)
     floor = pinocchio_floor(ctrl, qm, k.omega_d, a)
+    floor_cpu = sum(pinocchio_floor(ctrl, qm, k.omega_d, a, timer=C.cpu_call).values())
     y = k.y.copy()
     field_us = C.time_call(lambda: field.velocity_and_jacobian(y), number=2000, repeat=5)
     est = ctrl.estimator
@@ -105,11 +141,20 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
         "jdot_pinv": jdot_pinv,
         **stats,
         "floor_us": floor_us,
+        "ratio": stats["median_us"] / floor_us,
+        "median_best_us": best,
+        "ratio_best": best / floor_us,
+        "cpu_us": step_cpu,
+        "floor_cpu_us": floor_cpu,
+        "ratio_cpu": step_cpu / floor_cpu,
+        "numpy_median_us": numpy_median,
         "field_us": field_us,
         "estimator_us": est_us,
-        "rest_us": stats["median_us"] - floor_us - field_us - est_us,
+        "rest_us": stats["median_us"] - floor_us - (0.0 if path == "compiled" else
+                                                    field_us + est_us),
         "floor_calls_us": floor,
-        "path": "scalar 2x2" if getattr(ctrl, "_scalar2", False) else "general (NumPy)",
+        "path": path,
+        "load_1min": None if load is None else load[0],
         "field": field.type_name,
         "calls": int(ns.size),
     }
@@ -132,11 +177,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                   repeats, period))
     targets = []
     for row in rows:
-        base = row["robot"].split(" ")[0]
-        if base in TARGETS and row["torque_path"] == "rnea" and row["jdot_pinv"] == "analytic":
-            lim = TARGETS[base]
-            targets.append(C.target(f"step median, {base} (rnea, analytic) [us]",
-                                    row["median_us"], f"<= {lim:g}", row["median_us"] <= lim))
+        default = row["torque_path"] == "rnea" and row["jdot_pinv"] == "analytic"
+        if row["robot"] in GATED and default:
+            targets.append(C.target(
+                f"step median / Pinocchio floor, {row['robot']} (rnea, analytic; median "
+                f"{row['median_us']:.2f} us, floor {row['floor_us']:.2f} us)",
+                row["ratio"], f"<= {RATIO_LIMIT:g}", row["ratio"] <= RATIO_LIMIT))
+            targets.append(C.target(
+                f"the same by CPU time, {row['robot']} (step {row['cpu_us']:.2f} us, floor "
+                f"{row['floor_cpu_us']:.2f} us)",
+                row["ratio_cpu"], f"<= {RATIO_LIMIT:g}", row["ratio_cpu"] <= RATIO_LIMIT))
     return C.finish(args, "step", rows, COLUMNS, KEYS, {"targets": targets}, info)
 
 

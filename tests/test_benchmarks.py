@@ -28,6 +28,7 @@ FIGURES = {
     "realtime": ("T_us", "compute_p99_us", "overruns", "jitter_p99_us", "load_start"),
     "learned": ("shape", "rmse_mm_s", "rmse_base_mm_s", "dtw_mm", "dtw_base_mm",
                 "grid_success", "grid_success_base", "fit_s", "matches_shipped"),
+    "coldstart": ("case", "cache", "process_s", "first_step_s"),
 }
 MACHINE = ("cpu", "cores", "python", "numpy", "pinocchio", "date")
 
@@ -42,7 +43,7 @@ def test_benchmark_script_tiny_writes_its_json(name, tmp_path):
     out = tmp_path / f"{name}.json"
     extra = ["--png", str(tmp_path / "est.png")] if name in ("estimators", "robustness") else []
     if name == "scaling":  # --compare against a saved row: old, new and ratio are printed
-        old = {"rows": [{"n": 2, "path": "general", "median_us": 1.0}]}
+        old = {"rows": [{"n": 2, "path": "compiled", "median_us": 1.0}]}
         (tmp_path / "old.json").write_text(json.dumps(old))
         extra = ["--compare", str(tmp_path / "old.json")]
     proc = run_script(name, "--json", str(out), *extra)

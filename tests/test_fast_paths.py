@@ -1,9 +1,11 @@
 """The hot-path specialisations checked against the general code they replace.
 
-The scalar 2 x 2 controller step, the row-slice selection of the workspace and the blocked torque
-statistics of the simulation loop must equal the general NumPy formulas to rounding; the plant's
-RK4 (all three of its paths) must equal an independent RK4 (Butcher tableau on the CRBA
-dynamics) to rounding and converge at fourth order against SciPy's DOP853.
+The scalar 2 x 2 controller step (now the compiled step, ``pvfc.kernels``), the row-slice
+selection of the workspace and the blocked torque statistics of the simulation loop must equal
+the general NumPy formulas to rounding; the plant's RK4 (its plain-float, NumPy and compiled
+paths) must equal an independent RK4 (Butcher tableau on the CRBA dynamics) to rounding and
+converge at fourth order against SciPy's DOP853 (the compiled controller step in general:
+``test_kernels.py``).
 """
 
 from __future__ import annotations
@@ -12,64 +14,6 @@ from itertools import combinations, permutations
 
 import numpy as np
 import pytest
-
-
-def _pair(**kw):
-    from conftest import robot
-
-    from pvfc import fields
-    from pvfc.controller import VelocityFieldController
-    from pvfc.estimators import BackwardDifference, PositionFilter
-
-    r = robot("paper_2link")
-    f = fields.make({"type": "paper_circle"})
-    est = kw.pop("est", "filter")
-
-    def make():
-        e = PositionFilter(2, 1000.0) if est == "filter" else BackwardDifference(2)
-        return VelocityFieldController(r, f, e, 5.0, **kw)
-
-    fast, ref = make(), make()
-    ref._scalar2 = False  # the general NumPy path
-    return fast, ref
-
-
-@pytest.mark.parametrize(
-    "kw",
-    [{}, {"est": "difference"}, {"torque_limit": [0.5, 0.2]},
-     {"damping": (1.0, 0.05)}, {"friction": 0.0}],
-    ids=["filter", "difference", "saturated", "damped", "no-friction"],
-)
-def test_scalar_2x2_step_equals_general_path(kw):
-    from pvfc.dls import Damping
-
-    if "damping" in kw:
-        kw["damping"] = Damping(*kw["damping"])
-    fast, ref = _pair(**kw)
-    assert fast._scalar2
-    rng = np.random.default_rng(11)
-    q = np.array([0.5, 1.2])
-    fast.reset(q)
-    ref.reset(q)
-    saturated = damped = 0
-    for _ in range(300):
-        q = q + rng.normal(size=2) * 2e-3
-        a, b = fast.step(q, 1e-3), ref.step(q, 1e-3)
-        saturated += b.saturated
-        damped += b.lambda2 > 0
-        for name in a._fields:
-            x, y = getattr(a, name), getattr(b, name)
-            if isinstance(y, np.ndarray):
-                # the same formulas in another order: rounding ~1e-16 relative, amplified by
-                # the Gram inverse's condition number (< 1e3 here)
-                np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-11 * np.abs(y).max(),
-                                           err_msg=name)
-            else:
-                assert x == pytest.approx(y, rel=1e-12, abs=1e-15), name
-    if "torque_limit" in kw:
-        assert saturated > 0
-    if "damping" in kw:
-        assert damped > 0
 
 
 def test_workspace_row_slices_select_the_task_rows():
@@ -106,6 +50,38 @@ def test_blocked_torque_stats_equal_per_sample_reference(samples, start):
         # population std of the differences; the running-sum formula loses ~1e-12 relative
         np.testing.assert_allclose(stats.chatter(), d.std(axis=0), rtol=1e-9)
     assert stats.saturated == len(range(0, samples, 7)) and stats.samples == samples
+
+
+@pytest.mark.parametrize("name", ["paper_2link", "double_pendulum", "panda"])
+def test_plant_rk4_fast_paths_equal_the_array_formula(name):
+    from conftest import robot
+
+    from pvfc.sim import Plant
+
+    r = robot(name)
+    rng = np.random.default_rng(3)
+    q = np.asarray(r.q_ref) + rng.uniform(-0.2, 0.2, r.n)
+    qd, tau = rng.normal(size=r.n), rng.normal(size=r.n)
+    for coulomb, compiled in ((None, True), (0.3, True), (None, False), (0.3, False)):
+        p = Plant(r, friction_coulomb=coulomb)
+        if not compiled:  # the plain-float / NumPy forms (what PVFC_NO_JIT=1 runs)
+            p._compiled_rk4 = None
+        ref_q, ref_qd = q, qd
+        for _ in range(3):  # the NumPy formula, written as the module's fallback
+            a1 = p.acceleration(ref_q, ref_qd, tau)
+            v2 = ref_qd + 5e-4 * a1
+            a2 = p.acceleration(ref_q + 5e-4 * ref_qd, v2, tau)
+            v3 = ref_qd + 5e-4 * a2
+            a3 = p.acceleration(ref_q + 5e-4 * v2, v3, tau)
+            v4 = ref_qd + 1e-3 * a3
+            a4 = p.acceleration(ref_q + 1e-3 * v3, v4, tau)
+            ref_q = ref_q + (1e-3 / 6) * (ref_qd + 2.0 * (v2 + v3) + v4)
+            ref_qd = ref_qd + (1e-3 / 6) * (a1 + 2.0 * (a2 + a3) + a4)
+        got_q, got_qd = p.rk4(q, qd, tau, 1e-3, 3)
+        # same operations in the same order on IEEE doubles; only np.tanh vs math.tanh in the
+        # Coulomb term may differ in the last bit
+        np.testing.assert_allclose(got_q, ref_q, rtol=1e-15, atol=1e-15)
+        np.testing.assert_allclose(got_qd, ref_qd, rtol=1e-13, atol=1e-13)
 
 
 def _acceleration_crba(r, fv, fc, v_eps):
@@ -145,8 +121,10 @@ def test_plant_rk4_equals_an_independent_rk4(name):
     rng = np.random.default_rng(3)
     q = np.asarray(r.q_ref) + rng.uniform(-0.2, 0.2, n)
     qd, tau = rng.normal(size=n), rng.normal(size=n)
-    for coulomb in (None, 0.3):
+    for coulomb, compiled in ((None, True), (0.3, True), (None, False), (0.3, False)):
         p = Plant(r, friction_coulomb=coulomb)
+        if not compiled:  # the plain-float / NumPy forms (what PVFC_NO_JIT=1 runs)
+            p._compiled_rk4 = None
         acc = _acceleration_crba(r, p.F_v, p.F_c, p.v_eps)
 
         def f(x, acc=acc):
@@ -187,3 +165,39 @@ def test_plant_rk4_converges_at_fourth_order_on_a_7_joint_arm():
     # halving h divides the global error by ~2^4 = 16 (12-20 allows for the next order term)
     assert 12.0 < errs[0] / errs[1] < 20.0, errs
     assert errs[1] < 1e-10
+
+
+def test_plant_subclass_overriding_acceleration_takes_the_numpy_rk4():
+    """The compiled RK4 stands for Plant.acceleration (declared ``kernel``): an override
+    without the declaration integrates in NumPy, so the override is honoured."""
+    from conftest import robot
+
+    from pvfc import kernels
+    from pvfc.sim import Plant
+
+    class Braked(Plant):
+        def acceleration(self, q, qd, tau):
+            return super().acceleration(q, qd, tau) - 3.0 * qd
+
+    r = robot("panda")
+    q, qd, tau = np.asarray(r.q_ref, float), np.full(r.n, 0.2), np.zeros(r.n)
+    plain, braked = Plant(r), Braked(r)
+    assert braked._compiled_rk4 is None
+    assert (plain._compiled_rk4 is not None) == kernels.jit_enabled()
+    _, v_plain = plain.rk4(q, qd, tau, 1e-3, 5)
+    _, v_braked = braked.rk4(q, qd, tau, 1e-3, 5)
+    h = 1e-3
+    ref_q, ref_qd = q, qd
+    for _ in range(5):  # the RK4 formula on the override
+        a1 = braked.acceleration(ref_q, ref_qd, tau)
+        v2 = ref_qd + 0.5 * h * a1
+        a2 = braked.acceleration(ref_q + 0.5 * h * ref_qd, v2, tau)
+        v3 = ref_qd + 0.5 * h * a2
+        a3 = braked.acceleration(ref_q + 0.5 * h * v2, v3, tau)
+        v4 = ref_qd + h * a3
+        a4 = braked.acceleration(ref_q + h * v3, v4, tau)
+        ref_q = ref_q + (h / 6) * (ref_qd + 2.0 * (v2 + v3) + v4)
+        ref_qd = ref_qd + (h / 6) * (a1 + 2.0 * (a2 + a3) + a4)
+    np.testing.assert_allclose(v_braked, ref_qd, rtol=1e-15, atol=1e-15)
+    # and the brake changed the run (~3 * 0.2 * 5e-3 = 3e-3 rad/s on the joints' speeds)
+    assert np.abs(v_plain - v_braked).max() > 1e-3

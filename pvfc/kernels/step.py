@@ -1,0 +1,330 @@
+"""The compiled controller step: Pinocchio's calls, and the fused kernels between them.
+
+:class:`CompiledStep` is what :meth:`pvfc.controller.VelocityFieldController.step` calls when
+the compiled path applies (``PVFC_NO_JIT`` unset, analytic J'^+; see :func:`compiled_step`). Per
+step it makes the same Pinocchio calls as the NumPy path (frame Jacobian and placement, the
+Jacobian's time variation along omega_d, RNEA or M, C, g) and three kernel calls
+(:mod:`pvfc.kernels._lawk`): ``resolve`` (J, y, the field, G, omega_d), ``accelerate`` (xi,
+omega_d*'), ``torque`` (19). A field or an estimator without a kernel (by declared capability,
+:mod:`pvfc.kernels.programs`) runs its own Python method between the kernels. The outputs are
+the same :class:`~pvfc.controller.StepOutput` as the NumPy path's, fresh arrays each step, equal
+to rounding (``tests/test_kernels.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from pvfc.exceptions import ControllerError, NonFiniteInputError
+from pvfc.kernels import _lawk as K
+from pvfc.kernels.programs import EST_NONE, estimator_program, field_program
+
+__all__ = ["CompiledStep", "compiled_step"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_tuple_new = tuple.__new__
+_empty = np.empty
+_isfinite = math.isfinite
+_f8 = np.float64
+_f8d = np.dtype(np.float64)
+_cfj = pin.computeFrameJacobian
+_ufp = pin.updateFramePlacement
+_jjtv = pin.computeJointJacobiansTimeVariation
+_gfjtv = pin.getFrameJacobianTimeVariation
+_rnea = pin.rnea
+_resolve, _accelerate, _torque = K.resolve, K.accelerate, K.torque
+
+
+def compiled_step(ctrl: Any) -> CompiledStep | None:
+    """The compiled step for a controller, or None where the NumPy path must run.
+
+    The compiled path covers the analytic J'^+ (the default) with either torque path, every
+    estimator and every field (those without a kernel run their Python methods inside it).
+    The finite-difference J'^+ (a cross-check option) keeps the NumPy path.
+    """
+    if ctrl.jdot_pinv != "analytic" or not _stands_for(ctrl):
+        return None
+    return CompiledStep(ctrl)
+
+
+#: the controller's attributes the kernels implement (this version's options and state)
+KNOWN_ATTRIBUTES = frozenset({
+    "robot", "field", "n", "m", "estimator", "Kv", "damping", "torque_path", "jdot_pinv",
+    "F_v", "_use_friction", "torque_limit", "nullspace_gain", "posture", "_ws", "_ws_fd",
+    "_q_shape", "_ready", "_compiled",
+    # issue 12: the joint velocity limit and the null-space joint-limit avoidance (in the
+    # kernels: resolve scales omega_d, accelerate applies the scaled command's derivative)
+    "velocity_limit", "joint_limit_gain", "_z_gain", "_z_target",
+})
+#: the controller methods the kernels stand for (a subclass overriding one: NumPy path)
+EVALUATIONS = ("resolve", "desired_acceleration", "torque", "_finish", "_check_q")
+
+
+def _stands_for(ctrl: Any) -> bool:
+    """Whether the kernels implement everything this controller does.
+
+    False for a subclass that overrides one of :data:`EVALUATIONS`, and for a controller
+    with an option the kernels do not know (an attribute outside :data:`KNOWN_ATTRIBUTES`
+    that is set, e.g. a velocity-limit stage added to the NumPy law before its kernel stage
+    exists): those run the NumPy path, never a kernel that ignores a part of the law.
+    """
+    from pvfc.controller import VelocityFieldController as Base
+
+    cls = type(ctrl)
+    if any(getattr(cls, name) is not getattr(Base, name) for name in EVALUATIONS):
+        return False
+    return all(key in KNOWN_ATTRIBUTES or _unset(value) or _wraps_api(key, value)
+               for key, value in vars(ctrl).items())
+
+
+def _wraps_api(key: str, value: Any) -> bool:
+    """Whether an instance attribute wraps a public method outside the law (e.g. a spy on step).
+
+    The kernels still implement the law then; a patched law method (:data:`EVALUATIONS`) does
+    not qualify.
+    """
+    from pvfc.controller import VelocityFieldController as Base
+
+    return (callable(value) and key not in EVALUATIONS and not key.startswith("_")
+            and callable(getattr(Base, key, None)))
+
+
+def _unset(value: Any) -> bool:
+    """An option that is off: None, False, 0 or an empty container/array."""
+    if value is None:
+        return True
+    if isinstance(value, np.ndarray):
+        return value.size == 0
+    try:
+        return not value
+    except (TypeError, ValueError):
+        return False
+
+
+def _velocity_limit_params(ctrl: Any) -> np.ndarray | None:
+    """(1 / omega_max, pass speeds) of the controller's velocity limit, or None (off)."""
+    lim = ctrl.velocity_limit
+    if lim is None:
+        return None
+    from pvfc.limits import velocity_limit as vl
+
+    if (vl.P_NORM, vl.R_ONSET, vl.CEILING) != (K.P_NORM, K.R_ONSET, K.CEILING):
+        raise RuntimeError("pvfc.kernels._lawk's velocity-limit constants differ from "
+                           "pvfc.limits.velocity_limit's")
+    return np.concatenate([np.asarray(lim.inv, dtype=float),
+                           np.asarray(lim._pass, dtype=float)])
+
+
+class CompiledStep:
+    """The controller's step on the compiled kernels (built at each ``reset``).
+
+    The controller's options (gains, limits, damping, posture) are read when it is built, at
+    :meth:`~pvfc.controller.VelocityFieldController.reset`: change them between runs, then
+    reset. Pinocchio's matrices are passed as they come (C-ordered in Pinocchio 3/4; another
+    layout would only cost one more compiled specialisation).
+
+    Args:
+        ctrl: the :class:`~pvfc.controller.VelocityFieldController` (reset, so that its
+            estimator holds the state at the first sample).
+    """
+
+    def __init__(self, ctrl: Any) -> None:
+        from pvfc.controller import StepOutput
+
+        self._ctrl = ctrl
+        self._out_type = StepOutput
+        robot = ctrl.robot
+        n, m, ny = ctrl.n, ctrl.m, int(robot.ny)
+        self.n, self.m, self.ny = n, m, ny
+        ws = ctrl._ws
+        self._ws = ws
+        self._model, self._data, self._fid = ws._model, ws._data, ws._fid
+        self._cmap = None if ws._identity else ws._cmap
+        self._n1 = n == 1
+        self._explicit = ctrl.torque_path == "explicit"
+        rows = np.array(robot.task.rows, dtype=np.int64)
+        self._rows = rows
+        self._pose = robot.task.kind == "pose"
+        # ---- which parts have kernels (declared capability)
+        self.field_program = field_program(ctrl.field)
+        est = ctrl.estimator
+        eprog = None if est.needs_velocity else estimator_program(est)
+        self._est = est
+        self.estimator_code = EST_NONE if eprog is None else eprog[0]
+        # ---- float context: damping, k_N, posture, K_v, F_v, limits, estimator, field
+        cf: list[float] = [float(ctrl.damping[0]), float(ctrl.damping[1])] + [0.0] * 6
+        off: dict[str, int] = {}
+
+        def put(name: str, values: Any) -> None:
+            off[name] = len(cf)
+            cf.extend(float(x) for x in np.ravel(values))
+
+        zg = ctrl._z_gain
+        put("post", np.zeros(n) if zg is None else ctrl._z_target)
+        put("kz", np.zeros(n) if zg is None else zg)
+        vlim = _velocity_limit_params(ctrl)
+        put("vlim", np.zeros(2 * n) if vlim is None else vlim)
+        put("kv", ctrl.Kv)
+        put("fv", ctrl.F_v)
+        put("lim", np.zeros(n) if ctrl.torque_limit is None else ctrl.torque_limit)
+        put("epar", np.zeros(0) if eprog is None else eprog[1])
+        put("fpar", np.zeros(0) if self.field_program is None else self.field_program.par)
+        cf_arr = np.array(cf, dtype=np.float64)
+        if self.field_program is not None:
+            prog = self.field_program.prog.copy()
+            prog[:, 1] += off["fpar"]
+        else:
+            prog = np.zeros((0, 5), dtype=np.int64)
+        # ---- work layout
+        w = 8
+        lay: dict[str, int] = {}
+        for name, size in (("J", m * n), ("G", m * m), ("u", m), ("Jv", m * m), ("um", m),
+                           ("w0", n), ("z", n), ("Jd", m * n), ("V", m * m), ("S", 3 * m + n),
+                           ("wf", 2 * n)):
+            lay[name] = w
+            w += size
+        lay["est"] = w
+        est_state = np.zeros(0) if eprog is None else eprog[2]
+        self._est_len = est_state.size
+        c0 = cf_arr.size
+        buf = np.zeros(c0 + w + est_state.size)
+        buf[:c0] = cf_arr
+        buf[c0 + w :] = est_state
+        self._buf = buf
+        self._work = work = buf[c0:]
+        self._est_view = work[w:]
+        self._Jv_view = work[lay["Jv"] : lay["Jv"] + m * m].reshape(m, m)
+        self._wf_view = work[lay["wf"] : lay["wf"] + n]  # omega_d before the velocity limit
+        # ---- int context, then the field program's rows
+        ci = np.zeros(K.I_ROWS + m + prog.size, dtype=np.int64)
+        ci[K.I_CFLEN] = c0
+        ci[K.I_PROG] = K.I_ROWS + m
+        ci[K.I_NPROG] = prog.shape[0]
+        ci[K.I_ROWS + m :] = prog.ravel()
+        ci[K.I_N], ci[K.I_M], ci[K.I_NY] = n, m, ny
+        ci[K.I_POSE] = int(self._pose)
+        ci[K.I_POSTURE] = int(zg is not None)
+        ci[K.I_EST] = self.estimator_code
+        ci[K.I_FIELD] = int(self.field_program is not None)
+        ci[K.I_LIMIT] = int(vlim is not None)
+        ci[K.I_FRICTION] = int(ctrl._use_friction)
+        ci[K.I_SATURATE] = int(ctrl.torque_limit is not None)
+        ci[K.I_KV], ci[K.I_FV], ci[K.I_LIM] = off["kv"], off["fv"], off["lim"]
+        ci[K.I_EPAR], ci[K.I_POST] = off["epar"], off["post"]
+        ci[K.I_KZ], ci[K.I_VLIM] = off["kz"], off["vlim"]
+        for key, name in ((K.I_WJ, "J"), (K.I_WG, "G"), (K.I_WU, "u"), (K.I_WJV, "Jv"),
+                          (K.I_WUM, "um"), (K.I_WW0, "w0"), (K.I_WZ, "z"), (K.I_WJD, "Jd"),
+                          (K.I_WV, "V"), (K.I_WS, "S"), (K.I_WEST, "est"), (K.I_WWF, "wf")):
+            ci[key] = lay[name]
+        ci[K.I_ROWS : K.I_ROWS + m] = rows
+        self._ci = ci
+        if self.estimator_code != EST_NONE:
+            est._kernel_owner = self
+        # what the step reads, in one tuple (one attribute lookup per step)
+        self._ctx = (n, m, ny, ci, buf, ws, self._model, self._data, self._fid, self._cmap,
+                     self._n1, est, self.estimator_code, self.field_program is None, (n,),
+                     self._explicit, work, StepOutput,
+                     self._wf_view if vlim is not None else None)
+
+    # ------------------------------------------------------------------ estimator state
+    def release_estimator(self, est: Any) -> None:
+        """Hand the estimator's state back to the Python object (it is updated in Python next)."""
+        est._kernel_import(self._est_view.copy())
+
+    def _claim_estimator(self) -> None:
+        """Take the estimator's state from the Python object (it ran in Python meanwhile)."""
+        code, _, state = estimator_program(self._est)  # type: ignore[misc]
+        self._est_view[:] = state
+        self._est._kernel_owner = self
+
+    # ------------------------------------------------------------------ the step
+    def __call__(self, q: Any, dt: float, qdot: Any = None) -> Any:
+        """One control period (see :meth:`VelocityFieldController.step`)."""
+        (n, m, ny, ci, buf, ws, model, data, fid, cmap, n1, est, est_code, pyfield, shape,
+         explicit, work, out_type, wfree) = self._ctx
+        if type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape:
+            q = self._ctrl._check_q(q)
+        q = q.copy()  # C-contiguous, writable: one kernel specialisation
+        if cmap is None:
+            ws._qp = qp = q
+        else:
+            qp = ws._qp
+            cmap.to_config(q, out=qp)
+        J6 = _cfj(model, data, qp, fid, _LWA)
+        ws._oMf = oMf = _ufp(model, data, fid)
+        if n1:
+            J6 = J6.reshape(6, 1)
+        H = oMf.homogeneous
+        v = _empty(m)
+        y = _empty(ny)
+        wd = _empty(n)
+        if pyfield:
+            self._python_field(H, v)
+        st = _resolve(ci, buf, q, J6, H, v, y, wd)
+        if st:
+            self._resolve_failed(st, q, J6, H, v, y, wd)
+        if not (dt >= 0.0 and _isfinite(dt)):
+            raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
+        if est_code:
+            if est._kernel_owner is not self:
+                self._claim_estimator()
+            xi = _empty(n)
+        else:
+            xi = np.ascontiguousarray(est.update(q, wd, dt, qdot), dtype=_f8)
+        # J'(q, omega_d); with the velocity limit acting, along the unscaled omega_d (the
+        # derivative of the scaled command is formed from it in accelerate)
+        _jjtv(model, data, qp, wd if wfree is None or work[K.W_SCALED] == 0.0 else wfree)
+        Jd6 = _gfjtv(model, data, fid, _LWA)
+        if n1:
+            Jd6 = Jd6.reshape(6, 1)
+        acc = _empty(n)
+        _accelerate(ci, buf, q, Jd6, wd, acc, xi, dt)
+        if explicit:
+            tau_ff = ws.mass() @ acc + ws.coriolis(wd) @ wd + ws.gravity()
+        else:
+            tau_ff = _rnea(model, data, qp, wd, acc)
+        tau = _empty(n)
+        sat = _torque(ci, buf, xi, tau_ff, wd, tau)
+        if sat < 0:
+            raise ControllerError(
+                f"the torque is not finite ({tau.tolist()}) at q = {q.tolist()}: check the field "
+                "and the robot model near this configuration"
+            )
+        return _tuple_new(out_type, (tau, wd, acc, v, y, xi, tau_ff, sat == 1, work.item(0),
+                                     work.item(1), work.item(K.W_SCALE)))
+
+    def _task_y(self, H: np.ndarray) -> np.ndarray:
+        if self._pose:
+            return np.concatenate((H[:3, 3], H[:3, :3].ravel()))
+        return H[self._rows, 3]
+
+    def _python_field(self, H: np.ndarray, v: np.ndarray) -> None:
+        """A field without a kernel: its own ``velocity_and_jacobian`` at y, into v and work."""
+        vv, Jv = self._ctrl.field.velocity_and_jacobian(self._task_y(H))
+        v[:] = vv
+        self._Jv_view[...] = Jv
+
+    def _resolve_failed(self, st: int, q, J6, H, v, y, wd) -> None:
+        """A kernel status: re-run the reference part, which raises the typed error."""
+        if st == 3:
+            self._ctrl._check_q(q)  # raises NonFiniteInputError
+        if st == 2:
+            self._ctrl.resolve(q)  # raises SingularityError
+        if st >= 10:  # the field: the reference raises FieldDomainError where undefined
+            self._python_field(H, v)
+            ci = self._ci
+            ci[K.I_FIELD] = 0
+            try:
+                st = K.resolve(ci, self._buf, q, J6, H, v, y, wd)
+            finally:
+                ci[K.I_FIELD] = 1
+            if st == 0:
+                return
+            if st == 2:
+                self._ctrl.resolve(q)
+        raise ControllerError(f"internal: compiled resolve returned status {st} at q = "
+                              f"{q.tolist()}")
