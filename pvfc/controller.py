@@ -286,37 +286,35 @@ class VelocityFieldController:
     def _velocity_limit(self, spec):
         from pvfc.limits import VelocityLimit
 
-        if spec is None:
+        lim = self._per_joint_limit(spec, "velocity_limit", "robot", "velocity_limit",
+                                    "'robot' (the URDF's), null (off) or per-joint limits [rad/s]")
+        if lim is None:
             return None
-        if isinstance(spec, str):
-            if spec != "robot":
-                raise ConfigError(
-                    f"controller.velocity_limit: unknown {spec!r}; valid: 'robot' (the URDF's), "
-                    "null (off) or per-joint limits [rad/s]"
-                )
-            lim = np.asarray(self.robot.velocity_limit, dtype=float)
-        else:
-            lim = np.broadcast_to(np.asarray(spec, dtype=float), (self.n,)).copy()
         limit = VelocityLimit(lim)
         return limit if limit.binds_anywhere else None
 
     def _torque_limit(self, spec) -> np.ndarray | None:
-        if spec is None:
-            return None
-        if isinstance(spec, str):
-            if spec != "effort":
-                raise ConfigError(
-                    f"controller.torque_limit: unknown {spec!r}; valid: null, 'effort' or "
-                    "per-joint limits [N m]"
-                )
-            lim = np.asarray(self.robot.effort_limit, dtype=float)
-        else:
-            lim = np.broadcast_to(np.asarray(spec, dtype=float), (self.n,)).copy()
-        if np.any(~(lim > 0)):
+        lim = self._per_joint_limit(spec, "torque_limit", "effort", "effort_limit",
+                                    "null, 'effort' or per-joint limits [N m]")
+        if lim is not None and np.any(~(lim > 0)):
             raise InvalidGainError(
                 f"controller.torque_limit must be > 0 on every joint [N m]; got {lim.tolist()}"
             )
         return lim
+
+    def _per_joint_limit(self, spec, key: str, keyword: str, attr: str, valid: str
+                         ) -> np.ndarray | None:
+        """A per-joint limit (shape (n,)) from its option, or None when it is off.
+
+        ``spec``: None (off), ``keyword`` (the robot's ``attr``), a scalar or a length-n list.
+        """
+        if spec is None:
+            return None
+        if isinstance(spec, str):
+            if spec != keyword:
+                raise ConfigError(f"controller.{key}: unknown {spec!r}; valid: {valid}")
+            return np.asarray(getattr(self.robot, attr), dtype=float)
+        return np.broadcast_to(np.asarray(spec, dtype=float), (self.n,)).copy()
 
     def _check_q(self, q) -> np.ndarray:
         if type(q) is not np.ndarray or q.dtype != np.float64:

@@ -50,10 +50,7 @@ class Plant(PlantBase):
         self.disturbance = disturbance
         self.robot = robot
         self.n = n
-        fv = robot.F_v if friction_viscous is None else friction_viscous
-        fc = robot.F_c if friction_coulomb is None else friction_coulomb
-        self.F_v = np.broadcast_to(np.asarray(fv, dtype=float), (n,)).copy()
-        self.F_c = np.broadcast_to(np.asarray(fc, dtype=float), (n,)).copy()
+        self._set_friction(robot, friction_viscous, friction_coulomb)
         if coulomb_velocity is None:
             coulomb_velocity = float(getattr(robot, "coulomb_smoothing", 0.01))
         if np.any(self.F_v < 0) or np.any(self.F_c < 0) or coulomb_velocity <= 0:

@@ -38,6 +38,14 @@ class PlantBase(ABC):
     capabilities: ClassVar[frozenset[str]] = frozenset()
     disturbance = None
 
+    def _set_friction(self, robot, friction_viscous, friction_coulomb) -> None:
+        """``F_v`` [N m s/rad] and ``F_c`` [N m], shape (n,): the given values, else the robot's."""
+        n = robot.n
+        fv = robot.F_v if friction_viscous is None else friction_viscous
+        fc = robot.F_c if friction_coulomb is None else friction_coulomb
+        self.F_v = np.broadcast_to(np.asarray(fv, dtype=float), (n,)).copy()
+        self.F_c = np.broadcast_to(np.asarray(fc, dtype=float), (n,)).copy()
+
     # -- the protocol ---------------------------------------------------------------------
     def reset(self, q0: np.ndarray, qdot0: np.ndarray, period: float, substeps: int = 1) -> None:
         """Start at q0 (n,) [rad], qdot0 (n,) [rad/s], t = 0, with control period [s].

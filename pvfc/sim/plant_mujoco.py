@@ -199,10 +199,7 @@ class MujocoPlant(PlantBase):
         n = robot.n
         self.robot = robot
         self.n = n
-        fv = robot.F_v if friction_viscous is None else friction_viscous
-        fc = robot.F_c if friction_coulomb is None else friction_coulomb
-        self.F_v = np.broadcast_to(np.asarray(fv, dtype=float), (n,)).copy()
-        self.F_c = np.broadcast_to(np.asarray(fc, dtype=float), (n,)).copy()
+        self._set_friction(robot, friction_viscous, friction_coulomb)
         # auto_substeps reads v_eps (MuJoCo's friction loss has no smoothing scale)
         self.v_eps = float(getattr(robot, "coulomb_smoothing", 0.01))
         if np.any(self.F_v < 0) or np.any(self.F_c < 0):
