@@ -197,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"unknown scenario(s) {sorted(unknown)}; valid: {[q.stem for q in paths]}")
         paths = [q for q in paths if q.stem in args.only]
     rows = []
+    if paths:  # warm-up, not timed: the first run of a process loads the compiled kernels
+        run_row(paths[0], 0.01)
     for path in paths:
         print(f"running {path.stem} ...", file=sys.stderr, flush=True)
         rows.append(run_row(path, args.duration))
