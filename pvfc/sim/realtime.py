@@ -26,6 +26,7 @@ cleanly: the result is kept (``interrupted`` True) and ``pvfc run`` writes the o
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import time
@@ -38,9 +39,15 @@ from pvfc.exceptions import ConfigError, PvfcError
 
 
 class WallClock:
-    """``time.perf_counter`` with a sleep that spins the last ``spin`` seconds (sub-ms wake-up)."""
+    """``time.perf_counter`` with a sleep that spins the last ``spin`` seconds (sub-ms wake-up).
 
-    def __init__(self, spin: float = 2e-4) -> None:
+    The default spin, 2 ms, busy-waits the whole period at 1 kHz and above, as a robot's control
+    loop does on its own core: an OS sleep wakes up tens to hundreds of microseconds late, and
+    on this machine it turned 1 overrun in 10 s into 6-7 (``bench_realtime.py``). Pass a smaller
+    ``spin`` [s] to sleep first and spin only the rest, at the cost of that wake-up jitter.
+    """
+
+    def __init__(self, spin: float = 2e-3) -> None:
         self.spin = float(spin)
 
     def now(self) -> float:
@@ -128,7 +135,8 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
     q, qd = q0, qdot0
     try:
         z = sensor.read(q)
-        out = law.reset(z, qdot0)
+        # vartheta(0) = 0 unless the estimator is the ideal reference that measures qdot
+        out = law.reset(z, qdot0 if controller.estimator.needs_velocity else None)
     except PvfcError as exc:
         raise ConfigError(f"the controller cannot start at robot.q0 = {q0.tolist()}: {exc}") \
             from exc
@@ -145,6 +153,13 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
     tick = 0  # plant ticks done
     last_sample_tick, last_meas = 0, t0
     k = 0  # samples given to the step
+    # the cyclic garbage collector is paused while the clock runs (a gen-2 collection takes
+    # milliseconds: an overrun at 1 kHz); reference counting still frees each step's arrays,
+    # which hold no cycles. Objects made before the loop are frozen out of later collections.
+    gc_was_enabled = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
     try:
         while tick < steps:
             clock.sleep_until(t0 + (tick + 1) * T)
@@ -202,6 +217,10 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
     except KeyboardInterrupt:
         message = f"interrupted (Ctrl-C) at t = {tick * T:.6g} s"
         stopped = interrupted = True
+    finally:
+        gc.unfreeze()
+        if gc_was_enabled:
+            gc.enable()
     stats.flush()
     wall = time.perf_counter() - wall0
     result = _finish(controller, plant, log, stats, wall, config, message, stopped=stopped)
