@@ -270,10 +270,9 @@ def time_each(fn: Callable[[Any], Any], inputs: Sequence[Any], repeats: int = 1,
 SCALE = 1
 
 
-def time_call(fn: Callable[[], Any], number: int = 2000, repeat: int = 5) -> float:
-    """Per-call time [us] of a zero-argument call: the minimum over ``repeat`` loops of
-    ``number`` calls (the least-disturbed estimate on a shared machine), gc disabled."""
-    clock = time.perf_counter_ns
+def _best_per_call(fn: Callable[[], Any], clock: Callable[[], int], number: int,
+                   repeat: int) -> float:
+    """Minimum over ``repeat`` loops of ``number`` calls of ``clock``'s ns per call, gc off."""
     number = max(1, number // SCALE)
     repeat = max(1, repeat if SCALE == 1 else 2)
     best = math.inf
@@ -289,6 +288,12 @@ def time_call(fn: Callable[[], Any], number: int = 2000, repeat: int = 5) -> flo
         if enabled:
             gc.enable()
     return best / 1e3
+
+
+def time_call(fn: Callable[[], Any], number: int = 2000, repeat: int = 5) -> float:
+    """Per-call time [us] of a zero-argument call: the minimum over ``repeat`` loops of
+    ``number`` calls (the least-disturbed estimate on a shared machine), gc disabled."""
+    return _best_per_call(fn, time.perf_counter_ns, number, repeat)
 
 
 def cpu_call(fn: Callable[[], Any], number: int = 2000, repeat: int = 5) -> float:
@@ -297,22 +302,7 @@ def cpu_call(fn: Callable[[], Any], number: int = 2000, repeat: int = 5) -> floa
     Unlike the wall-clock :func:`time_call` it does not count the time the process waited for
     a core, so on a loaded shared machine it is the cost of the call itself.
     """
-    clock = time.thread_time_ns
-    number = max(1, number // SCALE)
-    repeat = max(1, repeat if SCALE == 1 else 2)
-    best = math.inf
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        for _ in range(repeat):
-            t0 = clock()
-            for _ in range(number):
-                fn()
-            best = min(best, (clock() - t0) / number)
-    finally:
-        if enabled:
-            gc.enable()
-    return best / 1e3
+    return _best_per_call(fn, time.thread_time_ns, number, repeat)
 
 
 def cpu_each(fn: Callable[[Any], Any], inputs: Sequence[Any], repeats: int = 1,
