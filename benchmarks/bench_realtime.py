@@ -94,6 +94,10 @@ def main(argv=None) -> int:
     info = C.machine_info()
     seconds = 0.1 if args.tiny else args.seconds
     rows = []
+    # warm-up, not reported: in every measurement the first real-time run of a process stalled
+    # once for 11-16 ms (1-2 overruns at 1 kHz; the step itself never took over 0.6 ms) and the
+    # same run after this 1-s warm-up did not: a one-time cost of the process, not of the loop
+    one(*RUNS[0], PERIODS[0], min(1.0, seconds), 200)
     for robot, scenario in RUNS:
         for T in PERIODS:
             C.log(f"realtime: {robot} T = {T * 1e6:g} us for {seconds:g} s")

@@ -146,20 +146,21 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
     applied = out.tau
     compute, jitter, periods = [], [], []
     overruns = lost = 0
+    overrun_at: list[float] = []  # the first overruns' times [s], for diagnosis
     message, stopped, interrupted = "", False, False
-    load0 = os.getloadavg()
-    t0 = clock.now()
-    wall0 = time.perf_counter()
-    tick = 0  # plant ticks done
-    last_sample_tick, last_meas = 0, t0
-    k = 0  # samples given to the step
     # the cyclic garbage collector is paused while the clock runs (a gen-2 collection takes
     # milliseconds: an overrun at 1 kHz); reference counting still frees each step's arrays,
     # which hold no cycles. Objects made before the loop are frozen out of later collections.
     gc_was_enabled = gc.isenabled()
     gc.collect()
     gc.freeze()
-    gc.disable()
+    gc.disable()  # before the clock starts: a collection takes milliseconds
+    load0 = os.getloadavg()
+    t0 = clock.now()
+    wall0 = time.perf_counter()
+    tick = 0  # plant ticks done
+    last_sample_tick, last_meas = 0, t0
+    k = 0  # samples given to the step
     try:
         while tick < steps:
             clock.sleep_until(t0 + (tick + 1) * T)
@@ -191,6 +192,8 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
             late = int((done - t0) / T) - tick  # ticks that passed while computing
             if late >= 1:
                 overruns += 1
+                if len(overrun_at) < 10:
+                    overrun_at.append(tick * T)
                 late = min(late, steps - tick)
                 q, qd = plant.advance(applied, late)  # the old torque meanwhile
                 tick += late
@@ -226,7 +229,7 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
     result = _finish(controller, plant, log, stats, wall, config, message, stopped=stopped)
     result.realtime = {
         "control_period": T, "policy": options.policy, "samples": k, "ticks": tick,
-        "overruns": overruns, "ticks_lost": lost,
+        "overruns": overruns, "ticks_lost": lost, "overrun_times": overrun_at,
         "period_mean": float(np.mean(periods)) if periods else math.nan,
         "period_max": float(np.max(periods)) if periods else math.nan,
         "compute": _pct(compute), "jitter": _pct(jitter), "interrupted": interrupted,
