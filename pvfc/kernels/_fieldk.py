@@ -19,22 +19,21 @@ import math
 import numpy as np
 
 from pvfc.kernels import numba_module
+from pvfc.kernels.codes import (
+    ATTRACTOR,
+    CONIC3D,
+    IMPLICIT2D,
+    PAPER_CIRCLE,
+    ROTATION,
+    SHAPE_CIRCLE,
+    SHAPE_ELLIPSE,
+    SHAPE_SUPERELLIPSE,
+    SPLINE,
+)
 
 _nb = numba_module()
 _jit = _nb.njit(cache=True, error_model="numpy")
 
-# leaf codes (keep in step with pvfc.kernels.programs)
-PAPER_CIRCLE = 1
-IMPLICIT2D = 2
-CONIC3D = 3
-ATTRACTOR = 4
-SPLINE = 5
-ROTATION = 6
-# IMPLICIT2D shapes
-SHAPE_CIRCLE = 1
-SHAPE_ELLIPSE = 2
-SHAPE_SUPERELLIPSE = 3
-SHAPE_CASSINI = 4
 
 _TWO_GOLD = (math.sqrt(5.0) - 1.0) / 2.0
 

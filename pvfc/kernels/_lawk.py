@@ -22,6 +22,12 @@ import numpy as np
 
 from pvfc.kernels import numba_module
 from pvfc.kernels._fieldk import field_eval
+from pvfc.kernels.codes import (
+    EST_DIFFERENCE,
+    EST_DIRTY_DERIVATIVE,
+    EST_FILTER_EULER,
+    EST_FILTER_IMPLICIT,
+)
 
 _nb = numba_module()
 _jit = _nb.njit(cache=True, error_model="numpy")
@@ -435,9 +441,10 @@ def _implicit_root(z, b, c, tol):
 @_jit
 def _estimator_update(code, par, st, q, wd, dt, xi, n):
     """The discrete updates of the kernel-capable estimators (pvfc.estimators)."""
-    if code == 1 or code == 2:  # PositionFilter: st = xi (n), q_prev (n), T_prev, a T (n)
+    # PositionFilter: st = xi (n), q_prev (n), T_prev, a T (n)
+    if code == EST_FILTER_IMPLICIT or code == EST_FILTER_EULER:
         if dt > 0.0:
-            if code == 2:  # euler
+            if code == EST_FILTER_EULER:
                 for i in range(n):
                     z = st[i]
                     st[i] = z - par[i] * (dt * (math.tanh(z) - wd[i]) + (q[i] - st[n + i]))
@@ -455,14 +462,14 @@ def _estimator_update(code, par, st, q, wd, dt, xi, n):
                 st[n + i] = q[i]
         for i in range(n):
             xi[i] = st[i]
-    elif code == 3:  # BackwardDifference: st = q_prev (n), vartheta (n)
+    elif code == EST_DIFFERENCE:  # BackwardDifference: st = q_prev (n), vartheta (n)
         if dt > 0.0:
             for i in range(n):
                 st[n + i] = (q[i] - st[i]) / dt
                 st[i] = q[i]
         for i in range(n):
             xi[i] = wd[i] - st[n + i]
-    elif code == 4:  # DirtyDerivative: st = z (n), T_prev, a T (n), 1 + a T (n)
+    elif code == EST_DIRTY_DERIVATIVE:  # DirtyDerivative: st = z (n), T_prev, a T (n), 1 + a T (n)
         if dt > 0.0:
             if dt != st[n]:
                 st[n] = dt

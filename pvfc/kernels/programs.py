@@ -32,24 +32,23 @@ __all__ = [
     "field_program",
 ]
 
-# leaf codes (pvfc.kernels._fieldk)
-PAPER_CIRCLE = 1
-IMPLICIT2D = 2
-CONIC3D = 3
-ATTRACTOR = 4
-SPLINE = 5
-ROTATION = 6
-SHAPE_CIRCLE = 1
-SHAPE_ELLIPSE = 2
-SHAPE_SUPERELLIPSE = 3
-SHAPE_CASSINI = 4
-
-# estimator codes (pvfc.kernels._lawk)
-EST_NONE = 0  # the estimator runs in Python between the kernels
-EST_FILTER_IMPLICIT = 1
-EST_FILTER_EULER = 2
-EST_DIFFERENCE = 3
-EST_DIRTY_DERIVATIVE = 4
+from pvfc.kernels.codes import (  # noqa: F401 - the codes, also as names of this module
+    ATTRACTOR,
+    CONIC3D,
+    EST_DIFFERENCE,
+    EST_DIRTY_DERIVATIVE,
+    EST_FILTER_EULER,
+    EST_FILTER_IMPLICIT,
+    EST_NONE,
+    IMPLICIT2D,
+    PAPER_CIRCLE,
+    ROTATION,
+    SHAPE_CASSINI,
+    SHAPE_CIRCLE,
+    SHAPE_ELLIPSE,
+    SHAPE_SUPERELLIPSE,
+    SPLINE,
+)
 
 #: the public evaluations every field kernel stands for
 FIELD_EVALUATIONS = ("velocity", "jacobian", "velocity_and_jacobian")
