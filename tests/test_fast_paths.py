@@ -64,7 +64,7 @@ def test_plant_rk4_fast_paths_equal_the_array_formula(name):
     qd, tau = rng.normal(size=r.n), rng.normal(size=r.n)
     for coulomb, compiled in ((None, True), (0.3, True), (None, False), (0.3, False)):
         p = Plant(r, friction_coulomb=coulomb)
-        if not compiled:  # the plain-float / NumPy forms (what PVFC_NO_JIT=1 runs)
+        if not compiled:  # the NumPy reference (what PVFC_NO_JIT=1 runs)
             p._compiled_rk4 = None
         ref_q, ref_qd = q, qd
         for _ in range(3):  # the NumPy formula, written as the module's fallback
@@ -110,7 +110,7 @@ def _rk4_tableau(f, x, h, steps):
 
 @pytest.mark.parametrize("name", ["paper_2link", "double_pendulum", "z1", "ur5", "panda"])
 def test_plant_rk4_equals_an_independent_rk4(name):
-    """Plant.rk4 (its 2-joint, <= 4-joint scalar and n > 4 NumPy paths) against RK4 from the
+    """Plant.rk4 (compiled, and the NumPy reference) against RK4 from the
     Butcher tableau on M^-1 (tau - C qd - g - friction)."""
     from conftest import robot
 
@@ -123,7 +123,7 @@ def test_plant_rk4_equals_an_independent_rk4(name):
     qd, tau = rng.normal(size=n), rng.normal(size=n)
     for coulomb, compiled in ((None, True), (0.3, True), (None, False), (0.3, False)):
         p = Plant(r, friction_coulomb=coulomb)
-        if not compiled:  # the plain-float / NumPy forms (what PVFC_NO_JIT=1 runs)
+        if not compiled:  # the NumPy reference (what PVFC_NO_JIT=1 runs)
             p._compiled_rk4 = None
         acc = _acceleration_crba(r, p.F_v, p.F_c, p.v_eps)
 

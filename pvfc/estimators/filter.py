@@ -141,16 +141,7 @@ class PositionFilter(Estimator):
                 if dt != self._dt:
                     self._dt = dt
                     self._c = [a * dt for a in self._a]
-                if self.n == 2:  # the paper's arm: _solve_implicit unrolled, one call less
-                    (z1, z2), (a1, a2), (c1, c2) = self._xi, self._a, self._c
-                    (w1, w2), (q1, q2), (p1, p2) = wl, ql, self._q
-                    tol = self.newton_tol
-                    self._xi = [
-                        _implicit_root(z1, z1 + a1 * (dt * w1 - (q1 - p1)), c1, tol),
-                        _implicit_root(z2, z2 + a2 * (dt * w2 - (q2 - p2)), c2, tol),
-                    ]
-                else:
-                    self._xi = self._solve_implicit(ql, dt)
+                self._xi = self._solve_implicit(ql, dt)
             self._q = ql
         return self._xi
 

@@ -64,7 +64,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["cache_dir", "compiled_step", "field_kernel", "jit_enabled", "numba_module", "plant_rk4"]
+__all__ = ["cache_dir", "compiled_step", "entry", "field_kernel", "fused_loop", "jit_enabled",
+           "numba_module", "plant_rk4"]
 
 #: environment variable that selects the NumPy reference path (no numba import at all)
 NO_JIT_ENV = "PVFC_NO_JIT"
@@ -107,6 +108,22 @@ def numba_module() -> Any:
         numba.config.CACHE_DIR = str(cache_dir())
     _configured = numba
     return numba
+
+
+def entry(dispatcher: Any, *args: Any) -> Any:
+    """The compiled overload of a kernel for the types of ``args``, called without dispatch.
+
+    A numba dispatcher types every argument on every call (~60 ns per argument); the hot
+    loops (:mod:`pvfc.kernels.step`, :mod:`pvfc.kernels.period`) call the overload's entry
+    point instead. It does not check its arguments' types: the caller passes, every time,
+    arrays of exactly the dtype, dimensions and layout of ``args`` (its own persistent arrays,
+    or what the same Pinocchio function returns), and ints / floats where ``args`` has them.
+
+    Args:
+        dispatcher: an ``njit`` function.
+        args: sample arguments (values of the types the caller will pass).
+    """
+    return dispatcher.compile(tuple(dispatcher.typeof_pyval(a) for a in args))
 
 
 def compiled_step(ctrl: Any) -> Any:
@@ -153,6 +170,19 @@ def field_kernel(field: Any) -> Any:
         return v, jac
 
     return evaluate
+
+
+def fused_loop(controller: Any, plant: Any, sensor: Any, log_every: int) -> Any:
+    """The fused sampled period (:class:`pvfc.kernels.period.FusedLoop`), or None.
+
+    None when ``PVFC_NO_JIT`` is set or a part has no kernel form
+    (:func:`pvfc.kernels.period.fused_loop`): the simulation then runs its general loop.
+    """
+    if not jit_enabled() or getattr(controller, "_compiled", None) is None:
+        return None
+    from pvfc.kernels.period import fused_loop as make
+
+    return make(controller, plant, sensor, log_every)
 
 
 def plant_rk4(plant: Any) -> Any:

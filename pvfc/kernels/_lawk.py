@@ -8,7 +8,10 @@ The same formulas as :mod:`pvfc.dls` and :class:`pvfc.controller.VelocityFieldCo
   estimator's and the field's parameters), then ``work``: J, G, u, dv/dy, ... of the current
   step, the estimator's state, and the eigenvectors of J J^T kept from the previous step (the
   warm start of the m >= 4 solver). One array: every argument costs the dispatcher ~50 ns.
-* the field program's rows are stored in ``ci`` too (``ci[I_PROG]``, ``ci[I_NPROG]`` rows).
+* the field program's rows are stored in ``ci`` too (``ci[I_PROG]``, ``ci[I_NPROG]`` rows);
+* ``io`` (float64): the step's products, ``v (m) | y (ny) | omega_d (n) | omega_d*' (n) |
+  xi (n) | tau (n)`` (:func:`io_layout`): a fresh array per call of the step (its outputs are
+  views of it), one persistent array in the fused simulation loop (:mod:`pvfc.kernels.period`).
 
 Status codes: 0 ok; 3 non-finite q; 2 singular J with damping off (SingularityError); 10 + s
 a field status s (the caller re-runs the reference, which raises the typed error).
@@ -285,14 +288,28 @@ def _gram(J, G, um, work, V, m, eps, lam_max):
     return _gram_eig(JJt, G, um, work, V, m, eps, lam_max)
 
 
+def io_layout(n: int, m: int, ny: int) -> dict[str, slice]:
+    """The slices of ``io`` (see the module docstring) for n joints, m task and ny y entries."""
+    o = {"v": (0, m), "y": (m, m + ny)}
+    b = m + ny
+    for i, name in enumerate(("omega_d", "omega_d_dot", "xi", "tau")):
+        o[name] = (b + i * n, b + (i + 1) * n)
+    return {k: slice(*v) for k, v in o.items()}
+
+
 @_jit
-def resolve(ci, buf, q, J6, H, v, y, wd):
+def resolve(ci, buf, q, J6, H, io):
     """Kinematic control (15): J rows, y, field, G, omega_d (+ posture); returns a status.
 
-    ``VelocityFieldController.resolve``. With ``ci[I_FIELD] == 0`` the field was evaluated
-    in Python: v holds v(y) and the work's dv/dy block holds its Jacobian.
+    ``VelocityFieldController.resolve``; writes v, y and omega_d into ``io``. With
+    ``ci[I_FIELD] == 0`` the field was evaluated in Python: v holds v(y) and the work's dv/dy
+    block holds its Jacobian.
     """
     n, m = ci[I_N], ci[I_M]
+    ny = ci[I_NY]
+    v = io[:m]
+    y = io[m : m + ny]
+    wd = io[m + ny : m + ny + n]
     cf = buf[: ci[I_CFLEN]]
     work = buf[ci[I_CFLEN] :]
     total = 0.0
@@ -483,13 +500,18 @@ def _estimator_update(code, par, st, q, wd, dt, xi, n):
 
 
 @_jit
-def accelerate(ci, buf, q, Jd6, wd, acc, xi, dt):
+def accelerate(ci, buf, q, Jd6, io, dt):
     """The estimator's xi (20), then omega_d*' (``desired_acceleration``, analytic J'^+).
 
     omega_d*' = r + J^T G (Jv ydot_d - Jdot w0 - J r - lambda2' u), r = Jdot^T u, plus the
-    posture term's derivative. With ``ci[I_EST] == 0`` xi was computed in Python.
+    posture term's derivative; reads omega_d from ``io``, writes xi and omega_d*' there. With
+    ``ci[I_EST] == 0`` xi was computed in Python (and is in ``io`` already).
     """
     n, m = ci[I_N], ci[I_M]
+    b = m + ci[I_NY]
+    wd = io[b : b + n]
+    acc = io[b + n : b + 2 * n]
+    xi = io[b + 2 * n : b + 3 * n]
     cf = buf[: ci[I_CFLEN]]
     work = buf[ci[I_CFLEN] :]
     code = ci[I_EST]
@@ -591,9 +613,16 @@ def accelerate(ci, buf, q, Jd6, wd, acc, xi, dt):
 
 
 @_jit
-def torque(ci, buf, xi, tau_ff, wd, tau):
-    """tau = K_v tanh(xi) + tau_ff + F_v omega_d (19), saturated; 1 if clipped, -1 if not finite."""
+def torque(ci, buf, io, tau_ff):
+    """tau = K_v tanh(xi) + tau_ff + F_v omega_d (19), saturated; 1 if clipped, -1 if not finite.
+
+    Reads omega_d and xi from ``io``, writes tau there.
+    """
     n = ci[I_N]
+    b = ci[I_M] + ci[I_NY]
+    wd = io[b : b + n]
+    xi = io[b + 2 * n : b + 3 * n]
+    tau = io[b + 3 * n : b + 4 * n]
     cf = buf
     kv, fv, lim = ci[I_KV], ci[I_FV], ci[I_LIM]
     fric = ci[I_FRICTION]

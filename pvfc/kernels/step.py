@@ -7,8 +7,9 @@ Jacobian's time variation along omega_d, RNEA or M, C, g) and three kernel calls
 (:mod:`pvfc.kernels._lawk`): ``resolve`` (J, y, the field, G, omega_d), ``accelerate`` (xi,
 omega_d*'), ``torque`` (19). A field or an estimator without a kernel (by declared capability,
 :mod:`pvfc.kernels.programs`) runs its own Python method between the kernels. The outputs are
-the same :class:`~pvfc.controller.StepOutput` as the NumPy path's, fresh arrays each step, equal
-to rounding (``tests/test_kernels.py``).
+the same :class:`~pvfc.controller.StepOutput` as the NumPy path's, equal to rounding
+(``tests/test_kernels.py``); its arrays are fresh each step (views of one new ``io`` array, the
+kernels' output block, :func:`pvfc.kernels._lawk.io_layout`).
 """
 
 from __future__ import annotations
@@ -225,10 +226,39 @@ class CompiledStep:
         if self.estimator_code != EST_NONE:
             est._kernel_owner = self
         # what the step reads, in one tuple (one attribute lookup per step)
+        io = K.io_layout(n, m, ny)
+        self.io_slices = io
+        self.io_width = io["tau"].stop
+        self.resolve, self.accelerate, self.torque = self._entries()
         self._ctx = (n, m, ny, ci, buf, ws, self._model, self._data, self._fid, self._cmap,
                      self._n1, est, self.estimator_code, self.field_program is None, (n,),
                      self._explicit, work, StepOutput,
-                     self._wf_view if vlim is not None else None)
+                     self._wf_view if vlim is not None else None, self.io_width,
+                     (io["v"], io["y"], io["omega_d"], io["omega_d_dot"], io["xi"], io["tau"]),
+                     (self.resolve, self.accelerate, self.torque))
+
+    def _entries(self) -> tuple[Any, Any, Any]:
+        """The kernels' entry points (:func:`pvfc.kernels.entry`) for this step's argument types.
+
+        Sampled once: the step's own arrays (``ci``, ``buf``, a q copy, a fresh ``io``) and what
+        Pinocchio's calls return here (the same functions return the same types every call).
+        """
+        from pvfc.kernels import entry
+
+        ws, model, data, fid, n = self._ws, self._model, self._data, self._fid, self.n
+        qp = np.array(ws._qp, dtype=np.float64)
+        J6 = _cfj(model, data, qp, fid, _LWA)
+        H = _ufp(model, data, fid).homogeneous
+        _jjtv(model, data, qp, np.zeros(model.nv))
+        Jd6 = _gfjtv(model, data, fid, _LWA)
+        if self._n1:
+            J6, Jd6 = J6.reshape(6, 1), Jd6.reshape(6, 1)
+        q, io = np.zeros(n), np.zeros(self.io_width)
+        tau_ff = (np.zeros(n) @ np.eye(n) if self._explicit
+                  else _rnea(model, data, qp, np.zeros(model.nv), np.zeros(model.nv)))
+        ci, buf = self._ci, self._buf
+        return (entry(_resolve, ci, buf, q, J6, H, io),
+                entry(_accelerate, ci, buf, q, Jd6, io, 0.0), entry(_torque, ci, buf, io, tau_ff))
 
     # ------------------------------------------------------------------ estimator state
     def release_estimator(self, est: Any) -> None:
@@ -245,7 +275,8 @@ class CompiledStep:
     def __call__(self, q: Any, dt: float, qdot: Any = None) -> Any:
         """One control period (see :meth:`VelocityFieldController.step`)."""
         (n, m, ny, ci, buf, ws, model, data, fid, cmap, n1, est, est_code, pyfield, shape,
-         explicit, work, out_type, wfree) = self._ctx
+         explicit, work, out_type, wfree, width, (sv, sy, swd, sacc, sxi, stau),
+         (resolve, accelerate, torque)) = self._ctx
         if type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape:
             q = self._ctrl._check_q(q)
         q = q.copy()  # C-contiguous, writable: one kernel specialisation
@@ -259,43 +290,46 @@ class CompiledStep:
         if n1:
             J6 = J6.reshape(6, 1)
         H = oMf.homogeneous
-        v = _empty(m)
-        y = _empty(ny)
-        wd = _empty(n)
+        io = _empty(width)  # v | y | omega_d | omega_d*' | xi | tau: the outputs are views
         if pyfield:
-            self._python_field(H, v)
-        st = _resolve(ci, buf, q, J6, H, v, y, wd)
+            self._python_field(H, io[sv])
+        st = resolve(ci, buf, q, J6, H, io)
         if st:
-            self._resolve_failed(st, q, J6, H, v, y, wd)
+            self._resolve_failed(st, q, J6, H, io)
         if not (dt >= 0.0 and _isfinite(dt)):
             raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
+        wd = io[swd]
         if est_code:
             if est._kernel_owner is not self:
                 self._claim_estimator()
-            xi = _empty(n)
         else:
-            xi = np.ascontiguousarray(est.update(q, wd, dt, qdot), dtype=_f8)
+            io[sxi] = est.update(q, wd, dt, qdot)
         # J'(q, omega_d); with the velocity limit acting, along the unscaled omega_d (the
         # derivative of the scaled command is formed from it in accelerate)
         _jjtv(model, data, qp, wd if wfree is None or work[K.W_SCALED] == 0.0 else wfree)
         Jd6 = _gfjtv(model, data, fid, _LWA)
         if n1:
             Jd6 = Jd6.reshape(6, 1)
-        acc = _empty(n)
-        _accelerate(ci, buf, q, Jd6, wd, acc, xi, dt)
+        accelerate(ci, buf, q, Jd6, io, dt)
+        acc = io[sacc]
         if explicit:
             tau_ff = ws.mass() @ acc + ws.coriolis(wd) @ wd + ws.gravity()
         else:
             tau_ff = _rnea(model, data, qp, wd, acc)
-        tau = _empty(n)
-        sat = _torque(ci, buf, xi, tau_ff, wd, tau)
+        sat = torque(ci, buf, io, tau_ff)
+        tau = io[stau]
         if sat < 0:
-            raise ControllerError(
-                f"the torque is not finite ({tau.tolist()}) at q = {q.tolist()}: check the field "
-                "and the robot model near this configuration"
-            )
-        return _tuple_new(out_type, (tau, wd, acc, v, y, xi, tau_ff, sat == 1, work.item(0),
-                                     work.item(1), work.item(K.W_SCALE)))
+            raise self.torque_error(tau, q)
+        return _tuple_new(out_type, (tau, wd, acc, io[sv], io[sy], io[sxi], tau_ff, sat == 1,
+                                     work.item(0), work.item(1), work.item(K.W_SCALE)))
+
+    @staticmethod
+    def torque_error(tau: np.ndarray, q: np.ndarray) -> ControllerError:
+        """The error of a torque that is not finite, tau [N m] at q [rad]."""
+        return ControllerError(
+            f"the torque is not finite ({tau.tolist()}) at q = {q.tolist()}: check the field "
+            "and the robot model near this configuration"
+        )
 
     def _task_y(self, H: np.ndarray) -> np.ndarray:
         if self._pose:
@@ -308,18 +342,18 @@ class CompiledStep:
         v[:] = vv
         self._Jv_view[...] = Jv
 
-    def _resolve_failed(self, st: int, q, J6, H, v, y, wd) -> None:
+    def _resolve_failed(self, st: int, q, J6, H, io) -> None:
         """A kernel status: re-run the reference part, which raises the typed error."""
         if st == 3:
             self._ctrl._check_q(q)  # raises NonFiniteInputError
         if st == 2:
             self._ctrl.resolve(q)  # raises SingularityError
         if st >= 10:  # the field: the reference raises FieldDomainError where undefined
-            self._python_field(H, v)
+            self._python_field(H, io[: self.m])
             ci = self._ci
             ci[K.I_FIELD] = 0
             try:
-                st = K.resolve(ci, self._buf, q, J6, H, v, y, wd)
+                st = K.resolve(ci, self._buf, q, J6, H, io)
             finally:
                 ci[K.I_FIELD] = 1
             if st == 0:

@@ -34,6 +34,7 @@ from typing import Literal
 
 import numpy as np
 
+from pvfc import kernels as _kernels
 from pvfc import verdict
 from pvfc.exceptions import ConfigError, PvfcError
 from pvfc.result import Metrics, Result
@@ -142,7 +143,7 @@ def check_log_size(size: int, n: int, m: int) -> None:
         ConfigError: more than :data:`LOG_MEMORY_LIMIT` bytes; the message names the keys.
     """
     # the series kept here plus those _finish derives (y, ydot, v, distance, p_world)
-    need = size * 8 * (1 + 6 * n + m + (12 + 2 * m + 4) + 3)
+    need = size * 8 * (3 + 6 * n + m + (12 + 2 * m + 4) + 3)
     if need > LOG_MEMORY_LIMIT:
         raise ConfigError(
             f"the run would log {size} samples ({need / 2**30:.1f} GiB of time series, "
@@ -152,23 +153,23 @@ def check_log_size(size: int, n: int, m: int) -> None:
 
 
 class _Log:
-    """Preallocated storage for the raw series of a run.
+    """Preallocated storage for the raw series of a run: one row per sample.
 
-    ``v`` keeps the field velocity the controller computed at the measured positions: where
-    the measurement equals the true state (ideal sensor, continuous mode) it is v(h(q)) and
-    :func:`_finish` need not evaluate the field again.
+    Row layout (the fused period :mod:`pvfc.kernels.period` writes the same rows):
+    ``t | q (n) | qdot (n) | q_meas (n) | omega_d (n) | xi (n) | tau (n) | v (m) | saturated |
+    scale`` (the last two: the fused period's per-sample flags); the series are column views
+    of the block. ``v`` keeps the field velocity the controller
+    computed at the measured positions: where the measurement equals the true state (ideal
+    sensor, continuous mode) it is v(h(q)) and :func:`_finish` need not evaluate the field again.
     """
 
     def __init__(self, size: int, n: int, m: int) -> None:
         check_log_size(size, n, m)
-        self.t = np.empty(size)
-        self.q = np.empty((size, n))
-        self.qd = np.empty((size, n))
-        self.q_meas = np.empty((size, n))
-        self.omega_d = np.empty((size, n))
-        self.xi = np.empty((size, n))
-        self.tau = np.empty((size, n))
-        self.v = np.empty((size, m))
+        self.block = b = np.empty((size, 3 + 6 * n + m))
+        self.t = b[:, 0]
+        self.q, self.qd, self.q_meas, self.omega_d, self.xi, self.tau = (
+            b[:, 1 + i * n : 1 + (i + 1) * n] for i in range(6))
+        self.v = b[:, 1 + 6 * n : 1 + 6 * n + m]
         self.k = 0
 
     def add(self, t, q, qd, q_meas, out) -> None:
@@ -260,8 +261,6 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
     log = _Log(steps // log_every + 2, n, controller.robot.m)
     stats = _TorqueStats(n, start=steps // 2)
     trace = _ErrorTrace(controller, steps + 1) if log_every > 1 else None
-    vmax = config.max_joint_speed
-    message = ""
     sensor.reset()
     wall0 = time.perf_counter()
     q, qd = q0, qdot0
@@ -281,6 +280,32 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
     report = max(1, steps // 100)
     # the plant protocol (pvfc.sim.plant_base): the loop never calls an engine directly
     plant.reset(q, qd, T, config.substeps)
+    # the fused period (pvfc.kernels.period) where the kernels stand for every part
+    fused = None if safety is not None else _kernels.fused_loop(controller, plant, sensor,
+                                                                 log_every)
+    if fused is not None:
+        message, interrupted = _run_fused(fused, log, stats, q, qd, out.tau, steps, config,
+                                          progress, report)
+    else:
+        message, interrupted = _run_general(plant, sensor, law, safety, log, stats, trace,
+                                            q, qd, z, out, steps, config, progress, report)
+    stats.flush()
+    wall = time.perf_counter() - wall0
+    stats.errors = None if trace is None else trace.series(T)
+    result = _finish(controller, plant, log, stats, wall, config, message,
+                     stopped=interrupted or (safety is not None and safety.finished))
+    result.interrupted = interrupted
+    if safety is not None:
+        result.safety = {"counts": safety.counts, "finished": safety.finished,
+                         "reason": safety.reason}
+    return result
+
+
+def _run_general(plant, sensor, law, safety, log, stats, trace, q, qd, z, out, steps, config,
+                 progress, report) -> tuple[str, bool]:
+    """Periods 1..steps through the plant protocol, the sensor and the law; (message, Ctrl-C)."""
+    T, log_every, vmax = config.control_period, config.log_every, config.max_joint_speed
+    message = ""
     # bound methods looked up once: the loop body is a few microseconds
     advance, read, step = plant.advance, sensor.read, law.step
     add_stats, add_log = stats.add, log.add
@@ -294,10 +319,7 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
             finite = isfinite(sum(vl) + sum(q.tolist()))
             speed = max(max(vl), -min(vl)) if finite else math.nan
             if not speed <= vmax:
-                message = (
-                    f"diverged at t = {k * T:.6g} s: joint speed {speed:.3g} rad/s exceeds "
-                    f"simulation.max_joint_speed = {vmax:g} rad/s (or the state is not finite)"
-                )
+                message = _speed_message(k, T, speed, vmax)
                 if isfinite(speed):
                     add_log(k * T, q, qd, z, out)
                 break
@@ -320,16 +342,38 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
     except KeyboardInterrupt:  # Ctrl-C: keep what was computed (pvfc run writes it, exit 130)
         message = f"interrupted (Ctrl-C) at t = {k * T:.6g} s"
         interrupted = True
-    stats.flush()
-    wall = time.perf_counter() - wall0
-    stats.errors = None if trace is None else trace.series(T)
-    result = _finish(controller, plant, log, stats, wall, config, message,
-                     stopped=interrupted or (safety is not None and safety.finished))
-    result.interrupted = interrupted
-    if safety is not None:
-        result.safety = {"counts": safety.counts, "finished": safety.finished,
-                         "reason": safety.reason}
-    return result
+    return message, interrupted
+
+
+def _run_fused(fused, log, stats, q, qd, tau, steps, config, progress, report
+               ) -> tuple[str, bool]:
+    """Periods 1..steps on the fused kernels (:mod:`pvfc.kernels.period`); (message, Ctrl-C).
+
+    The same samples, messages and torque figures as :func:`_run_general`.
+    """
+    T, vmax = config.control_period, config.max_joint_speed
+    k, stop, detail = fused.run(log.block, q, qd, tau, steps, T, config.substeps, vmax,
+                                progress, report)
+    message, done = "", k
+    if stop == "speed":
+        message = _speed_message(k, T, detail, vmax)
+        done = k - 1
+    elif stop == "error":
+        message = f"stopped at t = {k * T:.6g} s: {detail}"
+        done = k - 1
+    elif stop == "interrupt":
+        message = f"interrupted (Ctrl-C) at t = {k * T:.6g} s"
+        done = detail
+    rows = log.block[1 : done + 1]
+    stats.add_rows(log.tau[1 : done + 1], rows[:, -2], rows[:, -1])
+    log.k = done + 1 + int(stop == "speed" and math.isfinite(detail))
+    return message, stop == "interrupt"
+
+
+def _speed_message(k: int, T: float, speed: float, vmax: float) -> str:
+    """The message of a run stopped by the state check at period k."""
+    return (f"diverged at t = {k * T:.6g} s: joint speed {speed:.3g} rad/s exceeds "
+            f"simulation.max_joint_speed = {vmax:g} rad/s (or the state is not finite)")
 
 
 class _ErrorTrace:
@@ -484,6 +528,27 @@ class _TorqueStats:
         self._i = i + 1
         if i + 1 == self.BLOCK:
             self.flush()
+
+    def add_rows(self, tau: np.ndarray, saturated: np.ndarray, scale: np.ndarray) -> None:
+        """Record consecutive samples at once (the same figures as :meth:`add` row by row).
+
+        Args:
+            tau: torques (k, n) [N m].
+            saturated: saturation flags (k,) (0 / 1).
+            scale: velocity scales (k,) (< 1: the velocity limit acted).
+        """
+        count = tau.shape[0]
+        self.samples += count
+        self.saturated += int(np.count_nonzero(saturated))
+        self.scaled += int(np.count_nonzero(scale < 1.0))
+        i0 = 0
+        while i0 < count:
+            take = min(self.BLOCK - self._i, count - i0)
+            self._buf[self._i : self._i + take] = tau[i0 : i0 + take]
+            self._i += take
+            i0 += take
+            if self._i == self.BLOCK:
+                self.flush()
 
     def flush(self) -> None:
         """Reduce the buffered block into the running figures."""

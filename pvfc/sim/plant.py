@@ -13,8 +13,6 @@ own friction. It implements the plant protocol of :mod:`pvfc.sim.plant_base` (en
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from pvfc import kernels as _kernels
@@ -62,9 +60,7 @@ class Plant(PlantBase):
         self._coulomb = bool(np.any(self.F_c))
         self.v_eps = float(coulomb_velocity)
         self._ws = robot.workspace()
-        self._fv = self.F_v.tolist()
-        self._fc = self.F_c.tolist()
-        self._compiled_rk4 = _kernels.plant_rk4(self)  # None: the NumPy / plain-float forms
+        self._compiled_rk4 = _kernels.plant_rk4(self)  # None: the NumPy reference form
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """qddot [rad/s^2] from (2) at state (q [rad], qd [rad/s]) under torque tau [N m]."""
@@ -89,10 +85,7 @@ class Plant(PlantBase):
         """
         if self._compiled_rk4 is not None:
             return self._compiled_rk4(q, qd, tau, h, steps)
-        if self.n == 2 and not self._coulomb:
-            return self._rk4_two(q, qd, tau, h, steps)
-        if self.n <= SCALAR_MAX_N:
-            return self._rk4_scalar(q, qd, tau, h, steps)
+        # the readable reference (PVFC_NO_JIT=1, or a subclass with its own acceleration)
         acc = self.acceleration
         h2 = 0.5 * h
         h6 = h / 6.0
@@ -107,81 +100,3 @@ class Plant(PlantBase):
             q = q + h6 * (qd + 2.0 * (v2 + v3) + v4)
             qd = qd + h6 * (a1 + 2.0 * (a2 + a3) + a4)
         return q, qd
-
-    def _rk4_two(
-        self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float, steps: int
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_rk4_scalar` written out for two joints without Coulomb friction.
-
-        The paper's arm: the same formulas in the same order, with plain float variables.
-        """
-        aba = self._ws.forward_dynamics_at
-        arr = np.array
-        f1, f2 = self._fv
-        (x1, x2), (v1, v2), (t1, t2) = q.tolist(), qd.tolist(), tau.tolist()
-        h2 = 0.5 * h
-        h6 = h / 6.0
-        for _ in range(steps):
-            a1, b1 = aba(arr((x1, x2)), arr((v1, v2)), arr((t1 - f1 * v1, t2 - f2 * v2))).tolist()
-            p1, p2 = v1 + h2 * a1, v2 + h2 * b1  # stage 2 velocity
-            a2, b2 = aba(arr((x1 + h2 * v1, x2 + h2 * v2)), arr((p1, p2)),
-                         arr((t1 - f1 * p1, t2 - f2 * p2))).tolist()
-            r1, r2 = v1 + h2 * a2, v2 + h2 * b2  # stage 3
-            a3, b3 = aba(arr((x1 + h2 * p1, x2 + h2 * p2)), arr((r1, r2)),
-                         arr((t1 - f1 * r1, t2 - f2 * r2))).tolist()
-            s1, s2 = v1 + h * a3, v2 + h * b3  # stage 4
-            a4, b4 = aba(arr((x1 + h * r1, x2 + h * r2)), arr((s1, s2)),
-                         arr((t1 - f1 * s1, t2 - f2 * s2))).tolist()
-            x1 = x1 + h6 * (v1 + 2.0 * (p1 + r1) + s1)
-            x2 = x2 + h6 * (v2 + 2.0 * (p2 + r2) + s2)
-            v1 = v1 + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-            v2 = v2 + h6 * (b1 + 2.0 * (b2 + b3) + b4)
-        return arr((x1, x2)), arr((v1, v2))
-
-    def _rk4_scalar(
-        self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, h: float, steps: int
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`rk4` with the stage arithmetic in plain floats (same formulas, same rounding).
-
-        For a few joints one NumPy call on a tiny array costs more than the whole elementwise
-        formula, and RK4 needs ~30 of them per step besides its four ABA calls.
-        """
-        aba = self._ws.forward_dynamics_at
-        arr = np.array
-        fv = self._fv
-        ql, vl, tl = q.tolist(), qd.tolist(), tau.tolist()
-        if self._coulomb:
-            fc, th, ve = self._fc, math.tanh, self.v_eps
-            tl_base = tl
-
-            def net(v: list[float]) -> np.ndarray:
-                return arr([t - f * x - c * th(x / ve)
-                            for t, f, c, x in zip(tl_base, fv, fc, v, strict=True)])
-        else:
-
-            def net(v: list[float]) -> np.ndarray:
-                return arr([t - f * x for t, f, x in zip(tl, fv, v, strict=True)])
-
-        h2 = 0.5 * h
-        h6 = h / 6.0
-        for _ in range(steps):
-            a1 = aba(arr(ql), arr(vl), net(vl)).tolist()
-            v2 = [v + h2 * a for v, a in zip(vl, a1, strict=True)]
-            q2 = [x + h2 * v for x, v in zip(ql, vl, strict=True)]
-            a2 = aba(arr(q2), arr(v2), net(v2)).tolist()
-            v3 = [v + h2 * a for v, a in zip(vl, a2, strict=True)]
-            q3 = [x + h2 * v for x, v in zip(ql, v2, strict=True)]
-            a3 = aba(arr(q3), arr(v3), net(v3)).tolist()
-            v4 = [v + h * a for v, a in zip(vl, a3, strict=True)]
-            q4 = [x + h * v for x, v in zip(ql, v3, strict=True)]
-            a4 = aba(arr(q4), arr(v4), net(v4)).tolist()
-            ql = [x + h6 * (v + 2.0 * (b + c) + d)
-                  for x, v, b, c, d in zip(ql, vl, v2, v3, v4, strict=True)]
-            vl = [v + h6 * (p + 2.0 * (b + c) + d)
-                  for v, p, b, c, d in zip(vl, a1, a2, a3, a4, strict=True)]
-        return arr(ql), arr(vl)
-
-
-#: joints up to which :meth:`Plant.rk4` does its stage arithmetic in plain floats (above it,
-#: NumPy's per-call overhead is repaid by the vector length).
-SCALAR_MAX_N = 4
