@@ -1,0 +1,76 @@
+"""``results.csv`` is a user file: folders written by earlier versions read and resume unchanged.
+
+The fixtures in ``tests/data/sweep_v1/`` were written by ``pvfc/sweep.py`` as it was before the
+module became a package (commit b3802dd), with what that version's :func:`read_results` returned
+beside them:
+
+- ``sweep_results.csv``: a real sweep folder's file (paper example, ``QUICK`` below, grid
+  ``controller.Kv=2.0,5.0`` x ``sensor.encoder_counts=4096,null``, one random initial state,
+  seed 3), read back as ``sweep_results.expected.json``;
+- ``codec_results.csv``: the rows of ``codec_rows.json`` appended through the writer (strings
+  that look like YAML, quotes, commas, newlines, non-ASCII, NaN and infinities, booleans, lists,
+  a repeated cell id), read back as ``codec_results.expected.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from pvfc.sweep import _ResultsFile, read_results, run_sweep
+
+DATA = Path(__file__).resolve().parent / "data" / "sweep_v1"
+QUICK = ["simulation.mode=sampled", "simulation.duration=0.2", "output.plots=false",
+         "output.animation=false"]
+GRID = {"controller.Kv": [2.0, 5.0], "sensor.encoder_counts": [4096, None]}
+
+
+def _same(a, b) -> bool:
+    """Equal rows, key order and types included (ints stay ints), NaN equal to NaN."""
+    return json.dumps(a, ensure_ascii=False) == json.dumps(b, ensure_ascii=False)
+
+
+def _expected(name: str) -> list[dict]:
+    return json.loads((DATA / name).read_text(encoding="utf-8"))
+
+
+def _mk(path: Path) -> Path:
+    path.mkdir()
+    return path
+
+
+def _write(tmp_path: Path, header_keys: list[str], rows: list[dict]) -> bytes:
+    f = _ResultsFile(tmp_path, header_keys)
+    try:
+        for row in rows:
+            f.append(row)
+    finally:
+        f.close()
+    return (tmp_path / "results.csv").read_bytes()
+
+
+def test_results_written_by_the_first_version_read_back_identically():
+    for csv_name, expected in (("sweep_results.csv", "sweep_results.expected.json"),
+                               ("codec_results.csv", "codec_results.expected.json")):
+        rows = read_results(DATA / csv_name)
+        assert _same(rows, _expected(expected)), csv_name
+
+
+def test_the_writer_writes_the_same_bytes(tmp_path):
+    keys = ["estimator.type", "robot.q0", "x.flag", "sensor.encoder_counts", "controller.Kv"]
+    rows = json.loads((DATA / "codec_rows.json").read_text(encoding="utf-8"))
+    assert _write(_mk(tmp_path / "a"), keys, rows) == (DATA / "codec_results.csv").read_bytes()
+    # the typed rows read back encode to the very same lines
+    old = (DATA / "sweep_results.csv").read_bytes()
+    assert _write(_mk(tmp_path / "b"), list(GRID), read_results(DATA / "sweep_results.csv")) == old
+
+
+def test_an_old_sweep_folder_resumes_without_running_anything(tmp_path):
+    shutil.copy(DATA / "sweep_results.csv", tmp_path / "results.csv")
+    before = (tmp_path / "results.csv").read_bytes()
+    report = run_sweep(None, GRID, base_overrides=QUICK, samples=1, seed=3, out_dir=tmp_path)
+    assert report.counts["total"] == 4 and report.counts["skipped"] == 4
+    assert report.counts["ran"] == 0 and report.counts["ok"] == 4
+    assert (tmp_path / "results.csv").read_bytes() == before
+    assert _same(report.rows, _expected("sweep_results.expected.json"))
