@@ -10,15 +10,19 @@ The help texts are plain text (what a terminal shows), not reStructuredText.
 from __future__ import annotations
 
 import argparse
+import logging
+import math
 import sys
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
-from pvfc.exceptions import PvfcError
+from pvfc.exceptions import PvfcError, SweepError
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VERDICT = 0, 1, 2, 3
 EXIT_IO, EXIT_INTERRUPTED = 4, 130
+#: failed cells of ``pvfc sweep`` listed on stderr (the rest are in results.csv)
+MAX_ERROR_LINES = 10
 
 #: the exit codes of ``pvfc run`` (and of the other commands where they apply)
 EXIT_CODES = (
@@ -341,10 +345,75 @@ def cmd_tune(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    """``pvfc sweep``: see :mod:`pvfc.sweep`."""
-    from pvfc.sweep import main as sweep_main
+    """``pvfc sweep``: run the sweep of the parsed command-line ``args``; returns the exit code.
 
-    return sweep_main(args)
+    Reads ``scenario``, ``overrides`` (``--set``), ``grid``, ``samples``, ``seed``, ``out``,
+    ``scheduler``, ``workers``, ``metric``, ``quiet``, and, when the parser defines them,
+    ``plot`` (``KEY1[,KEY2]``) and ``q0_spread``. Prints the counts and paths unless ``--quiet``,
+    and at most :data:`MAX_ERROR_LINES` failed cells on stderr. See :mod:`pvfc.sweep`.
+
+    Returns:
+        :func:`pvfc.sweep.sweep_exit_code`: 0 every cell converged; 3 all ran, some did not
+        converge; 1 some cell diverged or failed (their rows say why; the rest is written).
+
+    Raises:
+        SweepError, ConfigError: bad input (the CLI prints one line and exits 2).
+    """
+    from pvfc.config import check_name
+    from pvfc.sweep.columns import DEFAULT_Q0_SPREAD
+    from pvfc.sweep.execution import run_sweep, sweep_exit_code
+    from pvfc.sweep.grid import describe, parse_grid
+    from pvfc.viz.sweep_plots import metric_value
+
+    grid = parse_grid(args.grid)
+    if args.out is not None:
+        out = Path(args.out)
+        if not args.out:
+            raise SweepError("--out '': an empty output folder; give a folder, or leave --out "
+                             "out for the default")
+    else:
+        name = check_name(Path(args.scenario).stem, f"{args.scenario}: the file name (give "
+                          "--out)") if args.scenario else "paper_circle"
+        out = Path("out") / f"sweep_{name}"
+    if args.quiet:  # Dask's worker-restart and shutdown warnings are not for --quiet
+        import distributed  # noqa: F401 - its import configures these loggers; then quiet them
+
+        for logger_name in ("distributed", "distributed.nanny", "distributed.scheduler",
+                            "distributed.worker", "distributed.core"):
+            logging.getLogger(logger_name).setLevel(logging.ERROR)
+    plot = getattr(args, "plot", None)
+    plot_keys = [k for k in plot.split(",") if k.strip()] if plot else None
+    spread = getattr(args, "q0_spread", None)
+    report = run_sweep(
+        args.scenario, grid, base_overrides=list(args.overrides or []), samples=args.samples,
+        seed=args.seed, out_dir=out, scheduler=args.scheduler, n_workers=args.workers,
+        progress=not args.quiet, metric=args.metric, plot_keys=plot_keys,
+        q0_spread=DEFAULT_Q0_SPREAD if spread is None else spread,
+    )
+    c = report.counts
+    if not args.quiet:
+        print(f"  cells     {c['total']} ({c['skipped']} already done, {c['ran']} run now)")
+        print(f"  status    {c['ok']} ok, {c['diverged']} diverged, {c['error']} error")
+        ok = [r for r in report.rows if r["status"] == "ok"
+              and math.isfinite(metric_value(r, report.metric))]
+        if ok:
+            low = min(ok, key=lambda r: metric_value(r, report.metric))
+            desc = describe(list((low.get("overrides") or {}).items()))
+            extra = f" sample {low['sample']}" if low.get("sample") is not None else ""
+            print(f"  lowest    {report.metric} = {metric_value(low, report.metric):.4g} "
+                  f"at {desc}{extra}")
+        print(f"  results   {report.paths['results']}")
+        if "plot" in report.paths:
+            print(f"  plot      {report.paths['plot']}")
+    errors = [r for r in report.rows if r["status"] == "error"]
+    for r in errors[:MAX_ERROR_LINES]:
+        print(f"pvfc: cell {r['cell_id']} "
+              f"({describe(list((r.get('overrides') or {}).items()))}) failed: "
+              f"{r['error']}", file=sys.stderr)
+    if len(errors) > MAX_ERROR_LINES:
+        print(f"pvfc: ... and {len(errors) - MAX_ERROR_LINES} more failed cells (status error "
+              f"in {report.paths['results']})", file=sys.stderr)
+    return sweep_exit_code(report.rows)
 
 
 def cmd_learn(args) -> int:

@@ -698,7 +698,7 @@ def test_stderr_without_a_terminal_has_no_progress_bar(tmp_path):
 def test_sweep_faults_are_one_line_and_leave_nothing(tmp_path, capsys, monkeypatch):
     import functools
 
-    import pvfc.sweep as sweep
+    import pvfc.sweep.execution as execution
 
     grid = ["--grid", "controller.Kv=4,5"]
     # results.csv that is a folder: exit 2 before any cluster starts
@@ -708,7 +708,8 @@ def test_sweep_faults_are_one_line_and_leave_nothing(tmp_path, capsys, monkeypat
     assert logging.getLogger("distributed.nanny").level == logging.ERROR  # --quiet
     logging.getLogger("distributed.nanny").setLevel(logging.NOTSET)
     # a malformed or unreachable scheduler: exit 2, nothing created in --out
-    monkeypatch.setattr(sweep, "_connect", functools.partial(sweep._connect, timeout="1s"))
+    monkeypatch.setattr(execution, "_connect",
+                        functools.partial(execution._connect, timeout="1s"))
     for address in ("tcp://:notaport", "nope://x", "tcp://127.0.0.1:9"):
         refused(capsys, tmp_path, ["sweep", *grid, "--out", str(tmp_path / "new"),
                                    "--scheduler", address], "--scheduler")
@@ -717,11 +718,12 @@ def test_sweep_faults_are_one_line_and_leave_nothing(tmp_path, capsys, monkeypat
 
 def test_a_full_disk_during_a_sweep_is_exit_4(tmp_path, capsys, monkeypatch):
     import pvfc.sweep as sweep
+    from pvfc.sweep.journal import _ResultsFile
 
     def enospc(self, data):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(sweep._ResultsFile, "_write", enospc)
+    monkeypatch.setattr(_ResultsFile, "_write", enospc)
     out = tmp_path / "sw"
     code, _, err = cli(capsys, "sweep", "--grid", "controller.Kv=4,5", "--out", str(out),
                        "--quiet")

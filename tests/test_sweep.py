@@ -26,7 +26,6 @@ from pvfc.sweep import (
     FIXED_COLUMNS,
     LOOPBACK_HTTP,
     TAIL_COLUMNS,
-    _ResultsFile,
     cell_id,
     parse_grid,
     parse_value,
@@ -37,6 +36,7 @@ from pvfc.sweep import (
     run_sweep,
     sweep_table,
 )
+from pvfc.sweep.journal import _ResultsFile
 
 REPO = Path(__file__).resolve().parents[1]
 QUICK = ["simulation.mode=sampled", "simulation.duration=0.2", "output.plots=false",

@@ -18,7 +18,8 @@ import json
 import shutil
 from pathlib import Path
 
-from pvfc.sweep import _ResultsFile, read_results, run_sweep
+from pvfc.sweep import read_results, run_sweep
+from pvfc.sweep.journal import _ResultsFile
 
 DATA = Path(__file__).resolve().parent / "data" / "sweep_v1"
 QUICK = ["simulation.mode=sampled", "simulation.duration=0.2", "output.plots=false",

@@ -9,6 +9,7 @@ canvas; pyplot is never used, so no global backend state is touched).
   :func:`plot_torques`, :func:`plot_estimator` (module :mod:`pvfc.viz.plots`).
 - :func:`write_animation`: a self-contained meshcat HTML file that plays the run offline
   (module :mod:`pvfc.viz.animation`).
+- :func:`plot_sweep`: a sweep's metric over its grid (module :mod:`pvfc.viz.sweep_plots`).
 - :mod:`pvfc.viz.browser`: headless-Chromium screenshots of such a file (used by the tests).
 """
 
@@ -25,6 +26,7 @@ _EXPORTS = {
     "plot_estimator": "pvfc.viz.plots",
     "write_animation": "pvfc.viz.animation",
     "build_animation_html": "pvfc.viz.animation",
+    "plot_sweep": "pvfc.viz.sweep_plots",
 }
 
 __all__ = sorted(_EXPORTS)
