@@ -594,3 +594,21 @@ def test_sweep_exit_code_follows_design(rows, code):
     from pvfc.sweep import sweep_exit_code
 
     assert sweep_exit_code(rows) == code
+
+
+# --- the package ----------------------------------------------------------------------------
+def test_the_sweep_modules_import_in_any_order_and_lazily():
+    code = """
+import sys
+import pvfc.viz.sweep_plots  # the plots first: pvfc.sweep.execution imports them
+import pvfc.sweep
+from pvfc.sweep import parse_grid, plot_sweep, read_results
+assert not {"distributed", "dask", "matplotlib", "pvfc.runner"} & set(sys.modules), sys.modules
+from pvfc.sweep import main, run_sweep
+import pvfc.cli
+assert main is pvfc.cli.cmd_sweep and run_sweep is pvfc.sweep.execution.run_sweep
+assert not {"distributed", "dask", "matplotlib"} & set(sys.modules)
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
