@@ -8,7 +8,9 @@ canvas; pyplot is never used, so no global backend state is touched).
 - :func:`plot_all` and the single plots :func:`plot_field_path`, :func:`plot_field_error`,
   :func:`plot_torques`, :func:`plot_estimator` (module :mod:`pvfc.viz.plots`).
 - :func:`write_animation`: a self-contained meshcat HTML file that plays the run offline
-  (module :mod:`pvfc.viz.animation`).
+  (module :mod:`pvfc.viz.animation`, the entry; :mod:`pvfc.viz.scene` builds what is drawn,
+  with :mod:`pvfc.viz.robot_visuals` for the robot, and :mod:`pvfc.viz.animation_html` writes
+  the page).
 - :mod:`pvfc.viz.browser`: headless-Chromium screenshots of such a file (used by the tests).
 """
 
