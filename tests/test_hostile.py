@@ -222,6 +222,21 @@ def test_a_mesh_outside_the_package_is_drawn_as_a_box(package, tmp_path):
         assert obj["geometries"][0]["type"] == "BoxGeometry", path
 
 
+def test_a_mesh_over_the_size_cap_is_drawn_as_a_box(package, caplog):
+    from pvfc.viz.animation import MAX_RESOURCE_BYTES, _visual_object
+
+    big = package.meshes / "big.stl"
+    with big.open("wb") as fh:  # sparse: the cap is checked on the size before any read
+        fh.write(b"solid big\n")
+        fh.truncate(MAX_RESOURCE_BYTES + 1)
+    gobj = SimpleNamespace(meshPath=str(big), name="v", geometry=None, meshColor=[1, 0, 0, 1],
+                           meshScale=[1, 1, 1], overrideMaterial=False)
+    with caplog.at_level(logging.WARNING):
+        obj = _visual_object(gobj, (package.root,))
+    assert obj["geometries"][0]["type"] == "BoxGeometry"
+    assert f"larger than {MAX_RESOURCE_BYTES} bytes" in caplog.text
+
+
 def test_a_loaded_robot_confines_resources_to_its_urdf_and_package_folders():
     from pvfc.robot import load_robot
     from pvfc.viz.animation import _resource_roots
