@@ -87,8 +87,15 @@ def period_floor(setup: Any, res: Any, timer: Any = None) -> float:
     k = ctrl.resolve(q)
     a = ctrl.desired_acceleration(q, k)
     floor = sum(pinocchio_floor(ctrl, q, k.omega_d, a, timer=timer).values())
-    fd = plant._ws.forward_dynamics_at
-    aba = timer(lambda: fd(q, qd, tau), number=2000, repeat=5)
+    ws = plant._ws
+    if ws._identity:  # what the loop calls: Pinocchio's ABA itself
+        import pinocchio as pin
+
+        model, data = ws._model, ws._data
+        aba = timer(lambda: pin.aba(model, data, q, qd, tau), number=2000, repeat=5)
+    else:
+        fd = ws.forward_dynamics_at
+        aba = timer(lambda: fd(q, qd, tau), number=2000, repeat=5)
     return floor + 4 * setup.sim.substeps * aba
 
 

@@ -11,7 +11,7 @@ import time
 
 
 def main() -> float:
-    """Build a 2-D and a pose controller and a plant, step each once; return the seconds."""
+    """Step a 2-D controller, a plant and a short sampled run once each; return the seconds."""
     import numpy as np
 
     from pvfc import fields, kernels
@@ -30,6 +30,10 @@ def main() -> float:
     c.reset(q0)
     c.step(q0 + 1e-3, 1e-3)
     Plant(r).rk4(q0, np.zeros(2), np.zeros(2), 1e-3)
+    # the fused sampled period (pvfc.kernels.period): a few periods of a sampled run
+    from pvfc.sim import SimulationConfig, simulate
+
+    simulate(c, Plant(r), q0, config=SimulationConfig(duration=0.005, control_period=1e-3))
     fk = kernels.field_kernel(fields.make({"type": "circle"}))
     fk(np.array([0.3, 0.05]))
     dt = time.perf_counter() - t0
