@@ -22,6 +22,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from pvfc.exceptions import ConfigError
@@ -206,8 +207,6 @@ def load_npz(path: str | os.PathLike[str], cap: int, what: str) -> dict[str, Any
     Raises:
         ConfigError: missing, too large, not a NumPy file, or holding Python objects.
     """
-    import numpy as np
-
     p = Path(path)
     try:
         size = p.stat().st_size

@@ -46,8 +46,16 @@ import math
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
-from pvfc.exceptions import FieldRegionError, RobotError, UnreachableRegionError
+from pvfc._scenario import make_field
+from pvfc.exceptions import (
+    FieldParameterError,
+    FieldRegionError,
+    RobotError,
+    UnreachableRegionError,
+)
+from pvfc.reach import check_reach
 
 #: joint velocity loop bandwidth K_v,i / M_ii [1/s]
 KAPPA = 25.0
@@ -169,8 +177,6 @@ def check_start(robot, q0: np.ndarray, epsilon: float) -> None:
 
 def base_position(robot) -> np.ndarray:
     """World position of the first moving joint's origin (the arm's base), shape (3,) [m]."""
-    import pinocchio as pin
-
     model = robot.model
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
@@ -231,10 +237,6 @@ def place_field(spec: dict[str, Any], robot, q0: np.ndarray, epsilon: float
         FieldParameterError: ``center: auto`` on a field type without a centre.
         UnreachableRegionError: no direction gives a curve inside the workspace.
     """
-    from pvfc.exceptions import FieldParameterError
-    from pvfc.reach import check_reach
-    from pvfc.runner import make_field
-
     spec = copy.deepcopy(spec)
     holder, key = (spec, "field") if spec.get("center") == "auto" else (spec["position"],
                                                                          "field.position")

@@ -43,6 +43,8 @@ from pvfc._limits import (
     read_capped,
     short,
 )
+from pvfc._resources import data_dir
+from pvfc.estimators import check_params
 from pvfc.exceptions import ConfigError
 
 Number = float
@@ -175,8 +177,6 @@ class EstimatorSection(_Section):
     @field_validator("params")
     @classmethod
     def _params(cls, value: dict[str, Any], info: Any) -> dict[str, Any]:
-        from pvfc.estimators import check_params
-
         kind = info.data.get("type")
         if kind is None:  # the type itself failed validation (reported on its own)
             return value
@@ -513,8 +513,6 @@ def load_scenario(path: str | Path | None, overrides: Sequence[str] = ()) -> Sce
         ConfigError: missing file, malformed YAML, unknown key, wrong type or range.
     """
     if path is None:
-        from pvfc._resources import data_dir
-
         path = data_dir("fields") / "paper_circle.yaml"
     data = read_yaml(path)
     _resolve_paths(data, Path(path).resolve().parent)
@@ -550,6 +548,4 @@ def _resolve_paths(data: dict[str, Any], base: Path) -> None:
 
 def bundled_scenarios() -> list[Path]:
     """The scenario files shipped in ``fields/``, sorted by name."""
-    from pvfc._resources import data_dir
-
     return sorted(data_dir("fields").glob("*.yaml"))

@@ -21,6 +21,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
+
+from pvfc import auto
+from pvfc._scenario import _joint_vector, load_robot_from
+from pvfc.config import load_scenario
+from pvfc.exceptions import PvfcError
+from pvfc.robot import load_robot
+from pvfc.robot.model import ConfigMap
 
 #: postures sampled for the workspace extent
 WORKSPACE_SAMPLES = 512
@@ -57,17 +65,9 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
     Raises:
         PvfcError: unknown robot, unreadable file, a model that fails the controllable check.
     """
-    import pinocchio as pin
-
-    from pvfc import auto
-    from pvfc.robot import load_robot
-
     mode, period, counts, eps, q0 = "sampled", 1e-3, None, 0.02, None
     p = Path(target)
     if p.suffix in (".yaml", ".yml"):
-        from pvfc.config import load_scenario
-        from pvfc.runner import _joint_vector, load_robot_from
-
         scn = load_scenario(p, overrides or [])
         robot = load_robot_from(scn.robot)
         mode, period = scn.simulation.mode, scn.simulation.control_period
@@ -97,8 +97,6 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
               if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)]
     # end-effector pose at q0
     data = robot.model.createData()
-    from pvfc.robot.model import ConfigMap
-
     qc = ConfigMap(robot.model).to_config(q0)
     pin.framesForwardKinematics(robot.model, data, qc)
     pose = data.oMf[robot.ee_frame_id]
@@ -116,8 +114,6 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
             else {"type": "circle", "center": "auto", "radius": r} if robot.m == 2 else None)
     placement: dict[str, Any] | None = None
     if spec is not None:
-        from pvfc.exceptions import PvfcError
-
         try:
             resolved, center = auto.place_field(spec, robot, q0, eps)
             placement = {"field": {**resolved, "center": [round(c, 4) for c in center]}}

@@ -18,12 +18,24 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio
 
+import pvfc
+from pvfc import auto, estimators
 from pvfc._atomic import atomic_open
 from pvfc._outdir import check_output_dir, previous_outputs, staging
+from pvfc._scenario import _joint_vector, load_robot_from, make_field  # (public here too)
 from pvfc.config import Scenario
-from pvfc.exceptions import ConfigError, FieldError, PvfcError
+from pvfc.controller import VelocityFieldController
+from pvfc.dls import Damping
+from pvfc.exceptions import ConfigError, PvfcError
+from pvfc.reach import check_reach
 from pvfc.result import Result
+from pvfc.safety import SafetyLayer
+from pvfc.sim import Encoder, SimulationConfig, simulate
+from pvfc.sim.loop import check_log_size
+from pvfc.sim.plants import make_plant
+from pvfc.sim.realtime import RealtimeOptions
 from pvfc.verdict import verdict as convergence_verdict
 
 #: the files a run may write (stale ones from an earlier run in the same folder are removed)
@@ -77,45 +89,6 @@ class RunOutcome:
     files: list[Path]
 
 
-def load_robot_from(section) -> Any:
-    """Load the scenario's robot (catalog name or URDF path) with its overrides."""
-    from pvfc.robot import load_robot
-
-    if section.name is None and section.urdf is None:
-        raise ConfigError("robot: give either robot.name (see `pvfc robots`) or robot.urdf")
-    return load_robot(
-        section.name if section.urdf is None else None,
-        urdf=section.urdf,
-        package_dirs=section.package_dirs,
-        ee_frame=section.ee_frame,
-        task=section.task,
-        lock_joints=section.lock_joints,
-        friction_viscous=section.friction_viscous,
-    )
-
-
-def make_field(spec: dict[str, Any]) -> Any:
-    """Build the scenario's field, prefixing errors with the ``field`` YAML path."""
-    from pvfc import fields
-
-    try:
-        return fields.make(spec)
-    except FieldError as exc:
-        text = str(exc)
-        raise type(exc)(text if text.startswith("field") else f"field: {text}") from None
-
-
-def _joint_vector(value, n: int, key: str) -> np.ndarray | None:
-    if value is None:
-        return None
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (n,):
-        raise ConfigError(f"{key}: needs {n} values (one per joint); got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{key}: values must be finite; got {arr.tolist()}")
-    return arr
-
-
 def build(scn: Scenario) -> Setup:
     """Build robot, field, controller, plant and sensor from a validated scenario.
 
@@ -124,11 +97,6 @@ def build(scn: Scenario) -> Setup:
             wrong dimension, bad gains, a q0 of the wrong length, a start where the field or
             the Jacobian is undefined.
     """
-    from pvfc import auto, estimators
-    from pvfc.controller import VelocityFieldController
-    from pvfc.dls import Damping
-    from pvfc.sim import Encoder, SimulationConfig
-
     robot = load_robot_from(scn.robot)
     n = robot.n
     c, e, sim = scn.controller, scn.estimator, scn.simulation
@@ -182,8 +150,6 @@ def build(scn: Scenario) -> Setup:
         posture=_joint_vector(c.posture, n, "controller.posture"),
         velocity_limit=c.velocity_limit, joint_limit_gain=c.joint_limit_gain,
     )
-    from pvfc.sim.plants import make_plant
-
     sim = scn.simulation
     if sim.plant != "pinocchio" and sim.mode == "continuous":
         raise ConfigError(f"simulation.plant: {sim.plant!r} runs simulation.mode 'sampled' only "
@@ -207,8 +173,6 @@ def build(scn: Scenario) -> Setup:
         raise type(exc)(f"robot.q0 = {q0.tolist()}: the controller cannot start there: {exc}") \
             from None
     if sim.check_reach and chosen["field_center"]["source"] != "auto":  # auto: checked there
-        from pvfc.reach import check_reach
-
         check_reach(robot, field, q0, controller.damping.epsilon)
     safety, realtime = _safety_and_realtime(scn, controller)
     return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0, chosen,
@@ -226,13 +190,9 @@ def _safety_and_realtime(scn: Scenario, controller) -> tuple[Any, Any]:
                           "'sampled' (valid: set simulation.mode=sampled)")
     safety = None
     if enabled:
-        from pvfc.safety import SafetyLayer
-
         safety = SafetyLayer.default(controller, scn.simulation.control_period, scn.safety)
     realtime = None
     if rt.enabled:
-        from pvfc.sim.realtime import RealtimeOptions
-
         realtime = RealtimeOptions(policy=rt.policy, max_duration=rt.max_duration)
     return safety, realtime
 
@@ -273,8 +233,6 @@ def check_work(sim, substeps: int, log_every: int, n: int, m: int) -> None:
         ConfigError: more than :data:`MAX_PLANT_STEPS` plant steps, or a log over
             :data:`pvfc.sim.loop.LOG_MEMORY_LIMIT`; the message names the keys to change.
     """
-    from pvfc.sim.loop import check_log_size
-
     steps = int(round(sim.duration / sim.control_period))
     check_log_size(steps // log_every + 2, n, m)
     if sim.mode == "sampled" and steps * substeps > MAX_PLANT_STEPS:
@@ -287,8 +245,6 @@ def check_work(sim, substeps: int, log_every: int, n: int, m: int) -> None:
 
 def simulate_setup(setup: Setup, progress: Callable[[float], None] | None = None) -> Result:
     """Run the closed loop of a built setup; the result carries the resolved scenario."""
-    from pvfc.sim import simulate
-
     result = simulate(
         setup.controller, setup.plant, setup.q0, setup.qdot0, setup.sim,
         sensor=setup.sensor, progress=progress, safety=setup.safety, realtime=setup.realtime,
@@ -299,14 +255,11 @@ def simulate_setup(setup: Setup, progress: Callable[[float], None] | None = None
 
 def versions() -> dict[str, str]:
     """Versions of pvfc and the libraries a result depends on."""
-    import numpy
-    import pinocchio
-    import scipy
+    import scipy  # lazy: only its version here
 
-    import pvfc
 
     return {
-        "pvfc": pvfc.__version__, "pinocchio": pinocchio.__version__, "numpy": numpy.__version__,
+        "pvfc": pvfc.__version__, "pinocchio": pinocchio.__version__, "numpy": np.__version__,
         "scipy": scipy.__version__, "python": platform.python_version(),
     }
 

@@ -62,13 +62,17 @@ from __future__ import annotations
 import json
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pvfc.config import load_scenario
+from pvfc.dls import pinv
 from pvfc.exceptions import ConfigError, PvfcError
+from pvfc.fields.bounds import estimate_bounds as field_bounds
+from pvfc.runner import build, simulate_setup
 
 _log = logging.getLogger(__name__)
 
@@ -228,10 +232,6 @@ def sample_configurations(
     Returns:
         (configurations (N, n) [rad], a JSON-ready description of the sampling).
     """
-    from dataclasses import replace
-
-    from pvfc.runner import simulate_setup
-
     if duration is not None:
         setup = replace(setup, sim=replace(setup.sim, duration=float(duration)).validated())
     result = simulate_setup(setup)
@@ -312,8 +312,6 @@ def pinv_dq(robot: Any, damping: Any, q: np.ndarray, step: float = FD_STEP) -> n
     Returns:
         D of shape (n, n, m), D[:, i, :] = dJ^+/dq_i [rad/m per rad].
     """
-    from pvfc.dls import pinv
-
     def pinv_at(qq: np.ndarray) -> np.ndarray:
         return pinv(robot.jacobian(qq), damping)
 
@@ -338,9 +336,6 @@ def sampled_bounds(setup: Any, q_samples: np.ndarray, rng: np.random.Generator
     Raises:
         ConfigError: no sample is usable.
     """
-    from pvfc.dls import pinv
-    from pvfc.fields.bounds import estimate_bounds as field_bounds
-
     robot, ctl = setup.robot, setup.controller
     n = robot.n
     damping = ctl.damping
@@ -654,8 +649,6 @@ def tune(
         ConfigError: bad arguments, an estimator other than the paper's filter, or no usable
             configuration; any typed error of :func:`pvfc.runner.build`.
     """
-    from pvfc.runner import build
-
     samples = _check_int(samples, "samples", 2)
     seed = _check_int(seed, "seed", 0)
     d = _check_positive(d, "d")
@@ -872,8 +865,6 @@ def main(args: Any) -> int:
     Raises:
         PvfcError: (typed) bad input; the CLI prints it on one line and exits 2.
     """
-    from pvfc.config import load_scenario
-
     if args.json is not None and not Path(args.json).parent.is_dir():
         raise ConfigError(f"--json {args.json}: folder {Path(args.json).parent} does not exist")
     scn = load_scenario(args.scenario, args.overrides)

@@ -16,6 +16,7 @@ Units: [rad] ([m] for prismatic joints), [s], [rad/s].
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -119,8 +120,6 @@ def check_params(estimator: str, spec: Mapping[str, Param], params: Mapping[str,
     out = {}
     for key, value in params.items():
         if key not in spec:
-            import difflib
-
             close = difflib.get_close_matches(str(key), list(spec), n=1)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
             raise ConfigError(

@@ -20,6 +20,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from pvfc.estimators._feedforward import Feedforward
 from pvfc.exceptions import InvalidGainError, NotResetError, ShapeError
 
 
@@ -127,8 +128,6 @@ class Estimator(abc.ABC):
         there itself.
         """
         if on:
-            from pvfc.estimators._feedforward import Feedforward
-
             self._ff = Feedforward(self.n)
         else:
             self._ff = None

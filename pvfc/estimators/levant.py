@@ -54,6 +54,7 @@ import numpy as np
 
 from pvfc.estimators._params import Param, feedforward_param, joint_vector, wrap_angle
 from pvfc.estimators.base import Estimator
+from pvfc.exceptions import ConfigError
 
 
 def convergence_time(qdot0: float, L: float, lambda0: float = 1.1, T: float = 0.0) -> float:
@@ -93,8 +94,6 @@ class LevantDifferentiator(Estimator):
         super().__init__(n)
         self.L = joint_vector(L, self.n, "estimator.params.L")
         if not lambda0 > 1.0:
-            from pvfc.exceptions import ConfigError
-
             raise ConfigError(f"estimator.params.lambda0: must be > 1; got {lambda0}")
         self.lambda0 = float(lambda0)
         self.lambda1 = float(joint_vector(lambda1, 1, "estimator.params.lambda1")[0])

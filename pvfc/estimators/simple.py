@@ -26,6 +26,7 @@ from pvfc.capabilities import CONTINUOUS, KERNEL
 from pvfc.estimators._params import unwrap_onto
 from pvfc.estimators.base import Estimator, positive_gain
 from pvfc.exceptions import ConfigError, NonFiniteInputError
+from pvfc.kernels.programs import EST_DIFFERENCE, EST_DIRTY_DERIVATIVE
 
 
 class MeasuredVelocity(Estimator):
@@ -80,8 +81,6 @@ class BackwardDifference(Estimator):
 
     def _kernel_export(self) -> tuple[int, np.ndarray, np.ndarray]:
         """The compiled update's (code, params, state): state = (q_prev (n), vartheta (n))."""
-        from pvfc.kernels.programs import EST_DIFFERENCE
-
         return EST_DIFFERENCE, np.zeros(0), np.concatenate([self._q, self._theta])
 
     def _kernel_import(self, state: np.ndarray) -> None:
@@ -131,8 +130,6 @@ class DirtyDerivative(Estimator):
 
         params = a (n); state = (z (n), T_prev, a T (n), 1 + a T (n)).
         """
-        from pvfc.kernels.programs import EST_DIRTY_DERIVATIVE
-
         n = self.n
         coef = ([*self._aT, *self._den] if self._dt > 0.0 else [0.0] * (2 * n))
         return (EST_DIRTY_DERIVATIVE, self.A.copy(),

@@ -11,6 +11,7 @@ from pvfc.capabilities import KERNEL
 from pvfc.fields._math import tanh_ratio
 from pvfc.fields.base import Field, Region, check_float, check_vector
 from pvfc.fields.registry import register
+from pvfc.kernels.programs import ATTRACTOR, Leaf
 
 __all__ = ["AttractorField"]
 
@@ -88,8 +89,6 @@ class AttractorField(Field):
 
     def _kernel_leaves(self):
         """The compiled form (:mod:`pvfc.kernels`): dim, target, v_max, v_max / k."""
-        from pvfc.kernels.programs import ATTRACTOR, Leaf
-
         return [Leaf(ATTRACTOR, (float(self.dim), *self._target.tolist(), self._vmax, self._w))]
 
     def distance(self, y: Any) -> float:

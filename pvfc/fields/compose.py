@@ -11,6 +11,7 @@ from pvfc.capabilities import KERNEL
 from pvfc.exceptions import FieldParameterError
 from pvfc.fields.base import Field, Region, check_float
 from pvfc.fields.registry import make, register
+from pvfc.kernels.programs import field_leaves, shifted
 
 __all__ = ["ScaleField", "SumField"]
 
@@ -102,8 +103,6 @@ class SumField(Field):
 
     def _kernel_leaves(self):
         """The terms' leaves, concatenated (None if one term has no kernel)."""
-        from pvfc.kernels.programs import field_leaves
-
         out = []
         for term in self._terms:
             leaves = field_leaves(term)
@@ -217,8 +216,6 @@ class ScaleField(Field):
 
     def _kernel_leaves(self):
         """The inner field's leaves with their weights times the factor."""
-        from pvfc.kernels.programs import field_leaves, shifted
-
         leaves = field_leaves(self._inner)
         return None if leaves is None else shifted(leaves, weight=self._k)
 

@@ -42,6 +42,7 @@ from pvfc.exceptions import FieldDomainError, FieldParameterError
 from pvfc.fields._math import golden_section_min
 from pvfc.fields.base import ContourField, Region, check_float, check_vector
 from pvfc.fields.registry import register
+from pvfc.kernels.programs import IMPLICIT2D, Leaf
 
 __all__ = [
     "CassiniField",
@@ -226,8 +227,6 @@ class ImplicitContourField(ContourField):
 
     def _kernel_leaves(self):
         """One IMPLICIT2D leaf: frame, profile and the curve's shape parameters."""
-        from pvfc.kernels.programs import IMPLICIT2D, Leaf
-
         if not self._kernel_shape:
             return None
         params = (self._c0, self._c1, self._ca, self._sa, self._g_tiny, self._A, self._B,

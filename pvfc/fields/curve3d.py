@@ -34,7 +34,9 @@ from pvfc.fields.base import (
     check_unit_vector,
     check_vector,
 )
+from pvfc.fields.contour2d import EllipseField
 from pvfc.fields.registry import register
+from pvfc.kernels.programs import CONIC3D, Leaf
 
 __all__ = ["Circle3DField", "Ellipse3DField", "ImplicitCurve3DField"]
 
@@ -283,8 +285,6 @@ class _PlanarConic3D(ImplicitCurve3DField):
 
     def _kernel_leaves(self):
         """The compiled form (:mod:`pvfc.kernels`): one CONIC3D leaf."""
-        from pvfc.kernels.programs import CONIC3D, Leaf
-
         params = (*self._c.tolist(), *self._q.ravel().tolist(), self._ia2, self._ib2,
                   self._gu_tiny, self._A, self._W, self._B, self._Wc, self._sigma)
         return [Leaf(CONIC3D, params)]
@@ -381,8 +381,6 @@ class Ellipse3DField(_PlanarConic3D):
         angle: float = 0.0,
         **profile: Any,
     ) -> None:
-        from pvfc.fields.contour2d import EllipseField
-
         t = "ellipse3d"
         c = check_vector(t, "center", center, 3, unit="m")
         n = check_unit_vector(t, "normal", normal)

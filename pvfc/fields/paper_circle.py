@@ -11,6 +11,7 @@ from pvfc.capabilities import FLOATS2, KERNEL
 from pvfc.exceptions import FieldDomainError
 from pvfc.fields.base import EvaluatedField, Region, check_direction, check_float, check_vector
 from pvfc.fields.registry import register
+from pvfc.kernels.programs import PAPER_CIRCLE, Leaf
 
 __all__ = ["PaperCircleField"]
 
@@ -166,8 +167,6 @@ class PaperCircleField(EvaluatedField):
 
     def _kernel_leaves(self):
         """The compiled form (:mod:`pvfc.kernels`): one leaf with the parameters."""
-        from pvfc.kernels.programs import PAPER_CIRCLE, Leaf
-
         return [Leaf(PAPER_CIRCLE, tuple(self._consts))]
 
     # ------------------------------------------------------------------ geometry

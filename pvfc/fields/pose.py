@@ -19,6 +19,7 @@ from pvfc.fields._math import (
 )
 from pvfc.fields.base import Field, Region, check_float, check_vector
 from pvfc.fields.registry import make, register
+from pvfc.kernels.programs import ROTATION, Leaf, field_leaves
 
 __all__ = ["PoseField"]
 
@@ -166,8 +167,6 @@ class PoseField(Field):
 
     def _kernel_leaves(self):
         """The position field's leaves, then a ROTATION leaf (k_R, R_t) on y[3:], v[3:]."""
-        from pvfc.kernels.programs import ROTATION, Leaf, field_leaves
-
         pos = field_leaves(self._pos)
         if pos is None:
             return None

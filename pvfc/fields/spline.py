@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -12,17 +13,15 @@ from pvfc.capabilities import KERNEL
 from pvfc.exceptions import FieldDomainError, FieldError, FieldParameterError
 from pvfc.fields._math import golden_section_min, polyline_self_intersects
 from pvfc.fields.base import ContourField, Region, check_float
+from pvfc.fields.learned.demos import _read_table
 from pvfc.fields.registry import register
+from pvfc.kernels.programs import SPLINE, Leaf
 
 __all__ = ["SplineField"]
 
 
 def _read_contour_file(path: str) -> np.ndarray:
     """Read a traced contour: a CSV / NPY table of two columns y1, y2 [m] (size-capped)."""
-    from pathlib import Path
-
-    from pvfc.fields.learned.demos import _read_table
-
     p = Path(path)
     if not p.is_file():
         raise FieldParameterError(f"field 'spline', parameter 'points': file {p} not found")
@@ -318,8 +317,6 @@ class SplineField(ContourField):
 
     def _kernel_leaves(self):
         """The compiled form (:mod:`pvfc.kernels`): the spline's data in one SPLINE leaf."""
-        from pvfc.kernels.programs import SPLINE, Leaf
-
         nseg, m = len(self._coef), len(self._S)
         params = (self._L, float(nseg), float(m), self._ds, self._orient, self._A, self._B,
                   self._W, self._Wc, self._sigma, *self._knots,

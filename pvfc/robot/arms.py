@@ -40,6 +40,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
+from example_robot_data.robots_loader import ROBOTS, getModelPath
+
+from pvfc.exceptions import PvfcError, TaskSpecError, UncontrollableModelError
+from pvfc.robot.loader import load_robot
 
 #: the closed set of exclusion reasons
 REASONS = ("floating base", "branching after locking", "no controllable model", "no tip")
@@ -90,8 +95,6 @@ class ArmModel:
 
 
 def _urdf_of(loader) -> Path | None:
-    from example_robot_data.robots_loader import getModelPath
-
     if not loader.urdf_filename:
         return None
     sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
@@ -102,8 +105,6 @@ def _urdf_of(loader) -> Path | None:
 
 
 def _analyse(model, free_flyer: bool) -> ArmModel:
-    import pinocchio as pin
-
     arm = ArmModel(keys=[], urdf=Path())
     nj = model.njoints
     parents = [int(model.parents[j]) for j in range(nj)]
@@ -191,11 +192,6 @@ def _analyse(model, free_flyer: bool) -> ArmModel:
 
 def enumerate_arms() -> list[ArmModel]:
     """Apply the rule (module docstring) to every example-robot-data model, sorted by key."""
-    import pinocchio as pin
-    from example_robot_data.robots_loader import ROBOTS
-
-    from pvfc.exceptions import PvfcError
-
     by_path: dict[Path, ArmModel] = {}
     order: list[ArmModel] = []
     for key in sorted(ROBOTS):
@@ -222,8 +218,6 @@ def enumerate_arms() -> list[ArmModel]:
                 try:
                     _load(arm)
                 except PvfcError as exc:
-                    from pvfc.exceptions import UncontrollableModelError
-
                     arm.excluded = ("no controllable model"
                                     if isinstance(exc, UncontrollableModelError) else "no tip")
                     arm.detail = " ".join(str(exc).split())[:200]
@@ -234,16 +228,12 @@ def enumerate_arms() -> list[ArmModel]:
 
 def _load(arm: ArmModel):
     """Load the arm; chain joints that never move the tip are moved to the locked list."""
-    from pvfc.robot import load_robot
-
     robot = load_robot(arm.name, urdf=arm.urdf, ee_frame=arm.ee_frame, task=arm.task,
                        lock_joints=arm.locked)
     rng = np.random.default_rng(0)
     qs = [np.asarray(robot.q_ref, float)] + [robot.random_q(rng) for _ in range(4)]
     col = np.max([np.linalg.norm(robot.jacobian(q), axis=0) for q in qs], axis=0)
     if not np.any(col > 1e-9):
-        from pvfc.exceptions import TaskSpecError
-
         raise TaskSpecError(f"the tip {arm.ee_frame!r} does not move with the chain")
     idle = [robot.joint_names[i] for i in np.flatnonzero(col <= 1e-9)]
     if idle and len(idle) < robot.n:

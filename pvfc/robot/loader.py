@@ -237,6 +237,7 @@ def load_robot(
         source=entry.source if entry is not None else f"urdf: {info.path}",
         visual_builder=build_visual,
         load_args=load_args,
+        rebuild=_rebuild,
     )
 
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -160,7 +161,10 @@ class Robot:
 
     Build one with :func:`pvfc.robot.load_robot`. The object is immutable (its arrays are
     read-only); it owns one ``pinocchio.Data`` for its query methods, so one Robot must not be
-    queried from several threads at once (give each thread its own :meth:`workspace`).
+    queried from several threads at once (give each thread its own :meth:`workspace`). A robot
+    pickles as the loader's arguments and unpickles by loading it again (Dask workers): the
+    loader hands the function for that to the constructor (``rebuild``), so this module needs
+    no import of the loader.
 
     Attributes:
         name: Catalog name, or the URDF's file stem.
@@ -212,6 +216,7 @@ class Robot:
         coulomb_smoothing: float = COULOMB_SMOOTHING,
         visual_builder: Any = None,
         load_args: dict[str, Any] | None = None,
+        rebuild: Callable[[dict[str, Any]], Robot] | None = None,
     ) -> None:
         self.name = name
         self.model = model
@@ -244,6 +249,7 @@ class Robot:
         self._visual: Any = None
         self._visual_done = visual_builder is None
         self._load_args = dict(load_args or {})
+        self._rebuild = rebuild
         self._frozen = True
 
     # -- immutability, pickling, repr --------------------------------------------------------
@@ -253,10 +259,12 @@ class Robot:
         object.__setattr__(self, key, value)
 
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
-        # Pinocchio Data is not part of the state: rebuild from the load arguments.
-        from pvfc.robot.loader import _rebuild
-
-        return _rebuild, (self._load_args,)
+        # Pinocchio Data is not part of the state: the pickle holds the function that built
+        # this robot (given by the loader, pickled by reference) and its arguments.
+        if self._rebuild is None:
+            raise TypeError(f"Robot {self.name!r} was built without a rebuild function: "
+                            "only robots from pvfc.robot.load_robot can be pickled")
+        return self._rebuild, (self._load_args,)
 
     def __repr__(self) -> str:
         return (
@@ -593,41 +601,6 @@ class Workspace:
         else:
             y[:] = oMf.translation[self._sel]
         return y, J6[self._sel]
-
-    def kinematics_lists(self, q: np.ndarray) -> tuple[list[float], list[list[float]]]:
-        """:meth:`kinematics` with y and J returned as plain Python lists (scalar hot paths).
-
-        The same Pinocchio calls and the same stored q as :meth:`kinematics`, for callers that
-        do their algebra in plain floats: it saves the array round trips. The internal y
-        buffer is not written.
-
-        Returns:
-            ``(y, J)``: y = h(q) as a list of ny floats, J(q) as m rows of n floats (world
-            frame, LOCAL_WORLD_ALIGNED rows), both fresh lists.
-        """
-        if self._identity:  # a fresh copy is ~2x cheaper than the in-place qp[:] = q
-            self._qp = qp = q.copy()
-        else:
-            qp = self._qp
-            self._cmap.to_config(q, out=qp)
-        model, data, fid = self._model, self._data, self._fid
-        J6 = pin.computeFrameJacobian(model, data, qp, fid, _LWA)
-        self._oMf = oMf = pin.updateFramePlacement(model, data, fid)
-        if self._n1:  # pinocchio returns a 1-D array when n = 1
-            J6 = J6.reshape(6, 1)
-        if self._pose:
-            y = oMf.translation.tolist() + oMf.rotation.reshape(-1).tolist()
-        else:
-            y = oMf.translation[self._sel].tolist()
-        return y, J6[self._sel].tolist()
-
-    def jacobian_dot_list(self, w: np.ndarray) -> list[list[float]]:
-        """:meth:`jacobian_dot` as m rows of n floats (for q' = w [rad/s]), a fresh list."""
-        pin.computeJointJacobiansTimeVariation(self._model, self._data, self._qp, w)
-        Jd6 = pin.getFrameJacobianTimeVariation(self._model, self._data, self._fid, _LWA)
-        if self._n1:
-            Jd6 = Jd6.reshape(6, 1)
-        return Jd6[self._sel].tolist()
 
     def ee_position(self) -> np.ndarray:
         """World position (3,) [m] of the end-effector frame at the last :meth:`kinematics` q.

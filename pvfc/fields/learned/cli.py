@@ -15,6 +15,10 @@ import json
 import sys
 import time
 
+from pvfc.exceptions import DemonstrationError
+from pvfc.fields.learned.demos import lasa_names, load_demo_file, load_lasa
+from pvfc.fields.learned.model import fit, save_model
+
 
 def add_parser(sub) -> None:
     """Add the ``learn`` subcommand to the ``pvfc`` subparsers."""
@@ -37,10 +41,6 @@ def add_parser(sub) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run ``pvfc learn``; return the exit code (errors raise PvfcError: exit 2)."""
-    from pvfc.exceptions import DemonstrationError
-    from pvfc.fields.learned.demos import lasa_names, load_demo_file, load_lasa
-    from pvfc.fields.learned.model import fit, save_model
-
     if args.list:
         print("\n".join(lasa_names()))
         return 0

@@ -20,6 +20,7 @@ demonstrations' timing; k > 1 replays them faster.
 
 from __future__ import annotations
 
+import difflib
 import math
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,7 @@ from pvfc.fields.base import (
     check_unit_vector,
     check_vector,
 )
+from pvfc.fields.learned.model import evaluator, load_model, model_eval
 from pvfc.fields.registry import register
 
 __all__ = ["LearnedField", "bundled_fit", "bundled_fits_dir"]
@@ -54,8 +56,6 @@ def bundled_fit(name: str) -> Path:
     Raises:
         FieldParameterError: no shipped fit of that name (the message lists them).
     """
-    import difflib
-
     files = {p.stem: p for p in sorted(bundled_fits_dir().glob("*.npz"))}
     lower = {k.lower(): k for k in files}
     if isinstance(name, str) and name.lower() in lower:
@@ -115,8 +115,6 @@ class LearnedField(EvaluatedField):
         normal_gain: float = 5.0,
         stable: bool = True,
     ) -> None:
-        from pvfc.fields.learned.model import evaluator, load_model
-
         t = "learned"
         if (lasa is None) == (file is None):
             raise FieldParameterError(
@@ -186,8 +184,6 @@ class LearnedField(EvaluatedField):
             v of shape (n, dim) [m/s] and dv/dy of shape (n, dim, dim) [1/s] (None unless
             wanted).
         """
-        from pvfc.fields.learned.model import model_eval
-
         Y = np.asarray(y, dtype=float).reshape(-1, self.dim)
         e = Y - self._target
         z = (e @ self._B) / self._s

@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from pvfc._atomic import atomic_open
 from pvfc.exceptions import DemonstrationError, FittedFieldFileError
 from pvfc.fields.learned.clf import clf_eval, fit_quadratic_lyapunov
 from pvfc.fields.learned.gmm import GMRParams, fit_gmm, gmr_eval, gmr_params, outlyingness
@@ -197,8 +198,7 @@ def fit(
     Raises:
         DemonstrationError: too few samples for K components, or a bad setting.
     """
-    import numpy
-    import scipy
+    import scipy  # lazy: only its version here
 
     if not (isinstance(n_components, int) and 1 <= n_components <= MAX_COMPONENTS):
         raise DemonstrationError(
@@ -286,7 +286,7 @@ def fit(
         "em_iterations": int(diag["iterations"]),
         "n_demos": len(demos.pos),
         "n_samples": int(x_all.shape[0]),
-        "versions": {"numpy": numpy.__version__, "scipy": scipy.__version__},
+        "versions": {"numpy": np.__version__, "scipy": scipy.__version__},
     }
     return model._replace(meta=json.dumps(meta, sort_keys=True))
 
@@ -306,8 +306,6 @@ def save_model(model: LearnedModel, path: str | os.PathLike[str]) -> Path:
     Returns:
         The path written.
     """
-    from pvfc._atomic import atomic_open
-
     out = Path(path)
     if out.suffix != ".npz":
         out = out.with_name(out.name + ".npz")
