@@ -1,7 +1,13 @@
 """Where the bundled data lives: ``robots/`` (URDFs) and ``fields/`` (scenarios).
 
-In an installed package they are the package data ``pvfc._robots`` and ``pvfc._fields``; in a
-source tree (or an editable install that does not map them) they are the top-level folders.
+In a source tree (a checkout on ``PYTHONPATH``, or an editable install) they are the top-level
+folders ``robots/`` and ``fields/`` beside ``pvfc/``. A wheel (``pip install .``) carries them
+inside the package as the folders ``pvfc/_robots/`` and ``pvfc/_fields/``: the pyproject maps
+each top-level folder to that place (``[tool.setuptools.package-dir]``) and ships its files as
+package data (``[tool.setuptools.package-data]``). ``fields/`` holds no ``__init__.py``: it is
+data, and in the wheel ``pvfc/_fields/`` is a plain folder found by its path inside the
+package, never imported. (``robots/`` keeps its ``__init__.py`` for now; it is found the same
+way.)
 """
 
 from __future__ import annotations
@@ -10,7 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-_PACKAGES = {"robots": "pvfc._robots", "fields": "pvfc._fields"}
+_INSTALLED = {"robots": "_robots", "fields": "_fields"}
 
 
 def data_dir(kind: Literal["robots", "fields"]) -> Path:
@@ -20,12 +26,10 @@ def data_dir(kind: Literal["robots", "fields"]) -> Path:
         kind: ``"robots"`` or ``"fields"``.
 
     Returns:
-        An existing directory.
+        An existing directory: ``pvfc/_<kind>`` of an installed copy, else the source tree's
+        top-level ``<kind>/``.
     """
-    try:
-        path = Path(str(resources.files(_PACKAGES[kind])))
-        if path.is_dir():
-            return path
-    except ModuleNotFoundError:
-        pass
+    installed = Path(str(resources.files("pvfc"))) / _INSTALLED[kind]
+    if installed.is_dir():
+        return installed
     return Path(__file__).resolve().parent.parent / kind

@@ -30,6 +30,19 @@ def test_every_subpackage_is_in_pyproject():
     assert cfg["tool"]["setuptools"]["package-dir"]["pvfc._robots"] == "robots"
 
 
+def test_scenarios_ship_as_data_not_as_a_package():
+    """fields/ is data: no __init__.py; setuptools maps the folder to pvfc/_fields/ in the wheel."""
+    st = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert not (ROOT / "fields" / "__init__.py").exists()
+    assert not list((ROOT / "fields").glob("*.py")), "fields/ holds scenario files, not code"
+    assert st["package-dir"]["pvfc._fields"] == "fields"
+    assert st["package-data"]["pvfc._fields"] == ["*.yaml"]
+    from pvfc._resources import data_dir
+
+    # from the source tree (PYTHONPATH / editable): the top-level folder itself
+    assert data_dir("fields") == ROOT / "fields"
+
+
 def test_bundled_data_from_the_installed_package(tmp_path):
     """Run outside the source tree: the installed pvfc must carry its URDFs and scenarios."""
     code = (
@@ -37,6 +50,7 @@ def test_bundled_data_from_the_installed_package(tmp_path):
         "from pvfc.config import bundled_scenarios; from pvfc.robot import load_robot; "
         "r = load_robot('paper_2link'); "
         "print(json.dumps({'file': pvfc.__file__, 'robots': str(data_dir('robots')), "
+        "'fields': str(data_dir('fields')), "
         "'urdf': str(r.urdf_path), 'scenarios': [p.name for p in bundled_scenarios()]}))"
     )
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
@@ -52,6 +66,12 @@ def test_bundled_data_from_the_installed_package(tmp_path):
             pytest.fail(f"{msg}, but PVFC_REQUIRE_PACKAGING=1 requires the installed copy")
         pytest.skip(msg)
     assert "paper_circle.yaml" in info["scenarios"]
+    # every scenario of the checkout, from the installed copy's plain folder pvfc/_fields/
+    assert info["scenarios"] == sorted(p.name for p in (ROOT / "fields").glob("*.yaml"))
+    fields_dir = Path(info["fields"]).resolve()
+    assert fields_dir.name == "_fields" and fields_dir.parent.name == "pvfc"
+    assert not fields_dir.is_relative_to(ROOT)
+    assert not (fields_dir / "__init__.py").exists()
     assert not Path(info["urdf"]).resolve().is_relative_to(ROOT / "robots")
     assert Path(info["robots"]).resolve().parent.name == "pvfc"
     assert Path(info["urdf"]).name == "paper_2link.urdf"
