@@ -29,8 +29,8 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
-NAMES = ("step", "scaling", "simulate", "coldstart", "memory", "estimators", "robustness",
-         "realtime", "estimator_study", "learned")
+NAMES = ("step", "scaling", "simulate", "coldstart", "startup", "memory", "estimators",
+         "robustness", "realtime", "estimator_study", "learned")
 
 
 def run(names: list[str], results: Path, tiny: bool) -> None:
@@ -227,6 +227,20 @@ def coldstart_section(d: dict[str, Any]) -> list[str]:
                    f"load the cache); cache load per process: {d['cache_load_s']:.2f} s. "
                    + _load_note(d["rows"]))
     return out + [""]
+
+
+def startup_section(d: dict[str, Any]) -> list[str]:
+    """Start-up of ``pvfc --help`` and ``pvfc validate`` against same-run references."""
+    out = ["## Start-up of the command (`bench_startup.py`)", "",
+           f"Fresh processes, wall time, median (and minimum) of {d.get('rounds', '?')} "
+           "interleaved rounds after a warm-up round: `pvfc --help` and `pvfc validate "
+           f"{d.get('scenario', 'fields/paper_circle.yaml')}` (parse and build, no simulation), "
+           "with the interpreter alone (`python -c pass`) and `import numpy, pinocchio` as the "
+           "references measured in the same run (`ratio_to_python`, `ratio_to_imports`)"
+           + (f"; `baseline`: the same commands on the tree {d['baseline']}" if d.get("baseline")
+              else "") + ".", "",
+           C.markdown_table(d["rows"], d["columns"]), ""]
+    return out
 
 
 def memory_section(d: dict[str, Any]) -> list[str]:
@@ -674,6 +688,7 @@ def write_report(results: Path, out: Path) -> Path:
     lines += targets_section(data) + machine_section(data)
     sections = {"step": step_section, "scaling": scaling_section,
                 "simulate": simulate_section, "coldstart": coldstart_section,
+                "startup": startup_section,
                 "memory": memory_section,
                 "estimators": estimators_section, "robustness": robustness_section,
                 "realtime": realtime_section, "estimator_study": estimator_study_section,

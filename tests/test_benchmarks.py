@@ -29,6 +29,7 @@ FIGURES = {
     "learned": ("shape", "rmse_mm_s", "rmse_base_mm_s", "dtw_mm", "dtw_base_mm",
                 "grid_success", "grid_success_base", "fit_s", "matches_shipped"),
     "coldstart": ("case", "cache", "process_s", "first_step_s"),
+    "startup": ("case", "tree", "median_s", "min_s", "ratio_to_python", "ratio_to_imports"),
 }
 MACHINE = ("cpu", "cores", "python", "numpy", "pinocchio", "date")
 
@@ -65,6 +66,11 @@ def test_benchmark_script_tiny_writes_its_json(name, tmp_path):
         assert data["findings"]
     if name == "scaling":
         assert "median_us old" in proc.stdout and "median_us ratio" in proc.stdout
+    if name == "startup":  # both commands, against references measured in the same run
+        by_case = {r["case"]: r for r in data["rows"]}
+        assert {"pvfc --help", "pvfc validate"} <= set(by_case)
+        assert by_case["python -c pass"]["ratio_to_python"] == 1.0
+        assert by_case["import numpy, pinocchio"]["ratio_to_imports"] == 1.0
 
 
 def test_compare_table_matches_rows_on_keys():
