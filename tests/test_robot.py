@@ -452,6 +452,44 @@ def test_robot_is_immutable_and_picklable(paper):
     assert clone.task == paper.task and clone.name == paper.name
 
 
+def test_robot_pickles_without_the_loader_module_importing_back():
+    # the loader hands the rebuild function to the Robot; model.py never imports the loader
+    import ast
+    import inspect
+
+    import pvfc.robot.model as model_mod
+
+    tree = ast.parse(inspect.getsource(model_mod))
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert "pvfc.robot.loader" not in imported
+    paper = load_robot("paper")
+    assert pickle.loads(pickle.dumps(paper.with_payload(0.1))).name == "paper_2link"
+    bare = object.__new__(model_mod.Robot)
+    object.__setattr__(bare, "name", "bare")
+    object.__setattr__(bare, "_rebuild", None)
+    with pytest.raises(TypeError, match="only robots from pvfc.robot.load_robot"):
+        pickle.dumps(bare)
+
+
+def test_with_model_copies_the_robot_onto_a_checked_model():
+    from pvfc.exceptions import UncontrollableModelError
+
+    paper = load_robot("paper")
+    model = paper.model.copy()
+    model.inertias[2] = pin.Inertia(2.0 * model.inertias[2].mass, model.inertias[2].lever,
+                                    model.inertias[2].inertia)
+    heavy = paper.with_model(model, "paper+heavy")
+    assert heavy.name == "paper+heavy" and heavy.joint_names == paper.joint_names
+    assert heavy.task == paper.task and heavy.model is model
+    q = np.array([0.3, -0.2])
+    assert not np.allclose(heavy.mass(q), paper.mass(q))
+    np.testing.assert_array_equal(heavy.jacobian(q), paper.jacobian(q))
+    broken = paper.model.copy()
+    broken.inertias[2] = pin.Inertia(-1.0, np.zeros(3), np.eye(3))
+    with pytest.raises(UncontrollableModelError, match=r"paper \(test\)"):
+        paper.with_model(broken, "broken", label="paper (test)")
+
+
 def test_visual_models_build_with_resolved_meshes():
     paper = load_robot("paper")
     vm = paper.visual_model

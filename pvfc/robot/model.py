@@ -38,6 +38,7 @@ from pvfc.exceptions import (
     RobotError,
     ShapeError,
 )
+from pvfc.robot.checks import check_controllable
 from pvfc.robot.task import TaskSpec
 
 _log = logging.getLogger(__name__)
@@ -494,9 +495,32 @@ class Robot:
         model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + pin.Inertia(
             mass, com_in_joint, np.zeros((3, 3))
         )
+        return self._on_model(model, f"{self.name}+payload")
+
+    def with_model(self, model: pin.Model, name: str, label: str | None = None) -> Robot:
+        """A copy of this robot on another Pinocchio model of the same joints (a plant's).
+
+        For a plant with model errors (changed masses, inertias, centres of mass): joints,
+        frames, limits, friction and task stay this robot's; only ``model`` (and a
+        ``pinocchio.Data`` of it) and the name change. The model is checked first, as a loaded
+        one is (:func:`pvfc.robot.checks.check_controllable` at ``q_ref``).
+
+        Args:
+            model: A copy of :attr:`model` with changed inertial parameters.
+            name: The new robot's name.
+            label: How the check's error message names the model (default: ``name``).
+
+        Raises:
+            UncontrollableModelError: the model is not physical (e.g. M(q_ref) not positive
+                definite).
+        """
+        check_controllable(model, self.to_config(self.q_ref), label=label or name)
+        return self._on_model(model, name)
+
+    def _on_model(self, model: pin.Model, name: str) -> Robot:
         clone = object.__new__(Robot)
         state = {k: v for k, v in self.__dict__.items() if k not in ("_frozen",)}
-        state.update(model=model, _data=model.createData(), name=f"{self.name}+payload")
+        state.update(model=model, _data=model.createData(), name=name)
         for key, value in state.items():
             object.__setattr__(clone, key, value)
         object.__setattr__(clone, "_frozen", True)
