@@ -37,10 +37,14 @@ def test_scenarios_ship_as_data_not_as_a_package():
     assert not list((ROOT / "fields").glob("*.py")), "fields/ holds scenario files, not code"
     assert st["package-dir"]["pvfc._fields"] == "fields"
     assert st["package-data"]["pvfc._fields"] == ["*.yaml"]
+    import pvfc
     from pvfc._resources import data_dir
 
-    # from the source tree (PYTHONPATH / editable): the top-level folder itself
-    assert data_dir("fields") == ROOT / "fields"
+    if Path(pvfc.__file__).resolve().is_relative_to(ROOT / "pvfc"):
+        # from the source tree (PYTHONPATH / editable): the top-level folder itself
+        assert data_dir("fields") == ROOT / "fields"
+    else:  # an installed copy: its plain folder pvfc/_fields/
+        assert data_dir("fields").name == "_fields"
 
 
 def test_bundled_data_from_the_installed_package(tmp_path):
