@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,7 @@ from pvfc.exceptions import (
     RobotError,
     ShapeError,
 )
+from pvfc.robot.checks import check_controllable
 from pvfc.robot.task import TaskSpec
 
 _log = logging.getLogger(__name__)
@@ -160,7 +162,10 @@ class Robot:
 
     Build one with :func:`pvfc.robot.load_robot`. The object is immutable (its arrays are
     read-only); it owns one ``pinocchio.Data`` for its query methods, so one Robot must not be
-    queried from several threads at once (give each thread its own :meth:`workspace`).
+    queried from several threads at once (give each thread its own :meth:`workspace`). A robot
+    pickles as the loader's arguments and unpickles by loading it again (Dask workers): the
+    loader hands the function for that to the constructor (``rebuild``), so this module needs
+    no import of the loader.
 
     Attributes:
         name: Catalog name, or the URDF's file stem.
@@ -212,6 +217,7 @@ class Robot:
         coulomb_smoothing: float = COULOMB_SMOOTHING,
         visual_builder: Any = None,
         load_args: dict[str, Any] | None = None,
+        rebuild: Callable[[dict[str, Any]], Robot] | None = None,
     ) -> None:
         self.name = name
         self.model = model
@@ -244,6 +250,7 @@ class Robot:
         self._visual: Any = None
         self._visual_done = visual_builder is None
         self._load_args = dict(load_args or {})
+        self._rebuild = rebuild
         self._frozen = True
 
     # -- immutability, pickling, repr --------------------------------------------------------
@@ -253,10 +260,12 @@ class Robot:
         object.__setattr__(self, key, value)
 
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
-        # Pinocchio Data is not part of the state: rebuild from the load arguments.
-        from pvfc.robot.loader import _rebuild
-
-        return _rebuild, (self._load_args,)
+        # Pinocchio Data is not part of the state: the pickle holds the function that built
+        # this robot (given by the loader, pickled by reference) and its arguments.
+        if self._rebuild is None:
+            raise TypeError(f"Robot {self.name!r} was built without a rebuild function: "
+                            "only robots from pvfc.robot.load_robot can be pickled")
+        return self._rebuild, (self._load_args,)
 
     def __repr__(self) -> str:
         return (
@@ -486,9 +495,32 @@ class Robot:
         model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + pin.Inertia(
             mass, com_in_joint, np.zeros((3, 3))
         )
+        return self._on_model(model, f"{self.name}+payload")
+
+    def with_model(self, model: pin.Model, name: str, label: str | None = None) -> Robot:
+        """A copy of this robot on another Pinocchio model of the same joints (a plant's).
+
+        For a plant with model errors (changed masses, inertias, centres of mass): joints,
+        frames, limits, friction and task stay this robot's; only ``model`` (and a
+        ``pinocchio.Data`` of it) and the name change. The model is checked first, as a loaded
+        one is (:func:`pvfc.robot.checks.check_controllable` at ``q_ref``).
+
+        Args:
+            model: A copy of :attr:`model` with changed inertial parameters.
+            name: The new robot's name.
+            label: How the check's error message names the model (default: ``name``).
+
+        Raises:
+            UncontrollableModelError: the model is not physical (e.g. M(q_ref) not positive
+                definite).
+        """
+        check_controllable(model, self.to_config(self.q_ref), label=label or name)
+        return self._on_model(model, name)
+
+    def _on_model(self, model: pin.Model, name: str) -> Robot:
         clone = object.__new__(Robot)
         state = {k: v for k, v in self.__dict__.items() if k not in ("_frozen",)}
-        state.update(model=model, _data=model.createData(), name=f"{self.name}+payload")
+        state.update(model=model, _data=model.createData(), name=name)
         for key, value in state.items():
             object.__setattr__(clone, key, value)
         object.__setattr__(clone, "_frozen", True)
@@ -593,41 +625,6 @@ class Workspace:
         else:
             y[:] = oMf.translation[self._sel]
         return y, J6[self._sel]
-
-    def kinematics_lists(self, q: np.ndarray) -> tuple[list[float], list[list[float]]]:
-        """:meth:`kinematics` with y and J returned as plain Python lists (scalar hot paths).
-
-        The same Pinocchio calls and the same stored q as :meth:`kinematics`, for callers that
-        do their algebra in plain floats: it saves the array round trips. The internal y
-        buffer is not written.
-
-        Returns:
-            ``(y, J)``: y = h(q) as a list of ny floats, J(q) as m rows of n floats (world
-            frame, LOCAL_WORLD_ALIGNED rows), both fresh lists.
-        """
-        if self._identity:  # a fresh copy is ~2x cheaper than the in-place qp[:] = q
-            self._qp = qp = q.copy()
-        else:
-            qp = self._qp
-            self._cmap.to_config(q, out=qp)
-        model, data, fid = self._model, self._data, self._fid
-        J6 = pin.computeFrameJacobian(model, data, qp, fid, _LWA)
-        self._oMf = oMf = pin.updateFramePlacement(model, data, fid)
-        if self._n1:  # pinocchio returns a 1-D array when n = 1
-            J6 = J6.reshape(6, 1)
-        if self._pose:
-            y = oMf.translation.tolist() + oMf.rotation.reshape(-1).tolist()
-        else:
-            y = oMf.translation[self._sel].tolist()
-        return y, J6[self._sel].tolist()
-
-    def jacobian_dot_list(self, w: np.ndarray) -> list[list[float]]:
-        """:meth:`jacobian_dot` as m rows of n floats (for q' = w [rad/s]), a fresh list."""
-        pin.computeJointJacobiansTimeVariation(self._model, self._data, self._qp, w)
-        Jd6 = pin.getFrameJacobianTimeVariation(self._model, self._data, self._fid, _LWA)
-        if self._n1:
-            Jd6 = Jd6.reshape(6, 1)
-        return Jd6[self._sel].tolist()
 
     def ee_position(self) -> np.ndarray:
         """World position (3,) [m] of the end-effector frame at the last :meth:`kinematics` q.
