@@ -25,6 +25,7 @@ __all__ = [
     "KERNEL",
     "declaring_class",
     "fast_entry",
+    "own_method",
     "supports",
 ]
 
@@ -100,3 +101,25 @@ def fast_entry(
             return None
     fn = getattr(obj, entry, None)
     return fn if callable(fn) else None
+
+
+def own_method(obj: Any, name: str, owner: str) -> bool:
+    """Whether ``obj.name`` is pvfc's own method ``owner.name`` (not overridden, not patched).
+
+    For code that stands in for a method with a faster form (the compiled step, the fused
+    simulation period): it may do so only while the object would call pvfc's own code.
+    Compared by the function's module and qualified name (no import of the owner's module,
+    so no import circle), so a subclass override, a function patched onto the class (e.g. a
+    test's spy) or an instance attribute of that name all count as changed.
+
+    Args:
+        obj: the instance.
+        name: the method's name.
+        owner: the defining class's dotted path, e.g. ``"pvfc.controller.VelocityFieldController"``.
+    """
+    if name in getattr(obj, "__dict__", {}):
+        return False
+    fn = getattr(type(obj), name, None)
+    module, _, cls = owner.rpartition(".")
+    return (getattr(fn, "__module__", None) == module
+            and getattr(fn, "__qualname__", None) == f"{cls}.{name}")

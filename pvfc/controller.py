@@ -472,7 +472,7 @@ class VelocityFieldController:
         self._ready = True
         out = self._finish(q0, k, 0.0, qd0)
         # the one dispatch point to the compiled kernels (None: this module's NumPy path)
-        self._compiled = _kernels.compiled_step(self)
+        self._compiled = _kernels.compiled_step(self, StepOutput)
         return out
 
     def step(

@@ -33,9 +33,9 @@ from pvfc.reach import check_reach
 from pvfc.result import Result
 from pvfc.safety import SafetyLayer
 from pvfc.sim import Encoder, SimulationConfig, simulate
-from pvfc.sim.loop import check_log_size
 from pvfc.sim.plants import make_plant
 from pvfc.sim.realtime import RealtimeOptions
+from pvfc.sim.record import check_log_size
 from pvfc.verdict import verdict as convergence_verdict
 
 #: the files a run may write (stale ones from an earlier run in the same folder are removed)

@@ -31,14 +31,6 @@ WIRING = ("pvfc.runner", "pvfc._scenario", "pvfc.config", "pvfc.cli", "pvfc.__ma
 #: the edges that remain, (importing module, imported module), each with why; remove an entry
 #: when its edge goes (a stale entry fails too, so the list stays the true state)
 ALLOWED = {
-    # sim -> robot: the plant's mismatched model is built as a clone of the nominal Robot
-    # (its class and the controllable-model check). Robot.with_model(model, name, label) now
-    # does exactly that; mismatched_robot can call it on the robot it is given and drop both.
-    ("pvfc.sim.mismatch", "pvfc.robot.checks"),
-    ("pvfc.sim.mismatch", "pvfc.robot.model"),
-    # sim -> control: simulate() re-checks that a continuous-mode run's estimator has a
-    # continuous-time form (estimators.check_continuous; the runner's build checks it too).
-    ("pvfc.sim.loop", "pvfc.estimators"),
     # robot -> wiring: the example-robot-data enumeration (arms.py) also writes and runs each
     # kept arm's scenario (arm_scenario, run_arm: tests/test_arms.py, benchmarks/arms_table.py);
     # the imports are function-local, so the robot layer itself does not load them.
@@ -153,3 +145,24 @@ def test_allowed_edges_still_exist():
     stale = sorted(ALLOWED - cross_edges())
     assert not stale, "these edges are gone: remove them from ALLOWED: " + ", ".join(
         f"{a} -> {b}" for a, b in stale)
+
+
+def test_no_import_circle():
+    """No cycle in pvfc's import graph (module-level and function-local imports alike)."""
+    graph = {m: imports_of(m) & set(MODULES) for m in MODULES}
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+
+    def visit(module: str, path: list[str]) -> list[str] | None:
+        state[module] = 1
+        for target in sorted(graph[module]):
+            if state.get(target) == 1:
+                return [*path, module, target]
+            if target not in state and (cycle := visit(target, [*path, module])):
+                return cycle
+        state[module] = 2
+        return None
+
+    for module in sorted(graph):
+        if module not in state and (cycle := visit(module, [])):
+            start = cycle.index(cycle[-1])
+            raise AssertionError("import circle: " + " -> ".join(cycle[start:]))

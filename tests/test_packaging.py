@@ -74,7 +74,7 @@ def test_bundled_data_from_the_installed_package(tmp_path):
     assert info["scenarios"] == sorted(p.name for p in (ROOT / "fields").glob("*.yaml"))
     fields_dir = Path(info["fields"]).resolve()
     assert fields_dir.name == "_fields" and fields_dir.parent.name == "pvfc"
-    assert not fields_dir.is_relative_to(ROOT)
+    assert not fields_dir.is_relative_to(ROOT / "fields")  # (a venv may sit in the checkout)
     assert not (fields_dir / "__init__.py").exists()
     assert not Path(info["urdf"]).resolve().is_relative_to(ROOT / "robots")
     assert Path(info["robots"]).resolve().parent.name == "pvfc"

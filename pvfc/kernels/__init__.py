@@ -59,74 +59,15 @@ the float context; see the comments at the hook.
 
 from __future__ import annotations
 
-import os
-import sys
-from pathlib import Path
 from typing import Any
 
-__all__ = ["cache_dir", "compiled_step", "entry", "field_kernel", "fused_loop", "jit_enabled",
-           "numba_module", "plant_rk4"]
+from pvfc.kernels._numba import NO_JIT_ENV, cache_dir, entry, jit_enabled, numba_module
 
-#: environment variable that selects the NumPy reference path (no numba import at all)
-NO_JIT_ENV = "PVFC_NO_JIT"
-
-_configured: Any = None
+__all__ = ["NO_JIT_ENV", "cache_dir", "compiled_step", "entry", "field_kernel", "fused_loop",
+           "jit_enabled", "numba_module", "plant_rk4"]
 
 
-def jit_enabled() -> bool:
-    """True unless ``PVFC_NO_JIT`` is set to a non-empty value other than ``0``."""
-    flag = os.environ.get(NO_JIT_ENV, "").strip()
-    return flag in ("", "0")
-
-
-def cache_dir() -> Path:
-    """The folder of numba's on-disk cache for pvfc's kernels (see the module docstring)."""
-    env = os.environ.get("NUMBA_CACHE_DIR")
-    if env:
-        return Path(env)
-    if sys.prefix != sys.base_prefix and os.access(sys.prefix, os.W_OK):
-        return Path(sys.prefix) / "var" / "cache" / "pvfc-numba"
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "pvfc" / "numba"
-
-
-def numba_module() -> Any:
-    """Import numba with its cache pointed at :func:`cache_dir` (once); return the module.
-
-    Raises:
-        RuntimeError: ``PVFC_NO_JIT`` is set (the caller should have taken the NumPy path).
-    """
-    global _configured
-    if _configured is not None:
-        return _configured
-    if not jit_enabled():
-        raise RuntimeError(f"{NO_JIT_ENV} is set: the compiled kernels are disabled")
-    import numba
-
-    # the cache locator reads numba.config.CACHE_DIR when a cached function is decorated
-    if not os.environ.get("NUMBA_CACHE_DIR"):
-        numba.config.CACHE_DIR = str(cache_dir())
-    _configured = numba
-    return numba
-
-
-def entry(dispatcher: Any, *args: Any) -> Any:
-    """The compiled overload of a kernel for the types of ``args``, called without dispatch.
-
-    A numba dispatcher types every argument on every call (~60 ns per argument); the hot
-    loops (:mod:`pvfc.kernels.step`, :mod:`pvfc.kernels.period`) call the overload's entry
-    point instead. It does not check its arguments' types: the caller passes, every time,
-    arrays of exactly the dtype, dimensions and layout of ``args`` (its own persistent arrays,
-    or what the same Pinocchio function returns), and ints / floats where ``args`` has them.
-
-    Args:
-        dispatcher: an ``njit`` function.
-        args: sample arguments (values of the types the caller will pass).
-    """
-    return dispatcher.compile(tuple(dispatcher.typeof_pyval(a) for a in args))
-
-
-def compiled_step(ctrl: Any) -> Any:
+def compiled_step(ctrl: Any, output_type: type) -> Any:
     """The compiled step of a (reset) controller, or None for the NumPy reference path.
 
     None when ``PVFC_NO_JIT`` is set or the controller's options have no compiled form
@@ -137,7 +78,7 @@ def compiled_step(ctrl: Any) -> Any:
         return None
     from pvfc.kernels.step import compiled_step as make
 
-    return make(ctrl)
+    return make(ctrl, output_type)
 
 
 def field_kernel(field: Any) -> Any:

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from pvfc.kernels import numba_module
+from pvfc.kernels._numba import numba_module
 from pvfc.kernels.codes import (
     ATTRACTOR,
     CONIC3D,

@@ -23,8 +23,8 @@ import math
 
 import numpy as np
 
-from pvfc.kernels import numba_module
 from pvfc.kernels._fieldk import field_eval
+from pvfc.kernels._numba import numba_module
 from pvfc.kernels.codes import (
     EST_DIFFERENCE,
     EST_DIRTY_DERIVATIVE,

@@ -24,7 +24,7 @@ and the estimator (RNEA path), the Pinocchio plant with its compiled RK4 and no 
 a noise-free encoder without delay, every sample logged, no safety layer and no real-time
 clock (:func:`fused_loop`); everything else runs the general loop.
 
-The log row layout (``block``, one row per sample) is :class:`pvfc.sim.loop._Log`'s:
+The log row layout (``block``, one row per sample) is :class:`pvfc.sim.record._Log`'s:
 ``t | q (n) | qdot (n) | z (n) | omega_d (n) | xi (n) | tau (n) | v (m) | saturated | scale``.
 """
 
@@ -36,10 +36,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+import pvfc.kernels._lawk as K
+import pvfc.kernels.plant as P
+from pvfc.capabilities import own_method
 from pvfc.exceptions import PvfcError
-from pvfc.kernels import _lawk as K
-from pvfc.kernels import entry, numba_module
-from pvfc.kernels import plant as P
+from pvfc.kernels._numba import entry, numba_module
 
 _nb = numba_module()
 _jit = _nb.njit(cache=True, error_model="numpy")
@@ -124,42 +125,23 @@ def fused_loop(controller: Any, plant: Any, sensor: Any, log_every: int) -> Fuse
     methods not overridden; a noise-free :class:`~pvfc.sim.sensor.Encoder` without delay; every
     sample logged (``log_every`` = 1).
     """
-    from pvfc.controller import VelocityFieldController
-    from pvfc.sim.plant import Plant
-    from pvfc.sim.sensor import Encoder
-
     cs = getattr(controller, "_compiled", None)
-    if cs is None or log_every != 1 or not isinstance(controller, VelocityFieldController):
+    if cs is None or log_every != 1:
         return None
-    if (not _pristine(controller, "step", "pvfc.controller.VelocityFieldController")
+    if (not own_method(controller, "step", "pvfc.controller.VelocityFieldController")
             or cs.estimator_code == 0 or cs.field_program is None or cs._explicit or cs._n1
             or cs._cmap is not None):
         return None
-    if not isinstance(plant, Plant) or plant.disturbance is not None:
-        return None
-    if getattr(plant, "_compiled_rk4", None) is None or not plant._ws._identity or not all(
-            _pristine(plant, name, owner) for name, owner in (
+    if getattr(plant, "disturbance", None) is not None or getattr(
+            plant, "_compiled_rk4", None) is None or not plant._ws._identity or not all(
+            own_method(plant, name, owner) for name, owner in (
                 ("advance", "pvfc.sim.plant_base.PlantBase"), ("integrate", "pvfc.sim.plant.Plant"),
                 ("rk4", "pvfc.sim.plant.Plant"))):
         return None
-    if not isinstance(sensor, Encoder) or sensor._noisy or sensor.delay or not all(
-            _pristine(sensor, name, "pvfc.sim.sensor.Encoder") for name in ("read", "quantize")):
+    if not all(own_method(sensor, name, "pvfc.sim.sensor.Encoder") for name in ("read", "quantize")
+               ) or sensor._noisy or sensor.delay:
         return None
     return FusedLoop(cs, plant, sensor)
-
-
-def _pristine(obj: Any, name: str, owner: str) -> bool:
-    """Whether ``obj.name`` is pvfc's own method ``owner.name`` (not overridden, not patched).
-
-    Compared by the function's module and qualified name, so a subclass override, a function
-    patched onto the class (a test's spy) or an instance attribute all count as changed.
-    """
-    if name in vars(obj):
-        return False
-    fn = getattr(type(obj), name, None)
-    module, _, cls = owner.rpartition(".")
-    return (getattr(fn, "__module__", None) == module
-            and getattr(fn, "__qualname__", None) == f"{cls}.{name}")
 
 
 class FusedLoop:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from pvfc.kernels import numba_module
+from pvfc.kernels._numba import numba_module
 
 _nb = numba_module()
 _jit = _nb.njit(cache=True, error_model="numpy")

@@ -20,9 +20,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+import pvfc.kernels._lawk as K
+from pvfc.capabilities import own_method
 from pvfc.exceptions import ControllerError, NonFiniteInputError
-from pvfc.kernels import _lawk as K
+from pvfc.kernels._numba import entry
 from pvfc.kernels.programs import EST_NONE, estimator_program, field_program
+from pvfc.limits import velocity_limit as vl
 
 __all__ = ["CompiledStep", "compiled_step"]
 
@@ -40,16 +43,20 @@ _rnea = pin.rnea
 _resolve, _accelerate, _torque = K.resolve, K.accelerate, K.torque
 
 
-def compiled_step(ctrl: Any) -> CompiledStep | None:
+def compiled_step(ctrl: Any, output_type: type) -> CompiledStep | None:
     """The compiled step for a controller, or None where the NumPy path must run.
 
     The compiled path covers the analytic J'^+ (the default) with either torque path, every
     estimator and every field (those without a kernel run their Python methods inside it).
     The finite-difference J'^+ (a cross-check option) keeps the NumPy path.
+
+    Args:
+        ctrl: the (reset) :class:`~pvfc.controller.VelocityFieldController`.
+        output_type: the step's output type (:class:`~pvfc.controller.StepOutput`).
     """
     if ctrl.jdot_pinv != "analytic" or not _stands_for(ctrl):
         return None
-    return CompiledStep(ctrl)
+    return CompiledStep(ctrl, output_type)
 
 
 #: the controller's attributes the kernels implement (this version's options and state)
@@ -73,25 +80,24 @@ def _stands_for(ctrl: Any) -> bool:
     that is set, e.g. a velocity-limit stage added to the NumPy law before its kernel stage
     exists): those run the NumPy path, never a kernel that ignores a part of the law.
     """
-    from pvfc.controller import VelocityFieldController as Base
-
-    cls = type(ctrl)
-    if any(getattr(cls, name) is not getattr(Base, name) for name in EVALUATIONS):
+    if not all(own_method(ctrl, name, CONTROLLER) for name in EVALUATIONS):
         return False
-    return all(key in KNOWN_ATTRIBUTES or _unset(value) or _wraps_api(key, value)
+    return all(key in KNOWN_ATTRIBUTES or _unset(value) or _wraps_api(ctrl, key, value)
                for key, value in vars(ctrl).items())
 
 
-def _wraps_api(key: str, value: Any) -> bool:
+#: the class whose methods the kernels stand for (by name: pvfc.controller imports this module)
+CONTROLLER = "pvfc.controller.VelocityFieldController"
+
+
+def _wraps_api(ctrl: Any, key: str, value: Any) -> bool:
     """Whether an instance attribute wraps a public method outside the law (e.g. a spy on step).
 
     The kernels still implement the law then; a patched law method (:data:`EVALUATIONS`) does
     not qualify.
     """
-    from pvfc.controller import VelocityFieldController as Base
-
     return (callable(value) and key not in EVALUATIONS and not key.startswith("_")
-            and callable(getattr(Base, key, None)))
+            and callable(getattr(type(ctrl), key, None)))
 
 
 def _unset(value: Any) -> bool:
@@ -111,8 +117,6 @@ def _velocity_limit_params(ctrl: Any) -> np.ndarray | None:
     lim = ctrl.velocity_limit
     if lim is None:
         return None
-    from pvfc.limits import velocity_limit as vl
-
     if (vl.P_NORM, vl.R_ONSET, vl.CEILING) != (K.P_NORM, K.R_ONSET, K.CEILING):
         raise RuntimeError("pvfc.kernels._lawk's velocity-limit constants differ from "
                            "pvfc.limits.velocity_limit's")
@@ -131,11 +135,11 @@ class CompiledStep:
     Args:
         ctrl: the :class:`~pvfc.controller.VelocityFieldController` (reset, so that its
             estimator holds the state at the first sample).
+        output_type: the :class:`~pvfc.controller.StepOutput` type.
     """
 
-    def __init__(self, ctrl: Any) -> None:
-        from pvfc.controller import StepOutput
-
+    def __init__(self, ctrl: Any, output_type: type) -> None:
+        StepOutput = output_type
         self._ctrl = ctrl
         self._out_type = StepOutput
         robot = ctrl.robot
@@ -243,8 +247,6 @@ class CompiledStep:
         Sampled once: the step's own arrays (``ci``, ``buf``, a q copy, a fresh ``io``) and what
         Pinocchio's calls return here (the same functions return the same types every call).
         """
-        from pvfc.kernels import entry
-
         ws, model, data, fid, n = self._ws, self._model, self._data, self._fid, self.n
         qp = np.array(ws._qp, dtype=np.float64)
         J6 = _cfj(model, data, qp, fid, _LWA)

@@ -112,9 +112,6 @@ def mismatched_robot(robot, mass=None, inertia=None, com=None, seed: int = 0):
     """
     import pinocchio as pin
 
-    from pvfc.robot.checks import check_controllable
-    from pvfc.robot.model import Robot
-
     em = _per_link(robot, mass, "mass", seed, 1)
     ei = _per_link(robot, inertia, "inertia", seed, 1)
     ec = _per_link(robot, com, "com", seed, 3)
@@ -131,14 +128,8 @@ def mismatched_robot(robot, mass=None, inertia=None, com=None, seed: int = 0):
         fi = fm * (1.0 + (float(ei[i, 0]) if ei is not None else 0.0))
         lever = np.array(old.lever) + (ec[i] if ec is not None else 0.0)
         model.inertias[i + 1] = pin.Inertia(old.mass * fm, lever, np.array(old.inertia) * fi)
-    check_controllable(model, robot.to_config(robot.q_ref), label=f"{robot.name} (plant.mismatch)")
-    clone = object.__new__(Robot)  # as Robot.with_payload: same robot, its own model
-    state = {k: v for k, v in robot.__dict__.items() if k != "_frozen"}
-    state.update(model=model, _data=model.createData(), name=f"{robot.name}+mismatch")
-    for key, value in state.items():
-        object.__setattr__(clone, key, value)
-    object.__setattr__(clone, "_frozen", True)
-    return clone
+    return robot.with_model(model, f"{robot.name}+mismatch",
+                            label=f"{robot.name} (plant.mismatch)")
 
 
 def plant_friction(F: np.ndarray, scale: float = 1.0, random: float | None = None,

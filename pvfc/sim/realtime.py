@@ -36,6 +36,7 @@ from typing import Literal
 import numpy as np
 
 from pvfc.exceptions import ConfigError, PvfcError
+from pvfc.sim.record import _finish, _Log, _TorqueStats
 
 
 class WallClock:
@@ -118,8 +119,6 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
         docstring); ``message`` says why it stopped early (Ctrl-C, the wall-clock bound, the
         safety layer, divergence).
     """
-    from pvfc.sim.loop import _finish, _Log, _TorqueStats
-
     if options.policy not in ("hold", "skip"):
         raise ConfigError(f"simulation.realtime.policy: unknown {options.policy!r}; valid: "
                           "'hold', 'skip'")
