@@ -10,7 +10,8 @@ is the median of those ratios (target <= 1.05, issue 19).
 
 Figures: ``bench_step.py`` (step median per arm, default options: RNEA, analytic J'+),
 ``bench_simulate.py`` (closed-loop period of the sampled runs, the continuous run's wall time),
-``bench_startup.py`` if present (``pvfc --help`` and ``pvfc validate``). The numba cache of
+``bench_startup.py --baseline`` once (``pvfc --help`` and ``pvfc validate``, its own interleaved
+rounds). The numba cache of
 the old tree is separate (other source paths): a warm-up pass compiles it before the rounds.
 
 Usage: ``python benchmarks/bench_interleaved.py --old REV [--rounds 3] [--tiny] [--json FILE]``
@@ -46,8 +47,7 @@ def figures(name: str, payload: dict[str, Any]) -> dict[str, float]:
                 out[f"simulate {row['run']} period [us]"] = row["period_us"]
             else:
                 out[f"simulate {row['run']} wall [s]"] = row["wall_s"]
-        elif name == "startup":
-            out[f"startup {row['case']} [s]"] = row["median_s"]
+
     return out
 
 
@@ -63,6 +63,20 @@ def run_once(tree: Path, name: str, tiny: bool) -> dict[str, float]:
         return figures(name, json.loads(out.read_text()))
 
 
+def run_startup(old: Path, tiny: bool) -> list[dict[str, Any]]:
+    """``bench_startup.py --baseline OLD``: rows (figure, old, new, ratio) per pvfc case."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out.json"
+        cmd = [sys.executable, str(C.HERE / "bench_startup.py"), "--baseline", str(old),
+               "--json", str(out)] + (["--tiny"] if tiny else [])
+        subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+        rows = json.loads(out.read_text())["rows"]
+    med = {(r["tree"], r["case"]): r["median_s"] for r in rows}
+    return [{"figure": f"startup {case} [s]", "old": med[("baseline", case)],
+             "new": med[("this", case)], "ratio": med[("this", case)] / med[("baseline", case)]}
+            for tree, case in med if tree == "this" and case.startswith("pvfc")]
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Run the comparison; return the JSON payload."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -72,8 +86,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--json", metavar="FILE")
     args = p.parse_args(argv)
     rounds = 1 if args.tiny else args.rounds
-    names = ["step", "simulate"] + (["startup"] if (C.HERE / "bench_startup.py").exists()
-                                    else [])
+    names = ["step", "simulate"]
     info = C.machine_info()
     rev = subprocess.run(["git", "rev-parse", args.old], cwd=ROOT, check=True,
                          capture_output=True, text=True).stdout.strip()
@@ -93,10 +106,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                         C.log(f"interleaved: round {r + 1}/{rounds} {label} {name}")
                         for key, value in run_once(tree, name, args.tiny).items():
                             samples[label].setdefault(key, []).append(value)
+            # start-up: bench_startup interleaves the two trees itself (--baseline)
+            C.log("interleaved: startup, both trees")
+            startup = run_startup(old, args.tiny)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(old)], cwd=ROOT,
                            check=False)
-    rows = []
+    rows = list(startup)
     for key in samples["new"]:
         if key not in samples["old"]:
             continue
