@@ -4,10 +4,9 @@ In a source tree (a checkout on ``PYTHONPATH``, or an editable install) they are
 folders ``robots/`` and ``fields/`` beside ``pvfc/``. A wheel (``pip install .``) carries them
 inside the package as the folders ``pvfc/_robots/`` and ``pvfc/_fields/``: the pyproject maps
 each top-level folder to that place (``[tool.setuptools.package-dir]``) and ships its files as
-package data (``[tool.setuptools.package-data]``). ``fields/`` holds no ``__init__.py``: it is
-data, and in the wheel ``pvfc/_fields/`` is a plain folder found by its path inside the
-package, never imported. (``robots/`` keeps its ``__init__.py`` for now; it is found the same
-way.)
+package data (``[tool.setuptools.package-data]``). Neither folder holds an ``__init__.py``: they
+are data, and in the wheel ``pvfc/_robots/`` and ``pvfc/_fields/`` are plain folders found by
+their path inside the package, never imported.
 """
 
 from __future__ import annotations

@@ -34,6 +34,7 @@ def test_scenarios_ship_as_data_not_as_a_package():
     """fields/ is data: no __init__.py; setuptools maps the folder to pvfc/_fields/ in the wheel."""
     st = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     assert not (ROOT / "fields" / "__init__.py").exists()
+    assert not (ROOT / "robots" / "__init__.py").exists()  # robots/ likewise (pvfc/_robots/)
     assert not list((ROOT / "fields").glob("*.py")), "fields/ holds scenario files, not code"
     assert st["package-dir"]["pvfc._fields"] == "fields"
     assert st["package-data"]["pvfc._fields"] == ["*.yaml"]
