@@ -84,14 +84,19 @@ def stage_end(a, S, sens):
 
 
 @_jit
-def handoff(ci, buf, io, tau_ff, S, L, row, t):
-    """Torque (19) into ``io``; the next period's held torque in S; the log row ``L[row]``.
+def handoff(ci, buf, io, tau_ff, S, L):
+    """Torque (19) into ``io``; the next period's held torque in S; the log row of sample k.
 
-    Returns the torque kernel's status (0, 1 saturated, -1 not finite: nothing else is done).
+    k = S[R_PAR, P_SAMPLE] + 1 (counted here), its time k T (T = S[R_PAR, P_PERIOD]), its row
+    ``L[k]``. Returns the torque kernel's status (0, 1 saturated, -1 not finite: nothing else
+    is done, k is not counted).
     """
     sat = K.torque(ci, buf, io, tau_ff)
     if sat < 0:
         return sat
+    row = int(S[P.R_PAR, P.P_SAMPLE]) + 1
+    S[P.R_PAR, P.P_SAMPLE] = row
+    t = row * S[P.R_PAR, P.P_PERIOD]
     n, m = ci[K.I_N], ci[K.I_M]
     b = m + ci[K.I_NY]
     for i in range(n):  # pvfc.kernels.plant.start from the state in S
@@ -190,6 +195,8 @@ class FusedLoop:
         sens = self._sens
         sens[0] = vmax
         S[P.R_PAR, P.P_H] = T / substeps
+        S[P.R_PAR, P.P_PERIOD] = T
+        S[P.R_PAR, P.P_SAMPLE] = 0.0
         f8 = np.float64
         P.start(np.ascontiguousarray(q, dtype=f8), np.ascontiguousarray(qd, dtype=f8),
                 np.ascontiguousarray(tau, dtype=f8), S)
@@ -203,9 +210,11 @@ class FusedLoop:
         # RNEA's results sampled here, the rest are this loop's own arrays
         a0 = aba(pm, pd, qs, vs, ts)
         stage, end = entry(P.stage, 0, a0, S), entry(stage_end, a0, S, sens)
-        hand = entry(handoff, ci, buf, io, rnea(model, data, z, wd, acc), S, block, 0, 0.0)
+        hand = entry(handoff, ci, buf, io, rnea(model, data, z, wd, acc), S, block)
         resolve, accelerate = cs.resolve, cs.accelerate
-        limited = wfree is not None
+        # J' along the unscaled omega_d (resolve keeps it in wfree: equal to omega_d where the
+        # velocity limit does not act), as the compiled step does
+        wj = wd if wfree is None else wfree
         sub1 = range(substeps - 1)
         k = done = 0
         try:
@@ -229,9 +238,9 @@ class FusedLoop:
                         cs._resolve_failed(st, z.copy(), J6, H, io)
                     except PvfcError as exc:
                         return k, "error", exc
-                jjtv(model, data, z, wfree if limited and work[K.W_SCALED] != 0.0 else wd)
+                jjtv(model, data, z, wj)
                 accelerate(ci, buf, z, gfjtv(model, data, fid, _LWA), io, T)
-                if hand(ci, buf, io, rnea(model, data, z, wd, acc), S, block, k, k * T) < 0:
+                if hand(ci, buf, io, rnea(model, data, z, wd, acc), S, block) < 0:
                     return k, "error", cs.torque_error(io[slices[5]], z)
                 done = k
                 if progress is not None and k % report == 0:

@@ -22,13 +22,14 @@ _jit = _nb.njit(cache=True, error_model="numpy")
 __all__ = ["CompiledRK4"]
 
 
-#: rows of the RK4 state S (one (ROWS, max(n, 3)) array; a stage kernel's only array)
+#: rows of the RK4 state S (one (ROWS, max(n, 5)) array; a stage kernel's only array)
 (R_Q, R_QD, R_V2, R_V3, R_V4, R_A1, R_A2, R_A3, R_QS, R_VS, R_TS, R_TAU, R_FV, R_FC,
  R_PAR) = range(15)
 R_Z = 15  # the sensor's reading of q (the fused loop, pvfc.kernels.period)
 ROWS = 16
-#: R_PAR row: the step h [s], v_eps [rad/s], Coulomb on (1.0) / off (0.0)
-P_H, P_VEPS, P_COULOMB = 0, 1, 2
+#: R_PAR row: the step h [s], v_eps [rad/s], Coulomb on (1.0) / off (0.0); the fused loop's
+#: control period T [s] and its sample counter k (pvfc.kernels.period)
+P_H, P_VEPS, P_COULOMB, P_PERIOD, P_SAMPLE = 0, 1, 2, 3, 4
 
 
 @_jit
@@ -114,7 +115,7 @@ def aba_function(ws: Any) -> Any:
 def state_array(plant: Any) -> np.ndarray:
     """A zeroed RK4 state S (see the ``R_*`` rows) holding the plant's friction parameters."""
     n = plant.n
-    S = np.zeros((ROWS, max(n, 3)))
+    S = np.zeros((ROWS, max(n, 5)))
     S[R_FV, :n] = plant.F_v
     S[R_FC, :n] = plant.F_c
     S[R_PAR, P_VEPS] = float(plant.v_eps)

@@ -306,9 +306,10 @@ class CompiledStep:
                 self._claim_estimator()
         else:
             io[sxi] = est.update(q, wd, dt, qdot)
-        # J'(q, omega_d); with the velocity limit acting, along the unscaled omega_d (the
-        # derivative of the scaled command is formed from it in accelerate)
-        _jjtv(model, data, qp, wd if wfree is None or work[K.W_SCALED] == 0.0 else wfree)
+        # J'(q, omega_d); with the velocity limit on, along the unscaled omega_d that resolve
+        # keeps in wfree (equal to omega_d while the limit does not act; the derivative of the
+        # scaled command is formed from it in accelerate)
+        _jjtv(model, data, qp, wd if wfree is None else wfree)
         Jd6 = _gfjtv(model, data, fid, _LWA)
         if n1:
             Jd6 = Jd6.reshape(6, 1)
