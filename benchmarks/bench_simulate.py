@@ -23,7 +23,8 @@ included, per period: an upper bound; the floor by the thread's CPU time), blind
 for a core on a loaded machine; ``load_1min`` the load average.
 
 Gates (issue 14): ratio <= 2 for the paper example and panda at T = 1 ms (closed loop; the
-post-processing ``finish_s`` is reported beside it). Earlier targets: rtf >= 25 (paper at
+post-processing ``finish_s`` is reported beside it; ``ratio_cpu``, which includes it, is
+reported, not gated). Earlier targets: rtf >= 25 (paper at
 T = 1 ms) and >= 10 (panda), kept in the table.
 
 Usage: ``python benchmarks/bench_simulate.py [--tiny] [--json FILE] [--compare OLD.json]``
@@ -163,10 +164,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         C.target(f"closed-loop period / Pinocchio calls, {r['run']} ({r['period_us']:.2f} us vs "
                  f"{r['floor_period_us']:.2f} us)", r["ratio"], f"<= {RATIO_LIMIT:g}",
                  r["ratio"] <= RATIO_LIMIT)
-        for r in rows if r["run"] in GATED
-    ] + [
-        C.target(f"the same by CPU time (post-processing included), {r['run']}",
-                 r["ratio_cpu"], f"<= {RATIO_LIMIT:g}", r["ratio_cpu"] <= RATIO_LIMIT)
         for r in rows if r["run"] in GATED
     ] + [
         C.target(f"real-time factor, {r['run']}", r["rtf"], f">= {TARGETS[r['run']]:g}",

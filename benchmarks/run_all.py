@@ -5,7 +5,8 @@ RESULTS.md is written from those JSON files (targets, tables, where the time goe
 estimator study's findings). ``benchmarks/bench_sweep.py`` (another module's benchmark) is run
 too when it exists, and its table included when ``results/sweep.json`` exists. The long
 profile of the loader fuzz test (``fuzz_long.py``, ~15 min) runs only with ``--only fuzz``; its
-record is included when ``results/fuzz.json`` exists.
+record is included when ``results/fuzz.json`` exists, and the old-tree/new-tree comparison
+(``bench_interleaved.py --old REV``, run by hand) when ``results/interleaved.json`` does.
 
 Usage::
 
@@ -165,12 +166,16 @@ STEP_NOTES = """How the compiled step works (`pvfc/kernels/`, equal to the NumPy
   per-field specialisation, one compile for all fields. A field or estimator without a kernel
   (user fields, a subclass that overrides an evaluation, the measured-velocity reference) runs
   its Python method inside the compiled step.
-- The constants, the step's work arrays and the estimator's state are one float64 buffer and
-  the sizes, offsets and the field program one int64 array: every kernel argument costs the
-  dispatcher ~50 ns, and the kernels take five to eight of them. The J J^T eigen-solver for
-  m >= 4 (the pose task) is Jacobi warm-started from the previous step's eigenvectors.
-- What remains above the floor is the Python around the calls: the input check, six output
-  arrays (fresh each step, as before), the three kernel dispatches and the `StepOutput`."""
+- The constants, the step's work arrays and the estimator's state are one float64 buffer, the
+  sizes, offsets and the field program one int64 array, and the step's products (v, y,
+  omega_d, omega_d*', xi, tau) one fresh output block whose views are the `StepOutput`'s
+  arrays: the kernels take four to six arguments, and they are called through their compiled
+  entry points (`pvfc.kernels.entry`: the types are fixed when the step is built, so no
+  per-call type dispatch, ~60 ns an argument). The J J^T eigen-solver for m >= 4 (the pose
+  task) is Jacobi warm-started from the previous step's eigenvectors.
+- What remains above the floor is ~2.5 us of kernel work and ~3 us of Python around the
+  calls: the input check and copy, the output block and its six views, the kernels' argument
+  unboxing and the `StepOutput`."""
 
 
 def scaling_section(d: dict[str, Any]) -> list[str]:
@@ -207,11 +212,20 @@ def simulate_section(d: dict[str, Any]) -> list[str]:
     return out
 
 
-SIM_NOTES = """Per control period the loop makes the controller step (compiled, see above), the
-plant's RK4 (`pvfc/kernels/plant.py`: the four ABA calls with one compiled stage kernel after
-each, bit-equal to the NumPy formula), the sensor read, the divergence check and the log's row
-copies. The continuous mode calls the NumPy controller path for every right-hand-side
-evaluation of DOP853 at rtol 1e-9; it is the paper's reference, not a real-time mode."""
+SIM_NOTES = """Per control period the sampled loop runs *fused* (`pvfc/kernels/period.py`): the
+plant's four ABA calls per substep, each followed by the compiled RK4 stage
+(`pvfc/kernels/plant.py`, bit-equal to the NumPy formula), the last one also checking the state
+and forming the encoder reading; then the step's Pinocchio calls and kernels at that reading;
+then one kernel that forms the torque, hands it to the plant's next period and writes the
+sample's log row, all on persistent arrays. It computes exactly what the general loop (plant
+protocol, sensor, `step`, log) computes, equal to the last bit (`tests/test_fused_loop.py`), and
+runs only where every part is one it stands for (a noise-free encoder without delay, no safety
+layer, no disturbance, every sample logged, the kernels' field and estimator, no overridden
+method); otherwise the general loop runs. The floor times Pinocchio's ABA itself, as the loop
+calls it. The CPU-time ratio includes the post-processing (`finish_s`: the kinematics and the
+field at every logged sample, in Python), which the gate does not. The continuous mode calls
+the NumPy controller path for every right-hand-side evaluation of DOP853 at rtol 1e-9; it is
+the paper's reference, not a real-time mode."""
 
 
 def coldstart_section(d: dict[str, Any]) -> list[str]:
@@ -241,6 +255,21 @@ def startup_section(d: dict[str, Any]) -> list[str]:
               else "") + ".", "",
            C.markdown_table(d["rows"], d["columns"]), ""]
     return out
+
+
+def interleaved_section(d: dict[str, Any]) -> list[str]:
+    """Old tree against new tree, interleaved (issue 19's no-slowdown check)."""
+    old = d.get("machine", {}).get("old", {})
+    return ["## Old tree against new, interleaved (`bench_interleaved.py`)", "",
+            f"The benchmarks of this tree run against the sources of `{old.get('revision', '?')}` "
+            f"({str(old.get('commit', '?'))[:10]}, the tree before the layout refactor) and of "
+            f"this tree in turn, {d.get('rounds', '?')} rounds; per figure the median of each "
+            "tree's rounds and new / old (start-up: `bench_startup.py --baseline`, its own 15 "
+            "interleaved rounds). The gate is the median of the ratios.", "",
+            C.markdown_table(d["rows"], d["columns"]), "",
+            "Single figures move more than the median: the UR5 pose step is bimodal from one "
+            "fresh process to the next on this machine (9.0 or 12.8 us, in either tree), and the "
+            "continuous run's wall time follows the machine's state.", ""]
 
 
 def memory_section(d: dict[str, Any]) -> list[str]:
@@ -677,6 +706,9 @@ def fuzz_section(d: dict[str, Any]) -> list[str]:
 def write_report(results: Path, out: Path) -> Path:
     """Write RESULTS.md from the JSON files in ``results``."""
     data = {name: d for name in NAMES if (d := load(results, name)) is not None}
+    # the old/new comparison runs by hand (it needs --old REV); included when its JSON exists
+    if (inter := load(results, "interleaved")) is not None:
+        data["interleaved"] = inter
     if not data:
         raise SystemExit(f"no benchmark JSON in {results}: run the benchmarks first")
     lines = ["# pvfc benchmark results", "",
@@ -688,7 +720,7 @@ def write_report(results: Path, out: Path) -> Path:
     lines += targets_section(data) + machine_section(data)
     sections = {"step": step_section, "scaling": scaling_section,
                 "simulate": simulate_section, "coldstart": coldstart_section,
-                "startup": startup_section,
+                "startup": startup_section, "interleaved": interleaved_section,
                 "memory": memory_section,
                 "estimators": estimators_section, "robustness": robustness_section,
                 "realtime": realtime_section, "estimator_study": estimator_study_section,
