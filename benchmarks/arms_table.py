@@ -33,7 +33,8 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 def rows(duration: float) -> list[dict[str, Any]]:
     """One row per enumerated model (runs the kept arms)."""
-    from pvfc.robot.arms import arm_checks, enumerate_arms, run_arm
+    from pvfc.arm_runs import arm_checks, run_arm
+    from pvfc.robot.arms import enumerate_arms
 
     out = []
     for arm in enumerate_arms():

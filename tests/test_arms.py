@@ -19,7 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from pvfc.robot.arms import REASONS, arm_checks, arm_scenario, enumerate_arms, run_arm
+from pvfc.arm_runs import arm_checks, arm_scenario, run_arm
+from pvfc.robot.arms import REASONS, enumerate_arms
 
 TABLE = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "arms.json"
 #: shortened run [s] (the table's): robust convergence times are below 0.3 s, but the slowest

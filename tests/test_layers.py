@@ -26,18 +26,12 @@ PARTS = {
 }
 #: the layer above the parts: it builds their objects from a scenario and passes them on
 WIRING = ("pvfc.runner", "pvfc._scenario", "pvfc.config", "pvfc.cli", "pvfc.__main__",
-          "pvfc.auto", "pvfc.reach", "pvfc.sweep", "pvfc.tuning", "pvfc.inspection", "pvfc.viz")
+          "pvfc.auto", "pvfc.reach", "pvfc.sweep", "pvfc.tuning", "pvfc.inspection", "pvfc.viz",
+          "pvfc.arm_runs")
 
 #: the edges that remain, (importing module, imported module), each with why; remove an entry
 #: when its edge goes (a stale entry fails too, so the list stays the true state)
-ALLOWED = {
-    # robot -> wiring: the example-robot-data enumeration (arms.py) also writes and runs each
-    # kept arm's scenario (arm_scenario, run_arm: tests/test_arms.py, benchmarks/arms_table.py);
-    # the imports are function-local, so the robot layer itself does not load them.
-    ("pvfc.robot.arms", "pvfc.auto"),
-    ("pvfc.robot.arms", "pvfc.config"),
-    ("pvfc.robot.arms", "pvfc.runner"),
-}
+ALLOWED: set[tuple[str, str]] = set()  # none remain
 
 
 def _modules() -> dict[str, Path]:
