@@ -9,7 +9,10 @@ compiled kernels that the step calls once each, between its Pinocchio calls:
 2. ``accelerate`` -- the estimator's update (xi, (20)) and the desired acceleration omega_d*';
 3. ``torque`` -- K_v tanh(xi) + (RNEA) + F_v omega_d, saturation and the finiteness check (19).
 
-Pinocchio's calls stay as they are (:class:`pvfc.kernels.step.CompiledStep`).
+Pinocchio's calls stay as they are (:class:`pvfc.kernels.step.CompiledStep`). The step calls
+the kernels through their compiled entry points (:func:`entry`: the argument types are fixed
+when the step is built). The sampled simulation's period runs fused with the plant's RK4 stages
+(:mod:`pvfc.kernels.plant`) in :mod:`pvfc.kernels.period`.
 
 Kernels are pure functions over C-contiguous float64 (and int64) arrays, ``numba.njit(cache=
 True)``, with no Python object inside. A kernel that meets a case it does not handle (a field's
