@@ -63,8 +63,8 @@ def pinocchio_floor(ctrl: Any, q: np.ndarray, wd: np.ndarray, a: np.ndarray,
     model, data, fid = ws._model, ws._data, ws._fid
     qp = np.array(ws.q_config)
     calls: dict[str, Any] = {
+        # (it also updates the frame's placement, which the step reads: no updateFramePlacement)
         "computeFrameJacobian": lambda: pin.computeFrameJacobian(model, data, qp, fid, LWA),
-        "updateFramePlacement": lambda: pin.updateFramePlacement(model, data, fid),
     }
     if ctrl.jdot_pinv == "analytic" or ctrl.nullspace_gain is not None:
         calls["computeJointJacobiansTimeVariation"] = (
@@ -75,8 +75,6 @@ def pinocchio_floor(ctrl: Any, q: np.ndarray, wd: np.ndarray, a: np.ndarray,
         calls["computeFrameJacobian x2 (FD)"] = lambda: (
             pin.computeFrameJacobian(model, data, qp, fid, LWA),
             pin.computeFrameJacobian(model, data, qp, fid, LWA))
-        calls["updateFramePlacement x2 (FD)"] = lambda: (
-            pin.updateFramePlacement(model, data, fid), pin.updateFramePlacement(model, data, fid))
     if ctrl.torque_path == "rnea":
         calls["rnea"] = lambda: pin.rnea(model, data, qp, wd, a)
     else:

@@ -156,8 +156,10 @@ def step_section(d: dict[str, Any]) -> list[str]:
 STEP_NOTES = """How the compiled step works (`pvfc/kernels/`, equal to the NumPy reference to
 ~1e-15 relative, `tests/test_kernels.py`):
 
-- Per step, the same Pinocchio calls as before (`computeFrameJacobian`, `updateFramePlacement`,
-  `computeJointJacobiansTimeVariation` + `getFrameJacobianTimeVariation`, `rnea`) and three
+- Per step, the Pinocchio calls of the law (`computeFrameJacobian`, which also updates the
+  frame's placement that the step reads through a live reference, so no
+  `updateFramePlacement`; `computeJointJacobiansTimeVariation` + `getFrameJacobianTimeVariation`;
+  `rnea`) and three
   Numba kernels between them: `resolve` (task rows of J, y, the field program, the damped
   inverse Gram matrix, omega_d and the posture term), `accelerate` (the estimator's update and
   omega_d*'), `torque` (K_v tanh(xi) + RNEA + F_v omega_d, saturation, finiteness).

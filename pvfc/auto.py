@@ -56,6 +56,7 @@ from pvfc.exceptions import (
     UnreachableRegionError,
 )
 from pvfc.reach import check_reach
+from pvfc.robot.checks import first_outside
 
 #: joint velocity loop bandwidth K_v,i / M_ii [1/s]
 KAPPA = 25.0
@@ -157,9 +158,8 @@ def check_start(robot, q0: np.ndarray, epsilon: float) -> None:
             J(q0) rank deficient (damping off).
     """
     lo, hi = np.asarray(robot.position_lower), np.asarray(robot.position_upper)
-    bad = np.flatnonzero((q0 < lo - 1e-9) | (q0 > hi + 1e-9))
-    if bad.size:
-        i = int(bad[0])
+    i = first_outside(q0, lo, hi)
+    if i is not None:
         raise RobotError(
             f"robot.q0[{i}] (joint {robot.joint_names[i]!r}) = {q0[i]:.6g} rad is outside its "
             f"limits [{lo[i]:.6g}, {hi[i]:.6g}] rad; give a q0 inside the limits (`pvfc inspect` "

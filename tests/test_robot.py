@@ -503,3 +503,22 @@ def test_visual_models_build_with_resolved_meshes():
         p = Path(obj.meshPath)
         assert p.is_absolute() and p.is_file() and ".." not in p.parts
         assert obj.parentJoint < dp.model.njoints
+
+
+@pytest.mark.parametrize("name", ["paper_2link", "panda", "ur5"])
+def test_workspace_placement_is_live_after_the_frame_jacobian(name):
+    """The workspace reads the end-effector placement through one reference to data.oMf[frame]
+    and never calls updateFramePlacement: computeFrameJacobian must keep updating that entry
+    (equal to the last bit to a fresh updateFramePlacement at every q)."""
+    from conftest import robot
+
+    r = robot(name)
+    ws = r.workspace()
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        q = r.random_q(rng)
+        y, _ = ws.kinematics(q)
+        live = ws._oMf.homogeneous.copy()
+        fresh = pin.updateFramePlacement(ws._model, ws._data, ws._fid).homogeneous
+        assert np.array_equal(live, fresh)
+        np.testing.assert_allclose(ws.ee_position(), r.ee_position(q), rtol=0, atol=1e-12)

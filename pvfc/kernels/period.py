@@ -41,6 +41,7 @@ import pvfc.kernels.plant as P
 from pvfc.capabilities import own_method
 from pvfc.exceptions import PvfcError
 from pvfc.kernels._numba import entry, numba_module
+from pvfc.kernels.step import CONTROLLER
 
 _nb = numba_module()
 _jit = _nb.njit(cache=True, error_model="numpy")
@@ -133,7 +134,7 @@ def fused_loop(controller: Any, plant: Any, sensor: Any, log_every: int) -> Fuse
     cs = getattr(controller, "_compiled", None)
     if cs is None or log_every != 1:
         return None
-    if (not own_method(controller, "step", "pvfc.controller.VelocityFieldController")
+    if (not own_method(controller, "step", CONTROLLER)
             or cs.estimator_code == 0 or cs.field_program is None or cs._explicit or cs._n1
             or cs._cmap is not None):
         return None
@@ -187,8 +188,8 @@ class FusedLoop:
             row was written).
         """
         cs, S, io, n = self._cs, self._S, self._io, self.n
-        (_, m, ny, ci, buf, ws, model, data, fid, _, _, est, _, _, _, _, work, _, wfree,
-         _, slices, _) = cs._ctx
+        (_, _, _, ci, buf, _, model, data, fid, _, _, est, _, _, _, _, _, _, wfree,
+         _, slices, _, oMf) = cs._ctx
         if est._kernel_owner is not cs:
             cs._claim_estimator()
         pm, pd = self._plant._ws._model, self._plant._ws._data
@@ -202,10 +203,9 @@ class FusedLoop:
                 np.ascontiguousarray(tau, dtype=f8), S)
         qs, vs, ts, z = S[P.R_QS, :n], S[P.R_VS, :n], S[P.R_TS, :n], S[P.R_Z, :n]
         wd, acc = io[slices[2]], io[slices[3]]
-        aba, cfj, ufp, jjtv, gfjtv, rnea = (pin.aba, pin.computeFrameJacobian,
-                                           pin.updateFramePlacement,
-                                           pin.computeJointJacobiansTimeVariation,
-                                           pin.getFrameJacobianTimeVariation, pin.rnea)
+        aba, cfj, jjtv, gfjtv, rnea = (pin.aba, pin.computeFrameJacobian,
+                                      pin.computeJointJacobiansTimeVariation,
+                                      pin.getFrameJacobianTimeVariation, pin.rnea)
         # the kernels' entry points for these arrays' types (pvfc.kernels.entry): ABA's and
         # RNEA's results sampled here, the rest are this loop's own arrays
         a0 = aba(pm, pd, qs, vs, ts)
@@ -231,7 +231,7 @@ class FusedLoop:
                 if st:
                     return k, "speed", self._diverged(block, k, T, st)
                 J6 = cfj(model, data, z, fid, _LWA)
-                H = ufp(model, data, fid).homogeneous
+                H = oMf.homogeneous  # the frame's placement, updated by computeFrameJacobian
                 st = resolve(ci, buf, z, J6, H, io)
                 if st:
                     try:

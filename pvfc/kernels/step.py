@@ -36,7 +36,6 @@ _isfinite = math.isfinite
 _f8 = np.float64
 _f8d = np.dtype(np.float64)
 _cfj = pin.computeFrameJacobian
-_ufp = pin.updateFramePlacement
 _jjtv = pin.computeJointJacobiansTimeVariation
 _gfjtv = pin.getFrameJacobianTimeVariation
 _rnea = pin.rnea
@@ -239,7 +238,7 @@ class CompiledStep:
                      self._explicit, work, StepOutput,
                      self._wf_view if vlim is not None else None, self.io_width,
                      (io["v"], io["y"], io["omega_d"], io["omega_d_dot"], io["xi"], io["tau"]),
-                     (self.resolve, self.accelerate, self.torque))
+                     (self.resolve, self.accelerate, self.torque), ws._oMf)
 
     def _entries(self) -> tuple[Any, Any, Any]:
         """The kernels' entry points (:func:`pvfc.kernels.entry`) for this step's argument types.
@@ -250,7 +249,7 @@ class CompiledStep:
         ws, model, data, fid, n = self._ws, self._model, self._data, self._fid, self.n
         qp = np.array(ws._qp, dtype=np.float64)
         J6 = _cfj(model, data, qp, fid, _LWA)
-        H = _ufp(model, data, fid).homogeneous
+        H = ws._oMf.homogeneous
         _jjtv(model, data, qp, np.zeros(model.nv))
         Jd6 = _gfjtv(model, data, fid, _LWA)
         if self._n1:
@@ -278,7 +277,7 @@ class CompiledStep:
         """One control period (see :meth:`VelocityFieldController.step`)."""
         (n, m, ny, ci, buf, ws, model, data, fid, cmap, n1, est, est_code, pyfield, shape,
          explicit, work, out_type, wfree, width, (sv, sy, swd, sacc, sxi, stau),
-         (resolve, accelerate, torque)) = self._ctx
+         (resolve, accelerate, torque), oMf) = self._ctx
         if type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape:
             q = self._ctrl._check_q(q)
         q = q.copy()  # C-contiguous, writable: one kernel specialisation
@@ -288,10 +287,9 @@ class CompiledStep:
             qp = ws._qp
             cmap.to_config(q, out=qp)
         J6 = _cfj(model, data, qp, fid, _LWA)
-        ws._oMf = oMf = _ufp(model, data, fid)
         if n1:
             J6 = J6.reshape(6, 1)
-        H = oMf.homogeneous
+        H = oMf.homogeneous  # the frame's placement, updated by computeFrameJacobian
         io = _empty(width)  # v | y | omega_d | omega_d*' | xi | tau: the outputs are views
         if pyfield:
             self._python_field(H, io[sv])

@@ -33,6 +33,14 @@ TRIANGLE_RTOL = 1e-3
 #: Smallest accepted ratio lambda_min / lambda_max of M(q0): below it, M is singular to the
 #: precision of a double for the law's M^-1 (condition number above 1e12).
 MASS_MATRIX_RCOND = 1e-12
+#: how far outside its limits a joint may sit and still count as inside [rad or m] (rounding)
+LIMIT_TOL = 1e-9
+
+
+def first_outside(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> int | None:
+    """The first joint of q (n,) outside [lower, upper] by more than :data:`LIMIT_TOL`, or None."""
+    bad = np.flatnonzero((q < lower - LIMIT_TOL) | (q > upper + LIMIT_TOL))
+    return int(bad[0]) if bad.size else None
 
 
 def _body_problems(model: pin.Model) -> list[str]:

@@ -23,7 +23,7 @@ from pvfc.exceptions import (
     URDFParseError,
 )
 from pvfc.robot.catalog import CatalogEntry, catalog_names, get_entry
-from pvfc.robot.checks import check_controllable
+from pvfc.robot.checks import check_controllable, first_outside
 from pvfc.robot.model import ConfigMap, Robot
 from pvfc.robot.task import POSITION_AXES, TaskSpec, parse_task
 from pvfc.robot.urdf import UrdfInfo, check_package_dirs, read_urdf
@@ -189,9 +189,8 @@ def load_robot(
             qr = _by_name(entry.q_ref, entry_joints, joint_names, qr)
     else:
         qr = _vector(q_ref, n, "q_ref", "[rad]")
-    bad = np.flatnonzero((qr < lower - 1e-9) | (qr > upper + 1e-9))
-    if bad.size:
-        i = int(bad[0])
+    i = first_outside(qr, lower, upper)
+    if i is not None:
         raise RobotError(
             f"q_ref[{i}] (joint {joint_names[i]!r}) = {qr[i]:.6g} rad is outside its limits "
             f"[{lower[i]:.6g}, {upper[i]:.6g}]; give a reference posture within the limits"

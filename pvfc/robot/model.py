@@ -557,8 +557,10 @@ class Workspace:
     Performance notes (a control step is a few microseconds of Pinocchio work, so the Python
     and NumPy glue around it matters): the task rows are selected with a basic slice where
     they are evenly spaced (``xz`` -> rows 0, 2), a view instead of a fancy-index copy; the
-    kinematics pass is ``computeFrameJacobian`` (forward kinematics of the supporting chain
-    plus the frame Jacobian in one call) followed by ``updateFramePlacement``.
+    kinematics pass is one ``computeFrameJacobian`` (forward kinematics of the supporting chain,
+    the frame's placement ``data.oMf[frame]`` and its Jacobian in one call): the placement is
+    read through a live reference to that entry taken once, so no ``updateFramePlacement``
+    repeats it (``tests/test_robot.py`` checks that Pinocchio keeps updating it).
 
     Args:
         robot: The robot to evaluate; the workspace owns its own ``pinocchio.Data``.
@@ -581,7 +583,8 @@ class Workspace:
         self._y = np.zeros(robot.ny)
         self._M = np.zeros((n, n))
         self._lower = np.tril_indices(n, -1)
-        self._oMf: Any = None
+        # data.oMf[frame]: a live reference (computeFrameJacobian updates it in place)
+        self._oMf = self._data.oMf[self._fid]
 
     @property
     def q_config(self) -> np.ndarray:
@@ -614,8 +617,8 @@ class Workspace:
         else:
             self._cmap.to_config(q, out=qp)
         model, data, fid = self._model, self._data, self._fid
-        J6 = pin.computeFrameJacobian(model, data, qp, fid, _LWA)
-        self._oMf = oMf = pin.updateFramePlacement(model, data, fid)
+        J6 = pin.computeFrameJacobian(model, data, qp, fid, _LWA)  # also updates data.oMf[fid]
+        oMf = self._oMf
         if self._n1:  # pinocchio returns a 1-D array when n = 1
             J6 = J6.reshape(6, 1)
         y = self._y

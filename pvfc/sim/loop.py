@@ -48,6 +48,11 @@ from pvfc.sim.record import (  # noqa: F401  (re-exported: the log, the figures,
     _TorqueStats,
     check_log_size,
     compute_metrics,
+    interrupt_message,
+    safety_message,
+    speed_message,
+    state_speed,
+    stop_message,
     velocity_estimate_figures,
 )
 from pvfc.sim.sensor import Encoder
@@ -274,12 +279,9 @@ def _run_general(plant, sensor, law, safety, log, stats, trace, q, qd, z, out, s
     try:
         for k in range(1, steps + 1):
             q, qd = advance(out.tau)
-            vl = qd.tolist()
-            # NaN/inf anywhere in the state makes the sum non-finite (cheaper than np.isfinite)
-            finite = isfinite(sum(vl) + sum(q.tolist()))
-            speed = max(max(vl), -min(vl)) if finite else math.nan
+            speed = state_speed(q, qd)
             if not speed <= vmax:
-                message = _speed_message(k, T, speed, vmax)
+                message = speed_message(k * T, speed, vmax)
                 if isfinite(speed):
                     add_log(k * T, q, qd, z, out)
                 break
@@ -287,7 +289,7 @@ def _run_general(plant, sensor, law, safety, log, stats, trace, q, qd, z, out, s
             try:
                 out = step(z, T, qd)
             except PvfcError as exc:
-                message = f"stopped at t = {k * T:.6g} s: {exc}"
+                message = stop_message(k * T, exc)
                 break
             add_stats(k, out)
             if trace is not None:
@@ -295,12 +297,12 @@ def _run_general(plant, sensor, law, safety, log, stats, trace, q, qd, z, out, s
             if k % log_every == 0:
                 add_log(k * T, q, qd, z, out)
             if safety is not None and safety.finished:
-                message = f"stopped at t = {k * T:.6g} s by the safety layer: {safety.reason}"
+                message = safety_message(k * T, safety.reason)
                 break
             if progress is not None and k % report == 0:
                 progress(k / steps)
     except KeyboardInterrupt:  # Ctrl-C: keep what was computed (pvfc run writes it, exit 130)
-        message = f"interrupted (Ctrl-C) at t = {k * T:.6g} s"
+        message = interrupt_message(k * T)
         interrupted = True
     return message, interrupted
 
@@ -316,24 +318,18 @@ def _run_fused(fused, log, stats, q, qd, tau, steps, config, progress, report
                                 progress, report)
     message, done = "", k
     if stop == "speed":
-        message = _speed_message(k, T, detail, vmax)
+        message = speed_message(k * T, detail, vmax)
         done = k - 1
     elif stop == "error":
-        message = f"stopped at t = {k * T:.6g} s: {detail}"
+        message = stop_message(k * T, detail)
         done = k - 1
     elif stop == "interrupt":
-        message = f"interrupted (Ctrl-C) at t = {k * T:.6g} s"
+        message = interrupt_message(k * T)
         done = detail
     rows = log.block[1 : done + 1]
     stats.add_rows(log.tau[1 : done + 1], rows[:, -2], rows[:, -1])
     log.k = done + 1 + int(stop == "speed" and math.isfinite(detail))
     return message, stop == "interrupt"
-
-
-def _speed_message(k: int, T: float, speed: float, vmax: float) -> str:
-    """The message of a run stopped by the state check at period k."""
-    return (f"diverged at t = {k * T:.6g} s: joint speed {speed:.3g} rad/s exceeds "
-            f"simulation.max_joint_speed = {vmax:g} rad/s (or the state is not finite)")
 
 
 def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
@@ -360,7 +356,7 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
         try:
             q, qd, s, k, xi, tau, _ = evaluate(x)
         except PvfcError as exc:
-            failure.append(f"stopped at t = {t:.6g} s: {exc}")
+            failure.append(stop_message(t, exc))
             return np.zeros_like(x)
         dx = np.empty_like(x)
         dx[:n] = qd

@@ -36,7 +36,16 @@ from typing import Literal
 import numpy as np
 
 from pvfc.exceptions import ConfigError, PvfcError
-from pvfc.sim.record import _finish, _Log, _TorqueStats
+from pvfc.sim.record import (
+    _finish,
+    _Log,
+    _TorqueStats,
+    interrupt_message,
+    safety_message,
+    speed_message,
+    state_speed,
+    stop_message,
+)
 
 
 class WallClock:
@@ -168,12 +177,9 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
             q, qd = plant.advance(applied, due)
             tick += due
             jitter.append(now - (t0 + tick * T))
-            vl = qd.tolist()
-            finite = math.isfinite(sum(vl) + sum(q.tolist()))
-            speed = max(max(vl), -min(vl)) if finite else math.nan
+            speed = state_speed(q, qd)
             if not speed <= vmax:
-                message = (f"diverged at t = {tick * T:.6g} s: joint speed {speed:.3g} rad/s "
-                           f"exceeds simulation.max_joint_speed = {vmax:g} rad/s")
+                message = speed_message(tick * T, speed, vmax)
                 break
             z = sensor.read(q)
             t_meas = clock.now()
@@ -182,7 +188,7 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
             try:
                 new = law.step(z, (tick - last_sample_tick) * T, qd)
             except PvfcError as exc:
-                message = f"stopped at t = {tick * T:.6g} s: {exc}"
+                message = stop_message(tick * T, exc)
                 break
             last_sample_tick = tick
             k += 1
@@ -206,18 +212,18 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
             if k % config.log_every == 0:
                 log.add(tick * T, q, qd, z, out)
             if safety is not None and safety.finished:
-                message = f"stopped at t = {tick * T:.6g} s by the safety layer: {safety.reason}"
+                message = safety_message(tick * T, safety.reason)
                 stopped = True
                 break
             if time.perf_counter() - wall0 > options.max_duration:
-                message = (f"stopped at t = {tick * T:.6g} s: simulation.realtime.max_duration "
-                           f"= {options.max_duration:g} s of wall-clock time reached")
+                message = stop_message(tick * T, "simulation.realtime.max_duration = "
+                                       f"{options.max_duration:g} s of wall-clock time reached")
                 stopped = True
                 break
             if progress is not None and k % max(1, steps // 100) == 0:
                 progress(tick / steps)
     except KeyboardInterrupt:
-        message = f"interrupted (Ctrl-C) at t = {tick * T:.6g} s"
+        message = interrupt_message(tick * T)
         stopped = interrupted = True
     finally:
         gc.unfreeze()

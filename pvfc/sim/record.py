@@ -9,6 +9,7 @@ The closed loops (:mod:`pvfc.sim.loop`, :mod:`pvfc.sim.realtime`) and the fused 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -341,3 +342,36 @@ def velocity_estimate_figures(t: np.ndarray, theta: np.ndarray, qd: np.ndarray
         if math.isfinite(c0 + c2) and den < 0.0:
             shift += 0.5 * (c0 - c2) / den
     return rms, float(shift * dt)
+
+
+# -- why a run ended early: one wording for every loop (offline, fused, real time) ---------------
+def state_speed(q: np.ndarray, qd: np.ndarray) -> float:
+    """max_i |qdot_i| [rad/s] of a state, or nan where q or qdot is not finite.
+
+    NaN/inf anywhere makes the sum non-finite (cheaper than ``np.isfinite`` on small arrays).
+    """
+    vl = qd.tolist()
+    if not math.isfinite(sum(vl) + sum(q.tolist())):
+        return math.nan
+    return max(max(vl), -min(vl))
+
+
+def speed_message(t: float, speed: float, vmax: float) -> str:
+    """A run stopped at time t [s] by the state check (``simulation.max_joint_speed``)."""
+    return (f"diverged at t = {t:.6g} s: joint speed {speed:.3g} rad/s exceeds "
+            f"simulation.max_joint_speed = {vmax:g} rad/s (or the state is not finite)")
+
+
+def stop_message(t: float, why: Any) -> str:
+    """A run stopped at time t [s] for a reason (an error the step raised, a limit)."""
+    return f"stopped at t = {t:.6g} s: {why}"
+
+
+def safety_message(t: float, reason: str) -> str:
+    """A run the safety layer ended at time t [s]."""
+    return f"stopped at t = {t:.6g} s by the safety layer: {reason}"
+
+
+def interrupt_message(t: float) -> str:
+    """A run stopped by Ctrl-C at time t [s]."""
+    return f"interrupted (Ctrl-C) at t = {t:.6g} s"
