@@ -41,8 +41,9 @@ How to plug in
 *A field family.* Add a leaf code and a leaf function ``_leaf_<name>(par, p, y, yo, v, Jv, vo,
 w)`` in :mod:`pvfc.kernels._fieldk` (add ``w`` times the field's v and dv/dy at the task slice
 ``y[yo:]`` into ``v[vo:]`` and ``Jv[vo:, vo:]``; return 0, or a non-zero status where the field
-is undefined), dispatch it in ``field_eval``, declare ``capabilities = frozenset({"kernel"})``
-in the field class and give it ``_kernel_leaves(self)`` returning
+is undefined; temporaries go in the scratch ``sc`` of ``SCRATCH`` floats that ``field_eval``
+passes, not in fresh arrays), dispatch it in ``field_eval``, declare
+``capabilities = frozenset({"kernel"})`` in the field class and give it ``_kernel_leaves(self)`` returning
 :class:`pvfc.kernels.programs.Leaf` rows (code, parameters) and ``_kernel_evaluations`` (the
 private methods the kernel stands for). The equivalence test (``tests/test_kernels.py``) then
 needs a sample spec of the type.
@@ -102,14 +103,14 @@ def field_kernel(field: Any) -> Any:
         return None
     import numpy as np
 
-    from pvfc.kernels._fieldk import field_eval
+    from pvfc.kernels._fieldk import SCRATCH, field_eval
 
     prog, par, m = program.prog, program.par, int(field.dim)
 
     def evaluate(y: Any) -> tuple[Any, Any]:
         y = np.ascontiguousarray(y, dtype=np.float64)
         v, jac = np.empty(m), np.empty((m, m))
-        if field_eval(prog, par, y, v, jac) != 0:
+        if field_eval(prog, par, y, v, jac, np.empty(SCRATCH)) != 0:
             return field.velocity_and_jacobian(y)
         return v, jac
 

@@ -38,6 +38,10 @@ _jit = _nb.njit(cache=True, error_model="numpy")
 _TWO_GOLD = (math.sqrt(5.0) - 1.0) / 2.0
 
 
+#: scratch floats field_eval's leaves need (the rotation leaf's 33 is the most)
+SCRATCH = 36
+
+
 @_jit
 def _tanh_ratio(r, amp, width):
     """pvfc.fields._math.tanh_ratio."""
@@ -175,7 +179,7 @@ def _leaf_implicit2d(par, p, sub, y, yo, v, Jv, vo, w):
 
 
 @_jit
-def _leaf_conic3d(par, p, y, yo, v, Jv, vo, w):
+def _leaf_conic3d(par, p, y, yo, v, Jv, vo, w, sc):
     """_PlanarConic3D._eval (circle3d, ellipse3d); par: c (3), Q (3x3 row-major), ..."""
     q = par[p + 4 : p + 13].reshape(3, 3)  # local -> world, columns e1, e2, n
     ia2, ib2, gu_tiny = par[p + 13], par[p + 14], par[p + 15]
@@ -220,7 +224,7 @@ def _leaf_conic3d(par, p, y, yo, v, Jv, vo, w):
     T11 = sg * (0.0 - thv * pp1) / g2
     cb = -2.0 * b / (Wc * Wc)
     db0, db1, db2 = cb * wd0, cb * wd1, cb * wd2
-    jl = np.empty((3, 3))
+    jl = sc[:9].reshape(3, 3)
     jl[0, 0] = -(s * D00 + s_r * wu * wd0) + tu * db0 + b * T00
     jl[0, 1] = -(s * D01 + s_r * wu * wd1) + tu * db1 + b * T01
     jl[0, 2] = -(s_r * wu * wd2) + tu * db2
@@ -233,7 +237,7 @@ def _leaf_conic3d(par, p, y, yo, v, Jv, vo, w):
     for i in range(3):
         v[vo + i] += w * (q[i, 0] * l0 + q[i, 1] * l1 + q[i, 2] * l2)
     # Q jl Q^T
-    t = np.empty((3, 3))
+    t = sc[9:18].reshape(3, 3)
     for i in range(3):
         for j in range(3):
             t[i, j] = q[i, 0] * jl[0, j] + q[i, 1] * jl[1, j] + q[i, 2] * jl[2, j]
@@ -244,12 +248,12 @@ def _leaf_conic3d(par, p, y, yo, v, Jv, vo, w):
 
 
 @_jit
-def _leaf_attractor(par, p, y, yo, v, Jv, vo, w):
+def _leaf_attractor(par, p, y, yo, v, Jv, vo, w, sc):
     """AttractorField.velocity_and_jacobian; par: dim, target (dim), vmax, width."""
     dim = int(par[p + 1])
     t0 = p + 2
     vmax, width = par[t0 + dim], par[t0 + dim + 1]
-    e = np.empty(dim)
+    e = sc[:dim]
     rr = 0.0
     for i in range(dim):
         e[i] = y[yo + i] - par[t0 + i]
@@ -390,7 +394,7 @@ def _leaf_spline(par, p, y, yo, v, Jv, vo, w):
 
 
 @_jit
-def _so3_log(r, out):
+def _so3_log(r, out, sc):
     """pvfc.fields._math.so3_log of the 3x3 r into out (3,)."""
     cos_t = min(1.0, max(-1.0, 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)))
     th = math.acos(cos_t)
@@ -405,7 +409,7 @@ def _so3_log(r, out):
         return
     # near pi: (R + R^T)/2 - cos(th) I = (1 - cos th) a a^T (scalar loops: no array
     # expressions, which numba compiles slowly)
-    b = np.empty((3, 3))
+    b = sc[:9].reshape(3, 3)
     for j in range(3):
         for k in range(3):
             b[j, k] = 0.5 * (r[j, k] + r[k, j]) - (cos_t if j == k else 0.0)
@@ -413,7 +417,7 @@ def _so3_log(r, out):
     for j in range(1, 3):
         if b[j, j] > b[i, i]:
             i = j
-    axis = np.empty(3)
+    axis = sc[9:12]
     d0 = math.sqrt(max(b[i, i], 1e-300))
     for j in range(3):
         axis[j] = b[j, i] / d0
@@ -428,17 +432,17 @@ def _so3_log(r, out):
 
 
 @_jit
-def _leaf_rotation(par, p, y, yo, v, Jv, vo, w):
+def _leaf_rotation(par, p, y, yo, v, Jv, vo, w, sc):
     """PoseField's orientation part: -k log3(R R_t^T) and -k Jl^-1(phi); par: k, R_t (9)."""
     k = par[p + 1]
     rt = par[p + 2 : p + 11].reshape(3, 3)
-    re = np.empty((3, 3))
+    re = sc[:9].reshape(3, 3)
     for i in range(3):
         for j in range(3):
             re[i, j] = (y[yo + 3 * i] * rt[j, 0] + y[yo + 3 * i + 1] * rt[j, 1]
                         + y[yo + 3 * i + 2] * rt[j, 2])
-    phi = np.empty(3)
-    _so3_log(re, phi)
+    phi = sc[9:12]
+    _so3_log(re, phi, sc[21:])
     x, yy, z = phi[0], phi[1], phi[2]
     t2 = x * x + yy * yy + z * z
     th = math.sqrt(t2)
@@ -447,7 +451,7 @@ def _leaf_rotation(par, p, y, yo, v, Jv, vo, w):
     else:
         c = 1.0 / t2 - 1.0 / (2.0 * th * math.tan(0.5 * th))
     d = 1.0 - c * t2
-    jl = np.empty((3, 3))
+    jl = sc[12:21].reshape(3, 3)
     jl[0, 0], jl[0, 1], jl[0, 2] = d + c * x * x, 0.5 * z + c * x * yy, -0.5 * yy + c * x * z
     jl[1, 0], jl[1, 1], jl[1, 2] = -0.5 * z + c * x * yy, d + c * yy * yy, 0.5 * x + c * yy * z
     jl[2, 0], jl[2, 1], jl[2, 2] = 0.5 * yy + c * x * z, -0.5 * x + c * yy * z, d + c * z * z
@@ -459,8 +463,11 @@ def _leaf_rotation(par, p, y, yo, v, Jv, vo, w):
 
 
 @_jit
-def field_eval(prog, par, y, v, Jv):
-    """Evaluate a field program at y: v (m,) [m/s] and dv/dy (m, m) [1/s]; status (0: ok)."""
+def field_eval(prog, par, y, v, Jv, sc):
+    """Evaluate a field program at y: v (m,) [m/s] and dv/dy (m, m) [1/s]; status (0: ok).
+
+    ``sc``: scratch of :data:`SCRATCH` floats for the leaves' temporaries (no allocation).
+    """
     v[:] = 0.0
     Jv[:, :] = 0.0
     for i in range(prog.shape[0]):
@@ -471,13 +478,13 @@ def field_eval(prog, par, y, v, Jv):
         elif code == IMPLICIT2D:
             st = _leaf_implicit2d(par, p, sub, y, yo, v, Jv, vo, w)
         elif code == CONIC3D:
-            st = _leaf_conic3d(par, p, y, yo, v, Jv, vo, w)
+            st = _leaf_conic3d(par, p, y, yo, v, Jv, vo, w, sc)
         elif code == ATTRACTOR:
-            st = _leaf_attractor(par, p, y, yo, v, Jv, vo, w)
+            st = _leaf_attractor(par, p, y, yo, v, Jv, vo, w, sc)
         elif code == SPLINE:
             st = _leaf_spline(par, p, y, yo, v, Jv, vo, w)
         elif code == ROTATION:
-            st = _leaf_rotation(par, p, y, yo, v, Jv, vo, w)
+            st = _leaf_rotation(par, p, y, yo, v, Jv, vo, w, sc)
         else:
             st = 3
         if st != 0:

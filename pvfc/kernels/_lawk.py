@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from pvfc.kernels._fieldk import SCRATCH as FIELD_SCRATCH
 from pvfc.kernels._fieldk import field_eval
 from pvfc.kernels._numba import numba_module
 from pvfc.kernels.codes import (
@@ -43,7 +44,8 @@ I_WJ, I_WG, I_WU, I_WJV, I_WUM, I_WW0, I_WZ, I_WJD, I_WV, I_WS, I_WEST = (
     15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25)  # offsets into work
 I_CFLEN, I_PROG, I_NPROG = 26, 27, 28  # length of cf in buf; the field program in ci
 I_KZ, I_VLIM, I_WWF = 29, 30, 31  # null-space gains K_z and velocity limit (cf); omega_free (work)
-I_ROWS = 32
+I_WX = 32  # scratch (work): J J^T, V^T A V's two factors, omega_d*' before scaling, the field's
+I_ROWS = 33
 # ---- cf scalars
 C_EPS, C_LAM = 0, 1
 # ---- work scalars
@@ -83,10 +85,9 @@ def _mtv(A, x):
 
 
 @_jit
-def _aat(J):
-    """J J^T for small J."""
+def _aat(J, out):
+    """J J^T for small J, into out (m, m)."""
     m, n = J.shape
-    out = np.empty((m, m))
     for i in range(m):
         for k in range(i, m):
             acc = 0.0
@@ -98,17 +99,15 @@ def _aat(J):
 
 
 @_jit
-def _vtav(V, A):
-    """V^T A V for small square V, A."""
+def _vtav(V, A, T, B):
+    """V^T A V for small square V, A, into B (T: scratch of the same shape)."""
     m = V.shape[0]
-    T = np.empty((m, m))
     for i in range(m):
         for j in range(m):
             acc = 0.0
             for k in range(m):
                 acc += A[i, k] * V[k, j]
             T[i, j] = acc
-    B = np.empty((m, m))
     for i in range(m):
         for j in range(m):
             acc = 0.0
@@ -170,7 +169,7 @@ def _jacobi(a, V, m):
 
 
 @_jit
-def _gram_eig(JJt, G, um, work, V, m, eps, lam_max):
+def _gram_eig(JJt, G, um, work, V, m, eps, lam_max, X):
     """m >= 3 general case of pvfc.dls.damped_gram (eigen-decomposition of J J^T).
 
     Jacobi sweeps on V^T (J J^T) V with V the previous step's eigenvectors (1-2 sweeps in
@@ -181,7 +180,8 @@ def _gram_eig(JJt, G, um, work, V, m, eps, lam_max):
             for j in range(m):
                 V[i, j] = 1.0 if i == j else 0.0
         work[W_WARM] = 1.0
-    B = _vtav(V, JJt)
+    mm = m * m
+    B = _vtav(V, JJt, X[mm : 2 * mm].reshape(m, m), X[2 * mm : 3 * mm].reshape(m, m))
     for i in range(m):  # exact symmetry for the sweeps
         for j in range(i + 1, m):
             x = 0.5 * (B[i, j] + B[j, i])
@@ -212,9 +212,12 @@ def _gram_eig(JJt, G, um, work, V, m, eps, lam_max):
 
 
 @_jit
-def _gram(J, G, um, work, V, m, eps, lam_max):
-    """pvfc.dls.damped_gram into G (m, m) and um (m,); returns (sigma, lambda2, coef, status)."""
-    JJt = _aat(J)
+def _gram(J, G, um, work, V, m, eps, lam_max, X):
+    """pvfc.dls.damped_gram into G (m, m) and um (m,); returns (sigma, lambda2, coef, status).
+
+    X: scratch of 3 m^2 floats (J J^T, then the eigen-solver's products).
+    """
+    JJt = _aat(J, X[: m * m].reshape(m, m))
     if m == 2:  # pvfc.dls.gram2_scalar
         a, b, c = JJt[0, 0], JJt[0, 1], JJt[1, 1]
         mean = 0.5 * (a + c)
@@ -285,7 +288,12 @@ def _gram(J, G, um, work, V, m, eps, lam_max):
             G[1, 0], G[1, 1], G[1, 2] = c01 * k, c11 * k, c12 * k
             G[2, 0], G[2, 1], G[2, 2] = c02 * k, c12 * k, c22 * k
             return sigma, 0.0, 0.0, 0
-    return _gram_eig(JJt, G, um, work, V, m, eps, lam_max)
+    return _gram_eig(JJt, G, um, work, V, m, eps, lam_max, X)
+
+
+def scratch_size(n: int, m: int) -> int:
+    """Floats of the work's scratch (``ci[I_WX]``): 3 m^2 (Gram), n (omega_d*'), the field's."""
+    return 3 * m * m + n + FIELD_SCRATCH
 
 
 def io_layout(n: int, m: int, ny: int) -> dict[str, slice]:
@@ -334,13 +342,16 @@ def resolve(ci, buf, q, J6, H, io):
     Jv = work[ci[I_WJV] : ci[I_WJV] + m * m].reshape(m, m)
     if ci[I_FIELD]:
         fprog = ci[ci[I_PROG] : ci[I_PROG] + 5 * ci[I_NPROG]].reshape(ci[I_NPROG], 5)
-        st = field_eval(fprog, cf, y, v, Jv)
+        mm = m * m
+        fs = work[ci[I_WX] + 3 * mm + n : ci[I_WX] + 3 * mm + n + FIELD_SCRATCH]
+        st = field_eval(fprog, cf, y, v, Jv, fs)
         if st != 0:
             return 10 + st
     G = work[ci[I_WG] : ci[I_WG] + m * m].reshape(m, m)
     um = work[ci[I_WUM] : ci[I_WUM] + m]
     V = work[ci[I_WV] : ci[I_WV] + m * m].reshape(m, m)
-    sigma, lam2, coef, st = _gram(J, G, um, work, V, m, cf[C_EPS], cf[C_LAM])
+    X = work[ci[I_WX] : ci[I_WX] + 3 * m * m]
+    sigma, lam2, coef, st = _gram(J, G, um, work, V, m, cf[C_EPS], cf[C_LAM], X)
     work[W_SIGMA] = sigma
     work[W_LAM2] = lam2
     work[W_COEF] = coef
@@ -572,7 +583,7 @@ def accelerate(ci, buf, q, Jd6, io, dt):
         for k in range(m):
             acc_ += G[i, k] * sv[k]
         t[i] = acc_
-    a = np.empty(n)
+    a = work[ci[I_WX] + 3 * m * m : ci[I_WX] + 3 * m * m + n]  # scratch (omega_d*' unscaled)
     for j in range(n):  # a = r + J^T t
         acc_ = 0.0
         for i in range(m):

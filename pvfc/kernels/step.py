@@ -188,6 +188,7 @@ class CompiledStep:
         lay: dict[str, int] = {}
         for name, size in (("J", m * n), ("G", m * m), ("u", m), ("Jv", m * m), ("um", m),
                            ("w0", n), ("z", n), ("Jd", m * n), ("V", m * m), ("S", 3 * m + n),
+                           ("X", K.scratch_size(n, m)),
                            ("wf", 2 * n)):
             lay[name] = w
             w += size
@@ -222,7 +223,8 @@ class CompiledStep:
         ci[K.I_KZ], ci[K.I_VLIM] = off["kz"], off["vlim"]
         for key, name in ((K.I_WJ, "J"), (K.I_WG, "G"), (K.I_WU, "u"), (K.I_WJV, "Jv"),
                           (K.I_WUM, "um"), (K.I_WW0, "w0"), (K.I_WZ, "z"), (K.I_WJD, "Jd"),
-                          (K.I_WV, "V"), (K.I_WS, "S"), (K.I_WEST, "est"), (K.I_WWF, "wf")):
+                          (K.I_WV, "V"), (K.I_WS, "S"), (K.I_WEST, "est"), (K.I_WWF, "wf"),
+                          (K.I_WX, "X")):
             ci[key] = lay[name]
         ci[K.I_ROWS : K.I_ROWS + m] = rows
         self._ci = ci
