@@ -43,8 +43,8 @@ w)`` in :mod:`pvfc.kernels._fieldk` (add ``w`` times the field's v and dv/dy at 
 ``y[yo:]`` into ``v[vo:]`` and ``Jv[vo:, vo:]``; return 0, or a non-zero status where the field
 is undefined; temporaries go in the scratch ``sc`` of ``SCRATCH`` floats that ``field_eval``
 passes, not in fresh arrays), dispatch it in ``field_eval``, declare
-``capabilities = frozenset({"kernel"})`` in the field class and give it ``_kernel_leaves(self)`` returning
-:class:`pvfc.kernels.programs.Leaf` rows (code, parameters) and ``_kernel_evaluations`` (the
+``capabilities = frozenset({"kernel"})`` in the field class and give it
+``_kernel_leaves(self)`` returning :class:`pvfc.kernels.programs.Leaf` rows (code, parameters) and ``_kernel_evaluations`` (the
 private methods the kernel stands for). The equivalence test (``tests/test_kernels.py``) then
 needs a sample spec of the type.
 
