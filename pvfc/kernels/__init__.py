@@ -44,8 +44,8 @@ w)`` in :mod:`pvfc.kernels._fieldk` (add ``w`` times the field's v and dv/dy at 
 is undefined; temporaries go in the scratch ``sc`` of ``SCRATCH`` floats that ``field_eval``
 passes, not in fresh arrays), dispatch it in ``field_eval``, declare
 ``capabilities = frozenset({"kernel"})`` in the field class and give it
-``_kernel_leaves(self)`` returning :class:`pvfc.kernels.programs.Leaf` rows (code, parameters) and ``_kernel_evaluations`` (the
-private methods the kernel stands for). The equivalence test (``tests/test_kernels.py``) then
+``_kernel_leaves(self)`` returning :class:`pvfc.kernels.programs.Leaf` rows (code,
+parameters) and ``_kernel_evaluations`` (the private methods the kernel stands for). The equivalence test (``tests/test_kernels.py``) then
 needs a sample spec of the type.
 
 *An estimator.* Add a code in :mod:`pvfc.kernels.programs` (``EST_*``), its update in
