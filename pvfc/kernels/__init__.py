@@ -45,8 +45,8 @@ is undefined; temporaries go in the scratch ``sc`` of ``SCRATCH`` floats that ``
 passes, not in fresh arrays), dispatch it in ``field_eval``, declare
 ``capabilities = frozenset({"kernel"})`` in the field class and give it
 ``_kernel_leaves(self)`` returning :class:`pvfc.kernels.programs.Leaf` rows (code,
-parameters) and ``_kernel_evaluations`` (the private methods the kernel stands for). The equivalence test (``tests/test_kernels.py``) then
-needs a sample spec of the type.
+parameters) and ``_kernel_evaluations`` (the private methods the kernel stands for). The
+equivalence test (``tests/test_kernels.py``) then needs a sample spec of the type.
 
 *An estimator.* Add a code in :mod:`pvfc.kernels.programs` (``EST_*``), its update in
 ``_estimator_update`` of :mod:`pvfc.kernels._lawk` (reads ``params``, updates ``state`` in
