@@ -269,9 +269,10 @@ def interleaved_section(d: dict[str, Any]) -> list[str]:
             "tree's rounds and new / old (start-up: `bench_startup.py --baseline`, its own 15 "
             "interleaved rounds). The gate is the median of the ratios.", "",
             C.markdown_table(d["rows"], d["columns"]), "",
-            "Single figures move more than the median: the UR5 pose step is bimodal from one "
-            "fresh process to the next on this machine (9.0 or 12.8 us, in either tree), and the "
-            "continuous run's wall time follows the machine's state.", ""]
+            "Single figures move more than the median: on this machine a step's time is "
+            "bimodal from one fresh process to the next (e.g. the UR5 pose step 9.0 or 12.8 us, "
+            "the xArm7's 8 or 11 us, in either tree), and a 3-round median can land in either "
+            "mode.", ""]
 
 
 def memory_section(d: dict[str, Any]) -> list[str]:
