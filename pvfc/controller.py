@@ -495,8 +495,9 @@ class VelocityFieldController:
         """
         if not self._ready:
             raise NotResetError("call reset(q0) with the first measurement before step()")
-        if self._compiled is not None:
-            return self._compiled(q_measured, dt, qdot_measured)
+        compiled = self._compiled
+        if compiled is not None:
+            return compiled.call(q_measured, dt, qdot_measured)
         q = self._check_q(q_measured)
         if not (dt >= 0.0 and math.isfinite(dt)):
             raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")

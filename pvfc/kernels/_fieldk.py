@@ -6,7 +6,10 @@ its weight w), reading the task position at ``y[yo:]`` and adding w v_leaf, w dv
 ``v[vo:]`` and ``Jv[vo:, vo:]``. A plain field is one leaf; ``sum`` and ``scale`` concatenate
 and weight their terms' leaves; ``pose`` is its position field's leaves (yo = vo = 0) plus a
 rotation leaf (yo = 3, vo = 3). Each leaf function repeats the formulas of its NumPy class
-(cited beside it) in the same order, on plain floats.
+(cited beside it) in the same order, on plain floats, with flat indices into the arrays it
+is handed (``y[ya + i]``, ``v[va + i]``, ``jv[ja + i m + j]``, scratch ``sc[sb + i]``): in a
+compiled function every array view costs a reference count and every reshape a library call,
+which on these few-element problems cost more than the arithmetic.
 
 Status: 0 ok; 1 the field is undefined at y (the caller re-runs the reference, which raises
 :class:`~pvfc.exceptions.FieldDomainError`).
@@ -33,6 +36,9 @@ from pvfc.kernels.codes import (
 
 _nb = numba_module()
 _jit = _nb.njit(cache=True, error_model="numpy")
+#: small helpers are inlined by numba (no call boundary: array arguments cross it by reference
+#: count)
+_jit_inline = _nb.njit(cache=True, error_model="numpy", inline="always")
 
 
 _TWO_GOLD = (math.sqrt(5.0) - 1.0) / 2.0
@@ -42,7 +48,7 @@ _TWO_GOLD = (math.sqrt(5.0) - 1.0) / 2.0
 SCRATCH = 36
 
 
-@_jit
+@_jit_inline
 def _tanh_ratio(r, amp, width):
     """pvfc.fields._math.tanh_ratio."""
     x = r / width
@@ -57,7 +63,7 @@ def _tanh_ratio(r, amp, width):
     return s, s_r
 
 
-@_jit
+@_jit_inline
 def _profile(d, A, B, W, Wc):
     """ContourField._profile: a, da/dd, b, db/dd."""
     th = math.tanh(d / W)
@@ -66,14 +72,14 @@ def _profile(d, A, B, W, Wc):
     return A * th, A * (1.0 - th * th) / W, b, -2.0 * q / Wc * b
 
 
-@_jit
-def _leaf_paper_circle(par, p, y, yo, v, Jv, vo, w):
+@_jit_inline
+def _leaf_paper_circle(par, p, y, ya, v, va, jv, ja, m, w):
     """PaperCircleField._eval_floats."""
     yc1, yc2, r0, k0, v0, C, eps, sg = (
         par[p + 1], par[p + 2], par[p + 3], par[p + 4], par[p + 5], par[p + 6], par[p + 7],
         par[p + 8])
-    e1 = y[yo] - yc1
-    e2 = y[yo + 1] - yc2
+    e1 = y[ya] - yc1
+    e2 = y[ya + 1] - yc2
     r2 = e1 * e1 + e2 * e2
     rr = math.sqrt(r2)
     if rr <= 1e-9 * r0:
@@ -99,16 +105,16 @@ def _leaf_paper_circle(par, p, y, yo, v, Jv, vo, w):
     dcy = c * (-C * s * gy - dgy / g)
     ax = f * dkx + k * gx
     ay = f * dky + k * gy
-    v[vo] += w * v1
-    v[vo + 1] += w * v2
-    Jv[vo, vo] += w * (-(gx * ax + 2.0 * kf) + sg * (-gy * dcx))
-    Jv[vo, vo + 1] += w * (-(gx * ay) + sg * (-gy * dcy - 2.0 * c))
-    Jv[vo + 1, vo] += w * (-(gy * ax) + sg * (gx * dcx + 2.0 * c))
-    Jv[vo + 1, vo + 1] += w * (-(gy * ay + 2.0 * kf) + sg * (gx * dcy))
+    v[va] += w * v1
+    v[va + 1] += w * v2
+    jv[ja] += w * (-(gx * ax + 2.0 * kf) + sg * (-gy * dcx))
+    jv[ja + 1] += w * (-(gx * ay) + sg * (-gy * dcy - 2.0 * c))
+    jv[ja + m] += w * (-(gy * ax) + sg * (gx * dcx + 2.0 * c))
+    jv[ja + m + 1] += w * (-(gy * ay + 2.0 * kf) + sg * (gx * dcy))
     return 0
 
 
-@_jit
+@_jit_inline
 def _local2d(sub, par, p, u, v):
     """The _local of CircleField, EllipseField, SuperellipseField, CassiniField."""
     if sub == SHAPE_CIRCLE:
@@ -135,12 +141,12 @@ def _local2d(sub, par, p, u, v):
             8.0 * u * v, 4.0 * u * u + 12.0 * v * v + 4.0 * a2)
 
 
-@_jit
-def _leaf_implicit2d(par, p, sub, y, yo, v, Jv, vo, w):
+@_jit_inline
+def _leaf_implicit2d(par, p, sub, y, ya, v, va, jv, ja, m, w):
     """ImplicitContourField._eval (with _world, _to_local and ContourField._profile)."""
     c0, c1, ca, sa, g_tiny = par[p + 1], par[p + 2], par[p + 3], par[p + 4], par[p + 5]
     A, B, W, Wc, sg = par[p + 6], par[p + 7], par[p + 8], par[p + 9], par[p + 10]
-    x0, x1 = y[yo], y[yo + 1]
+    x0, x1 = y[ya], y[ya + 1]
     dx, dy = x0 - c0, x1 - c1
     u, vv = ca * dx + sa * dy, -sa * dx + ca * dy
     f, fu, fv, fuu, fuv, fvv = _local2d(sub, par, p + 11, u, vv)
@@ -157,8 +163,8 @@ def _leaf_implicit2d(par, p, sub, y, yo, v, Jv, vo, w):
     d = f / g
     a, da, b, db = _profile(d, A, B, W, Wc)
     tx, ty = -sg * ny, sg * nx
-    v[vo] += w * (-a * nx + b * tx)
-    v[vo + 1] += w * (-a * ny + b * ty)
+    v[va] += w * (-a * nx + b * tx)
+    v[va + 1] += w * (-a * ny + b * ty)
     hnx = hxx * nx + hxy * ny
     hny = hxy * nx + hyy * ny
     rdg = d / g
@@ -171,25 +177,25 @@ def _leaf_implicit2d(par, p, sub, y, yo, v, Jv, vo, w):
     t21, t22 = sg * n11, sg * n12
     cx = -da * nx + db * tx
     cy = -da * ny + db * ty
-    Jv[vo, vo] += w * (cx * ddx - a * n11 + b * t11)
-    Jv[vo, vo + 1] += w * (cx * ddy - a * n12 + b * t12)
-    Jv[vo + 1, vo] += w * (cy * ddx - a * n21 + b * t21)
-    Jv[vo + 1, vo + 1] += w * (cy * ddy - a * n22 + b * t22)
+    jv[ja] += w * (cx * ddx - a * n11 + b * t11)
+    jv[ja + 1] += w * (cx * ddy - a * n12 + b * t12)
+    jv[ja + m] += w * (cy * ddx - a * n21 + b * t21)
+    jv[ja + m + 1] += w * (cy * ddy - a * n22 + b * t22)
     return 0
 
 
-@_jit
-def _leaf_conic3d(par, p, y, yo, v, Jv, vo, w, sc):
+@_jit_inline
+def _leaf_conic3d(par, p, y, ya, v, va, jv, ja, m, w, sc, sb):
     """_PlanarConic3D._eval (circle3d, ellipse3d); par: c (3), Q (3x3 row-major), ..."""
-    q = par[p + 4 : p + 13].reshape(3, 3)  # local -> world, columns e1, e2, n
+    qo = p + 4  # Q = par[qo:qo + 9] row-major: local -> world, columns e1, e2, n
     ia2, ib2, gu_tiny = par[p + 13], par[p + 14], par[p + 15]
     A, W, B, Wc, sg = par[p + 16], par[p + 17], par[p + 18], par[p + 19], par[p + 20]
-    p0 = y[yo] - par[p + 1]
-    p1 = y[yo + 1] - par[p + 2]
-    p2 = y[yo + 2] - par[p + 3]
-    u = q[0, 0] * p0 + q[1, 0] * p1 + q[2, 0] * p2
-    vl = q[0, 1] * p0 + q[1, 1] * p1 + q[2, 1] * p2
-    h = q[0, 2] * p0 + q[1, 2] * p1 + q[2, 2] * p2
+    p0 = y[ya] - par[p + 1]
+    p1 = y[ya + 1] - par[p + 2]
+    p2 = y[ya + 2] - par[p + 3]
+    u = par[qo] * p0 + par[qo + 3] * p1 + par[qo + 6] * p2
+    vl = par[qo + 1] * p0 + par[qo + 4] * p1 + par[qo + 7] * p2
+    h = par[qo + 2] * p0 + par[qo + 5] * p1 + par[qo + 8] * p2
     f2 = u * u * ia2 + vl * vl * ib2 - 1.0
     gu_, gv_ = 2.0 * u * ia2, 2.0 * vl * ib2
     g2 = math.hypot(gu_, gv_)
@@ -224,53 +230,56 @@ def _leaf_conic3d(par, p, y, yo, v, Jv, vo, w, sc):
     T11 = sg * (0.0 - thv * pp1) / g2
     cb = -2.0 * b / (Wc * Wc)
     db0, db1, db2 = cb * wd0, cb * wd1, cb * wd2
-    jl = sc[:9].reshape(3, 3)
-    jl[0, 0] = -(s * D00 + s_r * wu * wd0) + tu * db0 + b * T00
-    jl[0, 1] = -(s * D01 + s_r * wu * wd1) + tu * db1 + b * T01
-    jl[0, 2] = -(s_r * wu * wd2) + tu * db2
-    jl[1, 0] = -(s * D10 + s_r * wv * wd0) + tv * db0 + b * T10
-    jl[1, 1] = -(s * D11 + s_r * wv * wd1) + tv * db1 + b * T11
-    jl[1, 2] = -(s_r * wv * wd2) + tv * db2
-    jl[2, 0] = -(s_r * wh * wd0)
-    jl[2, 1] = -(s_r * wh * wd1)
-    jl[2, 2] = -(s + s_r * wh * wd2)
+    sc[sb] = -(s * D00 + s_r * wu * wd0) + tu * db0 + b * T00
+    sc[sb + 1] = -(s * D01 + s_r * wu * wd1) + tu * db1 + b * T01
+    sc[sb + 2] = -(s_r * wu * wd2) + tu * db2
+    sc[sb + 3] = -(s * D10 + s_r * wv * wd0) + tv * db0 + b * T10
+    sc[sb + 4] = -(s * D11 + s_r * wv * wd1) + tv * db1 + b * T11
+    sc[sb + 5] = -(s_r * wv * wd2) + tv * db2
+    sc[sb + 6] = -(s_r * wh * wd0)
+    sc[sb + 7] = -(s_r * wh * wd1)
+    sc[sb + 8] = -(s + s_r * wh * wd2)
     for i in range(3):
-        v[vo + i] += w * (q[i, 0] * l0 + q[i, 1] * l1 + q[i, 2] * l2)
-    # Q jl Q^T
-    t = sc[9:18].reshape(3, 3)
+        qi = qo + 3 * i
+        v[va + i] += w * (par[qi] * l0 + par[qi + 1] * l1 + par[qi + 2] * l2)
+    # Q jl Q^T (jl at sc[sb:], t = Q jl at sc[sb + 9:], both row-major)
     for i in range(3):
+        qi = qo + 3 * i
         for j in range(3):
-            t[i, j] = q[i, 0] * jl[0, j] + q[i, 1] * jl[1, j] + q[i, 2] * jl[2, j]
+            sc[sb + 9 + 3 * i + j] = (par[qi] * sc[sb + j] + par[qi + 1] * sc[sb + 3 + j]
+                                      + par[qi + 2] * sc[sb + 6 + j])
     for i in range(3):
+        ti = sb + 9 + 3 * i
         for j in range(3):
-            Jv[vo + i, vo + j] += w * (t[i, 0] * q[j, 0] + t[i, 1] * q[j, 1] + t[i, 2] * q[j, 2])
+            qj = qo + 3 * j
+            jv[ja + i * m + j] += w * (sc[ti] * par[qj] + sc[ti + 1] * par[qj + 1]
+                                       + sc[ti + 2] * par[qj + 2])
     return 0
 
 
-@_jit
-def _leaf_attractor(par, p, y, yo, v, Jv, vo, w, sc):
+@_jit_inline
+def _leaf_attractor(par, p, y, ya, v, va, jv, ja, m, w, sc, sb):
     """AttractorField.velocity_and_jacobian; par: dim, target (dim), vmax, width."""
     dim = int(par[p + 1])
     t0 = p + 2
     vmax, width = par[t0 + dim], par[t0 + dim + 1]
-    e = sc[:dim]
     rr = 0.0
     for i in range(dim):
-        e[i] = y[yo + i] - par[t0 + i]
-        rr += e[i] * e[i]
+        sc[sb + i] = y[ya + i] - par[t0 + i]
+        rr += sc[sb + i] * sc[sb + i]
     r = math.sqrt(rr)
     s, s_r = _tanh_ratio(r, vmax, width)
     for i in range(dim):
-        v[vo + i] += w * (-s * e[i])
+        v[va + i] += w * (-s * sc[sb + i])
         for j in range(dim):
-            jij = -s_r * e[i] * e[j]
+            jij = -s_r * sc[sb + i] * sc[sb + j]
             if i == j:
                 jij -= s
-            Jv[vo + i, vo + j] += w * jij
+            jv[ja + i * m + j] += w * jij
     return 0
 
 
-@_jit
+@_jit_inline
 def _spline_eval_s(par, p, s):
     """SplineField._eval_s: c(s), c'(s), c''(s) (s wraps around the loop)."""
     L = par[p + 1]
@@ -358,92 +367,99 @@ def _spline_closest(par, p, y0, y1):
     return s % L
 
 
-@_jit
-def _leaf_spline(par, p, y, yo, v, Jv, vo, w):
+@_jit_inline
+def _leaf_spline(par, p, y, ya, v, va, jv, ja, m, w):
     """SplineField._eval; par: L, nseg, m, ds, orient, A, B, W, Wc, sigma, knots, coef, S, dense."""
     o, A, B, W, Wc, sgm = par[p + 5], par[p + 6], par[p + 7], par[p + 8], par[p + 9], par[p + 10]
-    y0, y1 = y[yo], y[yo + 1]
+    y0, y1 = y[ya], y[ya + 1]
     s = _spline_closest(par, p, y0, y1)
     px, py, p1x, p1y, p2x, p2y = _spline_eval_s(par, p, s)
-    m = math.hypot(p1x, p1y)
-    tx, ty = p1x / m, p1y / m
+    mt = math.hypot(p1x, p1y)
+    tx, ty = p1x / mt, p1y / mt
     nx, ny = o * ty, -o * tx
     ex, ey = y0 - px, y1 - py
     d = ex * nx + ey * ny
     a, da, b, db = _profile(d, A, B, W, Wc)
     so = sgm * o
     taux, tauy = so * tx, so * ty
-    den = m * m - (ex * p2x + ey * p2y)
-    if not den > 1e-9 * m * m:
+    den = mt * mt - (ex * p2x + ey * p2y)
+    if not den > 1e-9 * mt * mt:
         return 1
-    v[vo] += w * (-a * nx + b * taux)
-    v[vo + 1] += w * (-a * ny + b * tauy)
+    v[va] += w * (-a * nx + b * taux)
+    v[va + 1] += w * (-a * ny + b * tauy)
     sx, sy = p1x / den, p1y / den
     tp = tx * p2x + ty * p2y
-    dtx, dty = (p2x - tx * tp) / m, (p2y - ty * tp) / m
+    dtx, dty = (p2x - tx * tp) / mt, (p2y - ty * tp) / mt
     dnx, dny = o * dty, -o * dtx
     cx = -da * nx + db * taux
     cy = -da * ny + db * tauy
     gx = -a * dnx + b * so * dtx
     gy = -a * dny + b * so * dty
-    Jv[vo, vo] += w * (cx * nx + gx * sx)
-    Jv[vo, vo + 1] += w * (cx * ny + gx * sy)
-    Jv[vo + 1, vo] += w * (cy * nx + gy * sx)
-    Jv[vo + 1, vo + 1] += w * (cy * ny + gy * sy)
+    jv[ja] += w * (cx * nx + gx * sx)
+    jv[ja + 1] += w * (cx * ny + gx * sy)
+    jv[ja + m] += w * (cy * nx + gy * sx)
+    jv[ja + m + 1] += w * (cy * ny + gy * sy)
     return 0
 
 
-@_jit
-def _so3_log(r, out, sc):
-    """pvfc.fields._math.so3_log of the 3x3 r into out (3,)."""
-    cos_t = min(1.0, max(-1.0, 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)))
+@_jit_inline
+def _so3_log(sc, ro, oo, sb):
+    """pvfc.fields._math.so3_log of the 3x3 r = sc[ro:ro + 9] (row-major) into sc[oo:oo + 3].
+
+    sc[sb:sb + 12]: scratch (the near-pi branch).
+    """
+    cos_t = min(1.0, max(-1.0, 0.5 * (sc[ro] + sc[ro + 4] + sc[ro + 8] - 1.0)))
     th = math.acos(cos_t)
-    vx, vy, vz = r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]
+    vx, vy, vz = sc[ro + 7] - sc[ro + 5], sc[ro + 2] - sc[ro + 6], sc[ro + 3] - sc[ro + 1]
     if th < 1e-6:
         k = 0.5 + th * th / 12.0
-        out[0], out[1], out[2] = k * vx, k * vy, k * vz
+        sc[oo], sc[oo + 1], sc[oo + 2] = k * vx, k * vy, k * vz
         return
     if th < math.pi - 1e-4:
         k = th / (2.0 * math.sin(th))
-        out[0], out[1], out[2] = k * vx, k * vy, k * vz
+        sc[oo], sc[oo + 1], sc[oo + 2] = k * vx, k * vy, k * vz
         return
     # near pi: (R + R^T)/2 - cos(th) I = (1 - cos th) a a^T (scalar loops: no array
-    # expressions, which numba compiles slowly)
-    b = sc[:9].reshape(3, 3)
+    # expressions, which numba compiles slowly); b at sc[sb:], the axis at sc[sb + 9:]
     for j in range(3):
         for k in range(3):
-            b[j, k] = 0.5 * (r[j, k] + r[k, j]) - (cos_t if j == k else 0.0)
+            sc[sb + 3 * j + k] = (0.5 * (sc[ro + 3 * j + k] + sc[ro + 3 * k + j])
+                                  - (cos_t if j == k else 0.0))
     i = 0
     for j in range(1, 3):
-        if b[j, j] > b[i, i]:
+        if sc[sb + 4 * j] > sc[sb + 4 * i]:
             i = j
-    axis = sc[9:12]
-    d0 = math.sqrt(max(b[i, i], 1e-300))
+    ax = sb + 9
+    d0 = math.sqrt(max(sc[sb + 4 * i], 1e-300))
     for j in range(3):
-        axis[j] = b[j, i] / d0
-    nrm = math.sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2])
+        sc[ax + j] = sc[sb + 3 * j + i] / d0
+    nrm = math.sqrt(sc[ax] * sc[ax] + sc[ax + 1] * sc[ax + 1] + sc[ax + 2] * sc[ax + 2])
     for j in range(3):
-        axis[j] = axis[j] / nrm
-    s = axis[0] * vx + axis[1] * vy + axis[2] * vz
-    if s < 0.0 or (s == 0.0 and axis[i] < 0.0):
+        sc[ax + j] = sc[ax + j] / nrm
+    s = sc[ax] * vx + sc[ax + 1] * vy + sc[ax + 2] * vz
+    if s < 0.0 or (s == 0.0 and sc[ax + i] < 0.0):
         for j in range(3):
-            axis[j] = -axis[j]
-    out[0], out[1], out[2] = th * axis[0], th * axis[1], th * axis[2]
+            sc[ax + j] = -sc[ax + j]
+    sc[oo], sc[oo + 1], sc[oo + 2] = th * sc[ax], th * sc[ax + 1], th * sc[ax + 2]
 
 
-@_jit
-def _leaf_rotation(par, p, y, yo, v, Jv, vo, w, sc):
-    """PoseField's orientation part: -k log3(R R_t^T) and -k Jl^-1(phi); par: k, R_t (9)."""
+@_jit_inline
+def _leaf_rotation(par, p, y, ya, v, va, jv, ja, m, w, sc, sb):
+    """PoseField's orientation part: -k log3(R R_t^T) and -k Jl^-1(phi); par: k, R_t (9).
+
+    Scratch: R R_t^T at sc[sb:], phi at sc[sb + 9:], Jl^-1 at sc[sb + 12:], the log's at
+    sc[sb + 21:] (33 floats).
+    """
     k = par[p + 1]
-    rt = par[p + 2 : p + 11].reshape(3, 3)
-    re = sc[:9].reshape(3, 3)
+    rt = p + 2  # R_t = par[rt:rt + 9] row-major
     for i in range(3):
         for j in range(3):
-            re[i, j] = (y[yo + 3 * i] * rt[j, 0] + y[yo + 3 * i + 1] * rt[j, 1]
-                        + y[yo + 3 * i + 2] * rt[j, 2])
-    phi = sc[9:12]
-    _so3_log(re, phi, sc[21:])
-    x, yy, z = phi[0], phi[1], phi[2]
+            sc[sb + 3 * i + j] = (y[ya + 3 * i] * par[rt + 3 * j]
+                                  + y[ya + 3 * i + 1] * par[rt + 3 * j + 1]
+                                  + y[ya + 3 * i + 2] * par[rt + 3 * j + 2])
+    ph = sb + 9
+    _so3_log(sc, sb, ph, sb + 21)
+    x, yy, z = sc[ph], sc[ph + 1], sc[ph + 2]
     t2 = x * x + yy * yy + z * z
     th = math.sqrt(t2)
     if th < 1e-4:
@@ -451,14 +467,51 @@ def _leaf_rotation(par, p, y, yo, v, Jv, vo, w, sc):
     else:
         c = 1.0 / t2 - 1.0 / (2.0 * th * math.tan(0.5 * th))
     d = 1.0 - c * t2
-    jl = sc[12:21].reshape(3, 3)
-    jl[0, 0], jl[0, 1], jl[0, 2] = d + c * x * x, 0.5 * z + c * x * yy, -0.5 * yy + c * x * z
-    jl[1, 0], jl[1, 1], jl[1, 2] = -0.5 * z + c * x * yy, d + c * yy * yy, 0.5 * x + c * yy * z
-    jl[2, 0], jl[2, 1], jl[2, 2] = 0.5 * yy + c * x * z, -0.5 * x + c * yy * z, d + c * z * z
+    jl = sb + 12
+    sc[jl], sc[jl + 1], sc[jl + 2] = d + c * x * x, 0.5 * z + c * x * yy, -0.5 * yy + c * x * z
+    sc[jl + 3], sc[jl + 4] = -0.5 * z + c * x * yy, d + c * yy * yy
+    sc[jl + 5] = 0.5 * x + c * yy * z
+    sc[jl + 6], sc[jl + 7], sc[jl + 8] = 0.5 * yy + c * x * z, -0.5 * x + c * yy * z, d + c * z * z
     for i in range(3):
-        v[vo + i] += w * (-k * phi[i])
+        v[va + i] += w * (-k * sc[ph + i])
         for j in range(3):
-            Jv[vo + i, vo + j] += w * (-k * jl[i, j])
+            jv[ja + i * m + j] += w * (-k * sc[jl + 3 * i + j])
+    return 0
+
+
+@_jit
+def field_flat(pi, pb, npr, par, y, yb, v, vb, jv, jb, m, sc, sb):
+    """Evaluate a field program at y = y[yb:]: v [m/s] and dv/dy [1/s] into v and jv; status.
+
+    v into v[vb:vb + m], dv/dy into jv[jb:jb + m^2] (row-major); 0: ok. Flat indices only
+    (no array views). The program's rows at pi[pb:pb + 5 npr]; its parameters in par;
+    sc[sb:sb + SCRATCH]: the leaves' temporaries (no allocation).
+    """
+    for i in range(m):
+        v[vb + i] = 0.0
+    for i in range(m * m):
+        jv[jb + i] = 0.0
+    for i in range(npr):
+        r = pb + 5 * i
+        code, p, yo, vo, sub = pi[r], pi[r + 1], pi[r + 2], pi[r + 3], pi[r + 4]
+        w = par[p]
+        ya, va, ja = yb + yo, vb + vo, jb + vo * m + vo
+        if code == PAPER_CIRCLE:
+            st = _leaf_paper_circle(par, p, y, ya, v, va, jv, ja, m, w)
+        elif code == IMPLICIT2D:
+            st = _leaf_implicit2d(par, p, sub, y, ya, v, va, jv, ja, m, w)
+        elif code == CONIC3D:
+            st = _leaf_conic3d(par, p, y, ya, v, va, jv, ja, m, w, sc, sb)
+        elif code == ATTRACTOR:
+            st = _leaf_attractor(par, p, y, ya, v, va, jv, ja, m, w, sc, sb)
+        elif code == SPLINE:
+            st = _leaf_spline(par, p, y, ya, v, va, jv, ja, m, w)
+        elif code == ROTATION:
+            st = _leaf_rotation(par, p, y, ya, v, va, jv, ja, m, w, sc, sb)
+        else:
+            st = 3
+        if st != 0:
+            return st
     return 0
 
 
@@ -466,27 +519,10 @@ def _leaf_rotation(par, p, y, yo, v, Jv, vo, w, sc):
 def field_eval(prog, par, y, v, Jv, sc):
     """Evaluate a field program at y: v (m,) [m/s] and dv/dy (m, m) [1/s]; status (0: ok).
 
-    ``sc``: scratch of :data:`SCRATCH` floats for the leaves' temporaries (no allocation).
+    ``prog``: its rows (n_leaves, 5); ``sc``: scratch of :data:`SCRATCH` floats. The batch and
+    test entry point of :func:`field_flat` (which the controller's kernel calls on its flat
+    buffers).
     """
-    v[:] = 0.0
-    Jv[:, :] = 0.0
-    for i in range(prog.shape[0]):
-        code, p, yo, vo, sub = prog[i, 0], prog[i, 1], prog[i, 2], prog[i, 3], prog[i, 4]
-        w = par[p]
-        if code == PAPER_CIRCLE:
-            st = _leaf_paper_circle(par, p, y, yo, v, Jv, vo, w)
-        elif code == IMPLICIT2D:
-            st = _leaf_implicit2d(par, p, sub, y, yo, v, Jv, vo, w)
-        elif code == CONIC3D:
-            st = _leaf_conic3d(par, p, y, yo, v, Jv, vo, w, sc)
-        elif code == ATTRACTOR:
-            st = _leaf_attractor(par, p, y, yo, v, Jv, vo, w, sc)
-        elif code == SPLINE:
-            st = _leaf_spline(par, p, y, yo, v, Jv, vo, w)
-        elif code == ROTATION:
-            st = _leaf_rotation(par, p, y, yo, v, Jv, vo, w, sc)
-        else:
-            st = 3
-        if st != 0:
-            return st
-    return 0
+    m = v.shape[0]
+    return field_flat(prog.reshape(prog.size), 0, prog.shape[0], par, y, 0, v, 0,
+                      Jv.reshape(m * m), 0, m, sc, 0)

@@ -3,15 +3,22 @@
 The same formulas as :mod:`pvfc.dls` and :class:`pvfc.controller.VelocityFieldController`
 (cited beside each kernel), on the flat arrays laid out by :mod:`pvfc.kernels.step`:
 
-* ``ci`` (int64): sizes, flags and offsets (the ``I_*`` indices below), then the task rows;
-* ``buf`` (float64): ``cf = buf[:ci[I_CFLEN]]``, the constants (damping, gains, limits, the
-  estimator's and the field's parameters), then ``work``: J, G, u, dv/dy, ... of the current
-  step, the estimator's state, and the eigenvectors of J J^T kept from the previous step (the
-  warm start of the m >= 4 solver). One array: every argument costs the dispatcher ~50 ns.
-* the field program's rows are stored in ``ci`` too (``ci[I_PROG]``, ``ci[I_NPROG]`` rows);
+* ``buf`` (float64), one array (every array argument costs the call ~50 ns to unbox):
+  its first block holds int64 values, ``ci = buf.view(int64)``: sizes, flags and offsets
+  (the ``I_*`` indices below), then the task rows and the field program's rows (``ci[I_PROG]``,
+  ``ci[I_NPROG]`` rows of 5); then ``cf = buf[ci[I_CF0]:ci[I_CFLEN]]``, the constants (damping,
+  gains, limits, the estimator's and the field's parameters; their offsets in ``ci`` are
+  indices into ``buf``); then ``work = buf[ci[I_CFLEN]:]``: J, G, u, dv/dy, q, ... of the
+  current step, the scratch, the estimator's state, and the eigenvectors of J J^T kept from
+  the previous step (the warm start of the m >= 4 solver);
 * ``io`` (float64): the step's products, ``v (m) | y (ny) | omega_d (n) | omega_d*' (n) |
   xi (n) | tau (n)`` (:func:`io_layout`): a fresh array per call of the step (its outputs are
   views of it), one persistent array in the fused simulation loop (:mod:`pvfc.kernels.period`).
+
+The kernels index these arrays flat (``buf[o + i * n + j]``), with no array views or reshapes:
+in compiled code each view costs a reference count and each reshape a library call, which on
+these few-element problems cost more than the arithmetic (the step's kernels went from ~1.9 to
+~0.9 us of work on an 8-joint chain).
 
 Status codes: 0 ok; 3 non-finite q; 2 singular J with damping off (SingularityError); 10 + s
 a field status s (the caller re-runs the reference, which raises the typed error).
@@ -24,7 +31,7 @@ import math
 import numpy as np
 
 from pvfc.kernels._fieldk import SCRATCH as FIELD_SCRATCH
-from pvfc.kernels._fieldk import field_eval
+from pvfc.kernels._fieldk import field_flat
 from pvfc.kernels._numba import numba_module
 from pvfc.kernels.codes import (
     EST_DIFFERENCE,
@@ -35,6 +42,8 @@ from pvfc.kernels.codes import (
 
 _nb = numba_module()
 _jit = _nb.njit(cache=True, error_model="numpy")
+#: small helpers are inlined by numba (no call boundary to cross with array arguments)
+_jit_inline = _nb.njit(cache=True, error_model="numpy", inline="always")
 
 # ---- ci layout (pvfc.kernels.step builds it)
 I_N, I_M, I_NY, I_POSE, I_POSTURE, I_EST, I_FIELD, I_LIMIT = 0, 1, 2, 3, 4, 5, 6, 7
@@ -45,11 +54,14 @@ I_WJ, I_WG, I_WU, I_WJV, I_WUM, I_WW0, I_WZ, I_WJD, I_WV, I_WS, I_WEST = (
 I_CFLEN, I_PROG, I_NPROG = 26, 27, 28  # length of cf in buf; the field program in ci
 I_KZ, I_VLIM, I_WWF = 29, 30, 31  # null-space gains K_z and velocity limit (cf); omega_free (work)
 I_WX = 32  # scratch (work): J J^T, V^T A V's two factors, omega_d*' before scaling, the field's
-I_ROWS = 33
-# ---- cf scalars
+I_WQ, I_CF0 = 33, 34  # q of the step (work, kept by resolve for accelerate); where cf starts
+I_WTH = 35  # tanh(xi) from the torque kernel (work), the filter's first Newton step reuses it
+I_ROWS = 36
+# ---- cf scalars (at buf[ci[I_CF0] + C_*])
 C_EPS, C_LAM = 0, 1
 # ---- work scalars
 W_SIGMA, W_LAM2, W_COEF, W_LAM2DOT, W_WARM, W_SCALE, W_SCALED = 0, 1, 2, 3, 4, 5, 6
+W_TANH = 7  # 1: work[I_WTH] holds tanh(xi) of the estimator's state (torque wrote it)
 # pvfc.limits.velocity_limit: P_NORM, R_ONSET, CEILING (the step checks they agree)
 P_NORM = 16
 R_ONSET = 0.8
@@ -59,65 +71,28 @@ SINGULAR_RTOL = 1e-14  # pvfc.dls.SINGULAR_RTOL
 _TWO_PI_3 = 2.0 * math.pi / 3.0
 
 
-@_jit
-def _mv(A, x):
-    """A x for small A (plain loops: no BLAS call on a handful of entries)."""
-    r, c = A.shape
-    out = np.empty(r)
+@_jit_inline
+def _mvf(A, oa, r, c, x, ox, out, oo):
+    """out[oo:oo+r] = A x, A row-major (r, c) at A[oa:], x at x[ox:] (plain loops, no views)."""
     for i in range(r):
         acc = 0.0
         for j in range(c):
-            acc += A[i, j] * x[j]
-        out[i] = acc
-    return out
+            acc += A[oa + i * c + j] * x[ox + j]
+        out[oo + i] = acc
 
 
-@_jit
-def _mtv(A, x):
-    """A^T x for small A."""
-    r, c = A.shape
-    out = np.zeros(c)
+@_jit_inline
+def _mtvf(A, oa, r, c, x, ox, out, oo):
+    """out[oo:oo+c] = A^T x, A row-major (r, c) at A[oa:], x at x[ox:]."""
+    for j in range(c):
+        out[oo + j] = 0.0
     for i in range(r):
-        xi = x[i]
+        xi = x[ox + i]
         for j in range(c):
-            out[j] += A[i, j] * xi
-    return out
+            out[oo + j] += A[oa + i * c + j] * xi
 
 
-@_jit
-def _aat(J, out):
-    """J J^T for small J, into out (m, m)."""
-    m, n = J.shape
-    for i in range(m):
-        for k in range(i, m):
-            acc = 0.0
-            for j in range(n):
-                acc += J[i, j] * J[k, j]
-            out[i, k] = acc
-            out[k, i] = acc
-    return out
-
-
-@_jit
-def _vtav(V, A, T, B):
-    """V^T A V for small square V, A, into B (T: scratch of the same shape)."""
-    m = V.shape[0]
-    for i in range(m):
-        for j in range(m):
-            acc = 0.0
-            for k in range(m):
-                acc += A[i, k] * V[k, j]
-            T[i, j] = acc
-    for i in range(m):
-        for j in range(m):
-            acc = 0.0
-            for k in range(m):
-                acc += V[k, i] * T[k, j]
-            B[i, j] = acc
-    return B
-
-
-@_jit
+@_jit_inline
 def _schedule(s2, sigma, trace, eps, lam_max):
     """pvfc.dls._schedule: (lambda^2, dlambda2_coef, status)."""
     if sigma >= eps:
@@ -129,23 +104,26 @@ def _schedule(s2, sigma, trace, eps, lam_max):
 
 
 @_jit
-def _jacobi(a, V, m):
-    """Cyclic Jacobi on the symmetric a (m, m) in place (-> diagonal), rotations into V."""
+def _jacobi(w, oa, ov, m):
+    """Cyclic Jacobi on the symmetric a = w[oa:] (m, m) in place (-> diagonal).
+
+    The rotations are accumulated into V = w[ov:] (both row-major).
+    """
     for _ in range(60):
         off = 0.0
         dg = 0.0
         for p in range(m):
-            dg += a[p, p] * a[p, p]
+            dg += w[oa + p * m + p] * w[oa + p * m + p]
             for q in range(p + 1, m):
-                off += a[p, q] * a[p, q]
+                off += w[oa + p * m + q] * w[oa + p * m + q]
         if off <= 1e-34 * dg or off == 0.0:
             return
         for p in range(m - 1):
             for q in range(p + 1, m):
-                apq = a[p, q]
+                apq = w[oa + p * m + q]
                 if apq == 0.0:
                     continue
-                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                theta = (w[oa + q * m + q] - w[oa + p * m + p]) / (2.0 * apq)
                 if abs(theta) > 1e150:
                     t = 0.5 / theta
                 else:
@@ -155,47 +133,63 @@ def _jacobi(a, V, m):
                 c = 1.0 / math.sqrt(t * t + 1.0)
                 s = t * c
                 for k in range(m):
-                    akp, akq = a[k, p], a[k, q]
-                    a[k, p] = c * akp - s * akq
-                    a[k, q] = s * akp + c * akq
+                    kp, kq = oa + k * m + p, oa + k * m + q
+                    akp, akq = w[kp], w[kq]
+                    w[kp] = c * akp - s * akq
+                    w[kq] = s * akp + c * akq
                 for k in range(m):
-                    apk, aqk = a[p, k], a[q, k]
-                    a[p, k] = c * apk - s * aqk
-                    a[q, k] = s * apk + c * aqk
+                    pk, qk = oa + p * m + k, oa + q * m + k
+                    apk, aqk = w[pk], w[qk]
+                    w[pk] = c * apk - s * aqk
+                    w[qk] = s * apk + c * aqk
                 for k in range(m):
-                    vkp, vkq = V[k, p], V[k, q]
-                    V[k, p] = c * vkp - s * vkq
-                    V[k, q] = s * vkp + c * vkq
+                    kp, kq = ov + k * m + p, ov + k * m + q
+                    vkp, vkq = w[kp], w[kq]
+                    w[kp] = c * vkp - s * vkq
+                    w[kq] = s * vkp + c * vkq
 
 
 @_jit
-def _gram_eig(JJt, G, um, work, V, m, eps, lam_max, X):
-    """m >= 3 general case of pvfc.dls.damped_gram (eigen-decomposition of J J^T).
+def _gram_eig(w, ojj, og, oum, ov, ox, owork, m, eps, lam_max):
+    """m >= 4 case of pvfc.dls.damped_gram (eigen-decomposition of J J^T = w[ojj:]).
 
-    Jacobi sweeps on V^T (J J^T) V with V the previous step's eigenvectors (1-2 sweeps in
-    steady operation); from scratch (V = I) on the first call.
+    Jacobi sweeps on V^T (J J^T) V with V = w[ov:] the previous step's eigenvectors (1-2
+    sweeps in steady operation); from scratch (V = I) on the first call. Scratch: w[ox:] (2
+    m^2: V^T A V's factors).
     """
-    if work[W_WARM] == 0.0:
+    if w[owork + W_WARM] == 0.0:
         for i in range(m):
             for j in range(m):
-                V[i, j] = 1.0 if i == j else 0.0
-        work[W_WARM] = 1.0
+                w[ov + i * m + j] = 1.0 if i == j else 0.0
+        w[owork + W_WARM] = 1.0
     mm = m * m
-    B = _vtav(V, JJt, X[mm : 2 * mm].reshape(m, m), X[2 * mm : 3 * mm].reshape(m, m))
+    ot, ob = ox, ox + mm
+    for i in range(m):  # T = A V
+        for j in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += w[ojj + i * m + k] * w[ov + k * m + j]
+            w[ot + i * m + j] = acc
+    for i in range(m):  # B = V^T T
+        for j in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += w[ov + k * m + i] * w[ot + k * m + j]
+            w[ob + i * m + j] = acc
     for i in range(m):  # exact symmetry for the sweeps
         for j in range(i + 1, m):
-            x = 0.5 * (B[i, j] + B[j, i])
-            B[i, j] = x
-            B[j, i] = x
-    _jacobi(B, V, m)
+            x = 0.5 * (w[ob + i * m + j] + w[ob + j * m + i])
+            w[ob + i * m + j] = x
+            w[ob + j * m + i] = x
+    _jacobi(w, ob, ov, m)
     imin = 0
     for i in range(1, m):
-        if B[i, i] < B[imin, imin]:
+        if w[ob + i * m + i] < w[ob + imin * m + imin]:
             imin = i
     trace = 0.0
     for i in range(m):
-        trace += JJt[i, i]
-    s2 = max(B[imin, imin], 0.0)
+        trace += w[ojj + i * m + i]
+    s2 = max(w[ob + imin * m + imin], 0.0)
     sigma = math.sqrt(s2)
     lam2, coef, st = _schedule(s2, sigma, trace, eps, lam_max)
     if st != 0:
@@ -204,22 +198,29 @@ def _gram_eig(JJt, G, um, work, V, m, eps, lam_max, X):
         for j in range(m):
             acc = 0.0
             for k in range(m):
-                acc += V[i, k] * (1.0 / (B[k, k] + lam2)) * V[j, k]
-            G[i, j] = acc
+                acc += w[ov + i * m + k] * (1.0 / (w[ob + k * m + k] + lam2)) * w[ov + j * m + k]
+            w[og + i * m + j] = acc
     for i in range(m):
-        um[i] = V[i, imin]
+        w[oum + i] = w[ov + i * m + imin]
     return sigma, lam2, coef, 0
 
 
-@_jit
-def _gram(J, G, um, work, V, m, eps, lam_max, X):
-    """pvfc.dls.damped_gram into G (m, m) and um (m,); returns (sigma, lambda2, coef, status).
+@_jit_inline
+def _gram(w, oj, og, oum, ov, ox, owork, n, m, eps, lam_max):
+    """pvfc.dls.damped_gram of J = w[oj:] (m, n): returns (sigma, lambda2, coef, status).
 
-    X: scratch of 3 m^2 floats (J J^T, then the eigen-solver's products).
+    Writes G = w[og:] (m, m) and um = w[oum:] (m,). ox: scratch of 3 m^2 floats (J J^T, then
+    the eigen-solver's products); ov: the m >= 4 solver's eigenvectors (kept between steps).
     """
-    JJt = _aat(J, X[: m * m].reshape(m, m))
+    for i in range(m):  # J J^T into the scratch
+        for k in range(i, m):
+            acc = 0.0
+            for j in range(n):
+                acc += w[oj + i * n + j] * w[oj + k * n + j]
+            w[ox + i * m + k] = acc
+            w[ox + k * m + i] = acc
     if m == 2:  # pvfc.dls.gram2_scalar
-        a, b, c = JJt[0, 0], JJt[0, 1], JJt[1, 1]
+        a, b, c = w[ox], w[ox + 1], w[ox + 3]
         mean = 0.5 * (a + c)
         rad = math.hypot(0.5 * (a - c), b)
         s2 = mean - rad
@@ -235,8 +236,8 @@ def _gram(J, G, um, work, V, m, eps, lam_max, X):
                 return sigma, lam2, coef, st
         a2, c2 = a + lam2, c + lam2
         det = a2 * c2 - b * b
-        um[0] = 0.0
-        um[1] = 0.0
+        w[oum] = 0.0
+        w[oum + 1] = 0.0
         if coef != 0.0:
             if abs(s2 - a) + abs(b) > abs(s2 - c):
                 v1, v2 = b, s2 - a
@@ -244,24 +245,24 @@ def _gram(J, G, um, work, V, m, eps, lam_max, X):
                 v1, v2 = s2 - c, b
             nv = math.hypot(v1, v2)
             if nv > 0:
-                um[0], um[1] = v1 / nv, v2 / nv
+                w[oum], w[oum + 1] = v1 / nv, v2 / nv
             else:
-                um[0], um[1] = 1.0, 0.0
-        G[0, 0] = c2 / det
-        G[0, 1] = -b / det
-        G[1, 0] = -b / det
-        G[1, 1] = a2 / det
+                w[oum], w[oum + 1] = 1.0, 0.0
+        w[og] = c2 / det
+        w[og + 1] = -b / det
+        w[og + 2] = -b / det
+        w[og + 3] = a2 / det
         return sigma, lam2, coef, 0
     if m == 1:
-        s2 = JJt[0, 0]
+        s2 = w[ox]
         sigma = math.sqrt(max(s2, 0.0))
         lam2, coef, st = _schedule(s2, sigma, s2, eps, lam_max)
-        G[0, 0] = 1.0 / (s2 + lam2)
-        um[0] = 1.0
+        w[og] = 1.0 / (s2 + lam2)
+        w[oum] = 1.0
         return sigma, lam2, coef, st
     if m == 3:  # pvfc.dls._gram3_undamped
-        a, d, e = JJt[0, 0], JJt[0, 1], JJt[0, 2]
-        b, f, c = JJt[1, 1], JJt[1, 2], JJt[2, 2]
+        a, d, e = w[ox], w[ox + 1], w[ox + 2]
+        b, f, c = w[ox + 4], w[ox + 5], w[ox + 8]
         p1 = d * d + e * e + f * f
         tr = a + b + c
         if p1 == 0.0:
@@ -284,16 +285,19 @@ def _gram(J, G, um, work, V, m, eps, lam_max, X):
             c11, c12, c22 = a * c - e * e, d * e - a * f, a * b - d * d
             det = a * c00 + d * c01 + e * c02
             k = 1.0 / det
-            G[0, 0], G[0, 1], G[0, 2] = c00 * k, c01 * k, c02 * k
-            G[1, 0], G[1, 1], G[1, 2] = c01 * k, c11 * k, c12 * k
-            G[2, 0], G[2, 1], G[2, 2] = c02 * k, c12 * k, c22 * k
+            w[og], w[og + 1], w[og + 2] = c00 * k, c01 * k, c02 * k
+            w[og + 3], w[og + 4], w[og + 5] = c01 * k, c11 * k, c12 * k
+            w[og + 6], w[og + 7], w[og + 8] = c02 * k, c12 * k, c22 * k
             return sigma, 0.0, 0.0, 0
-    return _gram_eig(JJt, G, um, work, V, m, eps, lam_max, X)
+    return _gram_eig(w, ox, og, oum, ov, ox + m * m, owork, m, eps, lam_max)
 
 
 def scratch_size(n: int, m: int) -> int:
-    """Floats of the work's scratch (``ci[I_WX]``): 3 m^2 (Gram), n (omega_d*'), the field's."""
-    return 3 * m * m + n + FIELD_SCRATCH
+    """Floats of the work's scratch (``ci[I_WX]``).
+
+    3 m^2 (Gram), n (omega_d*'), the field's, then the posture terms' (4 n + 10 m).
+    """
+    return 3 * m * m + n + FIELD_SCRATCH + 4 * n + 10 * m
 
 
 def io_layout(n: int, m: int, ny: int) -> dict[str, slice]:
@@ -306,128 +310,130 @@ def io_layout(n: int, m: int, ny: int) -> dict[str, slice]:
 
 
 @_jit
-def resolve(ci, buf, q, J6, H, io):
+def resolve(buf, q, J6, T, R, io):
     """Kinematic control (15): J rows, y, field, G, omega_d (+ posture); returns a status.
+
+    q (n,) [rad]; J6 the frame Jacobian (6, n), T (3,) [m] and R (3, 3) the frame's placement
+    in the world frame (Pinocchio's arrays).
 
     ``VelocityFieldController.resolve``; writes v, y and omega_d into ``io``. With
     ``ci[I_FIELD] == 0`` the field was evaluated in Python: v holds v(y) and the work's dv/dy
-    block holds its Jacobian.
+    block holds its Jacobian. Flat indices only (no array views: a view costs a reference
+    count, a reshape a library call).
     """
+    ci = buf.view(np.int64)
     n, m = ci[I_N], ci[I_M]
     ny = ci[I_NY]
-    v = io[:m]
-    y = io[m : m + ny]
-    wd = io[m + ny : m + ny + n]
-    cf = buf[: ci[I_CFLEN]]
-    work = buf[ci[I_CFLEN] :]
+    c0 = ci[I_CFLEN]  # cf = buf[ci[I_CF0]:c0], work = buf[c0:]
+    owd = m + ny  # omega_d in io
     total = 0.0
+    oq = c0 + ci[I_WQ]
     for j in range(n):
         total += q[j]
+        buf[oq + j] = q[j]
     if not math.isfinite(total):
         return 3
-    J = work[ci[I_WJ] : ci[I_WJ] + m * n].reshape(m, n)
+    oj = c0 + ci[I_WJ]
     for r in range(m):
         row = ci[I_ROWS + r]
         for j in range(n):
-            J[r, j] = J6[row, j]
+            buf[oj + r * n + j] = J6[row, j]
     if ci[I_POSE]:
         for i in range(3):
-            y[i] = H[i, 3]
+            io[m + i] = T[i]
         for i in range(3):
             for j in range(3):
-                y[3 + 3 * i + j] = H[i, j]
+                io[m + 3 + 3 * i + j] = R[i, j]
     else:
         for r in range(m):
-            y[r] = H[ci[I_ROWS + r], 3]
-    Jv = work[ci[I_WJV] : ci[I_WJV] + m * m].reshape(m, m)
+            io[m + r] = T[ci[I_ROWS + r]]
+    mm = m * m
+    ox = c0 + ci[I_WX]
     if ci[I_FIELD]:
-        fprog = ci[ci[I_PROG] : ci[I_PROG] + 5 * ci[I_NPROG]].reshape(ci[I_NPROG], 5)
-        mm = m * m
-        fs = work[ci[I_WX] + 3 * mm + n : ci[I_WX] + 3 * mm + n + FIELD_SCRATCH]
-        st = field_eval(fprog, cf, y, v, Jv, fs)
+        st = field_flat(ci, ci[I_PROG], ci[I_NPROG], buf, io, m, io, 0, buf, c0 + ci[I_WJV], m,
+                        buf, ox + 3 * mm + n)
         if st != 0:
             return 10 + st
-    G = work[ci[I_WG] : ci[I_WG] + m * m].reshape(m, m)
-    um = work[ci[I_WUM] : ci[I_WUM] + m]
-    V = work[ci[I_WV] : ci[I_WV] + m * m].reshape(m, m)
-    X = work[ci[I_WX] : ci[I_WX] + 3 * m * m]
-    sigma, lam2, coef, st = _gram(J, G, um, work, V, m, cf[C_EPS], cf[C_LAM], X)
-    work[W_SIGMA] = sigma
-    work[W_LAM2] = lam2
-    work[W_COEF] = coef
+    og, oum = c0 + ci[I_WG], c0 + ci[I_WUM]
+    sigma, lam2, coef, st = _gram(buf, oj, og, oum, c0 + ci[I_WV], ox, c0, n, m,
+                                  buf[ci[I_CF0] + C_EPS], buf[ci[I_CF0] + C_LAM])
+    buf[c0 + W_SIGMA] = sigma
+    buf[c0 + W_LAM2] = lam2
+    buf[c0 + W_COEF] = coef
     if st != 0:
         return st
-    u = work[ci[I_WU] : ci[I_WU] + m]
-    w0 = work[ci[I_WW0] : ci[I_WW0] + n]
+    ou, ow0 = c0 + ci[I_WU], c0 + ci[I_WW0]
     for i in range(m):
         acc = 0.0
         for k in range(m):
-            acc += G[i, k] * v[k]
-        u[i] = acc
+            acc += buf[og + i * m + k] * io[k]
+        buf[ou + i] = acc
     for j in range(n):
         acc = 0.0
         for r in range(m):
-            acc += J[r, j] * u[r]
-        w0[j] = acc
-        wd[j] = acc
+            acc += buf[oj + r * n + j] * buf[ou + r]
+        buf[ow0 + j] = acc
+        io[owd + j] = acc
     if ci[I_POSTURE]:
         # omega_d += z - J^T G J z, z = K_z (q_z - q): the posture term and the joint-limit
         # avoidance in one diagonal gain (VelocityFieldController._null_space_terms)
-        z = work[ci[I_WZ] : ci[I_WZ] + n]
+        oz = c0 + ci[I_WZ]
         kz = ci[I_KZ]
         po = ci[I_POST]
         for j in range(n):
-            z[j] = cf[kz + j] * (cf[po + j] - q[j])
-        t = _mv(G, _mv(J, z))
+            buf[oz + j] = buf[kz + j] * (buf[po + j] - buf[oq + j])
+        op = ox + 3 * mm + n + FIELD_SCRATCH  # the posture scratch
+        _mvf(buf, oj, m, n, buf, oz, buf, op)
+        _mvf(buf, og, m, m, buf, op, buf, op + m)
         for j in range(n):
             acc = 0.0
             for r in range(m):
-                acc += J[r, j] * t[r]
-            wd[j] = wd[j] + z[j] - acc
+                acc += buf[oj + r * n + j] * buf[op + m + r]
+            io[owd + j] = io[owd + j] + buf[oz + j] - acc
     # joint velocity limit (pvfc.limits.VelocityLimit): omega_s = s(omega_d) omega_d; the
     # unscaled omega_d is kept (work[I_WWF]) with ds/d omega_d (after it) for accelerate
-    work[W_SCALE] = 1.0
-    work[W_SCALED] = 0.0
+    buf[c0 + W_SCALE] = 1.0
+    buf[c0 + W_SCALED] = 0.0
     if ci[I_LIMIT]:
-        wf = work[ci[I_WWF] : ci[I_WWF] + n]
-        gs = work[ci[I_WWF] + n : ci[I_WWF] + 2 * n]
+        owf = c0 + ci[I_WWF]
         for j in range(n):
-            wf[j] = wd[j]
-        sc = _velocity_scale(cf[ci[I_VLIM] : ci[I_VLIM] + 2 * n], wd, gs, n)
+            buf[owf + j] = io[owd + j]
+        sc = _velocity_scale(buf, ci[I_VLIM], io, owd, owf + n, n)
         if sc < 1.0:
-            work[W_SCALE] = sc
-            work[W_SCALED] = 1.0
+            buf[c0 + W_SCALE] = sc
+            buf[c0 + W_SCALED] = 1.0
             for j in range(n):
-                wd[j] = sc * wd[j]
+                io[owd + j] = sc * io[owd + j]
     return 0
 
 
-@_jit
-def _velocity_scale(par, w, grad, n):
-    """pvfc.limits.VelocityLimit.scale: s(omega) (1: unscaled) and ds/d omega into grad.
+@_jit_inline
+def _velocity_scale(buf, pp, w, ow, og, n):
+    """pvfc.limits.VelocityLimit.scale: s(omega) (1: unscaled) and ds/d omega into buf[og:].
 
-    par = (1 / omega_max (0 where no limit), the pass speeds) (2 n).
+    buf[pp:pp + 2 n] = (1 / omega_max (0 where no limit), the pass speeds); omega = w[ow:].
     """
     fast = True
     for j in range(n):  # every joint below its pass speed: r <= r_0 surely
-        p = par[n + j]
-        if w[j] > p or w[j] < -p:
+        p = buf[pp + n + j]
+        wj = w[ow + j]
+        if wj > p or wj < -p:
             fast = False
             break
     if fast:
         return 1.0
     mx = 0.0
     for j in range(n):
-        x = abs(w[j] * par[j])
+        x = abs(w[ow + j] * buf[pp + j])
         if x > mx:
             mx = x
     if mx == 0.0:
         return 1.0
     acc = 0.0
     for j in range(n):
-        xn = w[j] * par[j] / mx
+        xn = w[ow + j] * buf[pp + j] / mx
         xp = xn ** (P_NORM - 1.0)
-        grad[j] = xp
+        buf[og + j] = xp
         acc += xp * xn
     r = mx * acc ** (1.0 / P_NORM)
     if r <= R_ONSET:
@@ -439,19 +445,21 @@ def _velocity_scale(par, w, grad, n):
     dsig = 1.0 - th * th
     c = (dsig * r - sig) / (r * r)
     for j in range(n):
-        grad[j] = c * (k * grad[j] * par[j])
+        buf[og + j] = c * (k * buf[og + j] * buf[pp + j])
     return sig / r
 
 
-@_jit
-def _implicit_root(z, b, c, tol):
-    """pvfc.estimators.filter._implicit_root: z + c tanh(z) = b by safeguarded Newton."""
+@_jit_inline
+def _implicit_root(z, t, b, c, tol):
+    """pvfc.estimators.filter._implicit_root: z + c tanh(z) = b by safeguarded Newton.
+
+    t = tanh(z) at the start z (the torque kernel computed it: the same value).
+    """
     lo = b / (1.0 + c)
     if lo > b:
         lo, hi = b, lo
     else:
         hi = b
-    t = math.tanh(z)
     s = 1.0 - t * t
     z = (b - c * (t - s * z)) / (1.0 + c * s)
     left = 60
@@ -466,193 +474,218 @@ def _implicit_root(z, b, c, tol):
     return lo if z < lo else hi if z > hi else z
 
 
-@_jit
-def _estimator_update(code, par, st, q, wd, dt, xi, n):
-    """The discrete updates of the kernel-capable estimators (pvfc.estimators)."""
+@_jit_inline
+def _estimator_update(code, buf, pe, se, qa, oq, io, owd, oxi, dt, n, oth, cached):
+    """The discrete updates of the kernel-capable estimators (pvfc.estimators).
+
+    Parameters at buf[pe:], state at buf[se:], q at qa[oq:]; tanh of the filter's state at
+    buf[oth:] where ``cached`` (the torque kernel's, from this state); omega_d at io[owd:], xi
+    into io[oxi:].
+    """
     # PositionFilter: st = xi (n), q_prev (n), T_prev, a T (n)
     if code == EST_FILTER_IMPLICIT or code == EST_FILTER_EULER:
         if dt > 0.0:
             if code == EST_FILTER_EULER:
                 for i in range(n):
-                    z = st[i]
-                    st[i] = z - par[i] * (dt * (math.tanh(z) - wd[i]) + (q[i] - st[n + i]))
+                    z = buf[se + i]
+                    tz = buf[oth + i] if cached else math.tanh(z)
+                    buf[se + i] = z - buf[pe + i] * (dt * (tz - io[owd + i])
+                                                     + (qa[oq + i] - buf[se + n + i]))
             else:
-                if dt != st[2 * n]:
-                    st[2 * n] = dt
+                if dt != buf[se + 2 * n]:
+                    buf[se + 2 * n] = dt
                     for i in range(n):
-                        st[2 * n + 1 + i] = par[i] * dt
-                tol = par[n]
+                        buf[se + 2 * n + 1 + i] = buf[pe + i] * dt
+                tol = buf[pe + n]
                 for i in range(n):
-                    z = st[i]
-                    st[i] = _implicit_root(z, z + par[i] * (dt * wd[i] - (q[i] - st[n + i])),
-                                           st[2 * n + 1 + i], tol)
+                    z = buf[se + i]
+                    tz = buf[oth + i] if cached else math.tanh(z)
+                    rhs = z + buf[pe + i] * (dt * io[owd + i] - (qa[oq + i] - buf[se + n + i]))
+                    buf[se + i] = _implicit_root(z, tz, rhs, buf[se + 2 * n + 1 + i], tol)
             for i in range(n):
-                st[n + i] = q[i]
+                buf[se + n + i] = qa[oq + i]
         for i in range(n):
-            xi[i] = st[i]
+            io[oxi + i] = buf[se + i]
     elif code == EST_DIFFERENCE:  # BackwardDifference: st = q_prev (n), vartheta (n)
         if dt > 0.0:
             for i in range(n):
-                st[n + i] = (q[i] - st[i]) / dt
-                st[i] = q[i]
+                buf[se + n + i] = (qa[oq + i] - buf[se + i]) / dt
+                buf[se + i] = qa[oq + i]
         for i in range(n):
-            xi[i] = wd[i] - st[n + i]
+            io[oxi + i] = io[owd + i] - buf[se + n + i]
     elif code == EST_DIRTY_DERIVATIVE:  # DirtyDerivative: st = z (n), T_prev, a T (n), 1 + a T (n)
         if dt > 0.0:
-            if dt != st[n]:
-                st[n] = dt
+            if dt != buf[se + n]:
+                buf[se + n] = dt
                 for i in range(n):
-                    st[n + 1 + i] = par[i] * dt
-                    st[2 * n + 1 + i] = 1.0 + st[n + 1 + i]
+                    buf[se + n + 1 + i] = buf[pe + i] * dt
+                    buf[se + 2 * n + 1 + i] = 1.0 + buf[se + n + 1 + i]
             for i in range(n):
-                st[i] = (st[i] + st[n + 1 + i] * q[i]) / st[2 * n + 1 + i]
+                buf[se + i] = ((buf[se + i] + buf[se + n + 1 + i] * qa[oq + i])
+                               / buf[se + 2 * n + 1 + i])
         for i in range(n):
-            xi[i] = wd[i] - par[i] * (q[i] - st[i])
+            io[oxi + i] = io[owd + i] - buf[pe + i] * (qa[oq + i] - buf[se + i])
 
 
 @_jit
-def accelerate(ci, buf, q, Jd6, io, dt):
+def accelerate(buf, Jd6, io, dt):
     """The estimator's xi (20), then omega_d*' (``desired_acceleration``, analytic J'^+).
 
     omega_d*' = r + J^T G (Jv ydot_d - Jdot w0 - J r - lambda2' u), r = Jdot^T u, plus the
     posture term's derivative; reads omega_d from ``io``, writes xi and omega_d*' there. With
-    ``ci[I_EST] == 0`` xi was computed in Python (and is in ``io`` already).
+    ``ci[I_EST] == 0`` xi was computed in Python (and is in ``io`` already). Jd6: the frame
+    Jacobian's time variation along omega_d (6, n); dt [s] the period; q is the one resolve kept.
     """
+    ci = buf.view(np.int64)
     n, m = ci[I_N], ci[I_M]
     b = m + ci[I_NY]
-    wd = io[b : b + n]
-    acc = io[b + n : b + 2 * n]
-    xi = io[b + 2 * n : b + 3 * n]
-    cf = buf[: ci[I_CFLEN]]
-    work = buf[ci[I_CFLEN] :]
+    owd, oac, oxi = b, b + n, b + 2 * n  # omega_d, omega_d*', xi in io
+    c0 = ci[I_CFLEN]
     code = ci[I_EST]
     if code != 0:
-        ne = ci[I_WEST]
-        _estimator_update(code, cf[ci[I_EPAR] :], work[ne:], q, wd, dt, xi, n)
-    J = work[ci[I_WJ] : ci[I_WJ] + m * n].reshape(m, n)
-    G = work[ci[I_WG] : ci[I_WG] + m * m].reshape(m, m)
-    u = work[ci[I_WU] : ci[I_WU] + m]
-    Jv = work[ci[I_WJV] : ci[I_WJV] + m * m].reshape(m, m)
-    um = work[ci[I_WUM] : ci[I_WUM] + m]
-    w0 = work[ci[I_WW0] : ci[I_WW0] + n]
-    Jd = work[ci[I_WJD] : ci[I_WJD] + m * n].reshape(m, n)
+        _estimator_update(code, buf, ci[I_EPAR], c0 + ci[I_WEST], buf, c0 + ci[I_WQ], io, owd,
+                          oxi, dt, n, c0 + ci[I_WTH], buf[c0 + W_TANH] != 0.0)
+    buf[c0 + W_TANH] = 0.0  # the state moved on: torque recomputes its tanh
+    oj, og, ou = c0 + ci[I_WJ], c0 + ci[I_WG], c0 + ci[I_WU]
+    ojv, oum, ow0 = c0 + ci[I_WJV], c0 + ci[I_WUM], c0 + ci[I_WW0]
+    ojd = c0 + ci[I_WJD]
     for r in range(m):
         row = ci[I_ROWS + r]
         for j in range(n):
-            Jd[r, j] = Jd6[row, j]
-    scaled = work[W_SCALED] != 0.0
-    if scaled:
-        # the unscaled command's derivative (Jd6 along it), then pvfc.limits.Limit.apply
-        wd = work[ci[I_WWF] : ci[I_WWF] + n]
-    S = work[ci[I_WS] : ci[I_WS] + 3 * m + n]
-    ydot, t, sv, r = S[:m], S[m : 2 * m], S[2 * m : 3 * m], S[3 * m :]
+            buf[ojd + r * n + j] = Jd6[row, j]
+    scaled = buf[c0 + W_SCALED] != 0.0
+    # the omega_d J' was formed along: the unscaled command where the limit acts (then
+    # pvfc.limits.Limit.apply below), else omega_d itself
+    wv = buf if scaled else io
+    ow = c0 + ci[I_WWF] if scaled else owd
+    os_ = c0 + ci[I_WS]
+    oyd, ot, osv, orr = os_, os_ + m, os_ + 2 * m, os_ + 3 * m
     for i in range(m):
         acc_ = 0.0
         for j in range(n):
-            acc_ += J[i, j] * wd[j]
-        ydot[i] = acc_
+            acc_ += buf[oj + i * n + j] * wv[ow + j]
+        buf[oyd + i] = acc_
+    mm = m * m
+    ox = c0 + ci[I_WX]
+    op = ox + 3 * mm + n + FIELD_SCRATCH  # the posture scratch (4 n + 10 m)
     lam2dot = 0.0
-    coef = work[W_COEF]
+    coef = buf[c0 + W_COEF]
     if coef != 0.0:
-        e = _mtv(J, um)
-        de = _mv(Jd, e)
+        _mtvf(buf, oj, m, n, buf, oum, buf, op)  # e = J^T um
+        _mvf(buf, ojd, m, n, buf, op, buf, op + n)  # de = Jdot e
         acc2 = 0.0
         for i in range(m):
-            acc2 += um[i] * de[i]
+            acc2 += buf[oum + i] * buf[op + n + i]
         lam2dot = coef * acc2
-    work[W_LAM2DOT] = lam2dot
+    buf[c0 + W_LAM2DOT] = lam2dot
     for j in range(n):  # r = Jdot^T u
         acc_ = 0.0
         for i in range(m):
-            acc_ += Jd[i, j] * u[i]
-        r[j] = acc_
+            acc_ += buf[ojd + i * n + j] * buf[ou + i]
+        buf[orr + j] = acc_
     for i in range(m):  # s = Jv ydot - Jdot w0 - J r (- lambda2' u)
         a1 = 0.0
         for k in range(m):
-            a1 += Jv[i, k] * ydot[k]
+            a1 += buf[ojv + i * m + k] * buf[oyd + k]
         a2 = 0.0
         a3 = 0.0
         for j in range(n):
-            a2 += Jd[i, j] * w0[j]
-            a3 += J[i, j] * r[j]
-        sv[i] = a1 - a2 - a3
+            a2 += buf[ojd + i * n + j] * buf[ow0 + j]
+            a3 += buf[oj + i * n + j] * buf[orr + j]
+        buf[osv + i] = a1 - a2 - a3
         if lam2dot != 0.0:
-            sv[i] -= lam2dot * u[i]
+            buf[osv + i] -= lam2dot * buf[ou + i]
     for i in range(m):  # t = G s
         acc_ = 0.0
         for k in range(m):
-            acc_ += G[i, k] * sv[k]
-        t[i] = acc_
-    a = work[ci[I_WX] + 3 * m * m : ci[I_WX] + 3 * m * m + n]  # scratch (omega_d*' unscaled)
+            acc_ += buf[og + i * m + k] * buf[osv + k]
+        buf[ot + i] = acc_
+    oa = ox + 3 * mm  # scratch: omega_d*' before the limit's scaling
     for j in range(n):  # a = r + J^T t
         acc_ = 0.0
         for i in range(m):
-            acc_ += J[i, j] * t[i]
-        a[j] = r[j] + acc_
+            acc_ += buf[oj + i * n + j] * buf[ot + i]
+        buf[oa + j] = buf[orr + j] + acc_
     if ci[I_POSTURE]:
         # d/dt[(I - J^+ J) z] = -(Jdot^+ J + J^+ Jdot) z + (I - J^+ J) zdot, zdot = -k_N wd;
-        # Jdot^+ p = Jdot^T g - J^T G (Jdot J^T g + J Jdot^T g + lambda2' g), g = G p
-        z = work[ci[I_WZ] : ci[I_WZ] + n]
+        # Jdot^+ p = Jdot^T g - J^T G (Jdot J^T g + J Jdot^T g + lambda2' g), g = G p.
+        # Scratch at op: zdot (n), then n-vectors rz, s1, s2 and m-vectors g, h1, h2, t.
+        oz = c0 + ci[I_WZ]
         kz = ci[I_KZ]
-        zdot = np.empty(n)
+        ozd = op
+        orz, os1, os2 = op + n, op + 2 * n, op + 3 * n
+        om = op + 4 * n
+        ojz, og_, oh1, oh2, ot1, ot2 = om, om + m, om + 2 * m, om + 3 * m, om + 4 * m, om + 5 * m
         for j in range(n):
-            zdot[j] = -cf[kz + j] * wd[j]
-        g = _mv(G, _mv(J, z))
-        rz = _mtv(Jd, g)
-        h1 = _mv(Jd, _mtv(J, g))
-        h2 = _mv(J, rz)
+            buf[ozd + j] = -buf[kz + j] * wv[ow + j]
+        _mvf(buf, oj, m, n, buf, oz, buf, ojz)  # J z
+        _mvf(buf, og, m, m, buf, ojz, buf, og_)  # g = G J z
+        _mtvf(buf, ojd, m, n, buf, og_, buf, orz)  # rz = Jdot^T g
+        _mtvf(buf, oj, m, n, buf, og_, buf, os1)  # J^T g
+        _mvf(buf, ojd, m, n, buf, os1, buf, oh1)  # h1 = Jdot J^T g
+        _mvf(buf, oj, m, n, buf, orz, buf, oh2)  # h2 = J rz
         for i in range(m):
-            h1[i] = h1[i] + h2[i] + lam2dot * g[i]
-        pz2 = _mtv(J, _mv(G, h1))
-        t1 = _mtv(J, _mv(G, _mv(Jd, z)))
-        t2 = _mtv(J, _mv(G, _mv(J, zdot)))
+            buf[oh1 + i] = buf[oh1 + i] + buf[oh2 + i] + lam2dot * buf[og_ + i]
+        _mvf(buf, og, m, m, buf, oh1, buf, ot1)  # G h1
+        _mtvf(buf, oj, m, n, buf, ot1, buf, os1)  # pz2 = J^T G h1
+        _mvf(buf, ojd, m, n, buf, oz, buf, oh2)  # Jdot z
+        _mvf(buf, og, m, m, buf, oh2, buf, ot2)  # G Jdot z
+        _mtvf(buf, oj, m, n, buf, ot2, buf, os2)  # t1 = J^T G Jdot z
         for j in range(n):
-            pz = rz[j] - pz2[j]
-            a[j] = a[j] - pz - t1[j] + zdot[j] - t2[j]
+            buf[oa + j] = buf[oa + j] - (buf[orz + j] - buf[os1 + j]) - buf[os2 + j]
+        _mvf(buf, oj, m, n, buf, ozd, buf, oh2)  # J zdot
+        _mvf(buf, og, m, m, buf, oh2, buf, ot2)  # G J zdot
+        _mtvf(buf, oj, m, n, buf, ot2, buf, os2)  # t2 = J^T G J zdot
+        for j in range(n):
+            buf[oa + j] = buf[oa + j] + buf[ozd + j] - buf[os2 + j]
     if scaled:  # omega_s*' = s^2 a + s (grad s . a) omega_d (pvfc.limits.Limit.apply)
-        sc = work[W_SCALE]
-        gs = work[ci[I_WWF] + n : ci[I_WWF] + 2 * n]
+        sc = buf[c0 + W_SCALE]
+        ogs = c0 + ci[I_WWF] + n
         ga = 0.0
         for j in range(n):
-            ga += gs[j] * a[j]
+            ga += buf[ogs + j] * buf[oa + j]
         for j in range(n):
-            acc[j] = (sc * sc) * a[j] + (sc * ga) * wd[j]
+            io[oac + j] = (sc * sc) * buf[oa + j] + (sc * ga) * buf[ow + j]
     else:
         for j in range(n):
-            acc[j] = a[j]
+            io[oac + j] = buf[oa + j]
     return 0
 
 
 @_jit
-def torque(ci, buf, io, tau_ff):
+def torque(buf, io, tau_ff):
     """tau = K_v tanh(xi) + tau_ff + F_v omega_d (19), saturated; 1 if clipped, -1 if not finite.
 
-    Reads omega_d and xi from ``io``, writes tau there.
+    Reads omega_d and xi from ``io``, writes tau there; tau_ff [N m] (n,) from RNEA.
     """
+    ci = buf.view(np.int64)
     n = ci[I_N]
     b = ci[I_M] + ci[I_NY]
-    wd = io[b : b + n]
-    xi = io[b + 2 * n : b + 3 * n]
-    tau = io[b + 3 * n : b + 4 * n]
-    cf = buf
+    owd, oxi, otau = b, b + 2 * n, b + 3 * n
     kv, fv, lim = ci[I_KV], ci[I_FV], ci[I_LIM]
     fric = ci[I_FRICTION]
+    c0 = ci[I_CFLEN]
+    oth = c0 + ci[I_WTH]
     total = 0.0
     for i in range(n):
-        t = math.tanh(xi[i]) * cf[kv + i] + tau_ff[i]
+        th = math.tanh(io[oxi + i])
+        buf[oth + i] = th  # xi is the filter's state: its next update starts from this tanh
+        t = th * buf[kv + i] + tau_ff[i]
         if fric:
-            t += cf[fv + i] * wd[i]
-        tau[i] = t
+            t += buf[fv + i] * io[owd + i]
+        io[otau + i] = t
     sat = 0
     if ci[I_SATURATE]:
         for i in range(n):
-            if abs(tau[i]) > cf[lim + i]:
+            if abs(io[otau + i]) > buf[lim + i]:
                 sat = 1
         if sat:
             for i in range(n):
-                tau[i] = min(max(tau[i], -cf[lim + i]), cf[lim + i])
+                io[otau + i] = min(max(io[otau + i], -buf[lim + i]), buf[lim + i])
     for i in range(n):
-        total += tau[i]
+        total += io[otau + i]
+    buf[c0 + W_TANH] = 1.0 if ci[I_EST] == EST_FILTER_IMPLICIT or ci[I_EST] == EST_FILTER_EULER \
+        else 0.0
     if not math.isfinite(total):
         return -1
     return sat

@@ -85,18 +85,19 @@ def stage_end(a, S, sens):
 
 
 @_jit
-def handoff(ci, buf, io, tau_ff, S, L):
+def handoff(buf, io, tau_ff, S, L):
     """Torque (19) into ``io``; the next period's held torque in S; the log row of sample k.
 
     k = S[R_PAR, P_SAMPLE] + 1 (counted here), its time k T (T = S[R_PAR, P_PERIOD]), its row
     ``L[k]``. Returns the torque kernel's status (0, 1 saturated, -1 not finite: nothing else
     is done, k is not counted).
     """
-    sat = K.torque(ci, buf, io, tau_ff)
+    sat = K.torque(buf, io, tau_ff)
     if sat < 0:
         return sat
     row = int(S[P.R_PAR, P.P_SAMPLE]) + 1
     S[P.R_PAR, P.P_SAMPLE] = row
+    ci = buf.view(np.int64)
     t = row * S[P.R_PAR, P.P_PERIOD]
     n, m = ci[K.I_N], ci[K.I_M]
     b = m + ci[K.I_NY]
@@ -210,8 +211,9 @@ class FusedLoop:
         # RNEA's results sampled here, the rest are this loop's own arrays
         a0 = aba(pm, pd, qs, vs, ts)
         stage, end = entry(P.stage, 0, a0, S), entry(stage_end, a0, S, sens)
-        hand = entry(handoff, ci, buf, io, rnea(model, data, z, wd, acc), S, block)
+        hand = entry(handoff, buf, io, rnea(model, data, z, wd, acc), S, block)
         resolve, accelerate = cs.resolve, cs.accelerate
+        Tf, Rf, live = cs._T, cs._R, cs._live
         # J' along the unscaled omega_d (resolve keeps it in wfree: equal to omega_d where the
         # velocity limit does not act), as the compiled step does
         wj = wd if wfree is None else wfree
@@ -231,16 +233,17 @@ class FusedLoop:
                 if st:
                     return k, "speed", self._diverged(block, k, T, st)
                 J6 = cfj(model, data, z, fid, _LWA)
-                H = oMf.homogeneous  # the frame's placement, updated by computeFrameJacobian
-                st = resolve(ci, buf, z, J6, H, io)
+                # the frame's placement, updated by computeFrameJacobian
+                st = (resolve(buf, z, J6, Tf, Rf, io) if live
+                      else resolve(buf, z, J6, oMf.translation, oMf.rotation, io))
                 if st:
                     try:
-                        cs._resolve_failed(st, z.copy(), J6, H, io)
+                        cs._resolve_failed(st, z.copy(), J6, io)
                     except PvfcError as exc:
                         return k, "error", exc
                 jjtv(model, data, z, wj)
-                accelerate(ci, buf, z, gfjtv(model, data, fid, _LWA), io, T)
-                if hand(ci, buf, io, rnea(model, data, z, wd, acc), S, block) < 0:
+                accelerate(buf, gfjtv(model, data, fid, _LWA), io, T)
+                if hand(buf, io, rnea(model, data, z, wd, acc), S, block) < 0:
                     return k, "error", cs.torque_error(io[slices[5]], z)
                 done = k
                 if progress is not None and k % report == 0:

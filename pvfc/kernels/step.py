@@ -32,7 +32,7 @@ __all__ = ["CompiledStep", "compiled_step"]
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _tuple_new = tuple.__new__
 _empty = np.empty
-_isfinite = math.isfinite
+_INF = math.inf
 _f8 = np.float64
 _f8d = np.dtype(np.float64)
 _cfj = pin.computeFrameJacobian
@@ -111,6 +111,22 @@ def _unset(value: Any) -> bool:
         return False
 
 
+def _placement(ws: Any, model: Any, data: Any, fid: int) -> tuple[Any, Any, bool]:
+    """The frame's translation and rotation views, and whether they follow Pinocchio's data.
+
+    eigenpy hands out views of ``data.oMf[fid]``'s memory; where a binding copies instead, the
+    step fetches them after each Jacobian call (live = False).
+    """
+    oMf = ws._oMf
+    T, R = oMf.translation, oMf.rotation
+    q = np.array(ws._qp, dtype=np.float64)
+    live = True
+    for dq in (0.1, 0.0):  # move the frame, then back to where it was
+        _cfj(model, data, q + dq, fid, _LWA)
+        live = live and np.array_equal(T, oMf.translation) and np.array_equal(R, oMf.rotation)
+    return T, R, live
+
+
 def _velocity_limit_params(ctrl: Any) -> np.ndarray | None:
     """(1 / omega_max, pass speeds) of the controller's velocity limit, or None (off)."""
     lim = ctrl.velocity_limit
@@ -159,8 +175,12 @@ class CompiledStep:
         eprog = None if est.needs_velocity else estimator_program(est)
         self._est = est
         self.estimator_code = EST_NONE if eprog is None else eprog[0]
-        # ---- float context: damping, k_N, posture, K_v, F_v, limits, estimator, field
-        cf: list[float] = [float(ctrl.damping[0]), float(ctrl.damping[1])] + [0.0] * 6
+        # ---- one array (pvfc.kernels._lawk): the int block, then cf (damping, k_N, posture,
+        # K_v, F_v, limits, estimator, field), then the work
+        nprog = 0 if self.field_program is None else self.field_program.prog.size
+        nci = K.I_ROWS + m + nprog
+        cf: list[float] = [0.0] * nci + [float(ctrl.damping[0]), float(ctrl.damping[1])]
+        cf += [0.0] * 6
         off: dict[str, int] = {}
 
         def put(name: str, values: Any) -> None:
@@ -188,8 +208,8 @@ class CompiledStep:
         lay: dict[str, int] = {}
         for name, size in (("J", m * n), ("G", m * m), ("u", m), ("Jv", m * m), ("um", m),
                            ("w0", n), ("z", n), ("Jd", m * n), ("V", m * m), ("S", 3 * m + n),
-                           ("X", K.scratch_size(n, m)),
-                           ("wf", 2 * n)):
+                           ("X", K.scratch_size(n, m)), ("wf", 2 * n), ("q", n),
+                           ("th", n)):
             lay[name] = w
             w += size
         lay["est"] = w
@@ -197,16 +217,17 @@ class CompiledStep:
         self._est_len = est_state.size
         c0 = cf_arr.size
         buf = np.zeros(c0 + w + est_state.size)
-        buf[:c0] = cf_arr
+        buf[nci:c0] = cf_arr[nci:]
         buf[c0 + w :] = est_state
         self._buf = buf
         self._work = work = buf[c0:]
         self._est_view = work[w:]
         self._Jv_view = work[lay["Jv"] : lay["Jv"] + m * m].reshape(m, m)
         self._wf_view = work[lay["wf"] : lay["wf"] + n]  # omega_d before the velocity limit
-        # ---- int context, then the field program's rows
-        ci = np.zeros(K.I_ROWS + m + prog.size, dtype=np.int64)
+        # ---- the int block (a view of buf's first nci entries), the field program's rows last
+        ci = buf[:nci].view(np.int64)
         ci[K.I_CFLEN] = c0
+        ci[K.I_CF0] = K.I_ROWS + m + nprog
         ci[K.I_PROG] = K.I_ROWS + m
         ci[K.I_NPROG] = prog.shape[0]
         ci[K.I_ROWS + m :] = prog.ravel()
@@ -224,16 +245,18 @@ class CompiledStep:
         for key, name in ((K.I_WJ, "J"), (K.I_WG, "G"), (K.I_WU, "u"), (K.I_WJV, "Jv"),
                           (K.I_WUM, "um"), (K.I_WW0, "w0"), (K.I_WZ, "z"), (K.I_WJD, "Jd"),
                           (K.I_WV, "V"), (K.I_WS, "S"), (K.I_WEST, "est"), (K.I_WWF, "wf"),
-                          (K.I_WX, "X")):
+                          (K.I_WX, "X"), (K.I_WQ, "q"), (K.I_WTH, "th")):
             ci[key] = lay[name]
         ci[K.I_ROWS : K.I_ROWS + m] = rows
         self._ci = ci
         if self.estimator_code != EST_NONE:
             est._kernel_owner = self
-        # what the step reads, in one tuple (one attribute lookup per step)
         io = K.io_layout(n, m, ny)
         self.io_slices = io
         self.io_width = io["tau"].stop
+        # the frame's placement: Pinocchio's views of data.oMf[fid] (live: computeFrameJacobian
+        # updates them in place), or fresh ones per call where a binding copies
+        self._T, self._R, self._live = _placement(ws, self._model, self._data, self._fid)
         self.resolve, self.accelerate, self.torque = self._entries()
         self._ctx = (n, m, ny, ci, buf, ws, self._model, self._data, self._fid, self._cmap,
                      self._n1, est, self.estimator_code, self.field_program is None, (n,),
@@ -241,17 +264,25 @@ class CompiledStep:
                      self._wf_view if vlim is not None else None, self.io_width,
                      (io["v"], io["y"], io["omega_d"], io["omega_d_dot"], io["xi"], io["tau"]),
                      (self.resolve, self.accelerate, self.torque), ws._oMf)
+        self.call = self._make_call()
+
+    def placement(self) -> tuple[np.ndarray, np.ndarray]:
+        """The frame's (translation (3,) [m], rotation (3, 3)) after the last Jacobian call."""
+        if self._live:
+            return self._T, self._R
+        oMf = self._ws._oMf
+        return oMf.translation, oMf.rotation
 
     def _entries(self) -> tuple[Any, Any, Any]:
         """The kernels' entry points (:func:`pvfc.kernels.entry`) for this step's argument types.
 
-        Sampled once: the step's own arrays (``ci``, ``buf``, a q copy, a fresh ``io``) and what
+        Sampled once: the step's own arrays (``buf``, a q copy, a fresh ``io``) and what
         Pinocchio's calls return here (the same functions return the same types every call).
         """
         ws, model, data, fid, n = self._ws, self._model, self._data, self._fid, self.n
         qp = np.array(ws._qp, dtype=np.float64)
         J6 = _cfj(model, data, qp, fid, _LWA)
-        H = ws._oMf.homogeneous
+        T, R = self.placement()
         _jjtv(model, data, qp, np.zeros(model.nv))
         Jd6 = _gfjtv(model, data, fid, _LWA)
         if self._n1:
@@ -259,9 +290,71 @@ class CompiledStep:
         q, io = np.zeros(n), np.zeros(self.io_width)
         tau_ff = (np.zeros(n) @ np.eye(n) if self._explicit
                   else _rnea(model, data, qp, np.zeros(model.nv), np.zeros(model.nv)))
-        ci, buf = self._ci, self._buf
-        return (entry(_resolve, ci, buf, q, J6, H, io),
-                entry(_accelerate, ci, buf, q, Jd6, io, 0.0), entry(_torque, ci, buf, io, tau_ff))
+        buf = self._buf
+        return (entry(_resolve, buf, q, J6, T, R, io), entry(_accelerate, buf, Jd6, io, 0.0),
+                entry(_torque, buf, io, tau_ff))
+
+    def _make_call(self) -> Any:
+        """The step as one closure over its constants (see :meth:`__call__`)."""
+        (n, m, ny, ci, buf, ws, model, data, fid, cmap, n1, est, est_code, pyfield, shape,
+         explicit, work, out_type, wfree, width, (sv, sy, swd, sacc, sxi, stau),
+         (resolve, accelerate, torque), oMf) = self._ctx
+        T, R, live = self._T, self._R, self._live
+        check_q = self._ctrl._check_q
+        owner = self
+        python_est = not est_code
+        item = work.item
+        W_SCALE = K.W_SCALE
+
+        def call(q: Any, dt: float, qdot: Any = None) -> Any:
+            if type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape:
+                q = check_q(q)
+            q = q.copy()  # C-contiguous, writable: one kernel specialisation
+            if cmap is None:
+                ws._qp = qp = q
+            else:
+                qp = ws._qp
+                cmap.to_config(q, out=qp)
+            J6 = _cfj(model, data, qp, fid, _LWA)
+            if n1:
+                J6 = J6.reshape(6, 1)
+            io = _empty(width)  # v | y | omega_d | omega_d*' | xi | tau: the outputs are views
+            if pyfield:
+                owner._python_field(io[sv])
+            # the frame's placement, updated by computeFrameJacobian
+            if live:
+                st = resolve(buf, q, J6, T, R, io)
+            else:
+                st = resolve(buf, q, J6, oMf.translation, oMf.rotation, io)
+            if st:
+                owner._resolve_failed(st, q, J6, io)
+            if not 0.0 <= dt < _INF:
+                raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
+            wd = io[swd]
+            if python_est:
+                io[sxi] = est.update(q, wd, dt, qdot)
+            elif est._kernel_owner is not owner:
+                owner._claim_estimator()
+            # J'(q, omega_d); with the velocity limit on, along the unscaled omega_d that
+            # resolve keeps in wfree (equal to omega_d while the limit does not act; the
+            # derivative of the scaled command is formed from it in accelerate)
+            _jjtv(model, data, qp, wd if wfree is None else wfree)
+            Jd6 = _gfjtv(model, data, fid, _LWA)
+            if n1:
+                Jd6 = Jd6.reshape(6, 1)
+            accelerate(buf, Jd6, io, dt)
+            acc = io[sacc]
+            if explicit:
+                tau_ff = ws.mass() @ acc + ws.coriolis(wd) @ wd + ws.gravity()
+            else:
+                tau_ff = _rnea(model, data, qp, wd, acc)
+            sat = torque(buf, io, tau_ff)
+            if sat < 0:
+                raise owner.torque_error(io[stau], q)
+            return _tuple_new(out_type, (io[stau], wd, acc, io[sv], io[sy], io[sxi], tau_ff,
+                                         sat == 1, item(0), item(1), item(W_SCALE)))
+
+        return call
 
     # ------------------------------------------------------------------ estimator state
     def release_estimator(self, est: Any) -> None:
@@ -272,59 +365,16 @@ class CompiledStep:
         """Take the estimator's state from the Python object (it ran in Python meanwhile)."""
         code, _, state = estimator_program(self._est)  # type: ignore[misc]
         self._est_view[:] = state
+        self._work[K.W_TANH] = 0.0  # the cached tanh(xi) is of the state before
         self._est._kernel_owner = self
 
     # ------------------------------------------------------------------ the step
     def __call__(self, q: Any, dt: float, qdot: Any = None) -> Any:
-        """One control period (see :meth:`VelocityFieldController.step`)."""
-        (n, m, ny, ci, buf, ws, model, data, fid, cmap, n1, est, est_code, pyfield, shape,
-         explicit, work, out_type, wfree, width, (sv, sy, swd, sacc, sxi, stau),
-         (resolve, accelerate, torque), oMf) = self._ctx
-        if type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape:
-            q = self._ctrl._check_q(q)
-        q = q.copy()  # C-contiguous, writable: one kernel specialisation
-        if cmap is None:
-            ws._qp = qp = q
-        else:
-            qp = ws._qp
-            cmap.to_config(q, out=qp)
-        J6 = _cfj(model, data, qp, fid, _LWA)
-        if n1:
-            J6 = J6.reshape(6, 1)
-        H = oMf.homogeneous  # the frame's placement, updated by computeFrameJacobian
-        io = _empty(width)  # v | y | omega_d | omega_d*' | xi | tau: the outputs are views
-        if pyfield:
-            self._python_field(H, io[sv])
-        st = resolve(ci, buf, q, J6, H, io)
-        if st:
-            self._resolve_failed(st, q, J6, H, io)
-        if not (dt >= 0.0 and _isfinite(dt)):
-            raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
-        wd = io[swd]
-        if est_code:
-            if est._kernel_owner is not self:
-                self._claim_estimator()
-        else:
-            io[sxi] = est.update(q, wd, dt, qdot)
-        # J'(q, omega_d); with the velocity limit on, along the unscaled omega_d that resolve
-        # keeps in wfree (equal to omega_d while the limit does not act; the derivative of the
-        # scaled command is formed from it in accelerate)
-        _jjtv(model, data, qp, wd if wfree is None else wfree)
-        Jd6 = _gfjtv(model, data, fid, _LWA)
-        if n1:
-            Jd6 = Jd6.reshape(6, 1)
-        accelerate(ci, buf, q, Jd6, io, dt)
-        acc = io[sacc]
-        if explicit:
-            tau_ff = ws.mass() @ acc + ws.coriolis(wd) @ wd + ws.gravity()
-        else:
-            tau_ff = _rnea(model, data, qp, wd, acc)
-        sat = torque(ci, buf, io, tau_ff)
-        tau = io[stau]
-        if sat < 0:
-            raise self.torque_error(tau, q)
-        return _tuple_new(out_type, (tau, wd, acc, io[sv], io[sy], io[sxi], tau_ff, sat == 1,
-                                     work.item(0), work.item(1), work.item(K.W_SCALE)))
+        """One control period (see :meth:`VelocityFieldController.step`).
+
+        The controller calls :attr:`call`, the same closure, directly.
+        """
+        return self.call(q, dt, qdot)
 
     @staticmethod
     def torque_error(tau: np.ndarray, q: np.ndarray) -> ControllerError:
@@ -334,29 +384,30 @@ class CompiledStep:
             "and the robot model near this configuration"
         )
 
-    def _task_y(self, H: np.ndarray) -> np.ndarray:
+    def _task_y(self) -> np.ndarray:
+        T, R = self.placement()
         if self._pose:
-            return np.concatenate((H[:3, 3], H[:3, :3].ravel()))
-        return H[self._rows, 3]
+            return np.concatenate((T, R.ravel()))
+        return T[self._rows]
 
-    def _python_field(self, H: np.ndarray, v: np.ndarray) -> None:
+    def _python_field(self, v: np.ndarray) -> None:
         """A field without a kernel: its own ``velocity_and_jacobian`` at y, into v and work."""
-        vv, Jv = self._ctrl.field.velocity_and_jacobian(self._task_y(H))
+        vv, Jv = self._ctrl.field.velocity_and_jacobian(self._task_y())
         v[:] = vv
         self._Jv_view[...] = Jv
 
-    def _resolve_failed(self, st: int, q, J6, H, io) -> None:
+    def _resolve_failed(self, st: int, q, J6, io) -> None:
         """A kernel status: re-run the reference part, which raises the typed error."""
         if st == 3:
             self._ctrl._check_q(q)  # raises NonFiniteInputError
         if st == 2:
             self._ctrl.resolve(q)  # raises SingularityError
         if st >= 10:  # the field: the reference raises FieldDomainError where undefined
-            self._python_field(H, io[: self.m])
+            self._python_field(io[: self.m])
             ci = self._ci
             ci[K.I_FIELD] = 0
             try:
-                st = K.resolve(ci, self._buf, q, J6, H, io)
+                st = K.resolve(self._buf, q, J6, *self.placement(), io)
             finally:
                 ci[K.I_FIELD] = 1
             if st == 0:
