@@ -305,6 +305,35 @@ class CompiledStep:
         python_est = not est_code
         item = work.item
         W_SCALE = K.W_SCALE
+        if cmap is None and not (n1 or pyfield or python_est or explicit) and live:
+            # the usual case (every part has its kernel): the same step without the branches
+            wj = wfree
+
+            def lean(q: Any, dt: float, qdot: Any = None) -> Any:
+                if type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape:
+                    q = check_q(q)
+                ws._qp = q = q.copy()  # C-contiguous, writable: one kernel specialisation
+                J6 = _cfj(model, data, q, fid, _LWA)
+                io = _empty(width)
+                st = resolve(buf, q, J6, T, R, io)
+                if st:
+                    owner._resolve_failed(st, q, J6, io)
+                if not 0.0 <= dt < _INF:
+                    raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
+                if est._kernel_owner is not owner:
+                    owner._claim_estimator()
+                wd = io[swd]
+                _jjtv(model, data, q, wd if wj is None else wj)
+                accelerate(buf, _gfjtv(model, data, fid, _LWA), io, dt)
+                acc = io[sacc]
+                tau_ff = _rnea(model, data, q, wd, acc)
+                sat = torque(buf, io, tau_ff)
+                if sat < 0:
+                    raise owner.torque_error(io[stau], q)
+                return _tuple_new(out_type, (io[stau], wd, acc, io[sv], io[sy], io[sxi], tau_ff,
+                                             sat == 1, item(0), item(1), item(W_SCALE)))
+
+            return lean
 
         def call(q: Any, dt: float, qdot: Any = None) -> Any:
             if type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape:
