@@ -310,11 +310,12 @@ def io_layout(n: int, m: int, ny: int) -> dict[str, slice]:
 
 
 @_jit
-def resolve(buf, q, J6, T, R, io):
+def resolve(buf, q, J6, P, io):
     """Kinematic control (15): J rows, y, field, G, omega_d (+ posture); returns a status.
 
-    q (n,) [rad]; J6 the frame Jacobian (6, n), T (3,) [m] and R (3, 3) the frame's placement
-    in the world frame (Pinocchio's arrays).
+    q (n,) [rad]; J6 the frame Jacobian (6, n); P (12,) the frame's placement in the world
+    frame as Pinocchio stores it, the rotation R column-major then the translation T [m]
+    (R[i, j] = P[3 j + i], T[i] = P[9 + i]).
 
     ``VelocityFieldController.resolve``; writes v, y and omega_d into ``io``. With
     ``ci[I_FIELD] == 0`` the field was evaluated in Python: v holds v(y) and the work's dv/dy
@@ -340,13 +341,13 @@ def resolve(buf, q, J6, T, R, io):
             buf[oj + r * n + j] = J6[row, j]
     if ci[I_POSE]:
         for i in range(3):
-            io[m + i] = T[i]
+            io[m + i] = P[9 + i]
         for i in range(3):
             for j in range(3):
-                io[m + 3 + 3 * i + j] = R[i, j]
+                io[m + 3 + 3 * i + j] = P[3 * j + i]
     else:
         for r in range(m):
-            io[m + r] = T[ci[I_ROWS + r]]
+            io[m + r] = P[9 + ci[I_ROWS + r]]
     mm = m * m
     ox = c0 + ci[I_WX]
     if ci[I_FIELD]:

@@ -190,7 +190,7 @@ class FusedLoop:
         """
         cs, S, io, n = self._cs, self._S, self._io, self.n
         (_, _, _, ci, buf, _, model, data, fid, _, _, est, _, _, _, _, _, _, wfree,
-         _, slices, _, oMf) = cs._ctx
+         _, slices, _, _) = cs._ctx
         if est._kernel_owner is not cs:
             cs._claim_estimator()
         pm, pd = self._plant._ws._model, self._plant._ws._data
@@ -213,7 +213,7 @@ class FusedLoop:
         stage, end = entry(P.stage, 0, a0, S), entry(stage_end, a0, S, sens)
         hand = entry(handoff, buf, io, rnea(model, data, z, wd, acc), S, block)
         resolve, accelerate = cs.resolve, cs.accelerate
-        Tf, Rf, live = cs._T, cs._R, cs._live
+        Pf, live = cs._P, cs._live
         # J' along the unscaled omega_d (resolve keeps it in wfree: equal to omega_d where the
         # velocity limit does not act), as the compiled step does
         wj = wd if wfree is None else wfree
@@ -234,8 +234,7 @@ class FusedLoop:
                     return k, "speed", self._diverged(block, k, T, st)
                 J6 = cfj(model, data, z, fid, _LWA)
                 # the frame's placement, updated by computeFrameJacobian
-                st = (resolve(buf, z, J6, Tf, Rf, io) if live
-                      else resolve(buf, z, J6, oMf.translation, oMf.rotation, io))
+                st = resolve(buf, z, J6, Pf if live else cs.placement(), io)
                 if st:
                     try:
                         cs._resolve_failed(st, z.copy(), J6, io)

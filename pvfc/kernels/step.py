@@ -111,20 +111,30 @@ def _unset(value: Any) -> bool:
         return False
 
 
-def _placement(ws: Any, model: Any, data: Any, fid: int) -> tuple[Any, Any, bool]:
-    """The frame's translation and rotation views, and whether they follow Pinocchio's data.
+def _placement(ws: Any, model: Any, data: Any, fid: int) -> tuple[Any, bool]:
+    """A live view of the frame's placement in Pinocchio's data, and whether it is one.
 
-    eigenpy hands out views of ``data.oMf[fid]``'s memory; where a binding copies instead, the
-    step fetches them after each Jacobian call (live = False).
+    ``data.oMf[fid]`` stores the rotation (column-major) and then the translation: eigenpy's
+    ``rotation`` and ``translation`` views of it, taken once, are read as one (12,) array that
+    computeFrameJacobian updates in place. Where the memory is laid out otherwise or a binding
+    copies, the step builds that array after each Jacobian call (live = False).
     """
     oMf = ws._oMf
     T, R = oMf.translation, oMf.rotation
+    live = (not T.flags.owndata and not R.flags.owndata and R.flags.f_contiguous
+            and T.strides == (8,) and T.ctypes.data == R.ctypes.data + 72)
+    P = (np.lib.stride_tricks.as_strided(R.T.reshape(9), shape=(12,), strides=(8,),
+                                         writeable=False) if live else _fresh_placement(oMf))
     q = np.array(ws._qp, dtype=np.float64)
-    live = True
     for dq in (0.1, 0.0):  # move the frame, then back to where it was
         _cfj(model, data, q + dq, fid, _LWA)
-        live = live and np.array_equal(T, oMf.translation) and np.array_equal(R, oMf.rotation)
-    return T, R, live
+        live = live and np.array_equal(P, _fresh_placement(oMf))
+    return (P if live else _fresh_placement(oMf)), live
+
+
+def _fresh_placement(oMf: Any) -> np.ndarray:
+    """The frame's placement (R column-major, then T [m]) as a new (12,) array."""
+    return np.concatenate((oMf.rotation.ravel(order="F"), oMf.translation))
 
 
 def _velocity_limit_params(ctrl: Any) -> np.ndarray | None:
@@ -224,6 +234,7 @@ class CompiledStep:
         self._est_view = work[w:]
         self._Jv_view = work[lay["Jv"] : lay["Jv"] + m * m].reshape(m, m)
         self._wf_view = work[lay["wf"] : lay["wf"] + n]  # omega_d before the velocity limit
+        self._q_view = work[lay["q"] : lay["q"] + n]  # the step's q (resolve writes it)
         # ---- the int block (a view of buf's first nci entries), the field program's rows last
         ci = buf[:nci].view(np.int64)
         ci[K.I_CFLEN] = c0
@@ -256,7 +267,7 @@ class CompiledStep:
         self.io_width = io["tau"].stop
         # the frame's placement: Pinocchio's views of data.oMf[fid] (live: computeFrameJacobian
         # updates them in place), or fresh ones per call where a binding copies
-        self._T, self._R, self._live = _placement(ws, self._model, self._data, self._fid)
+        self._P, self._live = _placement(ws, self._model, self._data, self._fid)
         self.resolve, self.accelerate, self.torque = self._entries()
         self._ctx = (n, m, ny, ci, buf, ws, self._model, self._data, self._fid, self._cmap,
                      self._n1, est, self.estimator_code, self.field_program is None, (n,),
@@ -266,12 +277,9 @@ class CompiledStep:
                      (self.resolve, self.accelerate, self.torque), ws._oMf)
         self.call = self._make_call()
 
-    def placement(self) -> tuple[np.ndarray, np.ndarray]:
-        """The frame's (translation (3,) [m], rotation (3, 3)) after the last Jacobian call."""
-        if self._live:
-            return self._T, self._R
-        oMf = self._ws._oMf
-        return oMf.translation, oMf.rotation
+    def placement(self) -> np.ndarray:
+        """The frame's placement after the last Jacobian call: (12,), R column-major, T [m]."""
+        return self._P if self._live else _fresh_placement(self._ws._oMf)
 
     def _entries(self) -> tuple[Any, Any, Any]:
         """The kernels' entry points (:func:`pvfc.kernels.entry`) for this step's argument types.
@@ -282,7 +290,7 @@ class CompiledStep:
         ws, model, data, fid, n = self._ws, self._model, self._data, self._fid, self.n
         qp = np.array(ws._qp, dtype=np.float64)
         J6 = _cfj(model, data, qp, fid, _LWA)
-        T, R = self.placement()
+        P = self.placement()
         _jjtv(model, data, qp, np.zeros(model.nv))
         Jd6 = _gfjtv(model, data, fid, _LWA)
         if self._n1:
@@ -291,7 +299,7 @@ class CompiledStep:
         tau_ff = (np.zeros(n) @ np.eye(n) if self._explicit
                   else _rnea(model, data, qp, np.zeros(model.nv), np.zeros(model.nv)))
         buf = self._buf
-        return (entry(_resolve, buf, q, J6, T, R, io), entry(_accelerate, buf, Jd6, io, 0.0),
+        return (entry(_resolve, buf, q, J6, P, io), entry(_accelerate, buf, Jd6, io, 0.0),
                 entry(_torque, buf, io, tau_ff))
 
     def _make_call(self) -> Any:
@@ -299,7 +307,7 @@ class CompiledStep:
         (n, m, ny, ci, buf, ws, model, data, fid, cmap, n1, est, est_code, pyfield, shape,
          explicit, work, out_type, wfree, width, (sv, sy, swd, sacc, sxi, stau),
          (resolve, accelerate, torque), oMf) = self._ctx
-        T, R, live = self._T, self._R, self._live
+        P, live = self._P, self._live
         check_q = self._ctrl._check_q
         owner = self
         python_est = not est_code
@@ -308,14 +316,19 @@ class CompiledStep:
         if cmap is None and not (n1 or pyfield or python_est or explicit) and live:
             # the usual case (every part has its kernel): the same step without the branches
             wj = wfree
+            qv = self._q_view  # resolve copies q there: the workspace's q until the next step
+            unit = (8,)
 
             def lean(q: Any, dt: float, qdot: Any = None) -> Any:
-                if type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape:
-                    q = check_q(q)
-                ws._qp = q = q.copy()  # C-contiguous, writable: one kernel specialisation
+                # q itself (C-contiguous: the kernels' one specialisation) is read by this
+                # step's calls only; what outlives the step is resolve's copy
+                if (type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape
+                        or q.strides != unit):
+                    q = np.ascontiguousarray(check_q(q))
+                ws._qp = qv
                 J6 = _cfj(model, data, q, fid, _LWA)
                 io = _empty(width)
-                st = resolve(buf, q, J6, T, R, io)
+                st = resolve(buf, q, J6, P, io)
                 if st:
                     owner._resolve_failed(st, q, J6, io)
                 if not 0.0 <= dt < _INF:
@@ -351,10 +364,7 @@ class CompiledStep:
             if pyfield:
                 owner._python_field(io[sv])
             # the frame's placement, updated by computeFrameJacobian
-            if live:
-                st = resolve(buf, q, J6, T, R, io)
-            else:
-                st = resolve(buf, q, J6, oMf.translation, oMf.rotation, io)
+            st = resolve(buf, q, J6, P if live else _fresh_placement(oMf), io)
             if st:
                 owner._resolve_failed(st, q, J6, io)
             if not 0.0 <= dt < _INF:
@@ -414,10 +424,10 @@ class CompiledStep:
         )
 
     def _task_y(self) -> np.ndarray:
-        T, R = self.placement()
+        P = self.placement()
         if self._pose:
-            return np.concatenate((T, R.ravel()))
-        return T[self._rows]
+            return np.concatenate((P[9:], P[:9].reshape(3, 3).T.ravel()))
+        return P[9 + self._rows]
 
     def _python_field(self, v: np.ndarray) -> None:
         """A field without a kernel: its own ``velocity_and_jacobian`` at y, into v and work."""
@@ -436,7 +446,7 @@ class CompiledStep:
             ci = self._ci
             ci[K.I_FIELD] = 0
             try:
-                st = K.resolve(self._buf, q, J6, *self.placement(), io)
+                st = K.resolve(self._buf, q, J6, self.placement(), io)
             finally:
                 ci[K.I_FIELD] = 1
             if st == 0:
