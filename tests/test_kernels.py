@@ -505,3 +505,32 @@ def test_wrapping_joints_take_the_python_estimator_update(est):
     assert estimator_program(fast.estimator) is None
     assert _compare_runs(fast, ref, q0, np.random.default_rng(15)) >= 20
     assert fast._compiled.estimator_code == 0
+
+
+def test_compiled_step_reads_any_float_array_of_q_and_keeps_no_reference_to_it():
+    """The usual-case step reads the caller's q in place when it is C-contiguous: a strided
+    view, a read-only array and a list give the same outputs as a plain copy, and changing the
+    caller's array afterwards changes nothing the controller holds (the workspace's q)."""
+    r, f, q0 = _arm_case("panda")
+    fast, ref = _pair(r, f, "filter")
+    fast.reset(q0)
+    ref.reset(q0)
+    rng = np.random.default_rng(5)
+    for k in range(6):
+        q = q0 + rng.normal(size=q0.size) * 1e-3
+        wide = np.zeros(2 * q.size)
+        wide[::2] = q
+        ro = q.copy()
+        ro.flags.writeable = False
+        given = (wide[::2], ro, q.tolist(), q.copy())[k % 4]
+        a, b = fast.step(given, 1e-3), ref.step(q.copy(), 1e-3)
+        for name in a._fields:
+            x, y = getattr(a, name), getattr(b, name)
+            if isinstance(y, np.ndarray):
+                np.testing.assert_array_equal(x, y, err_msg=name)
+            else:
+                assert x == y, name
+        if isinstance(given, np.ndarray) and given.flags.writeable:
+            held = fast._ws.q_config.copy()
+            given[:] = 99.0  # the caller reuses its buffer
+            np.testing.assert_array_equal(fast._ws.q_config, held)

@@ -10,6 +10,13 @@ omega_d*'), ``torque`` (19). A field or an estimator without a kernel (by declar
 the same :class:`~pvfc.controller.StepOutput` as the NumPy path's, equal to rounding
 (``tests/test_kernels.py``); its arrays are fresh each step (views of one new ``io`` array, the
 kernels' output block, :func:`pvfc.kernels._lawk.io_layout`).
+
+The step is one closure over its constants (:meth:`CompiledStep._make_call`; without the
+branches of the rarer cases when every part has its kernel); the frame's placement is read
+from a view of Pinocchio's own ``data.oMf[fid]`` that the Jacobian call updates in place, and
+the caller's q, when C-contiguous, is read in place (resolve keeps the copy the workspace
+holds). What the step costs above Pinocchio's calls is measured by ``benchmarks/bench_step.py``
+and ``bench_scaling.py``.
 """
 
 from __future__ import annotations
