@@ -493,11 +493,11 @@ class VelocityFieldController:
             NotResetError: before :meth:`reset`; ShapeError / NonFiniteInputError: bad q or dt;
             SingularityError: singular J with damping disabled.
         """
-        if not self._ready:
-            raise NotResetError("call reset(q0) with the first measurement before step()")
-        compiled = self._compiled
+        compiled = self._compiled  # None before reset (and where the NumPy path runs)
         if compiled is not None:
             return compiled.call(q_measured, dt, qdot_measured)
+        if not self._ready:
+            raise NotResetError("call reset(q0) with the first measurement before step()")
         q = self._check_q(q_measured)
         if not (dt >= 0.0 and math.isfinite(dt)):
             raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
