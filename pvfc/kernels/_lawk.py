@@ -9,11 +9,13 @@ The same formulas as :mod:`pvfc.dls` and :class:`pvfc.controller.VelocityFieldCo
   ``ci[I_NPROG]`` rows of 5); then ``cf = buf[ci[I_CF0]:ci[I_CFLEN]]``, the constants (damping,
   gains, limits, the estimator's and the field's parameters; their offsets in ``ci`` are
   indices into ``buf``); then ``work = buf[ci[I_CFLEN]:]``: J, G, u, dv/dy, q, ... of the
-  current step, the scratch, the estimator's state, and the eigenvectors of J J^T kept from
-  the previous step (the warm start of the m >= 4 solver);
-* ``io`` (float64): the step's products, ``v (m) | y (ny) | omega_d (n) | omega_d*' (n) |
-  xi (n) | tau (n)`` (:func:`io_layout`): a fresh array per call of the step (its outputs are
-  views of it), one persistent array in the fused simulation loop (:mod:`pvfc.kernels.period`).
+  current step, the scratch, the estimator's state, the eigenvectors of J J^T kept from the
+  previous step (the warm start of the m >= 4 solver), and the io block (``ci[I_WIO]``): the
+  step's products ``v (m) | y (ny) | omega_d (n) | omega_d*' (n) | xi (n) | tau (n)``
+  (:func:`io_layout`), whose omega_d and omega_d*' Pinocchio's calls read in place;
+* ``io`` (float64): where ``torque`` copies that block at the end: a fresh array per call of
+  the step (its outputs are views of it), one persistent array in the fused simulation loop
+  (:mod:`pvfc.kernels.period`).
 
 The kernels index these arrays flat (``buf[o + i * n + j]``), with no array views or reshapes:
 in compiled code each view costs a reference count and each reshape a library call, which on
@@ -56,7 +58,8 @@ I_KZ, I_VLIM, I_WWF = 29, 30, 31  # null-space gains K_z and velocity limit (cf)
 I_WX = 32  # scratch (work): J J^T, V^T A V's two factors, omega_d*' before scaling, the field's
 I_WQ, I_CF0 = 33, 34  # q of the step (work, kept by resolve for accelerate); where cf starts
 I_WTH = 35  # tanh(xi) from the torque kernel (work), the filter's first Newton step reuses it
-I_ROWS = 36
+I_WIO = 36  # the step's products (io_layout) in the work; torque copies them out
+I_ROWS = 37
 # ---- cf scalars (at buf[ci[I_CF0] + C_*])
 C_EPS, C_LAM = 0, 1
 # ---- work scalars
@@ -310,14 +313,14 @@ def io_layout(n: int, m: int, ny: int) -> dict[str, slice]:
 
 
 @_jit
-def resolve(buf, q, J6, P, io):
+def resolve(buf, q, J6, P):
     """Kinematic control (15): J rows, y, field, G, omega_d (+ posture); returns a status.
 
     q (n,) [rad]; J6 the frame Jacobian (6, n); P (12,) the frame's placement in the world
     frame as Pinocchio stores it, the rotation R column-major then the translation T [m]
     (R[i, j] = P[3 j + i], T[i] = P[9 + i]).
 
-    ``VelocityFieldController.resolve``; writes v, y and omega_d into ``io``. With
+    ``VelocityFieldController.resolve``; writes v, y and omega_d into the work's io block. With
     ``ci[I_FIELD] == 0`` the field was evaluated in Python: v holds v(y) and the work's dv/dy
     block holds its Jacobian. Flat indices only (no array views: a view costs a reference
     count, a reshape a library call).
@@ -326,7 +329,8 @@ def resolve(buf, q, J6, P, io):
     n, m = ci[I_N], ci[I_M]
     ny = ci[I_NY]
     c0 = ci[I_CFLEN]  # cf = buf[ci[I_CF0]:c0], work = buf[c0:]
-    owd = m + ny  # omega_d in io
+    oio = c0 + ci[I_WIO]  # the step's products (io_layout) in the work
+    owd = oio + m + ny  # omega_d
     total = 0.0
     oq = c0 + ci[I_WQ]
     for j in range(n):
@@ -341,17 +345,18 @@ def resolve(buf, q, J6, P, io):
             buf[oj + r * n + j] = J6[row, j]
     if ci[I_POSE]:
         for i in range(3):
-            io[m + i] = P[9 + i]
+            buf[oio + m + i] = P[9 + i]
         for i in range(3):
             for j in range(3):
-                io[m + 3 + 3 * i + j] = P[3 * j + i]
+                buf[oio + m + 3 + 3 * i + j] = P[3 * j + i]
     else:
         for r in range(m):
-            io[m + r] = P[9 + ci[I_ROWS + r]]
+            buf[oio + m + r] = P[9 + ci[I_ROWS + r]]
     mm = m * m
     ox = c0 + ci[I_WX]
     if ci[I_FIELD]:
-        st = field_flat(ci, ci[I_PROG], ci[I_NPROG], buf, io, m, io, 0, buf, c0 + ci[I_WJV], m,
+        st = field_flat(ci, ci[I_PROG], ci[I_NPROG], buf, buf, oio + m, buf, oio, buf,
+                        c0 + ci[I_WJV], m,
                         buf, ox + 3 * mm + n)
         if st != 0:
             return 10 + st
@@ -367,14 +372,14 @@ def resolve(buf, q, J6, P, io):
     for i in range(m):
         acc = 0.0
         for k in range(m):
-            acc += buf[og + i * m + k] * io[k]
+            acc += buf[og + i * m + k] * buf[oio + k]
         buf[ou + i] = acc
     for j in range(n):
         acc = 0.0
         for r in range(m):
             acc += buf[oj + r * n + j] * buf[ou + r]
         buf[ow0 + j] = acc
-        io[owd + j] = acc
+        buf[owd + j] = acc
     if ci[I_POSTURE]:
         # omega_d += z - J^T G J z, z = K_z (q_z - q): the posture term and the joint-limit
         # avoidance in one diagonal gain (VelocityFieldController._null_space_terms)
@@ -390,7 +395,7 @@ def resolve(buf, q, J6, P, io):
             acc = 0.0
             for r in range(m):
                 acc += buf[oj + r * n + j] * buf[op + m + r]
-            io[owd + j] = io[owd + j] + buf[oz + j] - acc
+            buf[owd + j] = buf[owd + j] + buf[oz + j] - acc
     # joint velocity limit (pvfc.limits.VelocityLimit): omega_s = s(omega_d) omega_d; the
     # unscaled omega_d is kept (work[I_WWF]) with ds/d omega_d (after it) for accelerate
     buf[c0 + W_SCALE] = 1.0
@@ -398,13 +403,13 @@ def resolve(buf, q, J6, P, io):
     if ci[I_LIMIT]:
         owf = c0 + ci[I_WWF]
         for j in range(n):
-            buf[owf + j] = io[owd + j]
-        sc = _velocity_scale(buf, ci[I_VLIM], io, owd, owf + n, n)
+            buf[owf + j] = buf[owd + j]
+        sc = _velocity_scale(buf, ci[I_VLIM], buf, owd, owf + n, n)
         if sc < 1.0:
             buf[c0 + W_SCALE] = sc
             buf[c0 + W_SCALED] = 1.0
             for j in range(n):
-                io[owd + j] = sc * io[owd + j]
+                buf[owd + j] = sc * buf[owd + j]
     return 0
 
 
@@ -529,22 +534,23 @@ def _estimator_update(code, buf, pe, se, qa, oq, io, owd, oxi, dt, n, oth, cache
 
 
 @_jit
-def accelerate(buf, Jd6, io, dt):
+def accelerate(buf, Jd6, dt):
     """The estimator's xi (20), then omega_d*' (``desired_acceleration``, analytic J'^+).
 
     omega_d*' = r + J^T G (Jv ydot_d - Jdot w0 - J r - lambda2' u), r = Jdot^T u, plus the
-    posture term's derivative; reads omega_d from ``io``, writes xi and omega_d*' there. With
-    ``ci[I_EST] == 0`` xi was computed in Python (and is in ``io`` already). Jd6: the frame
-    Jacobian's time variation along omega_d (6, n); dt [s] the period; q is the one resolve kept.
+    posture term's derivative; reads omega_d from the work's io block, writes xi and omega_d*'
+    there. With ``ci[I_EST] == 0`` xi was computed in Python (and is in the block already).
+    Jd6: the frame Jacobian's time variation along omega_d (6, n); dt [s] the period; q is the
+    one resolve kept.
     """
     ci = buf.view(np.int64)
     n, m = ci[I_N], ci[I_M]
-    b = m + ci[I_NY]
-    owd, oac, oxi = b, b + n, b + 2 * n  # omega_d, omega_d*', xi in io
     c0 = ci[I_CFLEN]
+    b = c0 + ci[I_WIO] + m + ci[I_NY]
+    owd, oac, oxi = b, b + n, b + 2 * n  # omega_d, omega_d*', xi (the work's io block)
     code = ci[I_EST]
     if code != 0:
-        _estimator_update(code, buf, ci[I_EPAR], c0 + ci[I_WEST], buf, c0 + ci[I_WQ], io, owd,
+        _estimator_update(code, buf, ci[I_EPAR], c0 + ci[I_WEST], buf, c0 + ci[I_WQ], buf, owd,
                           oxi, dt, n, c0 + ci[I_WTH], buf[c0 + W_TANH] != 0.0)
     buf[c0 + W_TANH] = 0.0  # the state moved on: torque recomputes its tanh
     oj, og, ou = c0 + ci[I_WJ], c0 + ci[I_WG], c0 + ci[I_WU]
@@ -557,14 +563,13 @@ def accelerate(buf, Jd6, io, dt):
     scaled = buf[c0 + W_SCALED] != 0.0
     # the omega_d J' was formed along: the unscaled command where the limit acts (then
     # pvfc.limits.Limit.apply below), else omega_d itself
-    wv = buf if scaled else io
     ow = c0 + ci[I_WWF] if scaled else owd
     os_ = c0 + ci[I_WS]
     oyd, ot, osv, orr = os_, os_ + m, os_ + 2 * m, os_ + 3 * m
     for i in range(m):
         acc_ = 0.0
         for j in range(n):
-            acc_ += buf[oj + i * n + j] * wv[ow + j]
+            acc_ += buf[oj + i * n + j] * buf[ow + j]
         buf[oyd + i] = acc_
     mm = m * m
     ox = c0 + ci[I_WX]
@@ -618,7 +623,7 @@ def accelerate(buf, Jd6, io, dt):
         om = op + 4 * n
         ojz, og_, oh1, oh2, ot1, ot2 = om, om + m, om + 2 * m, om + 3 * m, om + 4 * m, om + 5 * m
         for j in range(n):
-            buf[ozd + j] = -buf[kz + j] * wv[ow + j]
+            buf[ozd + j] = -buf[kz + j] * buf[ow + j]
         _mvf(buf, oj, m, n, buf, oz, buf, ojz)  # J z
         _mvf(buf, og, m, m, buf, ojz, buf, og_)  # g = G J z
         _mtvf(buf, ojd, m, n, buf, og_, buf, orz)  # rz = Jdot^T g
@@ -646,45 +651,50 @@ def accelerate(buf, Jd6, io, dt):
         for j in range(n):
             ga += buf[ogs + j] * buf[oa + j]
         for j in range(n):
-            io[oac + j] = (sc * sc) * buf[oa + j] + (sc * ga) * buf[ow + j]
+            buf[oac + j] = (sc * sc) * buf[oa + j] + (sc * ga) * buf[ow + j]
     else:
         for j in range(n):
-            io[oac + j] = buf[oa + j]
+            buf[oac + j] = buf[oa + j]
     return 0
 
 
 @_jit
-def torque(buf, io, tau_ff):
+def torque(buf, tau_ff, io):
     """tau = K_v tanh(xi) + tau_ff + F_v omega_d (19), saturated; 1 if clipped, -1 if not finite.
 
-    Reads omega_d and xi from ``io``, writes tau there; tau_ff [N m] (n,) from RNEA.
+    Reads omega_d and xi from the work's ``io`` block and writes tau there; tau_ff [N m] (n,)
+    from RNEA; then copies the block (:func:`io_layout`) into ``io``, the step's fresh outputs.
     """
     ci = buf.view(np.int64)
     n = ci[I_N]
-    b = ci[I_M] + ci[I_NY]
+    c0 = ci[I_CFLEN]
+    oio = c0 + ci[I_WIO]
+    width = ci[I_M] + ci[I_NY] + 4 * n
+    b = oio + ci[I_M] + ci[I_NY]
     owd, oxi, otau = b, b + 2 * n, b + 3 * n
     kv, fv, lim = ci[I_KV], ci[I_FV], ci[I_LIM]
     fric = ci[I_FRICTION]
-    c0 = ci[I_CFLEN]
     oth = c0 + ci[I_WTH]
     total = 0.0
     for i in range(n):
-        th = math.tanh(io[oxi + i])
+        th = math.tanh(buf[oxi + i])
         buf[oth + i] = th  # xi is the filter's state: its next update starts from this tanh
         t = th * buf[kv + i] + tau_ff[i]
         if fric:
-            t += buf[fv + i] * io[owd + i]
-        io[otau + i] = t
+            t += buf[fv + i] * buf[owd + i]
+        buf[otau + i] = t
     sat = 0
     if ci[I_SATURATE]:
         for i in range(n):
-            if abs(io[otau + i]) > buf[lim + i]:
+            if abs(buf[otau + i]) > buf[lim + i]:
                 sat = 1
         if sat:
             for i in range(n):
-                io[otau + i] = min(max(io[otau + i], -buf[lim + i]), buf[lim + i])
+                buf[otau + i] = min(max(buf[otau + i], -buf[lim + i]), buf[lim + i])
     for i in range(n):
-        total += io[otau + i]
+        total += buf[otau + i]
+    for i in range(width):
+        io[i] = buf[oio + i]
     buf[c0 + W_TANH] = 1.0 if ci[I_EST] == EST_FILTER_IMPLICIT or ci[I_EST] == EST_FILTER_EULER \
         else 0.0
     if not math.isfinite(total):

@@ -92,7 +92,7 @@ def handoff(buf, io, tau_ff, S, L):
     ``L[k]``. Returns the torque kernel's status (0, 1 saturated, -1 not finite: nothing else
     is done, k is not counted).
     """
-    sat = K.torque(buf, io, tau_ff)
+    sat = K.torque(buf, tau_ff, io)
     if sat < 0:
         return sat
     row = int(S[P.R_PAR, P.P_SAMPLE]) + 1
@@ -203,7 +203,7 @@ class FusedLoop:
         P.start(np.ascontiguousarray(q, dtype=f8), np.ascontiguousarray(qd, dtype=f8),
                 np.ascontiguousarray(tau, dtype=f8), S)
         qs, vs, ts, z = S[P.R_QS, :n], S[P.R_VS, :n], S[P.R_TS, :n], S[P.R_Z, :n]
-        wd, acc = io[slices[2]], io[slices[3]]
+        wd, acc = cs._wd_view, cs._acc_view  # the work's io block (the kernels write them)
         aba, cfj, jjtv, gfjtv, rnea = (pin.aba, pin.computeFrameJacobian,
                                       pin.computeJointJacobiansTimeVariation,
                                       pin.getFrameJacobianTimeVariation, pin.rnea)
@@ -234,14 +234,14 @@ class FusedLoop:
                     return k, "speed", self._diverged(block, k, T, st)
                 J6 = cfj(model, data, z, fid, _LWA)
                 # the frame's placement, updated by computeFrameJacobian
-                st = resolve(buf, z, J6, Pf if live else cs.placement(), io)
+                st = resolve(buf, z, J6, Pf if live else cs.placement())
                 if st:
                     try:
-                        cs._resolve_failed(st, z.copy(), J6, io)
+                        cs._resolve_failed(st, z.copy(), J6)
                     except PvfcError as exc:
                         return k, "error", exc
                 jjtv(model, data, z, wj)
-                accelerate(buf, gfjtv(model, data, fid, _LWA), io, T)
+                accelerate(buf, gfjtv(model, data, fid, _LWA), T)
                 if hand(buf, io, rnea(model, data, z, wd, acc), S, block) < 0:
                     return k, "error", cs.torque_error(io[slices[5]], z)
                 done = k

@@ -226,7 +226,7 @@ class CompiledStep:
         for name, size in (("J", m * n), ("G", m * m), ("u", m), ("Jv", m * m), ("um", m),
                            ("w0", n), ("z", n), ("Jd", m * n), ("V", m * m), ("S", 3 * m + n),
                            ("X", K.scratch_size(n, m)), ("wf", 2 * n), ("q", n),
-                           ("th", n)):
+                           ("th", n), ("io", m + ny + 4 * n)):
             lay[name] = w
             w += size
         lay["est"] = w
@@ -263,7 +263,7 @@ class CompiledStep:
         for key, name in ((K.I_WJ, "J"), (K.I_WG, "G"), (K.I_WU, "u"), (K.I_WJV, "Jv"),
                           (K.I_WUM, "um"), (K.I_WW0, "w0"), (K.I_WZ, "z"), (K.I_WJD, "Jd"),
                           (K.I_WV, "V"), (K.I_WS, "S"), (K.I_WEST, "est"), (K.I_WWF, "wf"),
-                          (K.I_WX, "X"), (K.I_WQ, "q"), (K.I_WTH, "th")):
+                          (K.I_WX, "X"), (K.I_WQ, "q"), (K.I_WTH, "th"), (K.I_WIO, "io")):
             ci[key] = lay[name]
         ci[K.I_ROWS : K.I_ROWS + m] = rows
         self._ci = ci
@@ -272,6 +272,11 @@ class CompiledStep:
         io = K.io_layout(n, m, ny)
         self.io_slices = io
         self.io_width = io["tau"].stop
+        # the work's io block: omega_d and omega_d*' for Pinocchio's calls, v and xi for a
+        # Python field or estimator (the step's outputs are views of torque's fresh copy)
+        block = work[lay["io"] : lay["io"] + self.io_width]
+        self._wd_view, self._acc_view = block[io["omega_d"]], block[io["omega_d_dot"]]
+        self._v_view, self._xi_view = block[io["v"]], block[io["xi"]]
         # the frame's placement: Pinocchio's views of data.oMf[fid] (live: computeFrameJacobian
         # updates them in place), or fresh ones per call where a binding copies
         self._P, self._live = _placement(ws, self._model, self._data, self._fid)
@@ -306,8 +311,8 @@ class CompiledStep:
         tau_ff = (np.zeros(n) @ np.eye(n) if self._explicit
                   else _rnea(model, data, qp, np.zeros(model.nv), np.zeros(model.nv)))
         buf = self._buf
-        return (entry(_resolve, buf, q, J6, P, io), entry(_accelerate, buf, Jd6, io, 0.0),
-                entry(_torque, buf, io, tau_ff))
+        return (entry(_resolve, buf, q, J6, P), entry(_accelerate, buf, Jd6, 0.0),
+                entry(_torque, buf, tau_ff, io))
 
     def _make_call(self) -> Any:
         """The step as one closure over its constants (see :meth:`__call__`)."""
@@ -315,6 +320,8 @@ class CompiledStep:
          explicit, work, out_type, wfree, width, (sv, sy, swd, sacc, sxi, stau),
          (resolve, accelerate, torque), oMf) = self._ctx
         P, live = self._P, self._live
+        wd, acc, v_in, xi_in = self._wd_view, self._acc_view, self._v_view, self._xi_view
+        wj = wd if wfree is None else wfree
         check_q = self._ctrl._check_q
         owner = self
         python_est = not est_code
@@ -322,7 +329,6 @@ class CompiledStep:
         W_SCALE = K.W_SCALE
         if cmap is None and not (n1 or pyfield or python_est or explicit) and live:
             # the usual case (every part has its kernel): the same step without the branches
-            wj = wfree
             qv = self._q_view  # resolve copies q there: the workspace's q until the next step
             unit = (8,)
 
@@ -334,24 +340,23 @@ class CompiledStep:
                     q = np.ascontiguousarray(check_q(q))
                 ws._qp = qv
                 J6 = _cfj(model, data, q, fid, _LWA)
-                io = _empty(width)
-                st = resolve(buf, q, J6, P, io)
+                st = resolve(buf, q, J6, P)
                 if st:
-                    owner._resolve_failed(st, q, J6, io)
+                    owner._resolve_failed(st, q, J6)
                 if not 0.0 <= dt < _INF:
                     raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
                 if est._kernel_owner is not owner:
                     owner._claim_estimator()
-                wd = io[swd]
-                _jjtv(model, data, q, wd if wj is None else wj)
-                accelerate(buf, _gfjtv(model, data, fid, _LWA), io, dt)
-                acc = io[sacc]
+                _jjtv(model, data, q, wj)
+                accelerate(buf, _gfjtv(model, data, fid, _LWA), dt)
                 tau_ff = _rnea(model, data, q, wd, acc)
-                sat = torque(buf, io, tau_ff)
+                io = _empty(width)  # v | y | omega_d | omega_d*' | xi | tau: outputs are views
+                sat = torque(buf, tau_ff, io)
                 if sat < 0:
                     raise owner.torque_error(io[stau], q)
-                return _tuple_new(out_type, (io[stau], wd, acc, io[sv], io[sy], io[sxi], tau_ff,
-                                             sat == 1, item(0), item(1), item(W_SCALE)))
+                return _tuple_new(out_type, (io[stau], io[swd], io[sacc], io[sv], io[sy],
+                                             io[sxi], tau_ff, sat == 1, item(0), item(1),
+                                             item(W_SCALE)))
 
             return lean
 
@@ -367,38 +372,36 @@ class CompiledStep:
             J6 = _cfj(model, data, qp, fid, _LWA)
             if n1:
                 J6 = J6.reshape(6, 1)
-            io = _empty(width)  # v | y | omega_d | omega_d*' | xi | tau: the outputs are views
             if pyfield:
-                owner._python_field(io[sv])
+                owner._python_field(v_in)
             # the frame's placement, updated by computeFrameJacobian
-            st = resolve(buf, q, J6, P if live else _fresh_placement(oMf), io)
+            st = resolve(buf, q, J6, P if live else _fresh_placement(oMf))
             if st:
-                owner._resolve_failed(st, q, J6, io)
+                owner._resolve_failed(st, q, J6)
             if not 0.0 <= dt < _INF:
                 raise NonFiniteInputError(f"dt must be finite and >= 0 [s]; got {dt}")
-            wd = io[swd]
             if python_est:
-                io[sxi] = est.update(q, wd, dt, qdot)
+                xi_in[:] = est.update(q, wd.copy(), dt, qdot)
             elif est._kernel_owner is not owner:
                 owner._claim_estimator()
             # J'(q, omega_d); with the velocity limit on, along the unscaled omega_d that
             # resolve keeps in wfree (equal to omega_d while the limit does not act; the
             # derivative of the scaled command is formed from it in accelerate)
-            _jjtv(model, data, qp, wd if wfree is None else wfree)
+            _jjtv(model, data, qp, wj)
             Jd6 = _gfjtv(model, data, fid, _LWA)
             if n1:
                 Jd6 = Jd6.reshape(6, 1)
-            accelerate(buf, Jd6, io, dt)
-            acc = io[sacc]
+            accelerate(buf, Jd6, dt)
             if explicit:
                 tau_ff = ws.mass() @ acc + ws.coriolis(wd) @ wd + ws.gravity()
             else:
                 tau_ff = _rnea(model, data, qp, wd, acc)
-            sat = torque(buf, io, tau_ff)
+            io = _empty(width)
+            sat = torque(buf, tau_ff, io)
             if sat < 0:
                 raise owner.torque_error(io[stau], q)
-            return _tuple_new(out_type, (io[stau], wd, acc, io[sv], io[sy], io[sxi], tau_ff,
-                                         sat == 1, item(0), item(1), item(W_SCALE)))
+            return _tuple_new(out_type, (io[stau], io[swd], io[sacc], io[sv], io[sy], io[sxi],
+                                         tau_ff, sat == 1, item(0), item(1), item(W_SCALE)))
 
         return call
 
@@ -442,18 +445,18 @@ class CompiledStep:
         v[:] = vv
         self._Jv_view[...] = Jv
 
-    def _resolve_failed(self, st: int, q, J6, io) -> None:
+    def _resolve_failed(self, st: int, q, J6) -> None:
         """A kernel status: re-run the reference part, which raises the typed error."""
         if st == 3:
             self._ctrl._check_q(q)  # raises NonFiniteInputError
         if st == 2:
             self._ctrl.resolve(q)  # raises SingularityError
         if st >= 10:  # the field: the reference raises FieldDomainError where undefined
-            self._python_field(io[: self.m])
+            self._python_field(self._v_view)
             ci = self._ci
             ci[K.I_FIELD] = 0
             try:
-                st = K.resolve(self._buf, q, J6, self.placement(), io)
+                st = K.resolve(self._buf, q, J6, self.placement())
             finally:
                 ci[K.I_FIELD] = 1
             if st == 0:
