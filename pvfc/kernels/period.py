@@ -270,4 +270,4 @@ class FusedLoop:
         n, S, plant = self.n, self._S, self._plant
         plant._q, plant._qd = S[P.R_Q, :n].copy(), S[P.R_QD, :n].copy()
         plant._tick += k
-        self._cs._ws._qp = S[P.R_Z, :n].copy()
+        self._cs._ws._qp[:] = S[P.R_Z, :n]  # in place: the compiled step's q block

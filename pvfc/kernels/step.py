@@ -329,7 +329,9 @@ class CompiledStep:
         W_SCALE = K.W_SCALE
         if cmap is None and not (n1 or pyfield or python_est or explicit) and live:
             # the usual case (every part has its kernel): the same step without the branches
-            qv = self._q_view  # resolve copies q there: the workspace's q until the next step
+            qv = self._q_view  # resolve copies q there: the workspace's q from now on
+            qv[:] = ws._qp
+            ws._qp = qv
             unit = (8,)
 
             def lean(q: Any, dt: float, qdot: Any = None) -> Any:
@@ -338,7 +340,6 @@ class CompiledStep:
                 if (type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape
                         or q.strides != unit):
                     q = np.ascontiguousarray(check_q(q))
-                ws._qp = qv
                 J6 = _cfj(model, data, q, fid, _LWA)
                 st = resolve(buf, q, J6, P)
                 if st:
