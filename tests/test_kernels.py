@@ -382,11 +382,12 @@ def test_no_jit_process_never_imports_numba():
 
 def test_numba_cache_is_under_the_venv_or_the_user_cache_never_beside_the_sources():
     numba = kernels.numba_module()
-    where = Path(numba.config.CACHE_DIR or kernels.cache_dir()).resolve()
+    where = Path(numba.config.CACHE_DIR).resolve()
+    assert where == kernels.kernel_cache_dir().resolve()
+    assert where.parent == kernels.cache_dir().resolve()
     if os.environ.get("NUMBA_CACHE_DIR"):
-        assert where == Path(os.environ["NUMBA_CACHE_DIR"]).resolve()
+        assert where.parent == Path(os.environ["NUMBA_CACHE_DIR"]).resolve()
     else:
-        assert where == kernels.cache_dir().resolve()
         venv = Path(sys.prefix).resolve()
         user = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache").resolve()
         assert venv in where.parents or user in where.parents, where
@@ -402,6 +403,25 @@ def test_cache_dir_choice(monkeypatch, tmp_path):
     monkeypatch.setattr(sys, "prefix", sys.base_prefix)  # not in a virtual environment
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert kernels.cache_dir() == tmp_path / "xdg" / "pvfc" / "numba"
+
+
+def test_the_cache_is_kept_per_version_of_every_kernel_source(tmp_path, monkeypatch):
+    """numba checks a cached kernel against its own file only, so a kernel calling one from
+    another module (the fused period's hand-off calls the torque kernel) would keep a stale
+    callee: the cache folder carries a digest of all the kernel sources."""
+    from pvfc.kernels import _numba
+
+    digest = _numba.sources_digest()
+    assert kernels.kernel_cache_dir().name == f"src-{digest}"
+    fake = tmp_path / "kernels"
+    fake.mkdir()
+    for src in Path(_numba.__file__).parent.glob("*.py"):
+        (fake / src.name).write_bytes(src.read_bytes())
+    monkeypatch.setattr(_numba, "__file__", str(fake / "_numba.py"))
+    assert _numba.sources_digest() == digest
+    lawk = fake / "_lawk.py"
+    lawk.write_text(lawk.read_text() + "\n# changed\n")
+    assert _numba.sources_digest() != digest
 
 
 def test_controller_with_an_unknown_option_or_override_takes_the_numpy_path():

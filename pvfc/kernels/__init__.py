@@ -26,7 +26,10 @@ everywhere: the controller never imports numba. :func:`jit_enabled` answers it.
 set it, else ``<virtual environment>/var/cache/pvfc-numba`` when Python runs in a writable
 virtual environment, else the user's cache folder (``$XDG_CACHE_HOME`` or ``~/.cache``)
 ``/pvfc/numba``; never the working tree (numba's default would be the ``__pycache__`` beside
-the sources). The first run on a fresh install compiles (see ``benchmarks/bench_coldstart.py``
+the sources). numba keeps the code in a subfolder per version of the kernels' sources
+(:func:`kernel_cache_dir`, ``src-<digest>``): it checks a cached function against its own file
+only, so a kernel calling one from another module would otherwise keep a stale callee after
+an upgrade. The first run on a fresh install compiles (see ``benchmarks/bench_coldstart.py``
 for the measured cost); later runs load the cache.
 
 **Which objects get a kernel** is decided by declared capability (:mod:`pvfc.capabilities`,
@@ -65,10 +68,17 @@ from __future__ import annotations
 
 from typing import Any
 
-from pvfc.kernels._numba import NO_JIT_ENV, cache_dir, entry, jit_enabled, numba_module
+from pvfc.kernels._numba import (
+    NO_JIT_ENV,
+    cache_dir,
+    entry,
+    jit_enabled,
+    kernel_cache_dir,
+    numba_module,
+)
 
 __all__ = ["NO_JIT_ENV", "cache_dir", "compiled_step", "entry", "field_kernel", "fused_loop",
-           "jit_enabled", "numba_module", "plant_rk4"]
+           "jit_enabled", "kernel_cache_dir", "numba_module", "plant_rk4"]
 
 
 def compiled_step(ctrl: Any, output_type: type) -> Any:

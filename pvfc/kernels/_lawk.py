@@ -64,7 +64,7 @@ I_ROWS = 37
 C_EPS, C_LAM = 0, 1
 # ---- work scalars
 W_SIGMA, W_LAM2, W_COEF, W_LAM2DOT, W_WARM, W_SCALE, W_SCALED = 0, 1, 2, 3, 4, 5, 6
-W_TANH = 7  # 1: work[I_WTH] holds tanh(xi) of the estimator's state (torque wrote it)
+W_TANH = 7  # 1: work[I_WTH] holds tanh of the filter's state (= xi; its update or torque)
 # pvfc.limits.velocity_limit: P_NORM, R_ONSET, CEILING (the step checks they agree)
 P_NORM = 16
 R_ONSET = 0.8
@@ -459,7 +459,10 @@ def _velocity_scale(buf, pp, w, ow, og, n):
 def _implicit_root(z, t, b, c, tol):
     """pvfc.estimators.filter._implicit_root: z + c tanh(z) = b by safeguarded Newton.
 
-    t = tanh(z) at the start z (the torque kernel computed it: the same value).
+    t = tanh(z) at the start z (the torque kernel computed it: the same value). Returns the
+    root and its tanh: from the last Newton evaluation, to third order in the last correction
+    (|dz| <= tol (1 + |z|): the remainder is below rounding), or evaluated where the iterate was
+    clamped or the iteration did not converge.
     """
     lo = b / (1.0 + c)
     if lo > b:
@@ -469,15 +472,23 @@ def _implicit_root(z, t, b, c, tol):
     s = 1.0 - t * t
     z = (b - c * (t - s * z)) / (1.0 + c * s)
     left = 60
+    ze = z
+    done = False
     while left:
         left -= 1
         z = lo if z < lo else hi if z > hi else z
         t = math.tanh(z)
         dz = (z + c * t - b) / (1.0 + c * (1.0 - t * t))
+        ze = z
         z -= dz
         if abs(dz) <= tol * (1.0 + abs(z)):
+            done = True
             break
-    return lo if z < lo else hi if z > hi else z
+    zc = lo if z < lo else hi if z > hi else z
+    if done and zc == z:
+        d = zc - ze  # tanh(ze + d) = t + (1 - t^2) d (1 - t d) + O(d^3)
+        return zc, t + (1.0 - t * t) * d * (1.0 - t * d)
+    return zc, math.tanh(zc)
 
 
 @_jit_inline
@@ -485,12 +496,15 @@ def _estimator_update(code, buf, pe, se, qa, oq, io, owd, oxi, dt, n, oth, cache
     """The discrete updates of the kernel-capable estimators (pvfc.estimators).
 
     Parameters at buf[pe:], state at buf[se:], q at qa[oq:]; tanh of the filter's state at
-    buf[oth:] where ``cached`` (the torque kernel's, from this state); omega_d at io[owd:], xi
-    into io[oxi:].
+    buf[oth:] where ``cached`` (from this state); omega_d at io[owd:], xi into io[oxi:]. The
+    implicit filter leaves the new state's tanh there (returns 1); -1: the state did not move.
     """
     # PositionFilter: st = xi (n), q_prev (n), T_prev, a T (n)
+    fresh = 0  # returned: 1 buf[oth:] is tanh of the new state, -1 the state did not move
     if code == EST_FILTER_IMPLICIT or code == EST_FILTER_EULER:
+        fresh = -1
         if dt > 0.0:
+            fresh = 0
             if code == EST_FILTER_EULER:
                 for i in range(n):
                     z = buf[se + i]
@@ -507,7 +521,10 @@ def _estimator_update(code, buf, pe, se, qa, oq, io, owd, oxi, dt, n, oth, cache
                     z = buf[se + i]
                     tz = buf[oth + i] if cached else math.tanh(z)
                     rhs = z + buf[pe + i] * (dt * io[owd + i] - (qa[oq + i] - buf[se + n + i]))
-                    buf[se + i] = _implicit_root(z, tz, rhs, buf[se + 2 * n + 1 + i], tol)
+                    zn, tn = _implicit_root(z, tz, rhs, buf[se + 2 * n + 1 + i], tol)
+                    buf[se + i] = zn
+                    buf[oth + i] = tn
+                fresh = 1
             for i in range(n):
                 buf[se + n + i] = qa[oq + i]
         for i in range(n):
@@ -531,6 +548,7 @@ def _estimator_update(code, buf, pe, se, qa, oq, io, owd, oxi, dt, n, oth, cache
                                / buf[se + 2 * n + 1 + i])
         for i in range(n):
             io[oxi + i] = io[owd + i] - buf[pe + i] * (qa[oq + i] - buf[se + i])
+    return fresh
 
 
 @_jit
@@ -550,9 +568,10 @@ def accelerate(buf, Jd6, dt):
     owd, oac, oxi = b, b + n, b + 2 * n  # omega_d, omega_d*', xi (the work's io block)
     code = ci[I_EST]
     if code != 0:
-        _estimator_update(code, buf, ci[I_EPAR], c0 + ci[I_WEST], buf, c0 + ci[I_WQ], buf, owd,
-                          oxi, dt, n, c0 + ci[I_WTH], buf[c0 + W_TANH] != 0.0)
-    buf[c0 + W_TANH] = 0.0  # the state moved on: torque recomputes its tanh
+        fresh = _estimator_update(code, buf, ci[I_EPAR], c0 + ci[I_WEST], buf, c0 + ci[I_WQ],
+                                  buf, owd, oxi, dt, n, c0 + ci[I_WTH], buf[c0 + W_TANH] != 0.0)
+        if fresh >= 0:  # 1: the new state's tanh is there; 0: torque evaluates it
+            buf[c0 + W_TANH] = float(fresh)
     oj, og, ou = c0 + ci[I_WJ], c0 + ci[I_WG], c0 + ci[I_WU]
     ojv, oum, ow0 = c0 + ci[I_WJV], c0 + ci[I_WUM], c0 + ci[I_WW0]
     ojd = c0 + ci[I_WJD]
@@ -676,8 +695,10 @@ def torque(buf, tau_ff, io):
     fric = ci[I_FRICTION]
     oth = c0 + ci[I_WTH]
     total = 0.0
+    filt = ci[I_EST] == EST_FILTER_IMPLICIT or ci[I_EST] == EST_FILTER_EULER
+    known = filt and buf[c0 + W_TANH] != 0.0  # the filter's update left tanh(xi) there
     for i in range(n):
-        th = math.tanh(buf[oxi + i])
+        th = buf[oth + i] if known else math.tanh(buf[oxi + i])
         buf[oth + i] = th  # xi is the filter's state: its next update starts from this tanh
         t = th * buf[kv + i] + tau_ff[i]
         if fric:
@@ -695,8 +716,7 @@ def torque(buf, tau_ff, io):
         total += buf[otau + i]
     for i in range(width):
         io[i] = buf[oio + i]
-    buf[c0 + W_TANH] = 1.0 if ci[I_EST] == EST_FILTER_IMPLICIT or ci[I_EST] == EST_FILTER_EULER \
-        else 0.0
+    buf[c0 + W_TANH] = 1.0 if filt else 0.0
     if not math.isfinite(total):
         return -1
     return sat

@@ -6,12 +6,14 @@ between the package and its kernel modules).
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["NO_JIT_ENV", "cache_dir", "entry", "jit_enabled", "numba_module"]
+__all__ = ["NO_JIT_ENV", "cache_dir", "entry", "jit_enabled", "kernel_cache_dir", "numba_module",
+           "sources_digest"]
 
 #: environment variable that selects the NumPy reference path (no numba import at all)
 NO_JIT_ENV = "PVFC_NO_JIT"
@@ -36,6 +38,25 @@ def cache_dir() -> Path:
     return Path(base) / "pvfc" / "numba"
 
 
+def sources_digest() -> str:
+    """A digest of the kernel modules' sources (``pvfc/kernels/*.py``), 12 hex digits.
+
+    numba checks a cached function against its own file only: a kernel that calls (or inlines)
+    one from another module would keep the old callee's code after that module changed (e.g.
+    after an upgrade). The compiled code is therefore kept per version of all the sources.
+    """
+    h = hashlib.sha1()
+    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def kernel_cache_dir() -> Path:
+    """Where numba keeps pvfc's compiled kernels: :func:`cache_dir` / ``src-<digest>``."""
+    return cache_dir() / f"src-{sources_digest()}"
+
+
 def numba_module() -> Any:
     """Import numba with its cache pointed at :func:`cache_dir` (once); return the module.
 
@@ -49,9 +70,9 @@ def numba_module() -> Any:
         raise RuntimeError(f"{NO_JIT_ENV} is set: the compiled kernels are disabled")
     import numba
 
-    # the cache locator reads numba.config.CACHE_DIR when a cached function is decorated
-    if not os.environ.get("NUMBA_CACHE_DIR"):
-        numba.config.CACHE_DIR = str(cache_dir())
+    # the cache locator reads numba.config.CACHE_DIR when a cached function is decorated;
+    # under NUMBA_CACHE_DIR too, the kernels' code is kept per version of their sources
+    numba.config.CACHE_DIR = str(kernel_cache_dir())
     _configured = numba
     return numba
 
