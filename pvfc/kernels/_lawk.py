@@ -679,7 +679,10 @@ def accelerate(buf, Jd6, dt):
 
 @_jit
 def torque(buf, tau_ff, io):
-    """tau = K_v tanh(xi) + tau_ff + F_v omega_d (19), saturated; 1 if clipped, -1 if not finite.
+    """tau = K_v tanh(xi) + tau_ff + F_v omega_d (19), saturated.
+
+    Returns (status, sigma_min [m], lambda^2 [m^2], velocity scale): status 1.0 if a torque was
+    clipped, -1.0 if one is not finite, else 0.0 (what the step's output needs, in one tuple).
 
     Reads omega_d and xi from the work's ``io`` block and writes tau there; tau_ff [N m] (n,)
     from RNEA; then copies the block (:func:`io_layout`) into ``io``, the step's fresh outputs.
@@ -717,6 +720,5 @@ def torque(buf, tau_ff, io):
     for i in range(width):
         io[i] = buf[oio + i]
     buf[c0 + W_TANH] = 1.0 if filt else 0.0
-    if not math.isfinite(total):
-        return -1
-    return sat
+    st = -1.0 if not math.isfinite(total) else float(sat)
+    return st, buf[c0 + W_SIGMA], buf[c0 + W_LAM2], buf[c0 + W_SCALE]

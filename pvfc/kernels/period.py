@@ -92,7 +92,7 @@ def handoff(buf, io, tau_ff, S, L):
     ``L[k]``. Returns the torque kernel's status (0, 1 saturated, -1 not finite: nothing else
     is done, k is not counted).
     """
-    sat = K.torque(buf, tau_ff, io)
+    sat = int(K.torque(buf, tau_ff, io)[0])
     if sat < 0:
         return sat
     row = int(S[P.R_PAR, P.P_SAMPLE]) + 1

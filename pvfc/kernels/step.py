@@ -325,8 +325,6 @@ class CompiledStep:
         check_q = self._ctrl._check_q
         owner = self
         python_est = not est_code
-        item = work.item
-        W_SCALE = K.W_SCALE
         if cmap is None and not (n1 or pyfield or python_est or explicit) and live:
             # the usual case (every part has its kernel): the same step without the branches
             qv = self._q_view  # resolve copies q there: the workspace's q from now on
@@ -352,12 +350,11 @@ class CompiledStep:
                 accelerate(buf, _gfjtv(model, data, fid, _LWA), dt)
                 tau_ff = _rnea(model, data, q, wd, acc)
                 io = _empty(width)  # v | y | omega_d | omega_d*' | xi | tau: outputs are views
-                sat = torque(buf, tau_ff, io)
-                if sat < 0:
+                sat, sigma, lam2, scale = torque(buf, tau_ff, io)
+                if sat < 0.0:
                     raise owner.torque_error(io[stau], q)
                 return _tuple_new(out_type, (io[stau], io[swd], io[sacc], io[sv], io[sy],
-                                             io[sxi], tau_ff, sat == 1, item(0), item(1),
-                                             item(W_SCALE)))
+                                             io[sxi], tau_ff, sat == 1.0, sigma, lam2, scale))
 
             return lean
 
@@ -398,11 +395,11 @@ class CompiledStep:
             else:
                 tau_ff = _rnea(model, data, qp, wd, acc)
             io = _empty(width)
-            sat = torque(buf, tau_ff, io)
-            if sat < 0:
+            sat, sigma, lam2, scale = torque(buf, tau_ff, io)
+            if sat < 0.0:
                 raise owner.torque_error(io[stau], q)
             return _tuple_new(out_type, (io[stau], io[swd], io[sacc], io[sv], io[sy], io[sxi],
-                                         tau_ff, sat == 1, item(0), item(1), item(W_SCALE)))
+                                         tau_ff, sat == 1.0, sigma, lam2, scale))
 
         return call
 
