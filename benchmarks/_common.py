@@ -266,6 +266,40 @@ def time_each(fn: Callable[[Any], Any], inputs: Sequence[Any], repeats: int = 1,
     return out
 
 
+#: a wall-clock median above this multiple of the CPU time marks a disturbed measurement
+DISTURBED = 1.25
+
+
+def undisturbed(fn: Callable[[Any], Any], inputs: Sequence[Any], repeats: int,
+                before: Callable[[], Any] | None = None, attempts: int = 3
+                ) -> tuple[np.ndarray, dict[str, float], float, int]:
+    """Per-call wall times of ``fn`` over ``inputs`` (:func:`time_each`) and their CPU time.
+
+    On this shared 2-core machine a pass sometimes waits for a core (another process, a
+    library's spinning thread pool): its wall-clock median then exceeds the thread's CPU time
+    per call (:func:`cpu_each`) by far. Such a measurement is repeated, up to ``attempts``
+    times in all, and the one closest to its CPU time is kept (every attempt is a full
+    measurement; nothing is discarded within one).
+
+    Returns:
+        (ns per call, :func:`percentiles` of them, CPU us per call, attempts made).
+    """
+    best: tuple[float, np.ndarray, dict[str, float], float] | None = None
+    made = 0
+    while made < attempts:
+        made += 1
+        ns = time_each(fn, inputs, repeats, before)
+        stats = percentiles(ns)
+        cpu = cpu_each(fn, inputs, repeats, before)
+        excess = stats["median_us"] / max(cpu, 1e-9)
+        if best is None or excess < best[0]:
+            best = (excess, ns, stats, cpu)
+        if excess <= DISTURBED:
+            break
+    assert best is not None
+    return best[1], best[2], best[3], made
+
+
 #: divides the loop counts of :func:`time_call` (set to 10 by ``--tiny`` runs)
 SCALE = 1
 

@@ -19,6 +19,8 @@ and fits the growth exponent b of median ~ n^b by least squares in log-log. ``pa
 hand-written scalar 2 x 2 path is retired: the compiled step was faster at n = 2).
 ``pinocchio_share`` = pinocchio_us / median_us; ``cpu_us``, ``pinocchio_cpu_us`` and
 ``pinocchio_share_cpu`` the same by the thread's CPU time (blind to waiting for a core).
+A measurement whose wall-clock median exceeds its CPU time by more than 25 % waited for a core
+and is repeated (``attempts``, at most 3, the closest kept: :func:`_common.undisturbed`).
 
 Gate (issue 14): on the compiled path Pinocchio's share is >= 50 % of the median from n = 8 on.
 
@@ -184,7 +186,7 @@ def bench_chain(n: int, robot: Any, field: Any, seq: np.ndarray, repeats: int,
         ctrl.step(q, period)
 
     C.time_each(step, qs, 1, reset)
-    stats = C.percentiles(C.time_each(step, qs, repeats, reset))
+    _, stats, step_cpu, attempts = C.undisturbed(step, qs, repeats, reset)
     reset()
     for q in qs[: len(qs) // 2]:
         out = ctrl.step(q, period)
@@ -193,7 +195,6 @@ def bench_chain(n: int, robot: Any, field: Any, seq: np.ndarray, repeats: int,
     a = ctrl.desired_acceleration(qm, k)
     pin_us = sum(pinocchio_floor(ctrl, qm, k.omega_d, a).values())
     pin_cpu = sum(pinocchio_floor(ctrl, qm, k.omega_d, a, timer=C.cpu_call).values())
-    step_cpu = C.cpu_each(step, qs, repeats, reset)
     y = k.y.copy()
     field_us = C.time_call(lambda: field.velocity_and_jacobian(y))
     est, wd = ctrl.estimator, out.omega_d
@@ -218,6 +219,7 @@ def bench_chain(n: int, robot: Any, field: Any, seq: np.ndarray, repeats: int,
         "numpy_us": np_us, "field_us": field_us,
         "estimator_us": est_us, "python_us": rest,
         "load_1min": None if load is None else load[0],
+        "attempts": attempts,
     }
 
 

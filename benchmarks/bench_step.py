@@ -20,7 +20,9 @@ a warm-up pass). Beside the median, p95 and p99:
   step's mean over a pass, best of the passes; the floor's calls likewise), blind to waiting
   for a core; ``numpy_median_us``: the NumPy reference step (what
   ``PVFC_NO_JIT=1`` runs) on the same sequence, for the default options;
-* ``load_1min``: the load average when the row was timed.
+* ``load_1min``: the load average when the row was timed; ``attempts``: timing passes made
+  (:func:`_common.undisturbed`: a measurement whose wall-clock median exceeds its CPU time by
+  more than 25 % waited for a core and is repeated, up to 3 times, the closest kept).
 
 Gate (issue 14): median <= 4 x the Pinocchio floor of the same run for the paper arm, panda,
 xarm7 and ur5 (pose) with the default options (RNEA path, analytic J^+). Absolute times moved
@@ -100,9 +102,7 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
         ctrl.step(q, period)
 
     C.time_each(step, qs, 1, reset)  # warm-up pass (and the kernels' compile or cache load)
-    ns = C.time_each(step, qs, repeats, reset)
-    stats = C.percentiles(ns)
-    step_cpu = C.cpu_each(step, qs, repeats, reset)
+    ns, stats, step_cpu, attempts = C.undisturbed(step, qs, repeats, reset)
     # the least-disturbed median: per sample the fastest of the passes, then the median (the
     # floor is a minimum over timing loops, so this is its like-for-like comparison)
     best = float(np.median(ns.reshape(repeats, len(qs)).min(axis=0))) / 1e3
@@ -155,6 +155,7 @@ def bench_arm(name: str, task: str | None, seq: np.ndarray, robot: Any, field: A
         "load_1min": None if load is None else load[0],
         "field": field.type_name,
         "calls": int(ns.size),
+        "attempts": attempts,
     }
 
 
