@@ -14,9 +14,9 @@ kernels' output block, :func:`pvfc.kernels._lawk.io_layout`).
 The step is one closure over its constants (:meth:`CompiledStep._make_call`; without the
 branches of the rarer cases when every part has its kernel); the frame's placement is read
 from a view of Pinocchio's own ``data.oMf[fid]`` that the Jacobian call updates in place, and
-the caller's q, when C-contiguous, is read in place (resolve keeps the copy the workspace
-holds). What the step costs above Pinocchio's calls is measured by ``benchmarks/bench_step.py``
-and ``bench_scaling.py``.
+the caller's q is read in place (resolve keeps the copy the workspace holds). What the step
+costs above Pinocchio's calls is measured by ``benchmarks/bench_step.py`` and
+``bench_scaling.py``.
 """
 
 from __future__ import annotations
@@ -307,7 +307,8 @@ class CompiledStep:
         Jd6 = _gfjtv(model, data, fid, _LWA)
         if self._n1:
             J6, Jd6 = J6.reshape(6, 1), Jd6.reshape(6, 1)
-        q, io = np.zeros(n), np.zeros(self.io_width)
+        # q: any 1-D float64 array (layout 'A': the caller's strided views are read in place)
+        q, io = np.zeros(2 * n)[::2], np.zeros(self.io_width)
         tau_ff = (np.zeros(n) @ np.eye(n) if self._explicit
                   else _rnea(model, data, qp, np.zeros(model.nv), np.zeros(model.nv)))
         buf = self._buf
@@ -330,14 +331,12 @@ class CompiledStep:
             qv = self._q_view  # resolve copies q there: the workspace's q from now on
             qv[:] = ws._qp
             ws._qp = qv
-            unit = (8,)
 
             def lean(q: Any, dt: float, qdot: Any = None) -> Any:
-                # q itself (C-contiguous: the kernels' one specialisation) is read by this
+                # q itself (any float64 vector: resolve takes any layout) is read by this
                 # step's calls only; what outlives the step is resolve's copy
-                if (type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape
-                        or q.strides != unit):
-                    q = np.ascontiguousarray(check_q(q))
+                if type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape:
+                    q = check_q(q)
                 J6 = _cfj(model, data, q, fid, _LWA)
                 st = resolve(buf, q, J6, P)
                 if st:
@@ -361,7 +360,7 @@ class CompiledStep:
         def call(q: Any, dt: float, qdot: Any = None) -> Any:
             if type(q) is not np.ndarray or q.dtype is not _f8d or q.shape != shape:
                 q = check_q(q)
-            q = q.copy()  # C-contiguous, writable: one kernel specialisation
+            q = q.copy()  # the workspace keeps it (ws._qp)
             if cmap is None:
                 ws._qp = qp = q
             else:
