@@ -479,7 +479,7 @@ def _leaf_rotation(par, p, y, ya, v, va, jv, ja, m, w, sc, sb):
     return 0
 
 
-@_jit
+@_jit_inline
 def field_flat(pi, pb, npr, par, y, yb, v, vb, jv, jb, m, sc, sb):
     """Evaluate a field program at y = y[yb:]: v [m/s] and dv/dy [1/s] into v and jv; status.
 
@@ -513,6 +513,17 @@ def field_flat(pi, pb, npr, par, y, yb, v, vb, jv, jb, m, sc, sb):
         if st != 0:
             return st
     return 0
+
+
+@_jit
+def field_buf(buf, pb, npr, yb, vb, jb, m, sb):
+    """:func:`field_flat` on one buffer (the controller's kernel calls this).
+
+    The program's rows in ``buf.view(int64)``; the parameters, y, v, dv/dy and the scratch in
+    ``buf``: one array argument to pass instead of seven, each of which a call would
+    reference-count.
+    """
+    return field_flat(buf.view(np.int64), pb, npr, buf, buf, yb, buf, vb, buf, jb, m, buf, sb)
 
 
 @_jit

@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from pvfc.kernels._fieldk import SCRATCH as FIELD_SCRATCH
-from pvfc.kernels._fieldk import field_flat
+from pvfc.kernels._fieldk import field_buf
 from pvfc.kernels._numba import numba_module
 from pvfc.kernels.codes import (
     EST_DIFFERENCE,
@@ -355,9 +355,8 @@ def resolve(buf, q, J6, P):
     mm = m * m
     ox = c0 + ci[I_WX]
     if ci[I_FIELD]:
-        st = field_flat(ci, ci[I_PROG], ci[I_NPROG], buf, buf, oio + m, buf, oio, buf,
-                        c0 + ci[I_WJV], m,
-                        buf, ox + 3 * mm + n)
+        st = field_buf(buf, ci[I_PROG], ci[I_NPROG], oio + m, oio, c0 + ci[I_WJV], m,
+                       ox + 3 * mm + n)
         if st != 0:
             return 10 + st
     og, oum = c0 + ci[I_WG], c0 + ci[I_WUM]
