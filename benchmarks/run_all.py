@@ -168,16 +168,20 @@ STEP_NOTES = """How the compiled step works (`pvfc/kernels/`, equal to the NumPy
   per-field specialisation, one compile for all fields. A field or estimator without a kernel
   (user fields, a subclass that overrides an evaluation, the measured-velocity reference) runs
   its Python method inside the compiled step.
-- The constants, the step's work arrays and the estimator's state are one float64 buffer, the
-  sizes, offsets and the field program one int64 array, and the step's products (v, y,
-  omega_d, omega_d*', xi, tau) one fresh output block whose views are the `StepOutput`'s
-  arrays: the kernels take four to six arguments, and they are called through their compiled
-  entry points (`pvfc.kernels.entry`: the types are fixed when the step is built, so no
-  per-call type dispatch, ~60 ns an argument). The J J^T eigen-solver for m >= 4 (the pose
-  task) is Jacobi warm-started from the previous step's eigenvectors.
-- What remains above the floor is ~2.5 us of kernel work and ~3 us of Python around the
-  calls: the input check and copy, the output block and its six views, the kernels' argument
-  unboxing and the `StepOutput`."""
+- The sizes, offsets and field program (an int64 block viewed in place), the constants, the
+  step's work, the estimator's state and the step's products (v, y, omega_d, omega_d*', xi,
+  tau) are one float64 buffer, indexed flat: no array views or reshapes inside compiled code
+  (each view costs a reference count, each reshape a library call; on an 8-joint chain the
+  kernels' work went from 1.9 to 0.9 us). Pinocchio reads omega_d and omega_d*' in the buffer
+  in place; the frame placement is a view of Pinocchio's own data; the torque kernel copies
+  the products into one fresh array whose views are the `StepOutput`'s arrays and returns the
+  scalars. The kernels take two to four arrays and are called through their compiled entry
+  points (`pvfc.kernels.entry`: the types are fixed when the step is built, so no per-call
+  type dispatch). The J J^T eigen-solver for m >= 4 (the pose task) is Jacobi warm-started
+  from the previous step's eigenvectors.
+- What remains above the floor at n = 8 (~3 us) is ~0.9 us of kernel arithmetic, ~0.6 us for
+  the three kernel calls (argument unboxing), ~0.6 us for the outputs (one array, six views,
+  the `StepOutput`) and ~0.5 us of interpreter work (the input check, the calls)."""
 
 
 def scaling_section(d: dict[str, Any]) -> list[str]:
