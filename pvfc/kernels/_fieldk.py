@@ -484,7 +484,8 @@ def field_flat(pi, pb, npr, par, y, yb, v, vb, jv, jb, m, sc, sb):
     """Evaluate a field program at y = y[yb:]: v [m/s] and dv/dy [1/s] into v and jv; status.
 
     v into v[vb:vb + m], dv/dy into jv[jb:jb + m^2] (row-major); 0: ok. Flat indices only
-    (no array views). The program's rows at pi[pb:pb + 5 npr]; its parameters in par;
+    (no array views). The program's rows at pi[pb:pb + 5 npr] (integers, or integers held as
+    floats); its parameters in par;
     sc[sb:sb + SCRATCH]: the leaves' temporaries (no allocation).
     """
     for i in range(m):
@@ -493,7 +494,8 @@ def field_flat(pi, pb, npr, par, y, yb, v, vb, jv, jb, m, sc, sb):
         jv[jb + i] = 0.0
     for i in range(npr):
         r = pb + 5 * i
-        code, p, yo, vo, sub = pi[r], pi[r + 1], pi[r + 2], pi[r + 3], pi[r + 4]
+        code, p, yo = int(pi[r]), int(pi[r + 1]), int(pi[r + 2])
+        vo, sub = int(pi[r + 3]), int(pi[r + 4])
         w = par[p]
         ya, va, ja = yb + yo, vb + vo, jb + vo * m + vo
         if code == PAPER_CIRCLE:
@@ -519,11 +521,11 @@ def field_flat(pi, pb, npr, par, y, yb, v, vb, jv, jb, m, sc, sb):
 def field_buf(buf, pb, npr, yb, vb, jb, m, sb):
     """:func:`field_flat` on one buffer (the controller's kernel calls this).
 
-    The program's rows in ``buf.view(int64)``; the parameters, y, v, dv/dy and the scratch in
-    ``buf``: one array argument to pass instead of seven, each of which a call would
+    The program's rows (integers held as floats), the parameters, y, v, dv/dy and the scratch
+    in ``buf``: one array argument to pass instead of seven, each of which a call would
     reference-count.
     """
-    return field_flat(buf.view(np.int64), pb, npr, buf, buf, yb, buf, vb, buf, jb, m, buf, sb)
+    return field_flat(buf, pb, npr, buf, buf, yb, buf, vb, buf, jb, m, buf, sb)
 
 
 @_jit

@@ -4,7 +4,8 @@ The same formulas as :mod:`pvfc.dls` and :class:`pvfc.controller.VelocityFieldCo
 (cited beside each kernel), on the flat arrays laid out by :mod:`pvfc.kernels.step`:
 
 * ``buf`` (float64), one array (every array argument costs the call ~50 ns to unbox):
-  its first block holds int64 values, ``ci = buf.view(int64)``: sizes, flags and offsets
+  its first block ``ci`` holds integers as floats (exact below 2^53; read as
+  ``int(buf[I_*])``, no int64 view to reference-count in each kernel): sizes, flags and offsets
   (the ``I_*`` indices below), then the task rows and the field program's rows (``ci[I_PROG]``,
   ``ci[I_NPROG]`` rows of 5); then ``cf = buf[ci[I_CF0]:ci[I_CFLEN]]``, the constants (damping,
   gains, limits, the estimator's and the field's parameters; their offsets in ``ci`` are
@@ -29,8 +30,6 @@ a field status s (the caller re-runs the reference, which raises the typed error
 from __future__ import annotations
 
 import math
-
-import numpy as np
 
 from pvfc.kernels._fieldk import SCRATCH as FIELD_SCRATCH
 from pvfc.kernels._fieldk import field_buf
@@ -325,25 +324,24 @@ def resolve(buf, q, J6, P):
     block holds its Jacobian. Flat indices only (no array views: a view costs a reference
     count, a reshape a library call).
     """
-    ci = buf.view(np.int64)
-    n, m = ci[I_N], ci[I_M]
-    ny = ci[I_NY]
-    c0 = ci[I_CFLEN]  # cf = buf[ci[I_CF0]:c0], work = buf[c0:]
-    oio = c0 + ci[I_WIO]  # the step's products (io_layout) in the work
+    n, m = int(buf[I_N]), int(buf[I_M])
+    ny = int(buf[I_NY])
+    c0 = int(buf[I_CFLEN])  # cf = buf[int(buf[I_CF0]):c0], work = buf[c0:]
+    oio = c0 + int(buf[I_WIO])  # the step's products (io_layout) in the work
     owd = oio + m + ny  # omega_d
     total = 0.0
-    oq = c0 + ci[I_WQ]
+    oq = c0 + int(buf[I_WQ])
     for j in range(n):
         total += q[j]
         buf[oq + j] = q[j]
     if not math.isfinite(total):
         return 3
-    oj = c0 + ci[I_WJ]
+    oj = c0 + int(buf[I_WJ])
     for r in range(m):
-        row = ci[I_ROWS + r]
+        row = int(buf[I_ROWS + r])
         for j in range(n):
             buf[oj + r * n + j] = J6[row, j]
-    if ci[I_POSE]:
+    if int(buf[I_POSE]):
         for i in range(3):
             buf[oio + m + i] = P[9 + i]
         for i in range(3):
@@ -351,23 +349,23 @@ def resolve(buf, q, J6, P):
                 buf[oio + m + 3 + 3 * i + j] = P[3 * j + i]
     else:
         for r in range(m):
-            buf[oio + m + r] = P[9 + ci[I_ROWS + r]]
+            buf[oio + m + r] = P[9 + int(buf[I_ROWS + r])]
     mm = m * m
-    ox = c0 + ci[I_WX]
-    if ci[I_FIELD]:
-        st = field_buf(buf, ci[I_PROG], ci[I_NPROG], oio + m, oio, c0 + ci[I_WJV], m,
-                       ox + 3 * mm + n)
+    ox = c0 + int(buf[I_WX])
+    if int(buf[I_FIELD]):
+        st = field_buf(buf, int(buf[I_PROG]), int(buf[I_NPROG]), oio + m, oio,
+                       c0 + int(buf[I_WJV]), m, ox + 3 * mm + n)
         if st != 0:
             return 10 + st
-    og, oum = c0 + ci[I_WG], c0 + ci[I_WUM]
-    sigma, lam2, coef, st = _gram(buf, oj, og, oum, c0 + ci[I_WV], ox, c0, n, m,
-                                  buf[ci[I_CF0] + C_EPS], buf[ci[I_CF0] + C_LAM])
+    og, oum = c0 + int(buf[I_WG]), c0 + int(buf[I_WUM])
+    sigma, lam2, coef, st = _gram(buf, oj, og, oum, c0 + int(buf[I_WV]), ox, c0, n, m,
+                                  buf[int(buf[I_CF0]) + C_EPS], buf[int(buf[I_CF0]) + C_LAM])
     buf[c0 + W_SIGMA] = sigma
     buf[c0 + W_LAM2] = lam2
     buf[c0 + W_COEF] = coef
     if st != 0:
         return st
-    ou, ow0 = c0 + ci[I_WU], c0 + ci[I_WW0]
+    ou, ow0 = c0 + int(buf[I_WU]), c0 + int(buf[I_WW0])
     for i in range(m):
         acc = 0.0
         for k in range(m):
@@ -379,12 +377,12 @@ def resolve(buf, q, J6, P):
             acc += buf[oj + r * n + j] * buf[ou + r]
         buf[ow0 + j] = acc
         buf[owd + j] = acc
-    if ci[I_POSTURE]:
+    if int(buf[I_POSTURE]):
         # omega_d += z - J^T G J z, z = K_z (q_z - q): the posture term and the joint-limit
         # avoidance in one diagonal gain (VelocityFieldController._null_space_terms)
-        oz = c0 + ci[I_WZ]
-        kz = ci[I_KZ]
-        po = ci[I_POST]
+        oz = c0 + int(buf[I_WZ])
+        kz = int(buf[I_KZ])
+        po = int(buf[I_POST])
         for j in range(n):
             buf[oz + j] = buf[kz + j] * (buf[po + j] - buf[oq + j])
         op = ox + 3 * mm + n + FIELD_SCRATCH  # the posture scratch
@@ -399,11 +397,11 @@ def resolve(buf, q, J6, P):
     # unscaled omega_d is kept (work[I_WWF]) with ds/d omega_d (after it) for accelerate
     buf[c0 + W_SCALE] = 1.0
     buf[c0 + W_SCALED] = 0.0
-    if ci[I_LIMIT]:
-        owf = c0 + ci[I_WWF]
+    if int(buf[I_LIMIT]):
+        owf = c0 + int(buf[I_WWF])
         for j in range(n):
             buf[owf + j] = buf[owd + j]
-        sc = _velocity_scale(buf, ci[I_VLIM], buf, owd, owf + n, n)
+        sc = _velocity_scale(buf, int(buf[I_VLIM]), buf, owd, owf + n, n)
         if sc < 1.0:
             buf[c0 + W_SCALE] = sc
             buf[c0 + W_SCALED] = 1.0
@@ -560,29 +558,29 @@ def accelerate(buf, Jd6, dt):
     Jd6: the frame Jacobian's time variation along omega_d (6, n); dt [s] the period; q is the
     one resolve kept.
     """
-    ci = buf.view(np.int64)
-    n, m = ci[I_N], ci[I_M]
-    c0 = ci[I_CFLEN]
-    b = c0 + ci[I_WIO] + m + ci[I_NY]
+    n, m = int(buf[I_N]), int(buf[I_M])
+    c0 = int(buf[I_CFLEN])
+    b = c0 + int(buf[I_WIO]) + m + int(buf[I_NY])
     owd, oac, oxi = b, b + n, b + 2 * n  # omega_d, omega_d*', xi (the work's io block)
-    code = ci[I_EST]
+    code = int(buf[I_EST])
     if code != 0:
-        fresh = _estimator_update(code, buf, ci[I_EPAR], c0 + ci[I_WEST], buf, c0 + ci[I_WQ],
-                                  buf, owd, oxi, dt, n, c0 + ci[I_WTH], buf[c0 + W_TANH] != 0.0)
+        fresh = _estimator_update(code, buf, int(buf[I_EPAR]), c0 + int(buf[I_WEST]), buf,
+                                  c0 + int(buf[I_WQ]), buf, owd, oxi, dt, n, c0 + int(buf[I_WTH]),
+                                  buf[c0 + W_TANH] != 0.0)
         if fresh >= 0:  # 1: the new state's tanh is there; 0: torque evaluates it
             buf[c0 + W_TANH] = float(fresh)
-    oj, og, ou = c0 + ci[I_WJ], c0 + ci[I_WG], c0 + ci[I_WU]
-    ojv, oum, ow0 = c0 + ci[I_WJV], c0 + ci[I_WUM], c0 + ci[I_WW0]
-    ojd = c0 + ci[I_WJD]
+    oj, og, ou = c0 + int(buf[I_WJ]), c0 + int(buf[I_WG]), c0 + int(buf[I_WU])
+    ojv, oum, ow0 = c0 + int(buf[I_WJV]), c0 + int(buf[I_WUM]), c0 + int(buf[I_WW0])
+    ojd = c0 + int(buf[I_WJD])
     for r in range(m):
-        row = ci[I_ROWS + r]
+        row = int(buf[I_ROWS + r])
         for j in range(n):
             buf[ojd + r * n + j] = Jd6[row, j]
     scaled = buf[c0 + W_SCALED] != 0.0
     # the omega_d J' was formed along: the unscaled command where the limit acts (then
     # pvfc.limits.Limit.apply below), else omega_d itself
-    ow = c0 + ci[I_WWF] if scaled else owd
-    os_ = c0 + ci[I_WS]
+    ow = c0 + int(buf[I_WWF]) if scaled else owd
+    os_ = c0 + int(buf[I_WS])
     oyd, ot, osv, orr = os_, os_ + m, os_ + 2 * m, os_ + 3 * m
     for i in range(m):
         acc_ = 0.0
@@ -590,7 +588,7 @@ def accelerate(buf, Jd6, dt):
             acc_ += buf[oj + i * n + j] * buf[ow + j]
         buf[oyd + i] = acc_
     mm = m * m
-    ox = c0 + ci[I_WX]
+    ox = c0 + int(buf[I_WX])
     op = ox + 3 * mm + n + FIELD_SCRATCH  # the posture scratch (4 n + 10 m)
     lam2dot = 0.0
     coef = buf[c0 + W_COEF]
@@ -630,12 +628,12 @@ def accelerate(buf, Jd6, dt):
         for i in range(m):
             acc_ += buf[oj + i * n + j] * buf[ot + i]
         buf[oa + j] = buf[orr + j] + acc_
-    if ci[I_POSTURE]:
+    if int(buf[I_POSTURE]):
         # d/dt[(I - J^+ J) z] = -(Jdot^+ J + J^+ Jdot) z + (I - J^+ J) zdot, zdot = -k_N wd;
         # Jdot^+ p = Jdot^T g - J^T G (Jdot J^T g + J Jdot^T g + lambda2' g), g = G p.
         # Scratch at op: zdot (n), then n-vectors rz, s1, s2 and m-vectors g, h1, h2, t.
-        oz = c0 + ci[I_WZ]
-        kz = ci[I_KZ]
+        oz = c0 + int(buf[I_WZ])
+        kz = int(buf[I_KZ])
         ozd = op
         orz, os1, os2 = op + n, op + 2 * n, op + 3 * n
         om = op + 4 * n
@@ -664,7 +662,7 @@ def accelerate(buf, Jd6, dt):
             buf[oa + j] = buf[oa + j] + buf[ozd + j] - buf[os2 + j]
     if scaled:  # omega_s*' = s^2 a + s (grad s . a) omega_d (pvfc.limits.Limit.apply)
         sc = buf[c0 + W_SCALE]
-        ogs = c0 + ci[I_WWF] + n
+        ogs = c0 + int(buf[I_WWF]) + n
         ga = 0.0
         for j in range(n):
             ga += buf[ogs + j] * buf[oa + j]
@@ -686,18 +684,17 @@ def torque(buf, tau_ff, io):
     Reads omega_d and xi from the work's ``io`` block and writes tau there; tau_ff [N m] (n,)
     from RNEA; then copies the block (:func:`io_layout`) into ``io``, the step's fresh outputs.
     """
-    ci = buf.view(np.int64)
-    n = ci[I_N]
-    c0 = ci[I_CFLEN]
-    oio = c0 + ci[I_WIO]
-    width = ci[I_M] + ci[I_NY] + 4 * n
-    b = oio + ci[I_M] + ci[I_NY]
+    n = int(buf[I_N])
+    c0 = int(buf[I_CFLEN])
+    oio = c0 + int(buf[I_WIO])
+    width = int(buf[I_M]) + int(buf[I_NY]) + 4 * n
+    b = oio + int(buf[I_M]) + int(buf[I_NY])
     owd, oxi, otau = b, b + 2 * n, b + 3 * n
-    kv, fv, lim = ci[I_KV], ci[I_FV], ci[I_LIM]
-    fric = ci[I_FRICTION]
-    oth = c0 + ci[I_WTH]
+    kv, fv, lim = int(buf[I_KV]), int(buf[I_FV]), int(buf[I_LIM])
+    fric = int(buf[I_FRICTION])
+    oth = c0 + int(buf[I_WTH])
     total = 0.0
-    filt = ci[I_EST] == EST_FILTER_IMPLICIT or ci[I_EST] == EST_FILTER_EULER
+    filt = int(buf[I_EST]) == EST_FILTER_IMPLICIT or int(buf[I_EST]) == EST_FILTER_EULER
     known = filt and buf[c0 + W_TANH] != 0.0  # the filter's update left tanh(xi) there
     for i in range(n):
         th = buf[oth + i] if known else math.tanh(buf[oxi + i])
@@ -707,7 +704,7 @@ def torque(buf, tau_ff, io):
             t += buf[fv + i] * buf[owd + i]
         buf[otau + i] = t
     sat = 0
-    if ci[I_SATURATE]:
+    if int(buf[I_SATURATE]):
         for i in range(n):
             if abs(buf[otau + i]) > buf[lim + i]:
                 sat = 1

@@ -97,10 +97,9 @@ def handoff(buf, io, tau_ff, S, L):
         return sat
     row = int(S[P.R_PAR, P.P_SAMPLE]) + 1
     S[P.R_PAR, P.P_SAMPLE] = row
-    ci = buf.view(np.int64)
     t = row * S[P.R_PAR, P.P_PERIOD]
-    n, m = ci[K.I_N], ci[K.I_M]
-    b = m + ci[K.I_NY]
+    n, m = int(buf[K.I_N]), int(buf[K.I_M])
+    b = m + int(buf[K.I_NY])
     for i in range(n):  # pvfc.kernels.plant.start from the state in S
         S[P.R_TAU, i] = io[b + 3 * n + i]
         S[P.R_QS, i] = S[P.R_Q, i]
@@ -118,7 +117,7 @@ def handoff(buf, io, tau_ff, S, L):
     for i in range(m):
         r[1 + 6 * n + i] = io[i]  # v
     r[1 + 6 * n + m] = float(sat)
-    r[2 + 6 * n + m] = buf[ci[K.I_CFLEN] + K.W_SCALE]
+    r[2 + 6 * n + m] = buf[int(buf[K.I_CFLEN]) + K.W_SCALE]
     return sat
 
 

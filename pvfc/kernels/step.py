@@ -242,8 +242,9 @@ class CompiledStep:
         self._Jv_view = work[lay["Jv"] : lay["Jv"] + m * m].reshape(m, m)
         self._wf_view = work[lay["wf"] : lay["wf"] + n]  # omega_d before the velocity limit
         self._q_view = work[lay["q"] : lay["q"] + n]  # the step's q (resolve writes it)
-        # ---- the int block (a view of buf's first nci entries), the field program's rows last
-        ci = buf[:nci].view(np.int64)
+        # ---- the int block (buf's first nci entries, integers held as floats), the field
+        # program's rows last
+        ci = buf[:nci]
         ci[K.I_CFLEN] = c0
         ci[K.I_CF0] = K.I_ROWS + m + nprog
         ci[K.I_PROG] = K.I_ROWS + m
