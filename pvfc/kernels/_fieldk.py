@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from pvfc.kernels._numba import numba_module
+from pvfc.kernels._numba import decorators
 from pvfc.kernels.codes import (
     ATTRACTOR,
     CONIC3D,
@@ -34,11 +34,7 @@ from pvfc.kernels.codes import (
     SPLINE,
 )
 
-_nb = numba_module()
-_jit = _nb.njit(cache=True, error_model="numpy")
-#: small helpers are inlined by numba (no call boundary: array arguments cross it by reference
-#: count)
-_jit_inline = _nb.njit(cache=True, error_model="numpy", inline="always")
+_jit, _jit_inline = decorators()
 
 
 _TWO_GOLD = (math.sqrt(5.0) - 1.0) / 2.0

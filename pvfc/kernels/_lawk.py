@@ -33,7 +33,7 @@ import math
 
 from pvfc.kernels._fieldk import SCRATCH as FIELD_SCRATCH
 from pvfc.kernels._fieldk import field_buf
-from pvfc.kernels._numba import numba_module
+from pvfc.kernels._numba import decorators
 from pvfc.kernels.codes import (
     EST_DIFFERENCE,
     EST_DIRTY_DERIVATIVE,
@@ -41,10 +41,7 @@ from pvfc.kernels.codes import (
     EST_FILTER_IMPLICIT,
 )
 
-_nb = numba_module()
-_jit = _nb.njit(cache=True, error_model="numpy")
-#: small helpers are inlined by numba (no call boundary to cross with array arguments)
-_jit_inline = _nb.njit(cache=True, error_model="numpy", inline="always")
+_jit, _jit_inline = decorators()
 
 # ---- ci layout (pvfc.kernels.step builds it)
 I_N, I_M, I_NY, I_POSE, I_POSTURE, I_EST, I_FIELD, I_LIMIT = 0, 1, 2, 3, 4, 5, 6, 7

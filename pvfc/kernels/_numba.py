@@ -12,8 +12,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["NO_JIT_ENV", "cache_dir", "entry", "jit_enabled", "kernel_cache_dir", "numba_module",
-           "sources_digest"]
+__all__ = ["NO_JIT_ENV", "cache_dir", "decorators", "entry", "jit_enabled", "kernel_cache_dir",
+           "numba_module", "sources_digest"]
 
 #: environment variable that selects the NumPy reference path (no numba import at all)
 NO_JIT_ENV = "PVFC_NO_JIT"
@@ -75,6 +75,18 @@ def numba_module() -> Any:
     numba.config.CACHE_DIR = str(kernel_cache_dir())
     _configured = numba
     return numba
+
+
+def decorators() -> tuple[Any, Any]:
+    """The kernels' two ``njit`` decorators: (kernel, inlined helper).
+
+    Both cache to :func:`kernel_cache_dir` and use NumPy's error model (no division checks).
+    Small helpers are inlined by numba itself: a call boundary would reference-count every
+    array argument that crosses it.
+    """
+    nb = numba_module()
+    return (nb.njit(cache=True, error_model="numpy"),
+            nb.njit(cache=True, error_model="numpy", inline="always"))
 
 
 def entry(dispatcher: Any, *args: Any) -> Any:

@@ -40,11 +40,10 @@ import pvfc.kernels._lawk as K
 import pvfc.kernels.plant as P
 from pvfc.capabilities import own_method
 from pvfc.exceptions import PvfcError
-from pvfc.kernels._numba import entry, numba_module
+from pvfc.kernels._numba import decorators, entry
 from pvfc.kernels.step import CONTROLLER
 
-_nb = numba_module()
-_jit = _nb.njit(cache=True, error_model="numpy")
+_jit, _ = decorators()
 
 __all__ = ["FusedLoop", "fused_loop"]
 

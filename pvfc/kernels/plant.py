@@ -14,10 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from pvfc.kernels._numba import numba_module
+from pvfc.kernels._numba import decorators
 
-_nb = numba_module()
-_jit = _nb.njit(cache=True, error_model="numpy")
+_jit, _ = decorators()
 
 __all__ = ["CompiledRK4"]
 

@@ -173,7 +173,6 @@ class CompiledStep:
     def __init__(self, ctrl: Any, output_type: type) -> None:
         StepOutput = output_type
         self._ctrl = ctrl
-        self._out_type = StepOutput
         robot = ctrl.robot
         n, m, ny = ctrl.n, ctrl.m, int(robot.ny)
         self.n, self.m, self.ny = n, m, ny
@@ -231,7 +230,6 @@ class CompiledStep:
             w += size
         lay["est"] = w
         est_state = np.zeros(0) if eprog is None else eprog[2]
-        self._est_len = est_state.size
         c0 = cf_arr.size
         buf = np.zeros(c0 + w + est_state.size)
         buf[nci:c0] = cf_arr[nci:]
