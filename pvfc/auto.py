@@ -14,6 +14,49 @@ Every choice is deterministic and recorded in ``summary["chosen"]`` (``source: "
   M_ii is floored at :data:`INERTIA_FLOOR` x the heaviest joint's (the overshoot fell to 0.64 x
   the limit), and in sampled mode K_v,i T / M_ii <= :data:`KT_OVER_M` keeps each joint's
   sampled loop stable.
+- **The sampled loop's bound** (sampled mode): the joints are coupled through M(q), so the
+  per-joint guard is not enough (a 5-link chain with continuous joints had mu_max = 4.17 at
+  1 kHz; at T = 20 ms xarm7 had 11.7). The gains are lowered (:func:`bound_gains`: the joints
+  of the fastest mode most) until mu_max, the largest eigenvalue of T M(q)^-1 K_v over the
+  start posture and the field's region (inverse kinematics along its curve,
+  :func:`gain_postures`; the worst :data:`MU_REFINE` of these climbed to the largest mu
+  within :data:`MU_NEIGHBOURHOOD` of each joint), is at most :data:`MU_AIM` x mu_bound,
+  mu_bound = :data:`MU_STABLE` / (1 + :data:`MU_MARGIN`) = 4/3 (:func:`mu_max`). Not over
+  the whole joint space: mu(q) varies a lot (0.17 median, 0.94 largest over random Panda
+  postures at T = 4 ms) and the smallest eigenvalue, the slowest mode, falls with the largest
+  (their ratio is set by M: ~1/170 on the 5-link chain whatever the diagonal K_v), so a
+  whole-space bound (and a margin of 1) made that chain too slow to converge at 1 kHz.
+  ``pvfc inspect`` prints mu_max; ``summary["chosen"]["Kv"]["mu_max"]`` records it.
+
+  *Why mu < 2.* Linearise (19) on the plant (2) about the tracked motion (the feedforward
+  cancels the model, tanh(xi) ~ xi, friction left out: it only adds damping). With
+  omega_tilde = omega_d - qdot, the torque K_v xi_k is held over the period [t_k, t_k + T], so
+  omega_tilde_{k+1} = omega_tilde_k - T M^-1 K_v xi_k. T M^-1 K_v is similar to the symmetric
+  positive-definite T K_v^1/2 M^-1 K_v^1/2, so it has n real eigenvalues mu > 0 and n
+  independent modes; the filter's gain A is the same on every joint (A = alpha / T), so each
+  mode decouples. Per mode, with e = omega_tilde and the measured increment
+  q_k - q_{k-1} = T (qdot_{k-1} + qdot_k) / 2 (constant acceleration under a held torque):
+
+  * an ideal velocity measurement (xi = e): e_{k+1} = (1 - mu) e_k, stable iff 0 < mu < 2;
+  * the filter, implicit form (the default), a = alpha: xi_k (1 + a) = xi_{k-1} +
+    a (e_{k-1} + e_k) / 2, i.e. (e, xi)_{k} = F (e, xi)_{k-1} with
+    F = [[1, -mu], [a / (1 + a), (1 - a mu / 2) / (1 + a)]],
+    det F = (1 + a mu / 2) / (1 + a), trace F = 1 + (1 - a mu / 2) / (1 + a). Jury's test
+    (|det F| < 1, |trace F| < 1 + det F) holds iff 0 < mu < 2, for every a = A T > 0;
+  * the filter, Euler form: F = [[1, -mu], [a, 1 - a - a mu / 2]], stable iff mu < 2 and
+    a < 2.
+
+  So A T does not move the bound of the implicit filter (nor of the Euler one while A T < 2),
+  it sets how fast the modes decay near it: the spectral radius is sqrt(det F) =
+  sqrt((1 + a mu / 2) / (1 + a)) while the poles are complex, 0.94 per sample at a = 0.3 and
+  mu = 1, 0.994 at mu = 1.9, 1 at mu = 2: at the bound the loop stops converging, beyond it
+  the tanh keeps the oscillation bounded (torque chatter of +-K_v, exit 3). The margin
+  MU_MARGIN = 0.5 (mu <= 4/3) leaves room for the model error of a real arm: a plant whose
+  inertia is 1/1.5 of the model's along a mode still has mu < 2 there. Checked in
+  ``tests/test_gain_bound.py``: the linearised loop's spectral radius against these closed
+  forms, and closed-loop runs at the automatic gains (converge) and at 1.2 x the bound
+  mu = 2 (do not). A measurement delay (``sensor.delay``) is not in this analysis and lowers
+  the bound.
 - A = alpha / T, alpha = :data:`ALPHA` = 0.3 in sampled mode (A T < 1: the filter stays a
   filter, not a backward difference), A = :data:`A_CONTINUOUS` = 300 1/s in continuous mode;
   with an encoder of c counts per revolution, one count Delta = 2 pi / c moves the filter's
@@ -52,11 +95,13 @@ from pvfc._scenario import make_field
 from pvfc.exceptions import (
     FieldParameterError,
     FieldRegionError,
+    PvfcError,
     RobotError,
     UnreachableRegionError,
 )
 from pvfc.reach import check_reach
 from pvfc.robot.checks import first_outside
+from pvfc.robot.model import ConfigMap
 
 #: joint velocity loop bandwidth K_v,i / M_ii [1/s]
 KAPPA = 25.0
@@ -64,6 +109,25 @@ KAPPA = 25.0
 INERTIA_FLOOR = 0.01
 #: ... but K_v,i T / M_ii stays at most this (sampled mode)
 KT_OVER_M = 0.5
+#: the sampled loop's stability bound on the eigenvalues mu of T M(q)^-1 K_v (module docstring)
+MU_STABLE = 2.0
+#: the automatic gains keep mu_max <= MU_STABLE / (1 + MU_MARGIN)
+MU_MARGIN = 0.5
+#: the bound the automatic gains keep, MU_STABLE / (1 + MU_MARGIN)
+MU_BOUND = MU_STABLE / (1.0 + MU_MARGIN)
+#: over the sampled postures, the gains aim at this fraction of MU_BOUND
+MU_AIM = 0.9
+#: curve points whose inverse kinematics enter mu_max's sample (the field's region)
+MU_REGION_POINTS = 12
+#: the worst sampled postures refined to a local maximum of mu (:func:`mu_max`)
+MU_REFINE = 3
+#: at most this many pattern-search sweeps per step size
+MU_REFINE_SWEEPS = 3
+#: ... within this distance of each joint's sampled position [rad] (the arm's excursions
+#: about the postures it is planned to pass through)
+MU_NEIGHBOURHOOD = 0.1
+#: steps of the mode-weighted lowering of the gains (:func:`bound_gains`)
+MU_ITERATIONS = 40
 #: A T of the filter in sampled mode
 ALPHA = 0.3
 #: A in continuous mode [1/s]
@@ -86,7 +150,8 @@ CENTER_TYPES = ("circle", "ellipse", "superellipse", "cassini", "paper_circle", 
 
 
 def auto_gains(robot, q0: np.ndarray, mode: str, period: float,
-               encoder_counts: int | list[int] | None) -> tuple[np.ndarray, float]:
+               encoder_counts: int | list[int] | None,
+               postures: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """The automatic (K_v [N m], A [1/s]) of the module docstring.
 
     Args:
@@ -95,16 +160,134 @@ def auto_gains(robot, q0: np.ndarray, mode: str, period: float,
         mode: ``"sampled"`` or ``"continuous"``.
         period: control period T [s].
         encoder_counts: counts per revolution (None: ideal; a list: the coarsest is used).
+        postures: the postures (k, n) [rad] over which the sampled loop's bound mu_max is
+            kept (default :func:`gain_postures` without a field: q0 and random postures).
     """
     M = np.diag(robot.mass(q0)).copy()
     Kv = KAPPA * np.maximum(M, INERTIA_FLOOR * float(M.max()))
     if mode != "continuous":
         Kv = np.minimum(Kv, KT_OVER_M * M / period)
+        if postures is None:
+            postures = gain_postures(robot, q0)
+        Kv = bound_gains(robot, Kv, period, postures, MU_AIM * MU_BOUND)
     A = A_CONTINUOUS if mode == "continuous" else ALPHA / period
     if encoder_counts is not None:
         counts = min(encoder_counts) if isinstance(encoder_counts, list) else encoder_counts
         A = min(A, XI_PER_COUNT * counts / (2.0 * math.pi))
     return Kv, float(A)
+
+
+def mu_max(robot, Kv: np.ndarray, period: float, postures: np.ndarray, refine: int = 0
+           ) -> float:
+    """Largest eigenvalue mu of T M(q)^-1 K_v over ``postures`` (module docstring).
+
+    The sampled loop (19) with the torque held over T is stable while mu < 2 in every mode.
+    mu(q) can peak sharply (on the Panda at T = 4 ms the median over random postures is a
+    fifth of the largest), so ``refine`` > 0 climbs from the ``refine`` worst postures by a
+    pattern search within :data:`MU_NEIGHBOURHOOD` of each (each joint +-delta, delta halved
+    from MU_NEIGHBOURHOOD / 2 to MU_NEIGHBOURHOOD / 16, inside the limits; at most
+    :data:`MU_REFINE_SWEEPS` sweeps over the joints per delta).
+
+    Args:
+        robot: the :class:`pvfc.robot.Robot`.
+        Kv: the joint velocity gains (n,) [N m] (or a scalar).
+        period: control period T [s].
+        postures: joint positions (k, n) [rad].
+        refine: how many of the worst postures to refine (0: the samples' maximum).
+
+    Returns:
+        mu_max (dimensionless).
+    """
+    k = np.sqrt(np.broadcast_to(np.asarray(Kv, dtype=float), (robot.n,)))
+    kk = np.outer(k, k)
+    model = robot.model
+    data = model.createData()
+    cmap = ConfigMap(model)
+
+    def mu(q: np.ndarray) -> float:
+        # T K^1/2 M^-1 K^1/2 is symmetric and similar to T M^-1 K
+        Mi = pin.computeMinverse(model, data, cmap.to_config(q))
+        Mi = np.triu(Mi) + np.triu(Mi, 1).T
+        return float(np.linalg.eigvalsh(Mi * kk)[-1])
+
+    qs = np.atleast_2d(np.asarray(postures, dtype=float))
+    vals = np.array([mu(q) for q in qs])
+    best = float(vals.max()) if vals.size else 0.0
+    for i in np.argsort(-vals)[:refine]:
+        q, v = qs[i].copy(), float(vals[i])
+        lo = np.maximum(robot.position_lower, q - MU_NEIGHBOURHOOD)
+        hi = np.minimum(robot.position_upper, q + MU_NEIGHBOURHOOD)
+        delta = 0.5 * MU_NEIGHBOURHOOD
+        while delta >= MU_NEIGHBOURHOOD / 16:
+            for _ in range(MU_REFINE_SWEEPS):
+                moved = False
+                for j in range(robot.n):
+                    for sgn in (1.0, -1.0):
+                        t = q.copy()
+                        t[j] = min(max(t[j] + sgn * delta, lo[j]), hi[j])
+                        vt = mu(t)
+                        if vt > v:
+                            q, v, moved = t, vt, True
+                            break  # this joint moved: on to the next
+                if not moved:
+                    break
+            delta *= 0.5
+        best = max(best, v)
+    return period * best
+
+
+def _worst_mode(robot, Kv: np.ndarray, postures: np.ndarray) -> tuple[float, np.ndarray]:
+    """(lambda_max of K^1/2 M^-1 K^1/2 [1/s] over the postures, its unit eigenvector (n,))."""
+    k = np.sqrt(Kv)
+    best, vec = -1.0, np.zeros(robot.n)
+    for q in postures:
+        ev, V = np.linalg.eigh(np.linalg.solve(robot.mass(q), np.diag(k)) * k[:, None])
+        if ev[-1] > best:
+            best, vec = float(ev[-1]), V[:, -1]
+    return best, vec
+
+
+def bound_gains(robot, Kv: np.ndarray, period: float, postures: np.ndarray, target: float
+                ) -> np.ndarray:
+    """Lower the gains K_v (n,) [N m] until mu_max over ``postures`` is at most ``target``.
+
+    The joints taking part in the fastest mode give way, not all of them alike: with u the
+    unit eigenvector of that mode, d log mu / d log K_v,i = u_i^2, so the step
+    log K_v,i += u_i^2 log(target / mu) / sum_j u_j^4 reaches the target to first order
+    with the least change to the joints outside the mode (on TIAGo a uniform factor cut the
+    19 kg torso's gain 17 times for the wrist's sake). At most :data:`MU_ITERATIONS` steps
+    (each only lowers gains, so mu only falls), then one common factor for what is left,
+    with mu refined around the worst postures (:func:`mu_max`).
+    """
+    Kv = np.asarray(Kv, dtype=float).copy()
+    qs = np.atleast_2d(np.asarray(postures, dtype=float))
+    for _ in range(MU_ITERATIONS):
+        lam, u = _worst_mode(robot, Kv, qs)
+        mu = period * lam
+        if mu <= target:
+            break
+        w = u * u
+        Kv *= np.exp(w * math.log(target / mu) / float(np.sum(w * w)))
+    mu = mu_max(robot, Kv, period, qs, refine=MU_REFINE)
+    if mu > target:
+        Kv *= target / mu
+    return Kv
+
+
+def gain_postures(robot, q0: np.ndarray, field=None, epsilon: float = 0.0) -> np.ndarray:
+    """The postures (k, n) [rad] over which the automatic gains keep mu_max.
+
+    The start posture q0 and the inverse kinematics of :data:`MU_REGION_POINTS` points of the
+    field's curve (continuation from q0, :func:`pvfc.reach.check_reach`; left out when the
+    curve is not reachable: a run then stops at its own check).
+    """
+    qs = [np.asarray(q0, dtype=float)]
+    if field is not None:
+        try:
+            qs += list(check_reach(robot, field, q0, epsilon, points=MU_REGION_POINTS).q)
+        except PvfcError:
+            pass
+    return np.array(qs)
 
 
 def sigma_min(robot, q: np.ndarray) -> float:

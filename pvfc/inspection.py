@@ -106,7 +106,9 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
                    + [robot.ee_position(q0)])
     base = auto.base_position(robot)
     reach = float(np.max(np.linalg.norm(pts - base, axis=1)))
-    Kv, A = auto.auto_gains(robot, q0, mode, period, counts)
+    postures = auto.gain_postures(robot, q0)
+    Kv, A = auto.auto_gains(robot, q0, mode, period, counts, postures=postures)
+    mu = auto.mu_max(robot, Kv, period, postures, auto.MU_REFINE) if mode != "continuous" else None
     # a suggested placement: a circle of radius 0.08 R with center: auto
     r = round(0.08 * reach, 3)
     spec = ({"type": "circle3d", "center": "auto", "normal": [0.0, 0.0, 1.0], "radius": r}
@@ -135,7 +137,8 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
         "workspace": {"min": pts.min(axis=0).tolist(), "max": pts.max(axis=0).tolist(),
                       "reach": reach, "base": base.tolist(), "samples": WORKSPACE_SAMPLES},
         "auto_gains": {"Kv": Kv.tolist(), "A": A, "mode": mode, "control_period": period,
-                       "encoder_counts": counts},
+                       "encoder_counts": counts, "mu_max": mu, "mu_bound": auto.MU_BOUND,
+                       "mu_postures": len(postures)},
         "suggested_placement": placement,
     }
 
@@ -178,6 +181,10 @@ def format_report(rep: dict[str, Any]) -> str:
         f"automatic gains ({g['mode']}, T = {g['control_period']:g} s, encoder "
         f"{g['encoder_counts'] or 'ideal'}): Kv = {_f(g['Kv'], '.3g')} N m, A = {g['A']:.4g} 1/s",
     ]
+    if g.get("mu_max") is not None:
+        lines.append(f"sampled-loop bound: mu_max = max eig(T M(q)^-1 Kv) = {g['mu_max']:.3g} over "
+                     f"{g['mu_postures']} postures (automatic gains keep <= {g['mu_bound']:g}; "
+                     "the loop is unstable from 2)")
     pl = rep["suggested_placement"]
     if pl is not None:
         lines.append("suggested field: " + json.dumps(pl["field"])

@@ -121,12 +121,17 @@ def build(scn: Scenario) -> Setup:
         chosen["field_center"] = {"value": center, "source": "scenario"}
     field = make_field(spec)
     # -- gains: given or from the model and the sample period (pvfc.auto) --------------------
+    sampled = sim.mode != "continuous"
+    postures = auto.gain_postures(robot, q0, field, eps) if sampled else None
     Kv_auto, A_auto = auto.auto_gains(robot, q0, sim.mode, sim.control_period,
-                                      scn.sensor.encoder_counts)
+                                      scn.sensor.encoder_counts, postures=postures)
     Kv = Kv_auto if c.Kv is None else c.Kv
     A = A_auto if c.A is None else c.A
     chosen["Kv"] = {"value": np.atleast_1d(np.asarray(Kv, float)).tolist(),
-                    "source": "auto" if c.Kv is None else "scenario"}
+                    "source": "auto" if c.Kv is None else "scenario",
+                    "mu_max": (auto.mu_max(robot, Kv, sim.control_period, postures,
+                                              refine=auto.MU_REFINE)
+                               if sampled else None)}
     chosen["A"] = {"value": np.atleast_1d(np.asarray(A, float)).tolist(),
                    "source": "auto" if c.A is None else "scenario"}
     est_spec: dict[str, Any] = {"type": e.type, **estimators.check_params(e.type, e.params)}
