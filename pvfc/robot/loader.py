@@ -64,8 +64,10 @@ def load_robot(
         ee_frame: End-effector frame name. Default: the catalog's; for a URDF, the last body
             frame of the model.
         task: Task coordinates: ``"pose"`` or world position axes such as ``"xz"``, ``"xyz"``
-            (see :func:`pvfc.robot.parse_task`). Default: the catalog's; for a URDF ``"xyz"``
-            if n >= 3, else the n world axes along which the end effector moves most.
+            (see :func:`pvfc.robot.parse_task`). Default: the catalog's; for a URDF the two
+            world axes most perpendicular to the joint axes when they are all parallel (a
+            planar arm, :func:`planar_task`), else ``"xyz"`` if n >= 3, else the n world axes
+            along which the end effector moves most.
         lock_joints: Joint names to lock (removed from the model with
             ``pinocchio.buildReducedModel``); replaces the catalog's list (``[]`` locks none).
         locked_positions: Positions [rad] / [m] of the locked joints: a mapping name ->
@@ -455,11 +457,36 @@ def _default_task(
     model: pin.Model, fid: int, n: int, q_ref: np.ndarray, lower: np.ndarray, upper: np.ndarray
 ) -> str:
     if n >= 3:
-        return "xyz"
+        return planar_task(model) or "xyz"
     Js = _linear_jacobians(model, fid, _samples(q_ref, lower, upper))
     motion = np.mean([np.linalg.norm(J[:3], axis=1) for J in Js], axis=0)
     best = sorted(np.argsort(-motion)[:n])
     return "".join(POSITION_AXES[i] for i in best)
+
+
+def planar_task(model: pin.Model) -> str | None:
+    """The task of a planar arm: the two world axes most perpendicular to its joint axes.
+
+    A planar arm has every joint axis parallel (revolute: the rotation axis, prismatic: the
+    sliding direction then lies in the plane, so only revolute arms qualify here), in the
+    world frame at the neutral posture, the rule :mod:`pvfc.robot.arms` applies to
+    example-robot-data. Returns None for any other arm.
+    """
+    data = model.createData()
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    axes = []
+    for j in range(1, model.njoints):
+        J = np.asarray(pin.getJointJacobian(model, data, j, pin.WORLD))
+        for k in range(model.joints[j].nv):
+            w = J[3:, model.joints[j].idx_v + k]
+            if np.linalg.norm(w) < 1e-9:
+                return None  # a prismatic joint
+            axes.append(w / np.linalg.norm(w))
+    A = np.array(axes)
+    if len(A) < 2 or not np.all(np.abs(np.abs(A @ A[0]) - 1.0) < 1e-6):
+        return None
+    keep = sorted(np.argsort(np.abs(A[0]))[:2])
+    return "".join(POSITION_AXES[i] for i in keep)
 
 
 def _check_task_rank(
