@@ -65,7 +65,9 @@ Every choice is deterministic and recorded in ``summary["chosen"]`` (``source: "
 
 **Start posture** (:func:`start_posture`), when ``robot.q0`` is not given: the robot's reference
 posture q_ref (the catalog's, or the middle of each joint range) if it is at least
-:data:`LIMIT_MARGIN` of each range away from the limits and sigma_min(J(q_ref)) >= 2 epsilon;
+:data:`LIMIT_MARGIN` of each range away from the limits, sigma_min(J(q_ref)) >= 2 epsilon and,
+for a field placed by the scenario, its end effector well away from the field's undefined set
+(:func:`field_start_ok`: the paper circle at q_ref of ``paper_2link`` put it at the centre);
 otherwise the best of :data:`POSTURE_SAMPLES` postures drawn with a fixed seed from the middle
 half of each range ([-pi/2, pi/2] for unlimited joints): the largest sigma_min(J), preferring
 postures with the end effector above its base. A given q0 is checked (:func:`check_start`):
@@ -136,6 +138,8 @@ A_CONTINUOUS = 300.0
 XI_PER_COUNT = 0.25
 #: the reference posture is used when it is this fraction of each range inside the limits
 LIMIT_MARGIN = 0.1
+#: a start must be admissible for the field this many field sizes around it
+FIELD_CLEARANCE = 0.2
 #: postures sampled when q_ref does not qualify
 POSTURE_SAMPLES = 256
 #: the centre's distance from p0, in curve sizes
@@ -302,15 +306,50 @@ def _margins_ok(robot, q: np.ndarray, margin: float) -> bool:
     return bool(np.all(~fin | ((q >= lo + margin * span) & (q <= hi - margin * span))))
 
 
-def start_posture(robot, epsilon: float) -> np.ndarray:
+def field_start_ok(field, y: np.ndarray) -> bool:
+    """Whether a start at task position y (m,) is well away from the field's undefined set.
+
+    The field must be defined at y (its velocity evaluates, finite) and :meth:`admissible`
+    there and at y +- :data:`FIELD_CLEARANCE` x the field's size along each position axis (so
+    the paper circle's centre, where the field is undefined, is kept at least 0.2 radii away).
+    """
+    try:
+        y = np.asarray(y, dtype=float)
+        if not np.all(np.isfinite(field.velocity(y))):
+            return False
+        size = float(getattr(field, "size", 0.0) or 0.0)
+        pts = [y]
+        dim = min(y.size, 3)
+        for i in range(dim):
+            for sgn in (1.0, -1.0):
+                z = y.copy()
+                z[i] += sgn * FIELD_CLEARANCE * size
+                pts.append(z)
+        return all(bool(field.admissible(z)) for z in pts)
+    except (PvfcError, ArithmeticError, ValueError):
+        return False
+
+
+def start_posture(robot, epsilon: float, field=None) -> np.ndarray:
     """The automatic start posture (module docstring), shape (n,) [rad].
 
+    Args:
+        robot: the :class:`pvfc.robot.Robot`.
+        epsilon: the pseudoinverse's damping threshold [m].
+        field: the field, when its place is given (not ``center: auto``): a posture qualifies
+            only where :func:`field_start_ok` holds at its end-effector position.
+
     Raises:
-        RobotError: no sampled posture has sigma_min(J) >= 2 epsilon.
+        RobotError: no sampled posture has sigma_min(J) >= 2 epsilon (and, with a field,
+            starts away from its undefined set).
     """
     need = 2.0 * max(epsilon, 1e-6)
+
+    def ok_field(q: np.ndarray) -> bool:
+        return field is None or field_start_ok(field, robot.h(q))
+
     qr = np.asarray(robot.q_ref, dtype=float)
-    if _margins_ok(robot, qr, LIMIT_MARGIN) and sigma_min(robot, qr) >= need:
+    if _margins_ok(robot, qr, LIMIT_MARGIN) and sigma_min(robot, qr) >= need and ok_field(qr):
         return qr.copy()
     lo, hi = np.asarray(robot.position_lower), np.asarray(robot.position_upper)
     fin = np.isfinite(lo) & np.isfinite(hi)
@@ -323,12 +362,14 @@ def start_posture(robot, epsilon: float) -> np.ndarray:
         q = mid + rng.uniform(-1.0, 1.0, robot.n) * half
         s = sigma_min(robot, q)
         score = s if robot.ee_position(q)[2] >= base_z else 0.5 * s
-        if score > best_score:
+        if score > best_score and ok_field(q):
             best, best_score = q, score
     if best is None or sigma_min(robot, best) < need:
+        where = (" where the field is defined and at least "
+                 f"{FIELD_CLEARANCE:g} field sizes from its undefined set") if field else ""
         raise RobotError(
-            f"robot {robot.name!r}: no start posture with sigma_min(J) >= {need:g} m found among "
-            f"{POSTURE_SAMPLES} postures inside the joint limits; give robot.q0"
+            f"robot {robot.name!r}: no start posture with sigma_min(J) >= {need:g} m{where} "
+            f"found among {POSTURE_SAMPLES} postures inside the joint limits; give robot.q0"
         )
     return best
 

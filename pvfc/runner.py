@@ -105,7 +105,8 @@ def build(scn: Scenario) -> Setup:
     # -- start posture: given (checked) or chosen (pvfc.auto) --------------------------------
     q0 = _joint_vector(scn.robot.q0, n, "robot.q0")
     if q0 is None:
-        q0 = auto.start_posture(robot, eps)
+        placed = None if auto.wants_auto_center(scn.field) else make_field(scn.field)
+        q0 = auto.start_posture(robot, eps, field=placed)
         chosen["q0"] = {"value": q0.tolist(), "source": "auto"}
     else:
         auto.check_start(robot, q0, eps)
