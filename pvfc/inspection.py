@@ -124,7 +124,7 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
     return {
         "robot": {"name": robot.name, "input": kind, "dof": robot.n, "ee_frame": robot.ee_frame,
                   "task": "pose" if robot.task.kind == "pose" else "".join(robot.task.axes),
-                  "source": robot.source},
+                  "source": robot.source, "locked_joints": list(robot.locked_joints)},
         "joints": joints,
         "frames": frames,
         "q0": {"value": q0.tolist(), "source": source},
@@ -158,11 +158,13 @@ def format_report(rep: dict[str, Any]) -> str:
     r = rep["robot"]
     lines = [f"robot {r['name']} ({r['input']}): {r['dof']} DOF, end effector {r['ee_frame']}, "
              f"task {r['task']}", f"  source: {r['source']}", "",
-             "joint                           type        lower [rad]  upper [rad]  "
-             "velocity [rad/s]  effort [N m]"]
+             "joint                           type        lower        upper        "
+             "velocity          effort        (rad, rad/s, N m; prismatic: m, m/s, N)"]
     for j in rep["joints"]:
         lines.append(f"  {j['name']:<30}{j['type']:<12}{_f(j['lower']):>11}  {_f(j['upper']):>11}"
                      f"  {_f(j['velocity']):>16}  {_f(j['effort']):>12}")
+    if rep["robot"].get("locked_joints"):
+        lines.append(f"  locked: {', '.join(rep['robot']['locked_joints'])}")
     fr = rep["frames"]
     lines += ["", f"frames ({len(fr)}): " + ", ".join(fr[-12:]) + (" ..." if len(fr) > 12 else "")]
     w = rep["workspace"]

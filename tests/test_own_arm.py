@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from urdf_factory import chain
+from urdf_factory import chain, gripper
 
 from pvfc import auto
 from pvfc.cli import main
@@ -65,3 +65,31 @@ def test_the_paper_circle_from_an_automatic_start_runs(tmp_path, capsys):
     scn = _scenario(tmp_path, "{name: paper_2link}", "{type: paper_circle}")
     code = main(["run", scn, "--out", str(tmp_path / "o"), "--quiet"])
     assert code == 0, capsys.readouterr().err
+
+
+# --------------------------------------------- item 2: the automatic tip and gripper locking
+def _arm_with_gripper(tmp_path, with_tcp=True):
+    urdf = tmp_path / ("g.urdf" if with_tcp else "g_notcp.urdf")
+    text = chain(4, tip=None, extra_links=gripper("link4", with_tcp=with_tcp))
+    # a spatial arm: the first joint turns about z
+    text = text.replace('<origin xyz="0 0 0.1"/><axis xyz="1 0 0"/>',
+                        '<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>', 1)
+    urdf.write_text(text)
+    return urdf
+
+
+def test_the_automatic_tip_skips_the_fingers_and_the_gripper_is_locked(tmp_path, capsys):
+    # failed before: ee_frame right_finger_link, the fingers' prismatic joints free (n = 6)
+    urdf = _arm_with_gripper(tmp_path)
+    r = load_robot(urdf=urdf)
+    assert r.ee_frame == "tcp"
+    assert r.locked_joints == ("finger_left", "finger_right") and r.n == 4
+    assert "".join(r.task.axes) == "xyz"
+    r2 = load_robot(urdf=_arm_with_gripper(tmp_path, with_tcp=False))
+    assert r2.ee_frame == "hand"
+    r3 = load_robot(urdf=urdf, lock_joints=[])  # the user keeps the fingers
+    assert r3.n == 6 and r3.locked_joints == ()
+    out = tmp_path / "o"
+    scn = _scenario(tmp_path, f"{{urdf: {urdf}}}",
+                    "{type: circle3d, center: auto, radius: 0.04, normal: [0, 0, 1]}")
+    assert main(["run", scn, "--out", str(out), "--quiet"]) == 0, capsys.readouterr().err

@@ -5,6 +5,7 @@ from __future__ import annotations
 import difflib
 import logging
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -61,8 +62,9 @@ def load_robot(
         package_dirs: Folders searched for ``package://`` meshes (each *contains* a package
             folder); appended to the catalog's for a catalog robot. Only the visual model
             needs them.
-        ee_frame: End-effector frame name. Default: the catalog's; for a URDF, the last body
-            frame of the model.
+        ee_frame: End-effector frame name. Default: the catalog's; for a URDF,
+            :func:`automatic_tip` (a tool / tcp / ee / grasp frame on the last moving joint,
+            never a gripper finger).
         task: Task coordinates: ``"pose"`` or world position axes such as ``"xz"``, ``"xyz"``
             (see :func:`pvfc.robot.parse_task`). Default: the catalog's; for a URDF the two
             world axes most perpendicular to the joint axes when they are all parallel (a
@@ -70,6 +72,8 @@ def load_robot(
             along which the end effector moves most.
         lock_joints: Joint names to lock (removed from the model with
             ``pinocchio.buildReducedModel``); replaces the catalog's list (``[]`` locks none).
+            Default: the catalog's; for a URDF the gripper joints (:func:`gripper_joints`),
+            with a warning naming them.
         locked_positions: Positions [rad] / [m] of the locked joints: a mapping name ->
             value, or a sequence aligned with ``lock_joints``. Default: the catalog's, else 0
             clipped into the joint's limits.
@@ -132,8 +136,17 @@ def load_robot(
         _add_frame(full, *entry.extra_frame)
 
     # -- locking -----------------------------------------------------------------------------
+    auto_locked: tuple[str, ...] = ()
+    if lock_joints is None and entry is None:
+        auto_locked = gripper_joints(info)
+        if auto_locked:
+            _log.warning(
+                "%s: gripper joints %s locked at their default positions (the arm is "
+                "controlled without them; lock_joints: [] keeps them)",
+                label, ", ".join(auto_locked),
+            )
     locks = (
-        tuple(entry.lock_joints if entry is not None else ())
+        tuple(entry.lock_joints if entry is not None else auto_locked)
         if lock_joints is None
         else (_names(lock_joints, "lock_joints"))
     )
@@ -155,7 +168,7 @@ def load_robot(
 
     # -- end-effector frame ------------------------------------------------------------------
     if ee_frame is None:
-        ee_frame = entry.ee_frame if entry is not None else _last_body_frame(model)
+        ee_frame = entry.ee_frame if entry is not None else automatic_tip(model, info)
     fid = find_frame(model, ee_frame, label)
 
     # -- limits and friction (angle coordinates) ---------------------------------------------
@@ -287,6 +300,97 @@ def _add_frame(model: pin.Model, name: str, parent: str, xyz: tuple[float, float
     pf = model.frames[pid]
     placement = pf.placement * pin.SE3(np.eye(3), np.asarray(xyz, dtype=float))
     model.addFrame(pin.Frame(name, pf.parentJoint, pid, placement, pin.FrameType.OP_FRAME))
+
+
+#: a joint or link whose name contains one of these belongs to a gripper (case-insensitive)
+GRIPPER_WORDS = ("finger", "gripper", "jaw", "claw", "knuckle")
+#: frame names preferred as the automatic tip, in order (substrings, case-insensitive)
+TIP_WORDS = ("tcp", "tool", "grasp", "ee", "end_effector", "endeffector", "flange")
+
+
+def _subtree_links(info: UrdfInfo, link: str) -> set[str]:
+    out, todo = set(), [link]
+    while todo:
+        lk = todo.pop()
+        out.add(lk)
+        todo += [j.child for j in info.joints.values() if j.parent == lk]
+    return out
+
+
+def gripper_joints(info: UrdfInfo) -> tuple[str, ...]:
+    """The moving joints of a gripper, locked automatically for a URDF (``lock_joints`` unset).
+
+    A moving joint is a gripper joint when its subtree holds no other moving joint (a finger
+    is a leaf) and either its name or its child link's name contains one of
+    :data:`GRIPPER_WORDS`, or it is prismatic with a prismatic leaf sibling (two fingers on
+    one hand). The joints of the arm itself are never leaves of this kind with a sibling.
+    """
+    moving = {n: j for n, j in info.joints.items() if j.type != "fixed"}
+    below: dict[str, bool] = {}
+    for n, j in moving.items():
+        sub = _subtree_links(info, j.child)
+        below[n] = any(m.parent in sub for k, m in moving.items() if k != n)
+    leaves = {n for n in moving if not below[n]}
+    out = []
+    for n in leaves:
+        j = moving[n]
+        named = any(w in n.lower() or w in j.child.lower() for w in GRIPPER_WORDS)
+        twin = j.type == "prismatic" and any(
+            k != n and moving[k].type == "prismatic" and
+            _hand_of(info, moving[k].parent) == _hand_of(info, j.parent) for k in leaves)
+        if named or twin:
+            out.append(n)
+    # keep the arm: never lock every moving joint
+    if len(out) == len(moving):
+        return ()
+    return tuple(n for n in info.joints if n in out)
+
+
+def _hand_of(info: UrdfInfo, link: str) -> str:
+    """The link's nearest ancestor reached through a moving joint (fixed joints collapsed)."""
+    parents = {j.child: j for j in info.joints.values()}
+    while link in parents and parents[link].type == "fixed":
+        link = parents[link].parent
+    return link
+
+
+def automatic_tip(model: pin.Model, info: UrdfInfo) -> str:
+    """The automatic end-effector frame of a URDF arm (after locking).
+
+    Among the body and operational frames on the last moving joint, frames of gripper links
+    (the subtrees of :func:`gripper_joints`, or names with :data:`GRIPPER_WORDS`) are skipped;
+    a frame whose name contains one of :data:`TIP_WORDS` is preferred (the first word in that
+    order, then the deepest frame); otherwise the deepest remaining body frame.
+    """
+    skip: set[str] = set()
+    for n in gripper_joints(info):
+        skip |= _subtree_links(info, info.joints[n].child)
+    last = model.njoints - 1
+    cands = [
+        (i, f) for i, f in enumerate(model.frames)
+        if f.parentJoint == last and f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+        and f.name not in skip and not any(w in f.name.lower() for w in GRIPPER_WORDS)
+    ]
+    if not cands:
+        return _last_body_frame(model)
+
+    def depth(i: int) -> int:
+        d = 0
+        while model.frames[i].parentFrame != i and model.frames[i].parentJoint == last:
+            i = int(model.frames[i].parentFrame)
+            d += 1
+        return d
+
+    def has(name: str, word: str) -> bool:  # "ee" as a whole token: not "knee", "wheel"
+        low = name.lower()
+        return word in re.split(r"[^a-z0-9]+", low) if word == "ee" else word in low
+
+    for word in TIP_WORDS:
+        named = [(i, f) for i, f in cands if has(f.name, word)]
+        if named:
+            return max(named, key=lambda c: (depth(c[0]), c[0]))[1].name
+    bodies = [(i, f) for i, f in cands if f.type == pin.FrameType.BODY] or cands
+    return max(bodies, key=lambda c: (depth(c[0]), c[0]))[1].name
 
 
 def _last_body_frame(model: pin.Model) -> str:
