@@ -28,6 +28,7 @@ def load_robot_from(section) -> Any:
         task=section.task,
         lock_joints=section.lock_joints,
         friction_viscous=section.friction_viscous,
+        repair_inertia=section.repair_inertia,
     )
 
 

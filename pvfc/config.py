@@ -111,6 +111,10 @@ class RobotSection(_Section):
     )
     qdot0: list[float] | None = Field(None, description="initial joint velocities [rad/s]")
     friction_viscous: Gain | None = Field(None, description="override F_v [N m s/rad]")
+    repair_inertia: bool = Field(
+        False, description="drop massless links' inertias and move impossible inertias to the "
+        "nearest physical ones instead of refusing the URDF (printed, in summary.json)"
+    )
 
 
 class DampingSection(_Section):

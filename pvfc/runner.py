@@ -286,6 +286,7 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
                     "simulated_time": float(result.t[-1]) if result.t.size else 0.0},
         q0=setup.q0.tolist(),
         chosen=setup.chosen,
+        robot_repairs=[r._asdict() for r in getattr(robot, "inertia_repairs", ())],
         safety=result.safety,
         realtime=result.realtime,
         interrupted=bool(getattr(result, "interrupted", False)),

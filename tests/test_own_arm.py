@@ -6,13 +6,16 @@ The URDFs are synthetic (tests/urdf_factory.py), written into each test's tempor
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
-from urdf_factory import chain, gripper
+import pytest
+from urdf_factory import chain, fixed_link, gripper, spatial
 
 from pvfc import auto
 from pvfc.cli import main
 from pvfc.config import parse_scenario
+from pvfc.exceptions import UncontrollableModelError
 from pvfc.robot import load_robot
 from pvfc.runner import build
 
@@ -93,3 +96,102 @@ def test_the_automatic_tip_skips_the_fingers_and_the_gripper_is_locked(tmp_path,
     scn = _scenario(tmp_path, f"{{urdf: {urdf}}}",
                     "{type: circle3d, center: auto, radius: 0.04, normal: [0, 0, 1]}")
     assert main(["run", scn, "--out", str(out), "--quiet"]) == 0, capsys.readouterr().err
+
+
+# ------------------------------- items 1 and 5: massless inertias, impossible inertias, repair
+def test_a_massless_link_with_an_inertia_is_refused_unless_repaired(tmp_path, capsys):
+    # failed before: Pinocchio kept the 0.1 kg m^2 of the massless link8, MuJoCo dropped it:
+    # the two engines ran different arms without a word
+    urdf = tmp_path / "m.urdf"
+    urdf.write_text(spatial(chain(3, tip=None, extra_links=fixed_link(
+        "link3", "link8", mass=0.0, inertia=0.1))))
+    with pytest.raises(UncontrollableModelError, match=r"link 'link8': mass 0 kg but inertia"):
+        load_robot(urdf=urdf)
+    scn = _scenario(tmp_path, f"{{urdf: {urdf}}}",
+                    "{type: circle3d, center: auto, radius: 0.04, normal: [0, 0, 1]}",
+                    extra="output: {plots: false, animation: false}\n")
+    assert main(["run", scn, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "link8" in err[0] and "repair_inertia" in err[0], err
+    assert not (tmp_path / "o").exists()
+    r = load_robot(urdf=urdf, repair_inertia=True)
+    assert [x.link for x in r.inertia_repairs] == ["link8"]
+    # the repaired arm is the arm without that inertia, in both engines
+    plain = tmp_path / "plain.urdf"
+    plain.write_text(spatial(chain(3, tip=None, extra_links=fixed_link(
+        "link3", "link8", mass=0.0, inertia=0.0))))
+    q = np.array([0.3, -0.4, 0.5])
+    np.testing.assert_allclose(r.mass(q), load_robot(urdf=plain).mass(q), rtol=1e-12)
+    pytest.importorskip("mujoco")
+    from pvfc.sim.plant_mujoco import MujocoPlant
+
+    MujocoPlant(r)  # compares M and g of both engines at 4 postures: agrees
+
+
+def test_mujoco_refuses_to_simulate_an_arm_other_than_pinocchios(tmp_path):
+    pytest.importorskip("mujoco")
+    from pvfc.exceptions import RobotError
+    from pvfc.sim.plant_mujoco import MujocoPlant
+
+    urdf = tmp_path / "a.urdf"
+    urdf.write_text(spatial(chain(3)))
+    heavy = tmp_path / "b.urdf"
+    heavy.write_text(spatial(chain(3, masses=[1.0, 1.0, 1.2])))
+    plant = MujocoPlant(load_robot(urdf=urdf))
+    with pytest.raises(RobotError, match=r"builds a different arm .* M\(q\) differs"):
+        plant.check_agrees(load_robot(urdf=heavy))
+
+
+def _triangle_urdf(tmp_path) -> Path:
+    # link2's principal moments 0.01, 0.01, 0.0202: I_a + I_b = 0.02 < I_c by 1 %
+    text = spatial(chain(3))
+    start = text.index('<link name="link2">')
+    end = text.index("</link>", start)
+    bad = ('<link name="link2"><inertial><origin xyz="0 0 0.1"/><mass value="1"/>'
+           '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.0202"/></inertial>')
+    urdf = tmp_path / "tri.urdf"
+    urdf.write_text(text[:start] + bad + text[end:])
+    return urdf
+
+
+def test_the_triangle_inequality_refusal_says_what_is_wrong_and_repairs(tmp_path, capsys, caplog):
+    # failed before: "... break the triangle inequality ... add <inertial> elements to the URDF"
+    urdf = _triangle_urdf(tmp_path)
+    with pytest.raises(UncontrollableModelError) as exc:
+        load_robot(urdf=urdf)
+    msg = str(exc.value)
+    assert "link 'link2'" in msg and "triangle inequality" in msg and "by 0.99 % of I_c" in msg
+    assert "add <inertial>" not in msg and "robot.repair_inertia: true" in msg
+    r = load_robot(urdf=urdf, repair_inertia=True)
+    (rep,) = r.inertia_repairs
+    assert rep.link == "link2" and "nearest physical" in rep.change
+    jid = r.model.getJointId("j2")
+    ev = np.linalg.eigvalsh(r.model.inertias[jid].inertia)
+    assert ev[0] + ev[1] >= ev[2] * (1 - 1e-9)
+    # nearest: the projection moves each moment by (0.0202 - 0.02) / 3
+    np.testing.assert_allclose(ev, [0.01 + 0.0002 / 3] * 2 + [0.0202 - 0.0002 / 3], rtol=1e-5)
+    out = tmp_path / "o"
+    scn = _scenario(tmp_path, f"{{urdf: {urdf}, repair_inertia: true}}",
+                    "{type: circle3d, center: auto, radius: 0.04, normal: [0, 0, 1]}",
+                    extra="output: {plots: false, animation: false}\n")
+    assert main(["run", scn, "--out", str(out), "--quiet"]) == 0, capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert [x["link"] for x in summary["robot_repairs"]] == ["link2"]
+
+
+def test_nearest_physical_is_a_projection_onto_the_physical_cone():
+    from pvfc.robot.inertia import nearest_physical
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        ev = np.sort(rng.uniform(0.01, 1.0, 3))
+        ev[2] = ev[0] + ev[1] + rng.uniform(0.001, 0.5)  # broken
+        fixed = nearest_physical((R * ev) @ R.T)
+        e = np.linalg.eigvalsh(fixed)
+        assert e[0] > 0 and e[0] + e[1] >= e[2] * (1 - 1e-5)
+        # the principal axes are kept; the moments move along the plane's normal (1, 1, -1)
+        d = np.diag(R.T @ fixed @ R) - ev
+        np.testing.assert_allclose(d, d[0] * np.array([1.0, 1.0, -1.0]), atol=1e-9)
+        np.testing.assert_allclose(R.T @ fixed @ R, np.diag(np.diag(R.T @ fixed @ R)),
+                                   atol=1e-12)

@@ -78,3 +78,17 @@ def gripper(parent: str, *, at: float = 0.2, finger_mass: float = 0.05,
         parts.append('<joint name="tcp_joint" type="fixed"><parent link="hand"/>'
                      '<child link="tcp"/><origin xyz="0 0 0.09"/></joint>')
     return "\n".join(parts)
+
+
+def fixed_link(parent: str, name: str, *, mass: float, inertia: float, at: float = 0.1) -> str:
+    """A link fixed to ``parent`` with the given mass [kg] and diagonal inertia [kg m^2]."""
+    return (f'<link name="{name}"><inertial><mass value="{mass}"/><inertia ixx="{inertia}" '
+            f'ixy="0" ixz="0" iyy="{inertia}" iyz="0" izz="{inertia}"/></inertial></link>'
+            f'<joint name="{name}_joint" type="fixed"><parent link="{parent}"/>'
+            f'<child link="{name}"/><origin xyz="0 0 {at}"/></joint>')
+
+
+def spatial(text: str) -> str:
+    """A chain of :func:`chain` made spatial: its first joint turns about z."""
+    return text.replace('<origin xyz="0 0 0.1"/><axis xyz="1 0 0"/>',
+                        '<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>', 1)

@@ -99,7 +99,8 @@ def check_controllable(model: pin.Model, q0: np.ndarray | None = None, *, label:
             + "; ".join(problems[:4])
             + (f"; and {len(problems) - 4} more" if len(problems) > 4 else "")
             + ". The model-based law (19) cancels M(q), C and g with the model, so every moving "
-            "link needs a mass and a physical inertia: add <inertial> elements to the URDF"
+            "link needs a mass and a physical inertia: give each moving link an <inertial> with "
+            "its mass, or lock the joint that moves it (robot.lock_joints)"
         )
     q = pin.neutral(model) if q0 is None else np.asarray(q0, dtype=float)
     data = model.createData()

@@ -6,6 +6,7 @@ import difflib
 import logging
 import math
 import re
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ from pvfc.exceptions import (
 )
 from pvfc.robot.catalog import CatalogEntry, catalog_names, get_entry
 from pvfc.robot.checks import check_controllable, first_outside
+from pvfc.robot.inertia import check_link_inertias
 from pvfc.robot.model import ConfigMap, Robot
 from pvfc.robot.task import POSITION_AXES, TaskSpec, parse_task
 from pvfc.robot.urdf import UrdfInfo, check_package_dirs, read_urdf
@@ -47,6 +49,7 @@ def load_robot(
     friction_viscous: float | Sequence[float] | None = None,
     friction_coulomb: float | Sequence[float] | None = None,
     q_ref: Sequence[float] | None = None,
+    repair_inertia: bool = False,
 ) -> Robot:
     """Load a fixed-base arm into Pinocchio, by catalog name or from a URDF file.
 
@@ -84,6 +87,9 @@ def load_robot(
             unless given here).
         q_ref: Reference posture (n,) [rad]. Default: the catalog's; for a URDF the middle of
             each finite joint range (0 where unlimited).
+        repair_inertia: Drop the inertia of massless links and move impossible inertias to
+            the nearest physical ones (:mod:`pvfc.robot.inertia`) instead of refusing them;
+            each change is logged and kept in ``robot.inertia_repairs``.
 
     Returns:
         The robot.
@@ -112,6 +118,7 @@ def load_robot(
         "friction_viscous": friction_viscous,
         "friction_coulomb": friction_coulomb,
         "q_ref": q_ref,
+        "repair_inertia": repair_inertia,
     }
     entry: CatalogEntry | None = None
     if urdf is None:
@@ -130,7 +137,12 @@ def load_robot(
     info = read_urdf(urdf_path)
     dirs = check_package_dirs((*default_dirs, *_as_paths(package_dirs)))
 
-    full = _build_model(info)
+    root = ET.parse(info.path).getroot()  # read_urdf checked its size and form
+    repairs = check_link_inertias(root, label, bool(repair_inertia))
+    for rep in repairs:
+        _log.warning("%s: repair_inertia: link %r: %s; %s", label, rep.link, rep.problem,
+                     rep.change)
+    full = _build_model(info, ET.tostring(root, encoding="unicode") if repairs else None)
     ConfigMap(full, label)  # rejects free-flyer / planar / unsupported joints early
     if entry is not None and entry.extra_frame is not None:
         _add_frame(full, *entry.extra_frame)
@@ -252,6 +264,7 @@ def load_robot(
         visual_builder=build_visual,
         load_args=load_args,
         rebuild=_rebuild,
+        inertia_repairs=tuple(repairs),
     )
 
 
@@ -286,8 +299,10 @@ def find_frame(model: pin.Model, name: str, robot: str = "robot") -> int:
     )
 
 
-def _build_model(info: UrdfInfo) -> pin.Model:
+def _build_model(info: UrdfInfo, text: str | None = None) -> pin.Model:
     try:
+        if text is not None:
+            return pin.buildModelFromXML(text)
         return pin.buildModelFromUrdf(str(info.path))
     except (ValueError, RuntimeError) as exc:
         raise URDFParseError(

@@ -217,6 +217,7 @@ class Robot:
         coulomb_smoothing: float = COULOMB_SMOOTHING,
         visual_builder: Any = None,
         load_args: dict[str, Any] | None = None,
+        inertia_repairs: tuple = (),
         rebuild: Callable[[dict[str, Any]], Robot] | None = None,
     ) -> None:
         self.name = name
@@ -250,6 +251,8 @@ class Robot:
         self._visual: Any = None
         self._visual_done = visual_builder is None
         self._load_args = dict(load_args or {})
+        #: the inertia repairs made at load (``repair_inertia``; ``InertiaRepair`` tuples)
+        self.inertia_repairs: tuple = tuple(inertia_repairs)
         self._rebuild = rebuild
         self._frozen = True
 

@@ -42,6 +42,12 @@ DROPPED_ELEMENTS = ("visual", "collision", "transmission", "gazebo", "mimic", "s
 
 _log = logging.getLogger(__name__)
 
+#: MuJoCo's and Pinocchio's M(q), g(q) agree within this, relative to the largest entry (both
+#: compile the same URDF in double precision: the differences seen are ~1e-12)
+ENGINE_RTOL = 1e-6
+#: postures of that comparison (q_ref and random ones)
+ENGINE_POSTURES = 4
+
 
 def _warn(text: str) -> None:
     _log.warning("MuJoCo: %s", text.strip())
@@ -85,6 +91,10 @@ def mujoco_urdf(robot) -> str:
     """
     tree = ET.parse(robot.urdf_path)
     root = tree.getroot()
+    if getattr(robot, "inertia_repairs", ()):  # the same repairs as the loader made
+        from pvfc.robot.inertia import check_link_inertias
+
+        check_link_inertias(root, robot.name, repair=True)
     for parent in list(root.iter()):
         for child in list(parent):
             if child.tag in DROPPED_ELEMENTS or child.tag == "mujoco":
@@ -208,6 +218,49 @@ class MujocoPlant(PlantBase):
         self.model, self._qadr, self._vadr = build_mujoco_model(robot, self.F_v, self.F_c,
                                                                 timestep)
         self.data = self._mujoco.MjData(self.model)
+        self.check_agrees(robot)
+
+    def check_agrees(self, robot, postures: int = ENGINE_POSTURES) -> None:
+        """Refuse a MuJoCo model whose M(q) or g(q) differs from ``robot``'s Pinocchio ones.
+
+        At q_ref and ``postures`` - 1 postures drawn within the limits (fixed seed), MuJoCo's
+        mass matrix (``mj_fullM``) and gravity torque (``qfrc_bias`` at rest) must match
+        Pinocchio's within :data:`ENGINE_RTOL` relative to their largest entry, so that a run on
+        MuJoCo simulates the arm the law was given, not a different one.
+
+        Raises:
+            RobotError: naming the largest difference and where it is.
+        """
+        mj, m, d = self._mujoco, self.model, self.data
+        rng = np.random.default_rng(7)
+        qs = [np.asarray(robot.q_ref, float)] + [robot.random_q(rng) for _ in range(postures - 1)]
+        dense = np.zeros((m.nv, m.nv))
+        saved = d.qpos.copy(), d.qvel.copy()
+        try:
+            for q in qs:
+                d.qpos[self._qadr] = q
+                d.qvel[:] = 0.0
+                mj.mj_forward(m, d)
+                mj.mj_fullM(m, d, dense)
+                M_mj = dense[np.ix_(self._vadr, self._vadr)]
+                g_mj = d.qfrc_bias[self._vadr]
+                M_pin, g_pin = robot.mass(q), robot.gravity(q)
+                for what, a, b, unit in (("M(q)", M_mj, M_pin, "kg m^2"),
+                                         ("g(q)", g_mj, g_pin, "N m")):
+                    scale = max(float(np.max(np.abs(b))), 1e-9)
+                    err = float(np.max(np.abs(a - b)))
+                    if err > ENGINE_RTOL * scale:
+                        raise RobotError(
+                            f"simulation.plant: 'mujoco' builds a different arm from "
+                            f"{robot.name!r}: its {what} differs from Pinocchio's by "
+                            f"{err:.3g} {unit} ({100 * err / scale:.3g} % of the largest entry, "
+                            f"tolerance {100 * ENGINE_RTOL:g} %) at q = "
+                            f"{np.round(q, 4).tolist()} rad; MuJoCo reads only the URDF (no "
+                            "plant mismatch or payload), so use simulation.plant: pinocchio "
+                            "for such a plant, or check the URDF's inertias"
+                        )
+        finally:
+            d.qpos[:], d.qvel[:] = saved
 
     def _load(self, q, qd, tau) -> None:
         d = self.data
