@@ -17,6 +17,7 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
+from pvfc._warnings import collected, collecting
 from pvfc.exceptions import PvfcError, SweepError
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VERDICT = 0, 1, 2, 3
@@ -235,6 +236,9 @@ def cmd_run(args) -> int:
                           "summary.json") from None
     if not args.quiet:
         print_summary(summary, out)
+    if summary.get("warnings"):
+        print(f"pvfc: {len(summary['warnings'])} warning(s), listed in {out / 'summary.json'} "
+              f"(warnings); the first: {summary['warnings'][0]}", file=sys.stderr)
     rt = result.realtime
     if result.interrupted or (rt is not None and rt.get("interrupted")):
         print(f"pvfc: interrupted: {result.message} (outputs kept in {out})", file=sys.stderr)
@@ -441,7 +445,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not debug:  # numerical warnings before a one-line error are noise
             warnings.simplefilter("ignore", RuntimeWarning)
         try:
-            return COMMANDS[args.command](args)
+            with collecting():  # a refusal (exit 2) drops them: its line is the only one
+                code = COMMANDS[args.command](args)
+                if args.command != "run":  # a run lists them in summary.json
+                    for text in collected():
+                        print(f"pvfc: warning: {text}", file=sys.stderr)
+                return code
         except _AfterStart as exc:
             print(f"pvfc: error: {exc}", file=sys.stderr)
             return EXIT_IO

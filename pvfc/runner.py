@@ -25,6 +25,7 @@ from pvfc import auto, estimators
 from pvfc._atomic import atomic_open
 from pvfc._outdir import check_output_dir, previous_outputs, staging
 from pvfc._scenario import _joint_vector, load_robot_from, make_field  # (public here too)
+from pvfc._warnings import collected
 from pvfc.config import Scenario
 from pvfc.controller import VelocityFieldController
 from pvfc.dls import Damping
@@ -392,6 +393,7 @@ def write_outputs(setup: Setup, result: Result, out_dir: str | Path) -> tuple[di
             write_animation(result, setup.robot, setup.field, path, fps=opts.animation_fps)
             made.append(path)
         names = sorted([p.name for p in made] + ["summary.json"])
+        summary["warnings"] = collected()  # the CLI's scope: loading, building, the outputs
         summary["files"] = names
         summary["outputs"] = names
         with atomic_open(stage / "summary.json") as fh:

@@ -195,3 +195,73 @@ def test_nearest_physical_is_a_projection_onto_the_physical_cone():
         np.testing.assert_allclose(d, d[0] * np.array([1.0, 1.0, -1.0]), atol=1e-9)
         np.testing.assert_allclose(R.T @ fixed @ R, np.diag(np.diag(R.T @ fixed @ R)),
                                    atol=1e-12)
+
+
+# ------------------------------------------------- item 4: exit 2 is one line; run warnings
+def test_a_refusal_is_one_line_whatever_was_logged_on_the_way(tmp_path, capsys):
+    # failed before: "joint has no effort limit" once per joint, then the refusal
+    text = spatial(chain(3, effort=0.0))  # effort 0: "no effort limit; treated as unlimited"
+    start = text.index('<link name="link3">')
+    end = text.index("</link>", start)
+    urdf = tmp_path / "m.urdf"
+    urdf.write_text(text[:start] + '<link name="link3">' + text[end:])  # link3: no inertial
+    scn = _scenario(tmp_path, f"{{urdf: {urdf}}}", "{type: circle3d, center: auto, radius: 0.04}")
+    assert main(["run", scn, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no controllable model" in err[0], err
+
+
+def test_pinocchios_parser_messages_do_not_precede_the_refusal(tmp_path, capfd):
+    # failed before: urdfdom printed its own lines on the process's stderr first
+    urdf = tmp_path / "dup.urdf"
+    text = spatial(chain(2))
+    urdf.write_text(text.replace('<link name="link2">', '<link name="link1"/><link name="link2">'))
+    code = main(["inspect", str(urdf)])
+    out, err = capfd.readouterr()
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and err.startswith("pvfc: error:"), err
+    assert "link 'link1' is not unique" in err  # urdfdom's reason, in pvfc's line
+
+
+def test_a_runs_warnings_go_into_summary_json_and_one_stderr_line(tmp_path, capsys):
+    urdf = tmp_path / "w.urdf"
+    urdf.write_text(spatial(chain(3, effort=0.0)))
+    out = tmp_path / "o"
+    scn = _scenario(tmp_path, f"{{urdf: {urdf}}}",
+                    "{type: circle3d, center: auto, radius: 0.04, normal: [0, 0, 1]}",
+                    extra="output: {plots: false, animation: false}\n")
+    code = main(["run", scn, "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 0, err
+    assert len(summary["warnings"]) == 3
+    assert all("no effort limit" in w for w in summary["warnings"])
+    assert len(err) == 1 and err[0].startswith("pvfc: 3 warning(s)"), err
+
+
+# ------------------------------------- item 3: meshes relative to the URDF, the robot's name
+def test_meshes_relative_to_the_urdf_are_found_and_the_robot_is_named_from_the_urdf(
+        tmp_path, capsys):
+    # failed before: "Mesh meshes/box.obj could not be found" (no robot in the animation),
+    # and the robot was named after the file
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "box.obj").write_text(
+        "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0 0 0.05\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
+    vis = '<visual><geometry><mesh filename="meshes/box.obj"/></geometry></visual>'
+    urdf = tmp_path / "model.urdf"
+    urdf.write_text(spatial(chain(3, name="my_arm", visual=vis)))
+    r = load_robot(urdf=urdf)
+    assert r.name == "my_arm"
+    geom = r.visual_model
+    geom = geom() if callable(geom) else geom
+    assert geom is not None and len(geom.geometryObjects) == 3
+    assert all(Path(o.meshPath) == tmp_path / "meshes" / "box.obj"
+               for o in geom.geometryObjects)
+    out = tmp_path / "o"
+    scn = _scenario(tmp_path, f"{{urdf: {urdf}}}",
+                    "{type: circle3d, center: auto, radius: 0.04, normal: [0, 0, 1]}",
+                    extra="output: {plots: false, animation: true}\n")
+    assert main(["run", scn, "--out", str(out), "--quiet"]) == 0, capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["robot"]["name"] == "my_arm"
+    assert not [w for w in summary["warnings"] if "mesh" in w.lower()], summary["warnings"]

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from pvfc._warnings import captured_stderr
 from pvfc.exceptions import (
     NonFiniteInputError,
     RobotError,
@@ -33,6 +34,8 @@ from pvfc.robot.urdf import UrdfInfo, check_package_dirs, read_urdf
 
 _log = logging.getLogger(__name__)
 
+#: a URDF's <robot name> becomes the robot's name when it matches (else the file's stem)
+_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._ -]{0,63}")
 _RANK_TOL = 1e-9  # smallest singular value [m/rad] below which J is taken as rank deficient
 _RANK_SAMPLES = 8  # random postures (plus q_ref) tried before calling a task impossible
 
@@ -55,7 +58,8 @@ def load_robot(
 
     With ``name`` only, the catalog entry gives every default (``pvfc robots`` lists them);
     every keyword overrides its default. With ``urdf``, the catalog is not consulted and
-    ``name`` is only the robot's label (default: the file's stem).
+    ``name`` is only the robot's label (default: the URDF's ``<robot name>`` when it is a plain
+    name, else the file's stem).
 
     Args:
         name: Catalog name (``paper_2link`` alias ``paper``, ``panda``, ``ur5``, ``xarm7``,
@@ -135,6 +139,8 @@ def load_robot(
         urdf_path, default_dirs = Path(urdf), ()
         label = name if name is not None else Path(urdf).stem
     info = read_urdf(urdf_path)
+    if urdf is not None and name is None and _NAME_RE.fullmatch(info.robot_name or ""):
+        label = info.robot_name  # the URDF's <robot name>, when it is a plain name
     dirs = check_package_dirs((*default_dirs, *_as_paths(package_dirs)))
 
     root = ET.parse(info.path).getroot()  # read_urdf checked its size and form
@@ -233,9 +239,12 @@ def load_robot(
     _check_task_rank(model, fid, spec, qr, lower, upper, label)
 
     def build_visual() -> pin.GeometryModel:
-        geom = pin.buildGeomFromUrdf(
-            full, str(info.path), pin.GeometryType.VISUAL, package_dirs=[str(d) for d in dirs]
-        )
+        with captured_stderr(_log, f"Pinocchio's mesh loader on {info.path.name}"):
+            # a mesh path relative to the URDF's folder (meshes/link_0.obj) is found there
+            geom = pin.buildGeomFromUrdf(
+                full, str(info.path), pin.GeometryType.VISUAL,
+                package_dirs=[str(d) for d in dirs] + [str(info.path.parent)],
+            )
         if lock_ids:
             _, geom = pin.buildReducedModel(full, geom, lock_ids, q_lock)
         for obj in geom.geometryObjects:
@@ -300,13 +309,17 @@ def find_frame(model: pin.Model, name: str, robot: str = "robot") -> int:
 
 
 def _build_model(info: UrdfInfo, text: str | None = None) -> pin.Model:
+    lines: list[str] = []
     try:
-        if text is not None:
-            return pin.buildModelFromXML(text)
-        return pin.buildModelFromUrdf(str(info.path))
+        with captured_stderr(_log, f"Pinocchio's URDF parser on {info.path.name}") as lines:
+            if text is not None:
+                return pin.buildModelFromXML(text)
+            return pin.buildModelFromUrdf(str(info.path))
     except (ValueError, RuntimeError) as exc:
+        why = "; ".join(x for x in lines if not x.startswith("at line"))[:300]
         raise URDFParseError(
-            f"Pinocchio could not build a model from {str(info.path)!r}: {exc}"
+            f"Pinocchio could not build a model from {str(info.path)!r}: "
+            + (f"{why} ({exc})" if why else str(exc))
         ) from None
 
 
