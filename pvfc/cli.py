@@ -117,6 +117,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--q0-spread", type=float, default=None,
                    help="half-width of the random q0 perturbation per joint [rad] (default 0.1)")
     p.add_argument("--quiet", action="store_true")
+    p = sub.add_parser("drive", help="run a scenario on a real arm (a Franka over libfranka)",
+                       description="Run a scenario on a real arm: pvfc's controller in the "
+                       "robot's 1 kHz torque loop, behind the hardware safety profile "
+                       "(docs/hardware.md). Exit codes: 2 anything found before torque control "
+                       "(nothing written, nothing moved); 1 a robot error or a safety stop "
+                       "(outputs written, the robot stopped); 130 / 143 Ctrl-C / SIGTERM (the "
+                       "motion finished first, outputs written); else the verdict, 0 or 3.",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenario", help="scenario YAML (the same files as pvfc run)")
+    p.add_argument("--franka", required=True, metavar="IP",
+                   help="the Franka's FCI address (pylibfranka: pip install 'pvfc[franka]')")
+    p.add_argument("--dry-run", action="store_true",
+                   help="connect, check and read in a loop without torque control; record "
+                   "what the controller would command (open loop)")
+    p.add_argument("--yes", action="store_true",
+                   help="move to robot.q0 (when the scenario gives one) without asking")
+    p.add_argument("--out", default=None, help="output folder (default out/<scenario name>)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key, VALUE parsed as YAML (repeatable)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
+    p.add_argument("--no-hardware-profile", action="store_true",
+                   help="DANGEROUS: send the law's torque without the hardware safety profile "
+                   "(no soft start, torque-rate, effort, limit or watchdog checks)")
     from pvfc.fields.learned.cli import add_parser as _add_learn  # issue 17: pvfc learn
 
     _add_learn(sub)
@@ -251,6 +274,45 @@ def cmd_run(args) -> int:
               file=sys.stderr)
         return EXIT_VERDICT
     return EXIT_OK
+
+
+def cmd_drive(args) -> int:
+    """``pvfc drive``: see :mod:`pvfc.drive` (exit codes there and in docs/CONTRACTS.md)."""
+    from pvfc._outdir import check_output_dir
+    from pvfc.config import check_name
+    from pvfc.drive import drive, load_for_drive
+    from pvfc.drivers.franka import FrankaDriver
+    from pvfc.runner import OUTPUT_FILES
+
+    scn = load_for_drive(args.scenario, args.overrides)
+    name = scn.name or check_name(Path(args.scenario).stem, f"{args.scenario}: the file name "
+                                  "(set name: in the scenario, or give --out)")
+    out = check_output_dir(args.out if args.out is not None else Path("out") / name,
+                           OUTPUT_FILES)
+    driver = FrankaDriver(args.franka)
+    if args.no_hardware_profile:
+        print("pvfc: WARNING: --no-hardware-profile: the hardware safety profile is OFF; only "
+              "the robot's own limits and your hand on the user stop protect the arm",
+              file=sys.stderr)
+    bar, update = (None, None) if args.quiet else _progress_bar(scn.simulation.duration)
+    try:
+        outcome = drive(scn, driver, out, dry_run=args.dry_run, yes=args.yes,
+                        profile_enabled=not args.no_hardware_profile, progress=update)
+    except PvfcError:
+        raise
+    except OSError as exc:
+        if args.debug:
+            raise
+        raise _AfterStart(f"cannot write the outputs into {out}: {_one_line(exc)}") from None
+    finally:
+        if bar is not None:
+            bar.close()
+    if outcome.summary is not None and not args.quiet:
+        print_summary(outcome.summary, outcome.out)
+    if outcome.message:
+        kept = f" (outputs kept in {outcome.out})" if outcome.summary is not None else ""
+        print(f"pvfc: {outcome.message}{kept}", file=sys.stderr)
+    return outcome.code
 
 
 def cmd_validate(args) -> int:
@@ -425,7 +487,7 @@ def cmd_learn(args) -> int:
 
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
             "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep, "inspect": cmd_inspect,
-            "estimators": cmd_estimators, "learn": cmd_learn}
+            "estimators": cmd_estimators, "learn": cmd_learn, "drive": cmd_drive}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -277,6 +277,56 @@ class SafetySection(_Section):
     undefined_grace: float = Field(0.05, ge=0, description="gravity hold before stopping [s]")
 
 
+class DriverProfileSection(_Section):
+    """``driver.profile:``: the hardware safety profile (:mod:`pvfc.drivers.profile`)."""
+
+    torque_rate: float = Field(500.0, gt=0, description="limit on the sent torque's rate [N m/s]")
+    soft_start: float = Field(0.5, gt=0, description="ramp-in of the law's torque [s]")
+    position_margin: float = Field(0.03, ge=0, description="stop this far inside the joint "
+                                   "position limits [rad]")
+    velocity_fraction: float = Field(0.8, gt=0, le=1, description="stop above this fraction "
+                                     "of the joint velocity limits")
+    late_stop: float = Field(20.0, gt=1, description="stop when the robot's clock jumps by more "
+                             "than this many periods")
+    compute_budget: float = Field(5e-4, gt=0, description="a step slower than this is counted [s]")
+    compute_stop: float = Field(0.02, gt=0, description="a step slower than this stops [s]")
+    brake_time: float = Field(0.3, ge=0, description="longest braking before the motion is "
+                              "finished [s]")
+
+
+class DriverSection(_Section):
+    """``driver:``: what ``pvfc drive`` sets on a real arm (``pvfc run`` ignores it)."""
+
+    profile: DriverProfileSection = Field(default_factory=DriverProfileSection)
+    move_speed: float = Field(0.3, gt=0, le=1.0, description="average joint speed of the move "
+                              "to robot.q0 before the run [rad/s]")
+    q0_tolerance: float = Field(0.01, gt=0, description="no move when every joint is this close "
+                                "to robot.q0 [rad]")
+    dry_run_duration: float = Field(1.0, gt=0, le=60.0, description="open-loop reading time of "
+                                    "--dry-run [s]")
+    collision_torque: list[float] | None = Field(
+        None, description="joint torque thresholds of the robot's collision detection [N m]")
+    collision_force: list[float] | None = Field(
+        None, description="Cartesian force/torque thresholds (6) [N, N m]")
+    load_mass: float | None = Field(None, ge=0, description="load on the flange [kg] "
+                                    "(set_load; null keeps the robot's)")
+    load_com: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0],
+                                  description="the load's centre of mass, flange frame [m]")
+    load_inertia: list[float] = Field(default_factory=lambda: [0.0] * 9,
+                                      description="the load's inertia, column-major [kg m^2]")
+
+    @field_validator("collision_torque", "collision_force", "load_com", "load_inertia")
+    @classmethod
+    def _finite_positive_sizes(cls, value, info: ValidationInfo):
+        sizes = {"collision_torque": 7, "collision_force": 6, "load_com": 3, "load_inertia": 9}
+        if value is not None and len(value) != sizes[info.field_name]:
+            raise ValueError(f"needs {sizes[info.field_name]} numbers, got {len(value)}")
+        if value is not None and info.field_name.startswith("collision") and \
+                not all(v > 0 for v in value):
+            raise ValueError("thresholds must be > 0")
+        return value
+
+
 class SimulationSection(_Section):
     """``simulation:``: how the loop runs."""
 
@@ -342,6 +392,7 @@ class Scenario(_Section):
     sensor: SensorSection = Field(default_factory=SensorSection)
     plant: PlantSection = Field(default_factory=PlantSection)
     safety: SafetySection = Field(default_factory=SafetySection)
+    driver: DriverSection = Field(default_factory=DriverSection)
     simulation: SimulationSection = Field(default_factory=SimulationSection)
     output: OutputSection = Field(default_factory=OutputSection)
 

@@ -78,6 +78,8 @@ class Setup:
     chosen: dict[str, Any] = field(default_factory=dict)
     safety: Any = None
     realtime: Any = None
+    #: ``summary["driver"]`` of a run on a driver (``pvfc drive``); None for a simulation
+    driver_info: dict[str, Any] | None = None
 
 
 @dataclass
@@ -283,6 +285,7 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
         safety=result.safety,
         realtime=result.realtime,
         interrupted=bool(getattr(result, "interrupted", False)),
+        driver=setup.driver_info,
         schema_version=SUMMARY_SCHEMA_VERSION,
         versions=versions(),
         scenario=result.scenario,
