@@ -231,3 +231,22 @@ def test_cli_refuses_before_anything_moves(tmp_path, ip, words):
     assert p.returncode == 2, p.stderr
     assert words in p.stderr and len(p.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+@pytest.mark.parametrize("override, words", [
+    ("driver.collision_torque=[1, 2, 3]", "7 numbers"),
+    ("driver.collision_force=[0, 0, 0, 0, 0, 0]", "> 0"),
+    ("driver.load_com=[0, 0]", "3 numbers"),
+    ("driver.profile.torque_rate=-1", "greater than 0"),
+    ("driver.profile.velocity_fraction=2", "less than or equal to 1"),
+    ("driver.dry_run_duration=1e9", "less than or equal to 60"),
+    ("driver.move_speed=true", "number"),
+    ("driver.bogus=1", "bogus"),
+])
+def test_hostile_driver_keys(override, words):
+    """Bad ``driver:`` values are refused when the scenario loads (exit 2), with the key."""
+    from pvfc.exceptions import ConfigError
+
+    with pytest.raises(ConfigError, match="driver") as err:
+        load_scenario(SCENARIO, [override])
+    assert words in str(err.value)

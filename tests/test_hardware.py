@@ -170,3 +170,20 @@ def test_sigterm_finishes_the_motion(sim, tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["interrupted"] and s["driver"]["signal"] == "SIGTERM"
     assert s["driver"]["final_mode"] == "idle" and s["driver"]["fault"] == ""
+
+
+def test_bench_hardware_tiny(sim, tmp_path):
+    """benchmarks/bench_hardware.py --tiny on the running franka-sim: its rows are complete."""
+    if sim.name != "franka":
+        pytest.skip("the benchmark runs on franka-sim")
+    out = tmp_path / "hardware.json"
+    p = subprocess.run([sys.executable, str(REPO / "benchmarks" / "bench_hardware.py"), "--tiny",
+                        "--running", "--json", str(out)], capture_output=True, text=True,
+                       cwd=REPO, timeout=240)
+    assert p.returncode == 0, p.stderr
+    rows = {r["loop"]: r for r in json.loads(out.read_text())["rows"]}
+    assert set(rows) == {"zero torque", "pvfc"}
+    assert rows["pvfc"]["cycles"] == 500 and rows["zero torque"]["cycles"] == 500
+    for key in ("compute_p50_us", "compute_p99_us", "compute_p99.9_us", "first_over_median",
+                "sim_rate", "late_cycles"):
+        assert np.isfinite(rows["pvfc"][key]), key
