@@ -1,4 +1,4 @@
-"""Every example-robot-data model through the arm rule: the run/excluded table of the README.
+"""Every example-robot-data model through the arm rule: the run/excluded table of docs/arms.md.
 
 The rule (:mod:`pvfc.robot.arms`) enumerates the models of the installed (pinned)
 example-robot-data; every arm it keeps runs from a scenario that gives only the URDF, the

@@ -34,7 +34,7 @@ last half).
 
 Writes ``benchmarks/results/estimator_study.json``, the Pareto plot
 ``benchmarks/results/estimator_pareto.png`` (copied to ``docs/img/``) and, at full size, the
-README's estimator-study block.
+estimator-study block of docs/estimators.md.
 
 Usage: ``python benchmarks/bench_estimator_study.py [--tiny] [--json FILE] [--workers N]
 [--png FILE] [--sweeps DIR] [--no-readme]``
@@ -503,13 +503,13 @@ README_END = "<!-- estimator-study:end -->"
 
 
 def readme_block(payload: dict[str, Any]) -> str:
-    """The README's estimator-study section (between the markers)."""
+    """The estimator-study section of docs/estimators.md (between the markers)."""
     tab = [{k: t[k] for k in COLUMNS} for t in payload["rows"]]
     lines = [README_START, "", *payload["findings"], "",
              C.markdown_table(tab, COLUMNS), "",
-             "![Pareto plot: contour error vs torque chatter](docs/img/estimator_pareto.png)",
+             "![Pareto plot: contour error vs torque chatter](img/estimator_pareto.png)",
              "", f"Protocol, the per-axis tables and the cost per update: "
-             f"[benchmarks/RESULTS.md](benchmarks/RESULTS.md). Regenerate with "
+             f"`benchmarks/RESULTS.md`. Regenerate with "
              f"`python benchmarks/bench_estimator_study.py --json "
              f"benchmarks/results/estimator_study.json`: {payload['runs']} runs in "
              f"{payload['wall_time_s']:.0f} s wall time on this 2-core machine under a load "
@@ -523,7 +523,7 @@ def readme_block(payload: dict[str, Any]) -> str:
 
 
 def update_readme(payload: dict[str, Any], path: Path) -> None:
-    """Replace the block between the markers in the README (append it if absent)."""
+    """Replace the block between the markers in the page (append it if absent)."""
     text = path.read_text()
     block = readme_block(payload)
     if README_START in text and README_END in text:
@@ -542,9 +542,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         p.add_argument("--png", default=str(C.RESULTS_DIR / "estimator_pareto.png"))
         p.add_argument("--workers", type=int, default=2, help="Dask workers (default 2)")
         p.add_argument("--sweeps", default=None, help="keep the sweep folders here")
-        p.add_argument("--no-readme", action="store_true", help="leave README.md alone")
+        p.add_argument("--no-readme", action="store_true", help="leave docs/estimators.md alone")
         p.add_argument("--from-json", default=None, metavar="FILE",
-                       help="recompute tables, findings, plot and README from a saved study "
+                       help="recompute tables, findings, plot and docs block from a saved study "
                        "(no runs)")
 
     args = C.parse(__doc__.splitlines()[0], argv, extend)
@@ -612,12 +612,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         C.log(ln)
     payload = C.finish(args, "estimator_study", table, COLUMNS, KEYS, extra, info)
     if not args.tiny and not args.no_readme:
-        update_readme(payload, REPO / "README.md")
+        update_readme(payload, REPO / "docs" / "estimators.md")
     return payload
 
 
 def refresh(args: Any) -> dict[str, Any]:
-    """Recompute the tables, findings, plot and README block from a saved study JSON."""
+    """Recompute the tables, findings, plot and the docs block from a saved study JSON."""
     old = json.loads(Path(args.from_json).read_text())
     rows, kinds = old["cells"], list(old["protocol"]["tuning_grid"])
     table, best = summarize(rows, kinds)
@@ -641,7 +641,7 @@ def refresh(args: Any) -> dict[str, Any]:
     if args.json:
         Path(args.json).write_text(json.dumps(payload, indent=1, default=C._json_default) + "\n")
     if not args.tiny and not args.no_readme:
-        update_readme(payload, REPO / "README.md")
+        update_readme(payload, REPO / "docs" / "estimators.md")
     return payload
 
 

@@ -17,7 +17,7 @@ GMR, unconstrained), as the LASA literature measures it:
 * fitting time [s] (full fit; baseline: the mixture alone), with the load average.
 
 Usage: ``python benchmarks/bench_learned.py [--tiny] [--json FILE] [--compare OLD.json]
-[--figure PNG]`` (``--figure``: the README figure, a learned field on the Panda).
+[--figure PNG]`` (``--figure``: the figure of docs/fields.md, a learned field on the Panda).
 """
 
 from __future__ import annotations
@@ -102,7 +102,7 @@ def measure(name: str, grid: int, n_dtw: int) -> dict[str, Any]:
 
 
 def figure(png: Path) -> Path:
-    """The README figure: the learned Sshape field on the Panda, its demonstrations, the path."""
+    """The docs figure (fields.md): learned Sshape field on the Panda, demonstrations, path."""
     from pvfc._resources import data_dir
     from pvfc.config import load_scenario
     from pvfc.runner import build, simulate_setup
@@ -117,7 +117,7 @@ def figure(png: Path) -> Path:
 
 def main() -> None:
     args = C.parse(__doc__.splitlines()[0], extend=lambda p: p.add_argument(
-        "--figure", metavar="PNG", help="also write the README figure here"))
+        "--figure", metavar="PNG", help="also write the docs figure here"))
     from pvfc.fields.learned.demos import lasa_names
 
     names = ["Angle"] if args.tiny else lasa_names()

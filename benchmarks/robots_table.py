@@ -1,4 +1,4 @@
-"""The robots x tasks table of the README: every generality scenario, run in full.
+"""The robots x tasks table of docs/arms.md: every generality scenario, run in full.
 
 The generality set is every bundled scenario (``fields/*.yaml``) on a robot other than the
 paper's arm (the same rule as ``tests/test_generality.py``). Each runs for its full duration,
@@ -25,7 +25,7 @@ Usage::
                                       [--only NAME ...]
 
 The table is printed as Markdown; ``--markdown`` writes it (with the date and machine) for the
-README to include verbatim, ``--json`` writes the rows. ``--duration`` overrides every
+docs/arms.md to include verbatim, ``--json`` writes the rows. ``--duration`` overrides every
 scenario's duration (a quick smoke run; its figures are not the table's). Timings depend on the
 machine and its load (recorded with the result).
 """

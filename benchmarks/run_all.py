@@ -46,7 +46,7 @@ def run(names: list[str], results: Path, tiny: bool) -> None:
             cmd += ["--png", str(results / "robustness.png")]
         if name == "estimator_study":
             cmd += ["--png", str(results / "estimator_pareto.png")]
-        if name == "learned" and not tiny:  # the README figure of a learned field
+        if name == "learned" and not tiny:  # the docs figure of a learned field
             cmd += ["--figure", str(C.HERE.parent / "docs" / "img" / "learned_field.png")]
         if tiny:
             cmd.append("--tiny")

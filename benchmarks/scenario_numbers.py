@@ -1,4 +1,4 @@
-"""Every bundled scenario (``fields/*.yaml``) run as written: the figures the README quotes.
+"""Every bundled scenario (``fields/*.yaml``) run as written: the figures the docs quote.
 
 For each scenario: field and contour error RMS over the last half, torque peaks, the robust
 convergence time (:mod:`pvfc.verdict`), ``converged`` and the fraction of samples the joint

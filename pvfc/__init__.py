@@ -1,6 +1,6 @@
 """pvfc: velocity field control of robot arms from joint position measurements only.
 
-The pipeline (see ``README.md``)::
+The pipeline (see ``README.md`` and the documentation site, ``docs/``)::
 
     scenario -> config -> Robot -> Field -> Controller -> Loop -> Result -> outputs
 

@@ -1,6 +1,6 @@
 """The output folder of a run: checked before the run, staged writes, safe clean-up.
 
-Rules (README, "Security and limits"):
+Rules (docs/security.md):
 
 - the folder is checked *before* the simulation (:func:`check_output_dir`): an empty path, a
   path that is a file (``/dev/null``, the scenario itself), a folder pvfc cannot write in

@@ -3,7 +3,7 @@
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc estimators``,
 ``pvfc inspect``, ``pvfc tune`` and ``pvfc sweep`` are the other subcommands. Exit codes:
-:data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the README).
+:data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the docs).
 The help texts are plain text (what a terminal shows), not reStructuredText.
 """
 

@@ -189,8 +189,10 @@ def test_help_texts_are_plain_text():
         assert not markup.search(text), (name, markup.search(text).group(0))
 
 
-def test_exit_code_table_in_help_and_readme():
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+def test_exit_code_table_in_help_and_docs():
+    # the table lives on the documentation site's getting-started page (issue 30)
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "getting-started.md").read_text(
+        encoding="utf-8")
     top = cli.build_parser().format_help()
     run_help = dict(_all_parsers())["pvfc run"].format_help()
     assert [c for c, _ in cli.EXIT_CODES] == [0, 1, 2, 3, 4, 130]

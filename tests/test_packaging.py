@@ -26,6 +26,21 @@ def test_every_subpackage_is_in_pyproject():
         if "__pycache__" not in p.parts
     }
     assert found - listed == set(), "add these to [tool.setuptools] packages"
+    # A data folder is a package too: setuptools treats every importable folder (an identifier
+    # name, __init__.py or not) as one, and a build whose package-data names a folder that is
+    # absent from `packages` prints ~40 lines of "Package would be ignored" (issue 30).
+    folders = {
+        ".".join(p.relative_to(ROOT).parts)
+        for p in (ROOT / "pvfc").rglob("*")
+        if p.is_dir() and "__pycache__" not in p.parts and p.name.isidentifier()
+        and any(f.is_file() for f in p.iterdir())
+    }
+    assert folders - listed == set(), "add these data folders to [tool.setuptools] packages"
+    for owner in cfg["tool"]["setuptools"]["package-data"]:
+        for pattern in cfg["tool"]["setuptools"]["package-data"][owner]:
+            assert "/" not in pattern or owner in ("pvfc._robots",), (
+                f"package-data {owner!r}: {pattern!r} reaches into a sub-folder; list that "
+                "folder as a package with its own package-data")
     assert {"pvfc._robots", "pvfc._fields"} <= listed
     assert cfg["tool"]["setuptools"]["package-dir"]["pvfc._robots"] == "robots"
 

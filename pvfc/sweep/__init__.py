@@ -63,7 +63,7 @@ different base scenario (file content or ``--set`` overrides) or a different set
 a folder that has rows is refused with :class:`SweepError`. Only one sweep may write to a folder
 at a time (an ``flock`` on ``DIR/.lock``).
 
-The estimator study of the README (integration period x encoder resolution x estimator, 36
+The estimator study of docs/estimators.md (integration period x encoder resolution x estimator, 36
 cells of the paper's example, plotted as one heatmap per estimator)::
 
     pvfc sweep --set simulation.mode=sampled \
