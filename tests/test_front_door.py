@@ -109,7 +109,7 @@ def test_extras_have_their_own_stamp(checkout):
     assert run(repo, "docs") == []
     assert run(repo, "pvfc") == []  # [docs] brought the base install
     calls = run(repo, "tests", "-x")
-    assert len(calls) == 1 and calls[0].endswith("[test]")
+    assert len(calls) == 1 and calls[0].endswith("[test,franka]")  # (hardware tests: issue 27)
     assert run(repo, "tests", "-x") == [] and run(repo, "docs") == []  # both current
     (repo / "pvfc" / "__init__.py").write_text("x = 3\n")
     assert len(run(repo, "tests")) == 1
