@@ -9,6 +9,8 @@ Rules (README, "Security and limits"):
   locked (``flock`` on the folder) for the lifetime of the run that made it; a staging folder
   whose lock nobody holds was left by a killed run and is removed by the next run
   (:func:`clean_stale_staging`);
+- an entry of ``outputs`` may be a folder (``rosbag``): it is staged whole and replaces the
+  previous one as a unit (:func:`retire`); a folder of that name pvfc did not list is refused;
 - pvfc deletes only the files that its own previous run's ``summary.json`` listed under
   ``outputs`` (``files`` in summaries before schema 2), and of those only the names a run can
   write (:func:`previous_outputs`): a user's own ``torques.png`` is never touched.
@@ -35,7 +37,7 @@ MAX_SUMMARY_BYTES = 64 << 20
 
 
 def check_output_dir(path: str | os.PathLike[str], names: Collection[str] = (),
-                     option: str = "--out") -> Path:
+                     option: str = "--out", folders: Collection[str] = ()) -> Path:
     """Check that ``path`` can receive a run's outputs, creating nothing; return it.
 
     The folder may not exist yet: then its nearest existing ancestor must be a folder pvfc can
@@ -47,6 +49,9 @@ def check_output_dir(path: str | os.PathLike[str], names: Collection[str] = (),
         names: file names the run may write: each must not exist as anything but a regular
             file or a symlink (a folder named ``summary.json`` would fail the final rename).
         option: the command-line option, for the message.
+        folders: folder entries the run will write (e.g. ``rosbag``): each must be absent, or
+            a folder (not a symlink) that the previous run's ``summary.json`` lists under
+            ``outputs`` (a folder pvfc did not write is never replaced).
 
     Raises:
         ConfigError: empty path, a path that exists and is not a folder, an ancestor that is a
@@ -72,6 +77,18 @@ def check_output_dir(path: str | os.PathLike[str], names: Collection[str] = (),
         if q.exists() and not q.is_symlink() and not stat.S_ISREG(q.stat().st_mode):
             raise ConfigError(f"{option} {short(str(p))}: {name} there is not a regular file; "
                               "move it away or choose another folder")
+    listed = set(previous_outputs(p, folders)) if folders and p.is_dir() else set()
+    for name in folders:
+        q = p / name
+        if not (q.exists() or q.is_symlink()):
+            continue
+        if q.is_symlink() or not q.is_dir():
+            raise ConfigError(f"{option} {short(str(p))}: {name} there is not a folder; move it "
+                              "away or choose another folder")
+        if name not in listed:
+            raise ConfigError(f"{option} {short(str(p))}: {name}/ there was not written by pvfc "
+                              "(the summary.json beside it does not list it); move it away or "
+                              "choose another folder")
     try:
         os.rmdir(tempfile.mkdtemp(dir=probe, prefix=".pvfc-probe-"))
     except OSError as exc:
@@ -142,3 +159,15 @@ def previous_outputs(out: Path, allowed: Collection[str]) -> list[str]:
     if not isinstance(names, list):
         return []
     return [n for n in names if isinstance(n, str) and n in allowed]
+
+
+def retire(entry: Path, stage: Path) -> None:
+    """Take a previous output ``entry`` out of the output folder.
+
+    A file or a symlink is unlinked (a link is never followed); a folder is moved into
+    ``stage``, which is removed with everything in it.
+    """
+    if entry.is_dir() and not entry.is_symlink():
+        os.replace(entry, Path(tempfile.mkdtemp(dir=stage, prefix="old-")) / entry.name)
+    else:
+        entry.unlink(missing_ok=True)

@@ -21,6 +21,8 @@ from pvfc.exceptions import PvfcError, SweepError
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VERDICT = 0, 1, 2, 3
 EXIT_IO, EXIT_INTERRUPTED = 4, 130
+#: the exit code of a command whose reader closed the pipe (as a program killed by SIGPIPE)
+EXIT_BROKEN_PIPE = 141
 #: failed cells of ``pvfc sweep`` listed on stderr (the rest are in results.csv)
 MAX_ERROR_LINES = 10
 
@@ -43,6 +45,20 @@ def exit_code_table() -> str:
     return "exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES)
 
 
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null: the final flush into the closed pipe is then silent.
+
+    Python's documented recipe for SIGPIPE.
+    """
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is not a file descriptor (captured): nothing to do
+        pass
+
+
 class _AfterStart(Exception):
     """An error after the run started (exit 4): carries the one line to print."""
 
@@ -59,7 +75,9 @@ class _Parser(argparse.ArgumentParser):
 
 def _add_scenario_args(p: argparse.ArgumentParser, optional: bool) -> None:
     p.add_argument("scenario", nargs="?" if optional else None, default=None,
-                   help="scenario YAML (default: the paper's example, fields/paper_circle.yaml)")
+                   help="scenario YAML (default: the paper's example, fields/paper_circle.yaml)"
+                   if optional else "scenario YAML (required; the paper's example is "
+                   "fields/paper_circle.yaml, `pvfc fields` lists the field types)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key, VALUE parsed as YAML (repeatable)")
 
@@ -70,6 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--debug", action="store_true",
                         help="show tracebacks and numerical warnings instead of one line")
+    from pvfc import __version__  # cheap: importlib.metadata only
+
+    parser.add_argument("--version", action="version", version=f"pvfc {__version__}",
+                        help="print pvfc's version and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("run", help="run a scenario and write its outputs",
                        description="Run a scenario (default: the paper's example) and write "
@@ -105,9 +127,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="run a grid of scenario overrides on Dask (exit 1: some "
                        "cells failed; their rows are still written)")
     _add_scenario_args(p, optional=True)
-    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...")
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="a scenario key and the values it takes, each value parsed as YAML "
+                   "(repeatable: the cells are every combination), e.g. controller.Kv=2,5,10")
     p.add_argument("--samples", type=int, default=0, help="random initial states per cell")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the random initial states (--samples); same seed, same "
+                   "states (default 0)")
     p.add_argument("--out", default=None, help="sweep folder (results.csv, plot)")
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     p.add_argument("--workers", type=int, default=None, help="local cluster workers")
@@ -116,7 +142,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="grid keys of the plot axes (default: the first two)")
     p.add_argument("--q0-spread", type=float, default=None,
                    help="half-width of the random q0 perturbation per joint [rad] (default 0.1)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar, no summary lines and no Dask warnings (failed cells "
+                   "are still listed on stderr)")
     from pvfc.fields.learned.cli import add_parser as _add_learn  # issue 17: pvfc learn
 
     _add_learn(sub)
@@ -150,6 +178,34 @@ def _fmt(value) -> str:
     return str(value)
 
 
+def _plant_label(summary: dict) -> str:
+    """The simulated arm: its engine and what differs from the controller's model."""
+    plant = str(summary.get("plant", "pinocchio"))
+    engine = {"pinocchio": "Pinocchio ABA, RK4", "mujoco": "MuJoCo"}.get(plant, plant)
+    scn = (summary.get("scenario") or {}).get("plant") or {}
+    diffs = []
+    mismatch = scn.get("mismatch") or {}
+    if any(mismatch.get(k) for k in ("mass", "inertia", "com", "friction")):
+        diffs.append("model mismatch")
+    if (scn.get("disturbance") or {}).get("type", "none") != "none":
+        diffs.append("disturbance")
+    if scn.get("payload_mass"):
+        diffs.append(f"payload {scn['payload_mass']:g} kg")
+    if scn.get("friction_scale", 1.0) != 1.0:
+        diffs.append(f"friction x {scn['friction_scale']:g}")
+    return f"{plant} ({engine}" + (f"; {', '.join(diffs)}" if diffs else "") + ")"
+
+
+def _torque_row(summary: dict) -> tuple[str, str]:
+    """``torque peak`` with [N m] per revolute and [N] per prismatic joint."""
+    peak = summary["torque_peak"]
+    units = summary.get("joint_units") or []
+    if not isinstance(peak, list) or "m" not in units or len(units) != len(peak):
+        return "torque peak [N m]", _fmt(peak)
+    return "torque peak", "[" + ", ".join(
+        f"{_fmt(v)} {'N' if u == 'm' else 'N m'}" for v, u in zip(peak, units, strict=True)) + "]"
+
+
 def print_summary(summary: dict, out: Path | None) -> None:
     """The end-of-run table on stdout."""
     sim = summary["simulation"]
@@ -157,12 +213,13 @@ def print_summary(summary: dict, out: Path | None) -> None:
         ("robot", f"{summary['robot']['name']} ({summary['robot']['dof']} DOF)"),
         ("field", summary["field"]["type"]),
         ("mode", f"{sim['mode']}, T = {sim['control_period']:g} s"),
+        ("plant", _plant_label(summary)),
         ("field error RMS, last half [m/s]", _fmt(summary["field_error_rms"])),
         ("field error max, last half [m/s]", _fmt(summary["field_error_max"])),
         ("contour error RMS, last half [m]", _fmt(summary["contour_error_rms"])),
         ("convergence time [s]", _fmt(summary["convergence_time"])),
         ("converged", str(summary.get("converged"))),
-        ("torque peak [N m]", _fmt(summary["torque_peak"])),
+        _torque_row(summary),
         ("wall time [s]", _fmt(summary["wall_time"])),
         ("real-time factor", _fmt(summary["real_time_factor"])),
         ("diverged", str(summary["diverged"]) + (f": {summary['message']}"
@@ -193,19 +250,20 @@ def cmd_run(args) -> int:
     """
     from pvfc._outdir import check_output_dir
     from pvfc.config import check_name, load_scenario
-    from pvfc.runner import OUTPUT_FILES, build, simulate_setup, write_outputs
+    from pvfc.runner import OUTPUT_FILES, build, output_folders, simulate_setup, write_outputs
 
     overrides = list(args.overrides)
     if getattr(args, "realtime", False):  # a clock paces sampled runs (before the user's --set)
         overrides[:0] = ["simulation.mode=sampled", "simulation.realtime.enabled=true"]
     scn = load_scenario(args.scenario, overrides)
+    folders = output_folders(scn)
     if args.out is not None:
-        out = check_output_dir(args.out, OUTPUT_FILES)
+        out = check_output_dir(args.out, OUTPUT_FILES, folders=folders)
     else:
         name = scn.name or (check_name(Path(args.scenario).stem, f"{args.scenario}: the file "
                                        "name (set name: in the scenario)")
                             if args.scenario else "paper_circle")
-        out = check_output_dir(Path("out") / name, OUTPUT_FILES)
+        out = check_output_dir(Path("out") / name, OUTPUT_FILES, folders=folders)
     setup = build(scn)
     bar, update = (None, None) if args.quiet else _progress_bar(scn.simulation.duration)
     try:
@@ -441,7 +499,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not debug:  # numerical warnings before a one-line error are noise
             warnings.simplefilter("ignore", RuntimeWarning)
         try:
-            return COMMANDS[args.command](args)
+            code = COMMANDS[args.command](args)
+            sys.stdout.flush()  # a reader that left shows here, inside the handlers below
+            return code
         except _AfterStart as exc:
             print(f"pvfc: error: {exc}", file=sys.stderr)
             return EXIT_IO
@@ -451,6 +511,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         except KeyboardInterrupt:
             print("pvfc: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
+        except BrokenPipeError:  # `pvfc estimators | head`: the reader left; not an error
+            _silence_stdout()
+            return EXIT_BROKEN_PIPE
         except OSError as exc:
             if debug:
                 raise

@@ -328,6 +328,8 @@ class OutputSection(_Section):
     animation: bool = True
     animation_fps: float = Field(30.0, gt=0)
     csv: bool = True
+    rosbag: bool = Field(False, description="also write the run as a ROS 2 bag (MCAP) in "
+                         "rosbag/ (needs pip install 'pvfc[rosbag]')")
 
 
 class Scenario(_Section):
@@ -549,3 +551,27 @@ def _resolve_paths(data: dict[str, Any], base: Path) -> None:
 def bundled_scenarios() -> list[Path]:
     """The scenario files shipped in ``fields/``, sorted by name."""
     return sorted(data_dir("fields").glob("*.yaml"))
+
+
+_UNIT_RE = re.compile(r"\[([^\]]+)\]")
+
+
+def key_unit(key: str) -> str | None:
+    """The unit of a dotted scenario key from its schema description, or None.
+
+    E.g. ``controller.Kv`` -> ``"N m"``; None when the schema names none (field parameters:
+    see ``pvfc fields``).
+    """
+    model: type[BaseModel] = Scenario
+    info = None
+    for part in key.split("."):
+        info = model.model_fields.get(part)
+        if info is None:
+            return None
+        ann = info.annotation
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            model = ann
+    if info is None or not info.description:
+        return None
+    found = _UNIT_RE.search(info.description)
+    return found.group(1) if found else None

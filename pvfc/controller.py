@@ -58,6 +58,8 @@ JdotPinv = Literal["analytic", "finite_difference"]
 #: step along omega_d for the finite-difference J^+ derivative [rad]; ~cbrt(machine eps), the
 #: optimum of truncation O(delta^2) against rounding O(eps/delta) for central differences.
 FD_STEP = 6e-6
+#: K_v [N m] used (with a FutureWarning) when ``VelocityFieldController`` is given no Kv
+PAPER_KV = 5.0
 #: the public evaluations a field's ``floats2`` entry ``_eval_floats`` stands for
 FIELD_EVALUATIONS = ("velocity", "jacobian", "velocity_and_jacobian", "_eval")
 #: the evaluations an estimator's ``floats2`` entry ``_update_floats`` stands for
@@ -140,7 +142,11 @@ class VelocityFieldController:
         robot: a :class:`pvfc.robot.Robot` (supplies h, J, Jdot, M, C, g, RNEA, F_v, limits).
         field: a :class:`pvfc.fields.Field` of the robot's task dimension.
         estimator: the source of xi (e.g. :class:`pvfc.estimators.PositionFilter`).
-        Kv: velocity-loop gain K_v, scalar or diagonal (n,) [N m] (the paper: 5).
+        Kv: velocity-loop gain K_v, scalar or diagonal (n,) [N m] (the paper: 5). Omitting it
+            is deprecated (a ``FutureWarning``; K_v = 5 N m, the paper's 2-link value, is still
+            used in this version, the next one requires it): 5 N m is far too soft for most
+            arms (20.9 mm off the circle on the Panda). :func:`pvfc.make_controller` builds a
+            controller with ``pvfc run``'s automatic gains.
         damping: pseudoinverse damping schedule (:class:`pvfc.dls.Damping`; epsilon = 0 disables).
         torque_path: ``"rnea"`` (one RNEA call, default) or ``"explicit"`` (M, C, g).
         jdot_pinv: ``"analytic"`` (from Pinocchio's Jdot along omega_d, default) or
@@ -169,7 +175,7 @@ class VelocityFieldController:
         robot,
         field,
         estimator: Estimator,
-        Kv: float | np.ndarray = 5.0,
+        Kv: float | np.ndarray | None = None,
         *,
         damping: Damping | tuple[float, float] = DEFAULT_DAMPING,
         torque_path: TorquePath = "rnea",
@@ -195,6 +201,15 @@ class VelocityFieldController:
         if estimator.n != n:
             raise ShapeError(f"estimator is for {estimator.n} joints, robot has {n}")
         self.estimator = estimator
+        if Kv is None:
+            import warnings
+
+            warnings.warn(
+                "VelocityFieldController(...) without Kv: K_v = 5 N m (the paper's 2-link value) "
+                "is used in this version, the next one requires Kv; pvfc.make_controller(robot, "
+                "field, control_period) picks the automatic gains of `pvfc run`",
+                FutureWarning, stacklevel=2)
+            Kv = PAPER_KV
         self.Kv = positive_gain(Kv, n, "controller.Kv")
         self.damping = Damping(*damping).validated()
         if torque_path not in ("rnea", "explicit"):

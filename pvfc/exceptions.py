@@ -12,6 +12,10 @@ class PvfcError(Exception):
     """Base class of every error raised by pvfc."""
 
 
+class MissingDependencyError(PvfcError, ImportError):
+    """An optional package that a feature needs is not installed (the message says how)."""
+
+
 # --- configuration -------------------------------------------------------------------------
 class ConfigError(PvfcError):
     """A scenario (YAML or mapping) is malformed, has unknown keys, wrong types or ranges."""

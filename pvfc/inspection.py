@@ -48,6 +48,11 @@ def _joint_types(robot) -> list[str]:
     return out
 
 
+#: units of a joint's position, velocity, effort (and of M_ii, K_v): revolute, prismatic
+_UNITS = {False: {"position": "rad", "velocity": "rad/s", "effort": "N m", "inertia": "kg m^2"},
+          True: {"position": "m", "velocity": "m/s", "effort": "N", "inertia": "kg"}}
+
+
 def _num(x: float) -> float | None:
     return float(x) if math.isfinite(float(x)) else None
 
@@ -88,7 +93,7 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
     types = _joint_types(robot)
     joints = [
         {"name": n, "type": t, "lower": _num(lo), "upper": _num(hi), "velocity": _num(v),
-         "effort": _num(e)}
+         "effort": _num(e), "units": _UNITS[t == "prismatic"]}
         for n, t, lo, hi, v, e in zip(robot.joint_names, types, robot.position_lower,
                                       robot.position_upper, robot.velocity_limit,
                                       robot.effort_limit, strict=True)
@@ -150,33 +155,53 @@ def _f(x: Any, fmt: str = ".4g") -> str:
     return str(x)
 
 
+def _w(x: Any, unit: str, width: int) -> str:
+    """A value with its unit, right-aligned in ``width`` characters ("-": none)."""
+    text = "-" if x is None else f"{_f(x)} {unit}"
+    return f"{text:>{width}}"
+
+
 def format_report(rep: dict[str, Any]) -> str:
     """The report as a human-readable table."""
     r = rep["robot"]
     lines = [f"robot {r['name']} ({r['input']}): {r['dof']} DOF, end effector {r['ee_frame']}, "
              f"task {r['task']}", f"  source: {r['source']}", "",
-             "joint                           type        lower [rad]  upper [rad]  "
-             "velocity [rad/s]  effort [N m]"]
+             "joint                           type              lower        upper     "
+             "velocity       effort"]
     for j in rep["joints"]:
-        lines.append(f"  {j['name']:<30}{j['type']:<12}{_f(j['lower']):>11}  {_f(j['upper']):>11}"
-                     f"  {_f(j['velocity']):>16}  {_f(j['effort']):>12}")
+        u = j.get("units") or _UNITS[False]
+        lines.append(f"  {j['name']:<30}{j['type']:<12}{_w(j['lower'], u['position'], 13)}"
+                     f"{_w(j['upper'], u['position'], 13)}{_w(j['velocity'], u['velocity'], 13)}"
+                     f"{_w(j['effort'], u['effort'], 13)}")
+    units = [j.get("units") or _UNITS[False] for j in rep["joints"]]
+    mixed = any(j["type"] == "prismatic" for j in rep["joints"])
+
+    def vec(values: list[Any], kind: str, unit: str) -> str:
+        """A per-joint vector: ``[...] unit``, or each value with its unit when prismatic."""
+        if not mixed or len(values) != len(units):
+            return f"{_f(values, '.4g' if kind != 'effort_gain' else '.3g')} {unit}"
+        key = "effort" if kind == "effort_gain" else kind
+        return "[" + ", ".join(f"{_f(v)} {u[key]}" for v, u in zip(values, units, strict=True)) \
+            + "]"
+
     fr = rep["frames"]
     lines += ["", f"frames ({len(fr)}): " + ", ".join(fr[-12:]) + (" ..." if len(fr) > 12 else "")]
     w = rep["workspace"]
     g = rep["auto_gains"]
     lines += [
         "",
-        f"start posture q0 ({rep['q0']['source']}) [rad]: {_f(rep['q0']['value'])}",
+        f"start posture q0 ({rep['q0']['source']}): {vec(rep['q0']['value'], 'position', 'rad')}",
         f"end effector at q0: position {_f(rep['ee_position'])} m, rpy {_f(rep['ee_rpy'])} rad",
         f"sigma_min(J(q0)) = {rep['sigma_min']:.4g} m (damping threshold epsilon = "
         f"{rep['damping_epsilon']:g} m)",
-        f"diag M(q0) [kg m^2]: {_f(rep['mass_diagonal'])}",
-        f"g(q0) [N m]: {_f(rep['gravity'])}",
+        f"diag M(q0): {vec(rep['mass_diagonal'], 'inertia', 'kg m^2')}",
+        f"g(q0): {vec(rep['gravity'], 'effort', 'N m')}",
         f"workspace ({w['samples']} postures): x {_f(w['min'][0])}..{_f(w['max'][0])}, "
         f"y {_f(w['min'][1])}..{_f(w['max'][1])}, z {_f(w['min'][2])}..{_f(w['max'][2])} m; "
         f"reach {w['reach']:.4g} m from the base at {_f(w['base'])}",
         f"automatic gains ({g['mode']}, T = {g['control_period']:g} s, encoder "
-        f"{g['encoder_counts'] or 'ideal'}): Kv = {_f(g['Kv'], '.3g')} N m, A = {g['A']:.4g} 1/s",
+        f"{g['encoder_counts'] or 'ideal'}): Kv = {vec(g['Kv'], 'effort_gain', 'N m')}, "
+        f"A = {g['A']:.4g} 1/s",
     ]
     pl = rep["suggested_placement"]
     if pl is not None:

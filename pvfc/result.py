@@ -13,9 +13,30 @@ pose task).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
+
+from pvfc.exceptions import MissingDependencyError
+
+#: the nine entries of a pose task's rotation matrix in y, row-major
+ROTATION_LABELS = ("R00", "R01", "R02", "R10", "R11", "R12", "R20", "R21", "R22")
+#: the torque unit of a joint by its position unit
+_FORCE = {"rad": "N m", "m": "N"}
+
+
+class Column(NamedTuple):
+    """One column of a run's time series table (``trajectory.csv``, the DataFrame).
+
+    Attributes:
+        name: the column's name, e.g. ``"q[joint1]"`` (``trajectory.csv`` adds the unit).
+        unit: its SI unit, e.g. ``"rad"``, ``"m/s"``, ``"N m"``; ``"1"`` for a pure number.
+        values: the samples, shape (N,) (a view into the Result's array).
+    """
+
+    name: str
+    unit: str
+    values: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -143,6 +164,12 @@ class Result:
     realtime: dict[str, Any] | None = None
     #: stopped by Ctrl-C before the end (the data up to then are kept)
     interrupted: bool = False
+    #: position unit per joint, ``"rad"`` or ``"m"`` (prismatic); empty: all ``"rad"``
+    joint_units: tuple[str, ...] = ()
+    #: wall-clock time the run started, POSIX seconds (UTC); None when not recorded
+    start_time: float | None = None
+    #: the ``summary.json`` mapping of the run (set by :func:`pvfc.run`; None otherwise)
+    summary: dict[str, Any] | None = None
 
     @property
     def field_error(self) -> np.ndarray:
@@ -161,3 +188,95 @@ class Result:
     SERIES = (
         "t", "q", "qd", "q_meas", "y", "ydot", "v", "omega_d", "xi", "tau", "distance", "p_world",
     )
+
+    def columns(self) -> list[Column]:
+        """The time series as named columns with units, in ``trajectory.csv``'s order.
+
+        Joint columns are ``KEY[joint name]`` (units by joint kind: [rad], [rad/s], [N m] for a
+        revolute joint, [m], [m/s], [N] for a prismatic one); task columns ``KEY[axis]`` (a
+        pose task's y: ``y[x] y[y] y[z]`` [m], then the rotation matrix ``y[R00]..y[R22]`` [1];
+        its velocities ``x y z`` [m/s], ``rx ry rz`` [rad/s]); ``p_world[x|y|z]`` [m]; the
+        scalars ``t`` [s] and ``distance`` [m].
+        """
+        n = self.q.shape[1] if self.q.ndim == 2 else 1
+        joints = tuple(self.joint_names) or tuple(f"j{i}" for i in range(n))
+        units = tuple(self.joint_units) if len(self.joint_units) == len(joints) \
+            else ("rad",) * len(joints)
+        task = tuple(self.task_axes)
+        rate = [f"{u}/s" for u in units]
+        joint_cols = {
+            "q": units, "q_meas": units, "qd": rate, "omega_d": rate, "xi": rate,
+            "tau": [_FORCE.get(u, "N m") for u in units],
+        }
+        task_rate = ["rad/s" if a.startswith("r") else "m/s" for a in task]
+        cols: list[Column] = []
+        for key in self.SERIES:
+            arr = getattr(self, key)
+            if arr is None:
+                continue
+            arr = np.asarray(arr)
+            arr2 = arr.reshape(arr.shape[0], -1)
+            width = arr2.shape[1]
+            if key == "t":
+                labels, unit_list = None, ["s"]
+            elif key == "distance":
+                labels, unit_list = None, ["m"]
+            elif key in joint_cols:
+                labels, unit_list = joints, list(joint_cols[key])
+            elif key == "y":
+                if width == len(task) and all(not a.startswith("r") for a in task):
+                    labels, unit_list = task, ["m"] * width
+                else:  # a pose task: position, then the rotation matrix row-major
+                    labels = ("x", "y", "z", *ROTATION_LABELS)
+                    unit_list = ["m"] * 3 + ["1"] * 9
+            elif key in ("ydot", "v"):
+                labels, unit_list = task, task_rate
+            elif key == "p_world":
+                labels, unit_list = ("x", "y", "z"), ["m"] * 3
+            else:
+                labels, unit_list = None, ["1"] * width
+            if labels is not None and len(labels) != width:
+                labels = tuple(str(i) for i in range(width))
+            if len(unit_list) != width:
+                unit_list = [unit_list[0] if unit_list else "1"] * width
+            if labels is None and width == 1:
+                cols.append(Column(key, unit_list[0], arr2[:, 0]))
+                continue
+            labels = labels or tuple(str(i) for i in range(width))
+            cols += [Column(f"{key}[{lab}]", unit_list[i], arr2[:, i])
+                     for i, lab in enumerate(labels)]
+        return cols
+
+    def to_dataframe(self):
+        """The time series as a :class:`pandas.DataFrame`, one row per logged sample.
+
+        Columns are those of ``trajectory.csv`` without the unit (``t``, ``q[joint1]``, ...,
+        see :meth:`columns`); ``df.attrs["units"]`` maps each column to its unit.
+
+        Raises:
+            MissingDependencyError: pandas is not installed (``pip install 'pvfc[pandas]'``).
+        """
+        try:
+            import pandas as pd
+        except ImportError:
+            raise MissingDependencyError(
+                "Result.to_dataframe() needs pandas, which is not installed: "
+                "pip install 'pvfc[pandas]' (or pip install pandas)") from None
+        cols = self.columns()
+        df = pd.DataFrame({c.name: c.values for c in cols})
+        df.attrs["units"] = {c.name: c.unit for c in cols}
+        return df
+
+    def plot(self, field: Any = None):
+        """A matplotlib figure of the run: the task path, the field and contour errors, torques.
+
+        Args:
+            field: the run's field (draws its curve under the path); ``None``: the path only.
+
+        Returns:
+            A :class:`matplotlib.figure.Figure` (not shown; ``fig.savefig(...)`` or
+            ``plt.show()``).
+        """
+        from pvfc.viz.figure import result_figure  # lazy: the core never imports matplotlib
+
+        return result_figure(self, field)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +24,7 @@ import pinocchio
 import pvfc
 from pvfc import auto, estimators
 from pvfc._atomic import atomic_open
-from pvfc._outdir import check_output_dir, previous_outputs, staging
+from pvfc._outdir import check_output_dir, previous_outputs, retire, staging
 from pvfc._scenario import _joint_vector, load_robot_from, make_field  # (public here too)
 from pvfc.config import Scenario
 from pvfc.controller import VelocityFieldController
@@ -43,10 +44,12 @@ OUTPUT_FILES = (
     "summary.json", "trajectory.csv", "trajectory.npz", "field_path.png", "field_error.png",
     "torques.png", "estimator.png", "animation.html",
 )
+#: the folders a run may write (``output.rosbag``), each one entry of ``summary["outputs"]``
+OUTPUT_FOLDERS = ("rosbag",)
 #: above this many logged values the time series is also written as compressed NPZ
 NPZ_THRESHOLD = 500_000
 #: version of the summary.json layout (keys are added, never renamed)
-SUMMARY_SCHEMA_VERSION = 2
+SUMMARY_SCHEMA_VERSION = 3
 #: most plant RK4 steps (control steps x substeps) a run may take: at ~10 us a step, about
 #: half an hour; beyond, the scenario is refused before it starts
 MAX_PLANT_STEPS = 200_000_000
@@ -134,6 +137,9 @@ def build(scn: Scenario) -> Setup:
         est_spec.setdefault("A", A)  # estimator.params.A, the more specific, wins
     if e.type == "filter":
         est_spec["discretization"] = e.discretization
+    if sim.mode == "sampled":
+        check_gain_period(est_spec, sim.control_period,
+                          "estimator.params.A" if "A" in e.params else "controller.A")
     s = scn.sensor
     sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
     estimator = estimators.make(
@@ -160,6 +166,11 @@ def build(scn: Scenario) -> Setup:
     if substeps == "auto":
         substeps = auto_substeps(plant, q0, sim.control_period)
     check_work(sim, substeps, scn.output.log_every, n, robot.m)
+    if scn.output.rosbag:  # its library and its size, before the run
+        from pvfc.rosbag import check_bag_size, require_rosbags
+
+        require_rosbags()
+        check_bag_size(int(round(sim.duration / sim.control_period)) // scn.output.log_every + 2)
     sim_cfg = SimulationConfig(
         mode=sim.mode, duration=sim.duration, control_period=sim.control_period,
         substeps=substeps, log_every=scn.output.log_every, rtol=sim.rtol, atol=sim.atol,
@@ -177,6 +188,42 @@ def build(scn: Scenario) -> Setup:
     safety, realtime = _safety_and_realtime(scn, controller)
     return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0, chosen,
                  safety=safety, realtime=realtime)
+
+
+#: the largest a_i T pvfc runs with the implicit filter or the dirty derivative: their pole
+#: 1/(1 + a T) is then below 0.09, the estimate is a backward difference of q to within 9 % and
+#: filters nothing more (the automatic A is 0.3 / T); e.g. A = 300 1/s allows T <= 33 ms
+MAX_AT = 10.0
+#: the explicit-Euler filter's linear stability limit (pvfc.estimators.filter): a_i T < 2
+EULER_AT = 2.0
+
+
+def check_gain_period(est_spec: dict[str, Any], period: float, key: str = "controller.A") -> None:
+    """Refuse an estimator gain A [1/s] too large for the control period T [s] (sampled mode).
+
+    The rule: a_i T < 2 for ``filter`` with ``discretization: euler`` (its linear stability
+    limit, :mod:`pvfc.estimators.filter`), a_i T <= :data:`MAX_AT` for the implicit filter and
+    the dirty derivative (stable at any a T, but past it they no longer filter).
+
+    Raises:
+        ConfigError: the message gives a_i T, the rule, and the largest valid A and T.
+    """
+    if est_spec.get("type") not in ("filter", "dirty_derivative") or "A" not in est_spec:
+        return
+    a = float(np.max(np.atleast_1d(np.asarray(est_spec["A"], dtype=float))))
+    euler = est_spec.get("type") == "filter" and est_spec.get("discretization") == "euler"
+    limit = EULER_AT if euler else MAX_AT
+    aT = a * period
+    if (aT >= limit) if euler else (aT > limit):
+        what = ("the explicit-Euler filter (estimator.discretization: euler) is stable only for "
+                f"A T < {limit:g}") if euler else (
+                f"{est_spec['type']} filters nothing past A T = {limit:g} (its pole 1/(1 + A T) "
+                "makes it a backward difference)")
+        raise ConfigError(
+            f"{key} x simulation.control_period = {a:g} 1/s x {period:g} s = {aT:.3g}: {what}; "
+            f"lower {key} below {limit / period:.4g} 1/s or simulation.control_period below "
+            f"{limit / a:.4g} s" + ("" if not euler else ", or use estimator.discretization: "
+                                     "implicit"))
 
 
 def _safety_and_realtime(scn: Scenario, controller) -> tuple[Any, Any]:
@@ -244,12 +291,17 @@ def check_work(sim, substeps: int, log_every: int, n: int, m: int) -> None:
 
 
 def simulate_setup(setup: Setup, progress: Callable[[float], None] | None = None) -> Result:
-    """Run the closed loop of a built setup; the result carries the resolved scenario."""
+    """Run the closed loop of a built setup; the result carries the resolved scenario.
+
+    ``result.start_time`` is the wall-clock time [s since the epoch] the run started.
+    """
+    start = time.time()
     result = simulate(
         setup.controller, setup.plant, setup.q0, setup.qdot0, setup.sim,
         sensor=setup.sensor, progress=progress, safety=setup.safety, realtime=setup.realtime,
     )
     result.scenario = setup.scenario.model_dump(mode="json")
+    result.start_time = start
     return result
 
 
@@ -283,6 +335,9 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
         safety=result.safety,
         realtime=result.realtime,
         interrupted=bool(getattr(result, "interrupted", False)),
+        start_time=_start_time_iso(getattr(result, "start_time", None)),
+        joint_units=list(getattr(robot, "joint_units", ())),
+        trajectory_columns={c.name: c.unit for c in result.columns()},
         schema_version=SUMMARY_SCHEMA_VERSION,
         versions=versions(),
         scenario=result.scenario,
@@ -314,30 +369,21 @@ def verdict(summary: dict[str, Any]) -> dict[str, Any]:
     return {"passed": not reasons, "reasons": reasons}
 
 
+def _start_time_iso(start: float | None) -> str | None:
+    from pvfc.rosbag import start_time_iso
+
+    return start_time_iso(start)
+
+
 def write_timeseries(result: Result, folder: Path, csv: bool = True) -> list[Path]:
-    """Write the time series as ``trajectory.csv`` (+ ``trajectory.npz`` when large)."""
-    cols: list[str] = []
-    blocks: list[np.ndarray] = []
-    joints = result.joint_names or tuple(f"j{i}" for i in range(result.q.shape[1]))
-    task = result.task_axes
-    names = {
-        "q": joints, "qd": joints, "q_meas": joints, "omega_d": joints, "xi": joints,
-        "tau": joints, "ydot": task, "v": task,
-    }
-    for key in Result.SERIES:
-        arr = getattr(result, key)
-        if arr is None:
-            continue
-        arr = arr.reshape(arr.shape[0], -1)
-        labels = names.get(key)
-        if arr.shape[1] == 1:
-            cols.append(key)
-        elif labels is not None and len(labels) == arr.shape[1]:
-            cols += [f"{key}[{lab}]" for lab in labels]
-        else:
-            cols += [f"{key}[{i}]" for i in range(arr.shape[1])]
-        blocks.append(arr)
-    table = np.hstack(blocks) if blocks else np.empty((0, 0))
+    """Write the time series as ``trajectory.csv`` (+ ``trajectory.npz`` when large).
+
+    The CSV's header cells are ``NAME [UNIT]`` (:meth:`pvfc.result.Result.columns`).
+    """
+    columns = result.columns()
+    cols = [f"{c.name} [{c.unit}]" for c in columns]
+    table = (np.column_stack([c.values for c in columns]) if columns
+             else np.empty((0, 0)))
     written = []
     if csv:
         path = folder / "trajectory.csv"
@@ -349,6 +395,11 @@ def write_timeseries(result: Result, folder: Path, csv: bool = True) -> list[Pat
                                      if getattr(result, k) is not None})
         written.append(path)
     return written
+
+
+def output_folders(scn: Scenario) -> tuple[str, ...]:
+    """The folders (:data:`OUTPUT_FOLDERS`) the scenario's run writes."""
+    return OUTPUT_FOLDERS if scn.output.rosbag else ()
 
 
 def write_outputs(setup: Setup, result: Result, out_dir: str | Path) -> tuple[dict, list[Path]]:
@@ -374,6 +425,10 @@ def write_outputs(setup: Setup, result: Result, out_dir: str | Path) -> tuple[di
         summary = summarize(setup, result)
         opts = setup.scenario.output
         made = write_timeseries(result, stage, csv=opts.csv)
+        if opts.rosbag:
+            from pvfc.rosbag import BAG_FOLDER, write_bag
+
+            made.append(write_bag(result, stage / BAG_FOLDER, setup.field))
         if opts.plots:
             from pvfc.viz.plots import plot_all
 
@@ -390,14 +445,17 @@ def write_outputs(setup: Setup, result: Result, out_dir: str | Path) -> tuple[di
         with atomic_open(stage / "summary.json") as fh:
             fh.write(json.dumps(summary, indent=2) + "\n")
         _at("staged")
-        stale = [n for n in previous_outputs(out, OUTPUT_FILES) if n not in names]
+        stale = [n for n in previous_outputs(out, OUTPUT_FILES + OUTPUT_FOLDERS)
+                 if n not in names]
         (out / "summary.json").unlink(missing_ok=True)  # first: no summary = incomplete
         _at("summary-removed")
         for name in stale:  # only what pvfc's previous run listed
-            (out / name).unlink(missing_ok=True)
+            retire(out / name, stage)
         _at("stale-removed")
         final = []
         for p in made:
+            if p.is_dir() and (out / p.name).is_dir() and not (out / p.name).is_symlink():
+                retire(out / p.name, stage)  # a folder replaces the previous one as a unit
             os.replace(p, out / p.name)
             final.append(out / p.name)
             _at(f"renamed:{p.name}")
@@ -421,7 +479,7 @@ def run(
     """
     setup = build(scn)
     if out_dir is not None:
-        check_output_dir(out_dir, OUTPUT_FILES)
+        check_output_dir(out_dir, OUTPUT_FILES, folders=output_folders(scn))
     result = simulate_setup(setup, progress)
     if out_dir is None:
         return RunOutcome(result, summarize(setup, result), [])

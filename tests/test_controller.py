@@ -298,9 +298,9 @@ def test_bad_input_raises_typed_errors():
         with pytest.raises(InvalidGainError, match="controller.Kv"):
             VelocityFieldController(r, f, PositionFilter(2), bad)
     with pytest.raises(InvalidGainError, match="damping"):
-        VelocityFieldController(r, f, PositionFilter(2), damping=Damping(-1.0, 0.1))
+        VelocityFieldController(r, f, PositionFilter(2), 5.0, damping=Damping(-1.0, 0.1))
     with pytest.raises(TaskSpecError, match="dimension"):
-        VelocityFieldController(r, LinearField(3, 3), PositionFilter(2))
+        VelocityFieldController(r, LinearField(3, 3), PositionFilter(2), 5.0)
     ctrl = paper_controller()
     with pytest.raises(NotResetError):
         ctrl.step(PAPER_Q0, 1e-3)

@@ -358,7 +358,7 @@ def test_no_jit_switch_selects_the_numpy_path(monkeypatch):
     monkeypatch.setenv("PVFC_NO_JIT", "1")
     assert not kernels.jit_enabled()
     r = robot("paper_2link")
-    ctrl = VelocityFieldController(r, fields.make({"type": "paper_circle"}), PositionFilter(2))
+    ctrl = VelocityFieldController(r, fields.make({"type": "paper_circle"}), PositionFilter(2), 5.0)
     ctrl.reset(np.array([0.5, 1.2]))
     assert ctrl._compiled is None
     assert kernels.field_kernel(fields.make({"type": "circle"})) is None
@@ -371,7 +371,7 @@ def test_no_jit_process_never_imports_numba():
             "from pvfc.estimators import PositionFilter\n"
             "r = load_robot('paper_2link')\n"
             "c = VelocityFieldController(r, fields.make({'type': 'paper_circle'}), "
-            "PositionFilter(2))\n"
+            "PositionFilter(2), 5.0)\n"
             "c.reset(np.array([0.5, 1.2])); c.step(np.array([0.5, 1.21]), 1e-3)\n"
             "assert 'numba' not in sys.modules, 'numba imported'\n")
     env = {**os.environ, "PVFC_NO_JIT": "1", "PYTHONPATH": str(ROOT)}

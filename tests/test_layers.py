@@ -26,8 +26,8 @@ PARTS = {
 }
 #: the layer above the parts: it builds their objects from a scenario and passes them on
 WIRING = ("pvfc.runner", "pvfc._scenario", "pvfc.config", "pvfc.cli", "pvfc.__main__",
-          "pvfc.auto", "pvfc.reach", "pvfc.sweep", "pvfc.tuning", "pvfc.inspection", "pvfc.viz",
-          "pvfc.arm_runs")
+          "pvfc.api", "pvfc.rosbag", "pvfc.auto", "pvfc.reach", "pvfc.sweep", "pvfc.tuning",
+          "pvfc.inspection", "pvfc.viz", "pvfc.arm_runs")
 
 #: the edges that remain, (importing module, imported module), each with why; remove an entry
 #: when its edge goes (a stale entry fails too, so the list stays the true state)

@@ -55,12 +55,20 @@ def test_trajectory_csv_columns_and_rows(paper_run):
     with open(paper_run / "trajectory.csv") as fh:
         rows = list(csv.reader(fh))
     header = rows[0]
-    for col in ("t", "q[joint1]", "q[joint2]", "xi[joint1]", "tau[joint2]", "v[x]", "ydot[z]",
-                "distance", "p_world[0]"):
+    # schema 3: every header cell is NAME [UNIT]; task columns named by their axes
+    for col in ("t [s]", "q[joint1] [rad]", "q[joint2] [rad]", "xi[joint1] [rad/s]",
+                "tau[joint2] [N m]", "v[x] [m/s]", "ydot[z] [m/s]", "y[x] [m]", "y[z] [m]",
+                "distance [m]", "p_world[x] [m]"):
         assert col in header
+    assert all(cell.endswith("]") and " [" in cell for cell in header)
+    names = [cell.rsplit(" [", 1)[0] for cell in header]
+    summary = json.loads((paper_run / "summary.json").read_text())
+    assert summary["schema_version"] >= 3
+    assert summary["trajectory_columns"] == {
+        n: cell.rsplit(" [", 1)[1][:-1] for n, cell in zip(names, header, strict=True)}
     data = np.array(rows[1:], dtype=float)
     assert data.shape[1] == len(header)
-    t = data[:, header.index("t")]
+    t = data[:, names.index("t")]
     assert t[0] == 0.0 and t[-1] == pytest.approx(0.6) and np.all(np.diff(t) > 0)
 
 
@@ -92,7 +100,7 @@ def test_rerun_replaces_stale_outputs_and_keeps_files_pvfc_did_not_write(tmp_pat
     assert main(base + ["--set", "output.animation=false"]) == 3
     first = json.loads((out / "summary.json").read_text())
     assert "torques.png" in first["outputs"] and "animation.html" not in first["outputs"]
-    assert first["schema_version"] == 2
+    assert first["schema_version"] >= 3  # 3: units in trajectory.csv (issue 30)
     (out / "animation.html").write_text("the user's own file")
     assert main(base + ["--set", "output.animation=false", "--set", "output.plots=false"]) == 3
     names = {p.name for p in out.iterdir()}

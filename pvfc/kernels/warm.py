@@ -25,7 +25,7 @@ def main() -> float:
         print("pvfc.kernels.warm: PVFC_NO_JIT is set, nothing to compile")
         return 0.0
     r = load_robot("paper_2link")
-    c = VelocityFieldController(r, fields.make({"type": "paper_circle"}), PositionFilter(2))
+    c = VelocityFieldController(r, fields.make({"type": "paper_circle"}), PositionFilter(2), 5.0)
     q0 = np.array([0.5, 1.2])
     c.reset(q0)
     c.step(q0 + 1e-3, 1e-3)

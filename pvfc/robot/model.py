@@ -280,6 +280,17 @@ class Robot:
         return int(self.model.nq)
 
     @property
+    def prismatic(self) -> np.ndarray:
+        """Boolean mask (n,): True for the prismatic joints (positions [m], forces [N])."""
+        return np.array([self.model.joints[j].shortname().startswith("JointModelP")
+                         for j in range(1, self.model.njoints)], dtype=bool)
+
+    @property
+    def joint_units(self) -> tuple[str, ...]:
+        """The position unit of each joint: ``"m"`` (prismatic) or ``"rad"``, shape (n,)."""
+        return tuple("m" if p else "rad" for p in self.prismatic)
+
+    @property
     def visual_model(self) -> pin.GeometryModel | None:
         """Visual ``pinocchio.GeometryModel`` of the reduced model, mesh paths resolved.
 

@@ -219,6 +219,7 @@ def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, mes
         distance=dist, p_world=p_world, robot=robot.name, joint_names=tuple(robot.joint_names),
         task_axes=tuple(robot.task.axes), field_type=getattr(field, "type_name", ""),
         diverged=bool(message) and not stopped, message=message,
+        joint_units=tuple(getattr(robot, "joint_units", ())),
     )
     result.metrics = compute_metrics(result, robot, field, stats, wall, config)
     return result

@@ -25,12 +25,14 @@ from pvfc._outdir import check_output_dir
 from pvfc.exceptions import ConfigError, SweepError
 from pvfc.sweep.cells import CellSpec, _base_mapping, _lost_row, _now, plan_cells, run_cell
 from pvfc.sweep.columns import (
+    COLUMNS_FILE,
     DEFAULT_METRIC,
     DEFAULT_Q0_SPREAD,
     LOCK_FILE,
     MANIFEST_FILE,
     RESULTS_FILE,
     STATUSES,
+    columns_document,
 )
 from pvfc.sweep.grid import canonical, check_grid
 from pvfc.sweep.journal import _check_manifest, _compact, _ResultsFile, read_results
@@ -87,7 +89,7 @@ def _connect(scheduler: str, timeout: str = "10s"):
 def _check_out(out: Path) -> None:
     """Refuse an output folder that cannot hold a sweep, before anything is written there."""
     try:
-        check_output_dir(out, (RESULTS_FILE, MANIFEST_FILE, LOCK_FILE))
+        check_output_dir(out, (RESULTS_FILE, MANIFEST_FILE, LOCK_FILE, COLUMNS_FILE))
     except ConfigError as exc:
         raise SweepError(str(exc)) from None
 
@@ -221,17 +223,30 @@ def run_sweep(
                                      n_workers, progress, retries)
         results.close_file()
         _compact(results.path)  # still under the folder's lock
+        _write_columns(out, results.header, list(grid))
     finally:
         results.close()
     by_id = {r["cell_id"]: r for r in read_results(results.path, grid)}
     rows = [by_id[c.cell_id] for c in cells if c.cell_id in by_id]
     for s in STATUSES:
         counts[s] = sum(r["status"] == s for r in rows)
-    paths = {"results": results.path, "manifest": out / MANIFEST_FILE}
+    paths = {"results": results.path, "manifest": out / MANIFEST_FILE,
+             "columns": out / COLUMNS_FILE}
     plot = plot_sweep(rows, grid, metric, out / f"{metric}.png", keys=keys)
     if plot is not None:
         paths["plot"] = plot
     return SweepReport(rows, counts, paths, grid, metric)
+
+
+def _write_columns(out: Path, header: Sequence[str], grid_keys: list[str]) -> None:
+    """Write ``columns.json`` (the units of results.csv's columns) atomically beside it."""
+    import json
+
+    from pvfc._atomic import atomic_open
+
+    doc = columns_document(list(header), grid_keys)
+    with atomic_open(out / COLUMNS_FILE) as fh:
+        fh.write(json.dumps(doc, indent=2) + "\n")
 
 
 def _execute(todo: list[CellSpec], results: _ResultsFile, total: int, skipped: int,
