@@ -12,9 +12,13 @@ Replace the three lines marked ``ROBOT I/O`` with your interface's read / write 
     PVFC_EXAMPLE_FAST=1 python examples/driver_loop.py  # no sleeping (the test suite runs this)
 
 What goes in: joint positions [rad] from the encoders, and the time since the previous call
-[s] (0 on the first). What comes out: joint torques [N m] to command (gravity included: the law
-(19) cancels g itself, so turn off the driver's own gravity compensation or subtract it), and a
-flag saying the run is over (a stop request, a watchdog, an encoder glitch storm, the field
+[s] (0 on the first), *measured*: the difference of the robot's timestamps of two readings
+(libfranka's ``duration``, ur_rtde's timestamp), never the nominal period T: a late or skipped
+cycle must reach the estimator and the safety layer's watchdog as the longer dt it was. The
+gains are ``pvfc run``'s automatic ones for this arm and period (:func:`pvfc.make_controller`).
+What comes out: joint torques [N m] to command (gravity included:
+the law (19) cancels g itself, so turn off the driver's own gravity compensation or subtract it),
+and a flag saying the run is over (a stop request, a watchdog, an encoder glitch storm, the field
 undefined for too long).
 """
 
@@ -26,8 +30,8 @@ import time
 
 import numpy as np
 
-from pvfc import estimators, fields
-from pvfc.controller import VelocityFieldController
+import pvfc
+from pvfc import fields
 from pvfc.robot import load_robot
 from pvfc.safety import SafetyLayer
 from pvfc.sim.plants import ENGINES
@@ -36,12 +40,11 @@ from pvfc.sim.plants import ENGINES
 class Callback:
     """``(q_measured, dt) -> (tau, finished)``: what a driver calls each period."""
 
-    def __init__(self, period: float) -> None:
+    def __init__(self, period: float, q_start: np.ndarray) -> None:
         robot = load_robot("paper_2link")
         field = fields.make({"type": "paper_circle"})
-        est = estimators.make({"type": "filter", "A": 1000.0, "discretization": "implicit"},
-                              robot.n)
-        law = VelocityFieldController(robot, field, est, Kv=5.0, torque_limit="effort")
+        # the automatic gains of `pvfc run` for this arm at its start posture and period T
+        law = pvfc.make_controller(robot, field, period, q0=q_start, torque_limit="effort")
         self.robot = robot
         self.layer = SafetyLayer.default(law, period)  # every element on, documented defaults
         self.started = False
@@ -64,15 +67,17 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     fast = bool(os.environ.get("PVFC_EXAMPLE_FAST"))
     T = args.period
-    cb = Callback(T)
+    q = np.array([0.5, 1.2])
+    cb = Callback(T, q)
     # the stand-in for the hardware: a simulated arm advanced one period per call
     from pvfc.config import PlantSection
     from pvfc.sim.plants import make_plant
 
     arm = make_plant(cb.robot, PlantSection(), args.plant)
-    q = np.array([0.5, 1.2])
     arm.reset(q, np.zeros(2), T, 1)
+    stamp_prev = arm.time  # ROBOT I/O: the robot's timestamp of the first reading [s]
     tau, finished = cb(q, 0.0)
+    dts = []
     late = 0
     compute = []
     t0 = time.perf_counter()
@@ -82,7 +87,10 @@ def main(argv=None) -> int:
                 pass
         q, _ = arm.advance(tau)  # ROBOT I/O: the arm moved under the torque sent last period
         t_read = time.perf_counter()  # ROBOT I/O: q = read encoders
-        tau, finished = cb(q, T)  # measured dt: use your driver's timestamp difference
+        stamp = arm.time  # ROBOT I/O: the reading's timestamp from the robot's clock [s]
+        dt, stamp_prev = stamp - stamp_prev, stamp  # measured, not the nominal T
+        dts.append(dt)
+        tau, finished = cb(q, dt)
         compute.append(time.perf_counter() - t_read)
         late += compute[-1] > T
         if finished:  # ROBOT I/O: send tau; stop sending on finished
@@ -90,6 +98,7 @@ def main(argv=None) -> int:
     y = cb.robot.ee_position(q)
     dist = abs(np.hypot(y[0] - 0.26, y[2]) - 0.085)
     print(f"ran {k} periods of {T * 1e3:g} ms; finished={finished} {cb.layer.reason}")
+    print(f"measured dt: {min(dts) * 1e3:.6g} .. {max(dts) * 1e3:.6g} ms")
     print(f"step compute p50 {np.median(compute) * 1e6:.0f} us, p99 "
           f"{np.percentile(compute, 99) * 1e6:.0f} us, {late} over the period")
     print(f"distance to the circle at the end: {dist * 1e3:.3f} mm; safety: {cb.layer.counts}")
