@@ -137,9 +137,6 @@ def build(scn: Scenario) -> Setup:
         est_spec.setdefault("A", A)  # estimator.params.A, the more specific, wins
     if e.type == "filter":
         est_spec["discretization"] = e.discretization
-    if sim.mode == "sampled":
-        check_gain_period(est_spec, sim.control_period,
-                          "estimator.params.A" if "A" in e.params else "controller.A")
     s = scn.sensor
     sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
     estimator = estimators.make(
@@ -177,6 +174,9 @@ def build(scn: Scenario) -> Setup:
         method=sim.method, max_joint_speed=sim.max_joint_speed,
         convergence_window=sim.convergence_window,
     ).validated()
+    if sim.mode == "sampled":  # after the period itself is checked
+        check_gain_period(est_spec, sim.control_period,
+                          "estimator.params.A" if "A" in e.params else "controller.A")
     qdot0 = _joint_vector(scn.robot.qdot0, n, "robot.qdot0")
     try:
         controller.desired_velocity(q0)

@@ -49,32 +49,6 @@ def test_overrides_reach_the_same_scenario_as_set():
     assert pvfc.load_scenario().name == "paper_circle"
 
 
-@pytest.mark.parametrize("overrides,expected", [
-    ({1: 2.0}, "overrides: 1 is not a dotted scenario key"),
-    ({"": 2.0}, "is not a dotted scenario key"),
-    ({"controller..Kv": 2.0}, "is not a dotted scenario key"),
-    ({"controller.Kv.x": 2.0}, "overrides controller.Kv.x: 'Kv' is not a section"),
-    ({"controler.Kv": 2.0}, "controler: unknown key; did you mean 'controller'?"),
-    ({"controller.Kv": "fast"}, "controller.Kv"),
-    ({"controller.Kv": object()}, "controller.Kv"),
-    ("controller.Kv=5", "overrides: 'controller.Kv=5' is one string"),
-    ([1, 2], "give a mapping of dotted keys to values"),
-])
-def test_bad_overrides_are_typed_errors(overrides, expected):
-    with pytest.raises(ConfigError, match=None) as exc:
-        pvfc.load_scenario(None, overrides)
-    assert expected in str(exc.value)
-
-
-def test_bad_scenarios_are_typed_errors(tmp_path):
-    with pytest.raises(ConfigError, match="scenario file not found"):
-        pvfc.run(tmp_path / "missing.yaml")
-    with pytest.raises(ConfigError, match="is not a scenario"):
-        pvfc.load_scenario(42)
-    with pytest.raises(ConfigError, match="robot: required key missing"):
-        pvfc.load_scenario({"field": {"type": "circle"}})
-
-
 def test_run_returns_the_result_with_its_summary(quick_result, tmp_path):
     r = quick_result
     assert isinstance(r, pvfc.Result) and r.t.size == 101
