@@ -32,6 +32,9 @@ from pvfc._limits import short
 from pvfc.exceptions import ConfigError
 
 STAGING_PREFIX = ".pvfc-staging-"
+#: an empty file inside every folder entry pvfc writes (``rosbag/``): a run killed between its
+#: renames leaves no summary listing the folder, and the next run still knows it as pvfc's
+FOLDER_MARKER = ".pvfc-output"
 #: largest summary.json read back to find the previous run's outputs [bytes]
 MAX_SUMMARY_BYTES = 64 << 20
 
@@ -51,7 +54,8 @@ def check_output_dir(path: str | os.PathLike[str], names: Collection[str] = (),
         option: the command-line option, for the message.
         folders: folder entries the run will write (e.g. ``rosbag``): each must be absent, or
             a folder (not a symlink) that the previous run's ``summary.json`` lists under
-            ``outputs`` (a folder pvfc did not write is never replaced).
+            ``outputs`` or that holds :data:`FOLDER_MARKER` (a folder pvfc did not write is
+            never replaced).
 
     Raises:
         ConfigError: empty path, a path that exists and is not a folder, an ancestor that is a
@@ -85,7 +89,8 @@ def check_output_dir(path: str | os.PathLike[str], names: Collection[str] = (),
         if q.is_symlink() or not q.is_dir():
             raise ConfigError(f"{option} {short(str(p))}: {name} there is not a folder; move it "
                               "away or choose another folder")
-        if name not in listed:
+        marker = q / FOLDER_MARKER
+        if name not in listed and not (marker.is_file() and not marker.is_symlink()):
             raise ConfigError(f"{option} {short(str(p))}: {name}/ there was not written by pvfc "
                               "(the summary.json beside it does not list it); move it away or "
                               "choose another folder")

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from pvfc._outdir import FOLDER_MARKER
 from pvfc.exceptions import ConfigError, MissingDependencyError
 
 #: the bag's folder name in the output folder (one entry of ``summary["outputs"]``)
@@ -233,6 +234,7 @@ def write_bag(result: Any, folder: str | Path, field: Any = None,
             )
             for topic, msg in msgs:
                 writer.write(conns[topic], stamps[i], serialize(msg, msg.__msgtype__))
+    (folder / FOLDER_MARKER).touch()  # pvfc's own folder, even without a summary listing it
     return folder
 
 

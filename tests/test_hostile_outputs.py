@@ -5,6 +5,7 @@ scenarios. Each case: the exit code or the typed error, one line, and the file s
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -134,3 +135,49 @@ def test_a_bag_too_large_is_refused_before_the_run(capsys, tmp_path):
     err = capsys.readouterr().err
     assert "more than the 5e+06 pvfc writes into a bag; raise output.log_every" in err
     assert not out.exists()
+
+
+class Killed(BaseException):
+    """Stands for SIGKILL at a point of write_outputs (not an Exception: nothing handles it)."""
+
+
+@pytest.mark.parametrize("point", ["staged", "summary-removed", "stale-removed",
+                                   "renamed:rosbag", "renamed:trajectory.csv", "done"])
+def test_a_kill_around_the_bag_rename_leaves_a_folder_the_next_run_completes(
+        bag_run, tmp_path, capsys, monkeypatch, point):
+    """A kill at any point of write_outputs (the staging folder left behind, as a kill leaves
+    it): the folder holds the old complete run, the new one, or an incomplete set without
+    summary.json; the next run with a bag replaces whatever bag is there (pvfc's marker)."""
+    import pvfc._outdir as outdir
+    import pvfc.runner as runner
+
+    _, first = bag_run
+    out = tmp_path / "o"
+    shutil.copytree(first, out)
+    old_meta = (out / "rosbag" / "metadata.yaml").read_bytes()
+
+    def hook(where):
+        if where == point:
+            raise Killed(where)
+
+    args = ["run", "--out", str(out), "--quiet", "--set", "simulation.mode=sampled",
+            "--set", "output.plots=false", "--set", "output.animation=false",
+            "--set", "output.rosbag=true"]
+    monkeypatch.setattr(runner, "_fault_hook", hook)
+    real_rmtree = outdir.shutil.rmtree
+    monkeypatch.setattr(outdir.shutil, "rmtree", lambda *a, **k: None)  # a kill cleans nothing
+    with pytest.raises(Killed):
+        main([*args, "--set", "simulation.duration=0.08"])
+    if (out / "summary.json").exists():
+        listed = json.loads((out / "summary.json").read_text())["outputs"]
+        assert "rosbag" in listed and (out / "rosbag" / "metadata.yaml").is_file()
+        meta = (out / "rosbag" / "metadata.yaml").read_bytes()
+        assert (meta == old_meta) == (point == "staged")  # old run complete, or the new one
+    monkeypatch.setattr(runner, "_fault_hook", None)
+    monkeypatch.setattr(outdir.shutil, "rmtree", real_rmtree)
+    assert main([*args, "--set", "simulation.duration=0.06"]) == 3
+    capsys.readouterr()
+    names = {p.name for p in out.iterdir()}
+    assert not any(n.startswith(".pvfc") for n in names)
+    assert b"message_count: 549" in (out / "rosbag" / "metadata.yaml").read_bytes()  # 61 x 9
+    assert set(json.loads((out / "summary.json").read_text())["outputs"]) <= names

@@ -132,7 +132,8 @@ def test_the_bag_folder_is_replaced_as_a_unit_and_removed_when_no_longer_written
     assert main([*args, "--set", "output.rosbag=true"]) == 3  # too short to converge
     new = (out / "rosbag" / "metadata.yaml").read_bytes()
     assert new != old and b"message_count: 459" in new  # 51 samples x 9 topics
-    assert sorted(p.name for p in (out / "rosbag").iterdir()) == ["metadata.yaml",
+    assert sorted(p.name for p in (out / "rosbag").iterdir()) == [".pvfc-output",
+                                                                  "metadata.yaml",
                                                                   "rosbag.mcap"]
     assert not [p for p in out.iterdir() if p.name.startswith(".pvfc-")]
     assert main(args) == 3  # no bag this time: the listed folder goes
