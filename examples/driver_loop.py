@@ -5,7 +5,8 @@ the measured joint positions and expects a joint torque back, or "finished". Thi
 callback around :meth:`pvfc.controller.VelocityFieldController.step`, behind pvfc's safety layer,
 with a simulated arm (``--plant pinocchio`` or ``mujoco``) standing in for the hardware.
 
-Replace the three lines marked ``ROBOT I/O`` with your interface's read / write calls::
+Replace the lines marked ``ROBOT I/O`` (read q, its timestamp, send tau) with your interface's
+read / write calls::
 
     python examples/driver_loop.py                      # 2 s at 1 kHz on the wall clock
     python examples/driver_loop.py --plant mujoco --duration 5
