@@ -265,3 +265,15 @@ def test_meshes_relative_to_the_urdf_are_found_and_the_robot_is_named_from_the_u
     summary = json.loads((out / "summary.json").read_text())
     assert summary["robot"]["name"] == "my_arm"
     assert not [w for w in summary["warnings"] if "mesh" in w.lower()], summary["warnings"]
+
+
+def test_a_bad_inertia_on_a_link_fixed_to_the_base_is_not_refused(tmp_path):
+    # TIAGo's base antennas: a negative principal moment on a link no joint moves
+    text = spatial(chain(2))
+    antenna = ('<link name="antenna"><inertial><mass value="0.01"/><inertia ixx="-3.5e-8" '
+               'ixy="0" ixz="0" iyy="3.5e-8" iyz="0" izz="9e-8"/></inertial></link>'
+               '<joint name="antenna_fix" type="fixed"><parent link="base"/>'
+               '<child link="antenna"/></joint>')
+    urdf = tmp_path / "a.urdf"
+    urdf.write_text(text.replace("</robot>", antenna + "</robot>"))
+    assert load_robot(urdf=urdf).inertia_repairs == ()

@@ -1,6 +1,7 @@
 """Link inertias a URDF states but no rigid body has, found and (on request) repaired.
 
-Two kinds of ``<inertial>`` make the model-based law (19) and the plants disagree with the arm,
+Two kinds of ``<inertial>`` on a link that moves (below a moving joint; links fixed to the
+base carry no dynamics) make the model-based law (19) and the plants disagree with the arm,
 and are refused before a model is built (:func:`check_link_inertias`, exit 2, the link named):
 
 * **a massless link with an inertia** (mass 0 kg, some inertia entry != 0): Pinocchio keeps the
@@ -113,6 +114,31 @@ def _problems(link: ET.Element) -> tuple[str, str, np.ndarray | None] | None:
     return None
 
 
+def _moved_links(root: ET.Element) -> set[str]:
+    """Names of the links below at least one moving (non-fixed) joint."""
+    children: dict[str, list[tuple[str, bool]]] = {}
+    for j in root.iter("joint"):
+        parent, child = j.find("parent"), j.find("child")
+        if parent is None or child is None:
+            continue
+        children.setdefault(parent.get("link", ""), []).append(
+            (child.get("link", ""), j.get("type") != "fixed"))
+    child_links = {c for lst in children.values() for c, _ in lst}
+    roots = [lk.get("name", "") for lk in root.iter("link") if lk.get("name") not in child_links]
+    out: set[str] = set()
+    todo = [(r, False) for r in roots]
+    seen: set[str] = set()
+    while todo:
+        link, moved = todo.pop()
+        if link in seen:  # a malformed file with a cycle: read_urdf refuses it anyway
+            continue
+        seen.add(link)
+        if moved:
+            out.add(link)
+        todo += [(c, moved or m) for c, m in children.get(link, [])]
+    return out
+
+
 def check_link_inertias(root: ET.Element, label: str, repair: bool) -> list[InertiaRepair]:
     """Refuse (or, with ``repair``, repair in place) the impossible link inertias of ``root``.
 
@@ -129,7 +155,10 @@ def check_link_inertias(root: ET.Element, label: str, repair: bool) -> list[Iner
             every such link (up to 4), says what is wrong and the two ways out.
     """
     found: list[tuple[ET.Element, InertiaRepair, np.ndarray | None]] = []
+    moving = _moved_links(root)
     for link in root.iter("link"):
+        if link.get("name") not in moving:
+            continue  # fixed to the base: no dynamics in either engine (TIAGo's antennas)
         p = _problems(link)
         if p is not None:
             found.append((link, InertiaRepair(link.get("name", "?"), p[0], p[1]), p[2]))
