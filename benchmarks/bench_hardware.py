@@ -16,8 +16,10 @@ reflexes; environment made by ``.ci/sims``), in one run and one simulator proces
 
 Rows: cycles, late cycles (robot-clock period > 1.5 ms) and lost cycles, compute p50 / p99 /
 p99.9 / max [us] and its ratio to the zero-torque loop's, the first cycle's compute time and its
-ratio to the median (target <= 2), the contour error, and the simulator's own rate (robot time
-over wall time; franka-sim paces itself at 1 kHz and reports when it falls behind). Figures on a
+ratio to the median (target <= 2; the median over the runs; the first command is the profile's
+zero torque, written before the law's first step, whose time is ``first_step_us``), the contour
+error, and the simulator's own rate (robot time over wall time; franka-sim paces itself at 1 kHz
+and reports when it falls behind). Figures on a
 shared machine include preemption by other processes: the load average is recorded.
 """
 
@@ -114,12 +116,14 @@ def row(name: str, r: dict, ref_p50: float | None) -> dict:
         out["contour_error_rms_mm"] = 1e3 * s["contour_error_rms"]
         out["exit"] = r["exit"]
         out["torque_rate_peak"] = s["driver"]["torque_rate_peak"]
+        out["first_step_us"] = 1e6 * s["driver"]["first_step"]
     return out
 
 
 def main(argv=None) -> int:
     def extend(p):
         p.add_argument("--seconds", type=float, default=5.0, help="robot-time seconds per loop")
+        p.add_argument("--repeats", type=int, default=3, help="runs of each loop (alternated)")
         p.add_argument("--running", action="store_true", help="use the franka-sim already "
                        "listening on port 1337 (the hardware tests' fixture) instead of starting "
                        "one")
@@ -133,23 +137,31 @@ def main(argv=None) -> int:
     info = C.machine_info()
     log = Path(os.environ.get("TMPDIR", "/tmp")) / "pvfc-bench-franka-sim.log"
     sim = contextlib.nullcontext() if args.running else simulators.Simulator("franka", log=log)
+    repeats = 1 if args.tiny else args.repeats
+    rows = []
     with sim:
-        C.log(f"hardware: zero-torque loop, {seconds:g} s")
-        zero = zero_torque_loop(seconds)
-        C.log(f"hardware: pvfc loop, {seconds:g} s")
-        law = pvfc_loop(seconds)
-    ref = row("zero torque", zero, None)
-    rows = [ref, row("pvfc", law, ref["compute_p50_us"])]
+        for k in range(repeats):  # alternated: both loops see the same machine state
+            C.log(f"hardware: zero-torque loop, {seconds:g} s ({k + 1}/{repeats})")
+            zero = zero_torque_loop(seconds)
+            C.log(f"hardware: pvfc loop, {seconds:g} s ({k + 1}/{repeats})")
+            law = pvfc_loop(seconds)
+            ref = row("zero torque", zero, None)
+            rows += [dict(ref, run=k + 1), dict(row("pvfc", law, ref["compute_p50_us"]),
+                                                run=k + 1)]
     slow = [] if args.running else \
         [ln for ln in log.read_text(errors="replace").splitlines() if "real time" in ln]
-    first = rows[1]["first_over_median"]
-    targets = [C.target("first cycle's compute time / median (pvfc loop)", first, "<= 2",
+    firsts = [r["first_over_median"] for r in rows if r["loop"] == "pvfc"]
+    first = float(np.median(firsts))
+    zeros = [r["first_over_median"] for r in rows if r["loop"] == "zero torque"]
+    targets = [C.target(f"first cycle's compute time / median, pvfc loop (median of {repeats} "
+                        f"runs; zero-torque loop: {float(np.median(zeros)):.2f})", first, "<= 2",
                         first <= 2.0)]
     C.finish(args, "hardware", rows,
-             ["loop", "cycles", "late_cycles", "lost_cycles", "compute_p50_us",
+             ["loop", "run", "cycles", "late_cycles", "lost_cycles", "compute_p50_us",
               "compute_p99_us", "compute_p99.9_us", "compute_max_us", "p50_over_zero_torque",
-              "first_us", "first_over_median", "sim_rate", "contour_error_rms_mm", "exit"],
-             ["loop"], info=info,
+              "first_us", "first_over_median", "first_step_us", "sim_rate",
+              "contour_error_rms_mm", "exit"],
+             ["loop", "run"], info=info,
              extra={"targets": targets, "simulator": "franka-sim 1.1.7 (mujoco, "
                     "--enforce-comm-constraints --enforce-motion-limits)",
                     "simulator_rate_warnings": slow[-5:], "pvfc_message": law["message"]})

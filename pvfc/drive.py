@@ -197,9 +197,7 @@ def drive(scn, driver: Driver, out: str | Path | None, *, dry_run: bool = False,
         warm(law, state.q, driver.period)  # compiles and loads every kernel (slow once)
         state = driver.read()
         driver.check(state)
-        # again at the posture read last, right before torque control: the law's memory is
-        # hot for the first cycle, which is then no slower than the steady ones
-        warm(law, state.q, driver.period)
+        law.reset(state.q)  # at the posture read last; warmed again right before start
     except BaseException:
         driver.stop()
         driver.close()
@@ -207,8 +205,10 @@ def drive(scn, driver: Driver, out: str | Path | None, *, dry_run: bool = False,
     setup.plant = driver
     wall0 = time.perf_counter()
     try:
+        q_start = state.q
         result, rec = run_driver(controller, law, driver, profile, setup.sim, state,
-                                 dry_run=dry_run, progress=progress)
+                                 dry_run=dry_run, progress=progress,
+                                 prime=lambda: warm(law, q_start, driver.period))
         if not dry_run:
             try:
                 rec.final_mode = driver.read().mode
@@ -284,6 +284,7 @@ def driver_block(driver, profile, rec, state, moved: bool, dry_run: bool,
         sent_peak=np.max(np.abs(sent), axis=0).tolist() if sent.size else None,
         effort_limit=effort.tolist(),
         first_compute=float(c[0]) if c.size else None,
+        first_step=float(rec.first_step) if np.isfinite(rec.first_step) else None,
         compute_median=float(np.median(c)) if c.size else None,
         wall_time=float(wall),
         profile=profile.describe(),

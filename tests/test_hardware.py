@@ -181,7 +181,7 @@ def test_bench_hardware_tiny(sim, tmp_path):
                         "--running", "--json", str(out)], capture_output=True, text=True,
                        cwd=REPO, timeout=240)
     assert p.returncode == 0, p.stderr
-    rows = {r["loop"]: r for r in json.loads(out.read_text())["rows"]}
+    rows = {r["loop"]: r for r in json.loads(out.read_text())["rows"]}  # --tiny: one run each
     assert set(rows) == {"zero torque", "pvfc"}
     assert rows["pvfc"]["cycles"] == 500 and rows["zero torque"]["cycles"] == 500
     for key in ("compute_p50_us", "compute_p99_us", "compute_p99.9_us", "first_over_median",

@@ -55,6 +55,7 @@ class DriveRecord:
     signal: int | None = None
     dry_run: bool = False
     would_stop: str = ""
+    first_step: float = math.nan
     final_mode: str | None = None
 
 
@@ -88,7 +89,7 @@ class _Signals:
 
 
 def run_driver(controller, law, driver, profile, config, start: DriverState, *,
-               dry_run: bool = False, progress=None) -> tuple[Any, DriveRecord]:
+               dry_run: bool = False, progress=None, prime=None) -> tuple[Any, DriveRecord]:
     """Run the law on the driver for ``config.duration`` seconds of robot time.
 
     Args:
@@ -103,6 +104,9 @@ def run_driver(controller, law, driver, profile, config, start: DriverState, *,
         start: the last state read before torque control (its time starts the first dt).
         dry_run: read and compute only (open loop), never start torque control.
         progress: optional callback with the fraction done.
+        prime: called right before ``start``, after the garbage collector's last pass (which
+            walks every object and leaves the caches cold): :func:`pvfc.warmup.warm` at the
+            posture, so that the first cycle is no slower than the steady ones.
 
     Returns:
         (Result, DriveRecord). ``result.message`` says why the run ended early; the record
@@ -133,6 +137,9 @@ def run_driver(controller, law, driver, profile, config, start: DriverState, *,
         gc.disable()  # a gen-2 collection takes milliseconds: a lost cycle at 1 kHz
         try:
             prev = start
+            if prime is not None:
+                prime()
+                profile.gravity(start.q)  # the profile's first command reads g(q) too
             s = driver.read() if dry_run else driver.start()
             t0 = s.time
             dt = s.time - prev.time
@@ -140,24 +147,32 @@ def run_driver(controller, law, driver, profile, config, start: DriverState, *,
                 dt = min(dt, T)  # first cycle; its watchdog must not read that as a gap
             while True:
                 c0 = perf()
+                if k == 0:  # the first command is the profile's, whatever the law says: it
+                    sent, applied = profile.command(s.q, None, 0.0)  # goes out at once, and
+                    if not dry_run:  # the law's first step follows within the same cycle
+                        driver.send(sent)
+                    c1 = perf()
                 try:
                     out = law.step(s.q, dt)
                 except PvfcError as exc:  # field undefined, singular: brake and finish
                     message = f"stopped at t = {s.time - t0:.6g} s: {exc}"
                     stopped = True
                     rec.stop_reason = str(exc)
-                    if not dry_run:
-                        driver.send(first if k == 0 else sent_rows[k - 1])
+                    if not dry_run and k > 0:
+                        driver.send(sent_rows[k - 1])
                     break
                 if getattr(law, "finished", False):
                     rec.stop_reason = f"safety layer: {law.reason}"
                     message = f"stopped at t = {s.time - t0:.6g} s by the safety layer: " \
                               f"{law.reason}"
                     stopped = True
-                sent, applied = profile.command(s.q, out.tau, s.time - t0)
-                if not dry_run:
-                    driver.send(sent)
-                c1 = perf()
+                if k == 0:
+                    rec.first_step = perf() - c1
+                else:
+                    sent, applied = profile.command(s.q, out.tau, s.time - t0)
+                    if not dry_run:
+                        driver.send(sent)
+                    c1 = perf()
                 compute[k] = c1 - c0
                 robot_dt[k] = dt
                 sent_rows[k] = sent
@@ -264,6 +279,7 @@ def realtime_block(rec: DriveRecord, T: float, load0) -> dict[str, Any]:
         "period_max": float(np.max(dt)) if dt.size else math.nan,
         "compute": _pct(c),
         "first_compute": float(c[0]) if c.size else math.nan,
+        "first_step": float(rec.first_step),
         "first_to_median": float(c[0] / med) if c.size and med > 0 else math.nan,
         "interrupted": rec.signal is not None,
         "load_average": {"start": list(load0), "end": list(os.getloadavg())},

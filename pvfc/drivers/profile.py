@@ -155,18 +155,18 @@ class HardwareProfile:
             (sent + g(q) when the robot adds gravity), both lists of n floats [N m].
         """
         c = self.counts
+        if t <= 0.0:  # the first command: zero torque (pvfc's tau = g(q0)), profile on or off
+            self._last = list(self._first)
+            g = self.gravity(q) if self.adds_gravity else None
+            applied = [a + b for a, b in zip(self._first, g, strict=True)] if g is not None \
+                else list(self._first)
+            return list(self._first), applied
         law = tau.tolist() if hasattr(tau, "tolist") else list(tau)
         if not self.enabled:
             g = self.gravity(q) if self.adds_gravity else None
             sent = [a - b for a, b in zip(law, g, strict=True)] if g is not None else law
             self._last = sent
             return sent, law
-        if t <= 0.0:  # the first command: zero torque (pvfc's tau = g(q0))
-            self._last = list(self._first)
-            g = self.gravity(q) if self.adds_gravity else None
-            applied = [a + b for a, b in zip(self._first, g, strict=True)] if g is not None \
-                else list(self._first)
-            return list(self._first), applied
         g0 = self._g0
         if t < self.settings.soft_start:
             r = ramp(t, self.settings.soft_start)
