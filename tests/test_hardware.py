@@ -98,9 +98,13 @@ def test_circle_end_to_end(sim, tmp_path):
     extra = fr3_overrides()
     if sim.name == "franky":
         extra += ["--set", "robot.q0=null", "--set", "simulation.duration=5.0"]
-    else:  # franka-sim: first a slow joint-position move to a nearby q0 (--yes)
+    else:  # franka-sim: first a slow joint-position move to a nearby q0 (--yes); collision
+        # thresholds and a load set from the scenario (set_collision_behavior, set_load)
         extra += ["--set", "robot.q0=[0.1, -0.1, 0.0, -1.7, 0.0, 1.6, 0.785]",
-                  "--set", "simulation.duration=3.0", "--yes"]
+                  "--set", "simulation.duration=3.0", "--yes",
+                  "--set", "driver.collision_torque=[60, 60, 60, 60, 40, 40, 40]",
+                  "--set", "driver.collision_force=[80, 80, 80, 30, 30, 30]",
+                  "--set", "driver.load_mass=0.0"]
     p, out, s = drive(tmp_path, *extra)
     assert p.returncode in (0, 3), p.stderr
     assert s is not None and s["plant"] == "franka"
@@ -187,3 +191,19 @@ def test_bench_hardware_tiny(sim, tmp_path):
     for key in ("compute_p50_us", "compute_p99_us", "compute_p99.9_us", "first_over_median",
                 "sim_rate", "late_cycles"):
         assert np.isfinite(rows["pvfc"][key]), key
+
+
+def test_panda_from_the_catalog(sim, tmp_path):
+    """``robot.name: panda`` (example-robot-data's Panda, the FCI's Panda limits) on the
+    simulated FR3: it runs, within the profile, and says how far it followed."""
+    if sim.name != "franky":
+        pytest.skip("once is enough (franky-sim)")
+    p, out, s = drive(tmp_path, "--set", "robot.q0=null", "--set", "field.center=auto",
+                      "--set", "controller.Kv=null", "--set", "controller.A=null",
+                      "--set", "simulation.duration=2.0", "--set", "output.animation=false",
+                      "--set", "output.plots=false")
+    assert p.returncode in (0, 3), p.stderr
+    d = s["driver"]
+    assert s["robot"]["name"] == "panda" and d["fault"] == "" and d["stop_reason"] == ""
+    assert "FCI documented limits (panda)" in d["profile"]["limits"]["source"]
+    assert d["torque_rate_peak"] <= 500.0 + 1e-6 and d["final_mode"] == "idle"
