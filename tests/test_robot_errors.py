@@ -180,7 +180,7 @@ def test_fixed_root_joint_is_fine(tmp_path):
     r = load_robot(urdf=write(tmp_path, two_link(root_joint=root)))
     # defaults for a URDF: the last body frame, and the two axes the tip moves along
     assert r.n == 2 and r.ee_frame == "tip" and r.task.axes == ("x", "y")
-    assert r.name == "robot" and r.source.startswith("urdf:")
+    assert r.name == "tiny" and r.source.startswith("urdf:")  # <robot name> (issue 25)
 
 
 def test_frame_on_a_joint_axis_cannot_follow_a_2d_task(tmp_path):

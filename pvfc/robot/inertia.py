@@ -156,10 +156,14 @@ def check_link_inertias(root: ET.Element, label: str, repair: bool) -> list[Iner
     """
     found: list[tuple[ET.Element, InertiaRepair, np.ndarray | None]] = []
     moving = _moved_links(root)
+    bodies = {j.find("child").get("link") for j in root.iter("joint")
+              if j.get("type") != "fixed" and j.find("child") is not None}
     for link in root.iter("link"):
         if link.get("name") not in moving:
             continue  # fixed to the base: no dynamics in either engine (TIAGo's antennas)
         p = _problems(link)
+        if p is not None and p[2] is None and link.get("name") in bodies:
+            continue  # a massless moving body: the model check refuses it, with its reason
         if p is not None:
             found.append((link, InertiaRepair(link.get("name", "?"), p[0], p[1]), p[2]))
     if not found:

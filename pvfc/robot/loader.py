@@ -148,7 +148,8 @@ def load_robot(
     for rep in repairs:
         _log.warning("%s: repair_inertia: link %r: %s; %s", label, rep.link, rep.problem,
                      rep.change)
-    full = _build_model(info, ET.tostring(root, encoding="unicode") if repairs else None)
+    repaired_text = ET.tostring(root, encoding="unicode") if repairs else None
+    full = _build_model(info, repaired_text)
     ConfigMap(full, label)  # rejects free-flyer / planar / unsupported joints early
     if entry is not None and entry.extra_frame is not None:
         _add_frame(full, *entry.extra_frame)
@@ -274,6 +275,7 @@ def load_robot(
         load_args=load_args,
         rebuild=_rebuild,
         inertia_repairs=tuple(repairs),
+        urdf_text=repaired_text,
     )
 
 

@@ -218,6 +218,7 @@ class Robot:
         visual_builder: Any = None,
         load_args: dict[str, Any] | None = None,
         inertia_repairs: tuple = (),
+        urdf_text: str | None = None,
         rebuild: Callable[[dict[str, Any]], Robot] | None = None,
     ) -> None:
         self.name = name
@@ -253,6 +254,8 @@ class Robot:
         self._load_args = dict(load_args or {})
         #: the inertia repairs made at load (``repair_inertia``; ``InertiaRepair`` tuples)
         self.inertia_repairs: tuple = tuple(inertia_repairs)
+        #: the URDF text the model was built from when it differs from the file (repairs)
+        self.urdf_text = urdf_text
         self._rebuild = rebuild
         self._frozen = True
 

@@ -89,12 +89,8 @@ def mujoco_urdf(robot) -> str:
     Raises:
         RobotError: a locked joint has no frame in the reduced model.
     """
-    tree = ET.parse(robot.urdf_path)
-    root = tree.getroot()
-    if getattr(robot, "inertia_repairs", ()):  # the same repairs as the loader made
-        from pvfc.robot.inertia import check_link_inertias
-
-        check_link_inertias(root, robot.name, repair=True)
+    text = getattr(robot, "urdf_text", None)  # the repaired URDF the model was built from
+    root = ET.fromstring(text) if text is not None else ET.parse(robot.urdf_path).getroot()
     for parent in list(root.iter()):
         for child in list(parent):
             if child.tag in DROPPED_ELEMENTS or child.tag == "mujoco":
