@@ -20,9 +20,18 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 __all__ = [
+    "AUTO_GAINS",
     "CONTINUOUS",
+    "DRIVER",
+    "ESTIMATOR",
     "FLOATS2",
+    "FUSED",
+    "INSPECT",
     "KERNEL",
+    "LAW_STATE",
+    "SAFETY",
+    "SAMPLED",
+    "TUNE",
     "declaring_class",
     "fast_entry",
     "own_method",
@@ -37,6 +46,26 @@ CONTINUOUS = "continuous"
 FLOATS2 = "floats2"
 #: A compiled (Numba) kernel that evaluates the same as the class's NumPy methods.
 KERNEL = "kernel"
+
+# -- controller capabilities (issue 31, docs/CONTRACTS.md; declared by pvfc.controllers laws)
+#: A controller usable in ``simulation.mode: sampled``.
+SAMPLED = "sampled"
+#: A controller whose velocity comes from any pvfc estimator (``estimator.type``).
+ESTIMATOR = "estimator"
+#: A controller with its own state (flywheel, integral), integrated by the continuous mode.
+LAW_STATE = "law_state"
+#: A controller that may run behind the safety layer (:mod:`pvfc.safety`).
+SAFETY = "safety"
+#: A controller with the compiled step and the fused sampled period (:mod:`pvfc.kernels`).
+FUSED = "fused"
+#: A controller whose gain conditions ``pvfc tune`` checks ((31)-(39)).
+TUNE = "tune"
+#: A controller ``pvfc inspect`` may report on (it needs the robot model only).
+INSPECT = "inspect"
+#: A controller whose gains all have defaults from the model at q0 (:mod:`pvfc.auto`).
+AUTO_GAINS = "auto_gains"
+#: A controller a hardware driver may run (positions and the robot's clock in, torque out).
+DRIVER = "driver"
 
 
 def _caps(cls: type) -> frozenset[str]:

@@ -123,6 +123,13 @@ class DampingSection(_Section):
 class ControllerSection(_Section):
     """``controller:``: gains of (19) and the kinematic control (15)."""
 
+    type: str = Field(
+        "paper", description="the control law (see pvfc.controllers): paper (default), "
+        "passive, pi, tracking"
+    )
+    params: dict[str, Any] = Field(
+        default_factory=dict, description="the law's parameters, physical units (issue 31)"
+    )
     Kv: Gain | None = Field(
         None, description="velocity loop gain K_v [N m] (scalar or per joint; default: "
         "25 1/s x M_ii(q0), see pvfc.auto)"
@@ -147,6 +154,29 @@ class ControllerSection(_Section):
     joint_limit_gain: float | None = Field(
         None, gt=0, description="null-space joint-limit avoidance gain k_L [1/s] (redundant arms)"
     )
+
+    @field_validator("type")
+    @classmethod
+    def _law(cls, value: str) -> str:
+        from pvfc.controllers import check_type
+
+        try:
+            return check_type(value)
+        except ConfigError as exc:
+            raise ValueError(str(exc).removeprefix("controller.type: ")) from None
+
+    @field_validator("params")
+    @classmethod
+    def _law_params(cls, value: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        kind = info.data.get("type")
+        if kind is None:  # the type itself failed validation (reported on its own)
+            return value
+        from pvfc.controllers import check_params as check_law
+
+        try:
+            return check_law(kind, value)
+        except ConfigError as exc:
+            raise ValueError(str(exc).removeprefix("controller.params.")) from None
 
     @field_validator("Kv", "A")
     @classmethod

@@ -35,7 +35,7 @@ task [rad/s], world-aligned).
 from __future__ import annotations
 
 import math
-from typing import Literal, NamedTuple
+from typing import ClassVar, Literal, NamedTuple
 
 import numpy as np
 
@@ -163,6 +163,13 @@ class VelocityFieldController:
         InvalidGainError: non-positive or non-finite gains; TaskSpecError: field and robot task
         dimensions differ; ConfigError: unknown option values.
     """
+
+    #: ``controller.type`` of this law and what it works with (pvfc.controllers, CONTRACTS)
+    name: ClassVar[str] = "paper"
+    capabilities: ClassVar[frozenset[str]] = frozenset({
+        "continuous", "sampled", "estimator", "safety", "fused", "kernel", "tune", "inspect",
+        "auto_gains", "driver",
+    })
 
     def __init__(
         self,

@@ -21,12 +21,11 @@ import numpy as np
 import pinocchio
 
 import pvfc
-from pvfc import auto, estimators
+from pvfc import auto, controllers, estimators
 from pvfc._atomic import atomic_open
 from pvfc._outdir import check_output_dir, previous_outputs, staging
 from pvfc._scenario import _joint_vector, load_robot_from, make_field  # (public here too)
 from pvfc.config import Scenario
-from pvfc.controller import VelocityFieldController
 from pvfc.dls import Damping
 from pvfc.exceptions import ConfigError, PvfcError
 from pvfc.reach import check_reach
@@ -142,14 +141,15 @@ def build(scn: Scenario) -> Setup:
     )
     if scn.simulation.mode == "continuous":
         estimators.check_continuous(estimator)
-    controller = VelocityFieldController(
-        robot, field, estimator, Kv,
+    controller = controllers.make(
+        c.type, c.params, robot, field, estimator, Kv,
         damping=Damping(c.damping.epsilon, c.damping.lambda_max),
         torque_path=c.torque_path, jdot_pinv=c.jdot_pinv, friction=c.friction,
         torque_limit=c.torque_limit, nullspace_gain=c.nullspace_gain,
         posture=_joint_vector(c.posture, n, "controller.posture"),
         velocity_limit=c.velocity_limit, joint_limit_gain=c.joint_limit_gain,
     )
+    chosen["controller"] = {"type": c.type, "params": dict(getattr(controller, "params", {}))}
     sim = scn.simulation
     if sim.plant != "pinocchio" and sim.mode == "continuous":
         raise ConfigError(f"simulation.plant: {sim.plant!r} runs simulation.mode 'sampled' only "

@@ -662,6 +662,11 @@ def tune(
                           f"got {neighbourhood!r}")
     if duration is not None:
         duration = _check_positive(duration, "duration")
+    if scn.controller.type != "paper":  # capability "tune": the paper's law only
+        raise ConfigError(
+            f"pvfc tune: controller.type is {scn.controller.type!r}; the conditions (31)-(39) "
+            "are those of the paper's law (19)-(20): use controller.type: paper"
+        )
     if scn.estimator.type != "filter":
         raise ConfigError(
             f"pvfc tune: estimator.type is {scn.estimator.type!r}; the conditions (31)-(39) are "

@@ -35,7 +35,7 @@ from typing import Literal
 import numpy as np
 
 from pvfc import kernels as _kernels
-from pvfc.capabilities import CONTINUOUS, supports
+from pvfc.capabilities import CONTINUOUS, LAW_STATE, supports
 from pvfc.exceptions import ConfigError, PvfcError
 from pvfc.result import Result
 from pvfc.sim.plant import Plant
@@ -337,31 +337,48 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
 
     n = plant.n
     est = controller.estimator
-    k0 = controller.resolve(q0)
-    s0 = est.initial_state(q0, k0.omega_d, qdot0 if est.needs_velocity else None)
-    ns = s0.size
+    # a law with its own state (pvfc.controllers: capability law_state) appends it to the ODE
+    stateful = supports(controller, LAW_STATE)
+    qd_est0 = qdot0 if est.needs_velocity else None
+    if stateful:
+        c0, k0 = controller.continuous_start(q0, qd_est0)
+        w0 = controller.estimator_input(k0, c0)
+    else:
+        c0, k0 = np.zeros(0), controller.resolve(q0)
+        w0 = k0.omega_d
+    s0 = est.initial_state(q0, w0, qd_est0)
+    ns, nc = s0.size, c0.size
     vmax = config.max_joint_speed
     failure: list[str] = []
 
-    def evaluate(x):
-        q, qd, s = x[:n], x[n : 2 * n], x[2 * n :]
-        k = controller.resolve(q)
-        xi = est.xi(s, q, k.omega_d, qd)
-        tau, tau_ff, a, sat = controller.torque(q, k, xi)
-        return q, qd, s, k, xi, tau, sat
+    def evaluate(t, x):
+        q, qd, s = x[:n], x[n : 2 * n], x[2 * n : 2 * n + ns]
+        if stateful:  # the estimator is handed w (pvfc.controllers.base.FeedbackLaw)
+            c = x[2 * n + ns :]
+            k = controller.law_kinematics(t, q, c)
+            w, xi_e, xi, tau, sat, _, dc = controller.evaluate(
+                t, q, k, c, lambda w: est.xi(s, q, w, qd))
+        else:
+            k = controller.resolve(q)
+            xi = xi_e = est.xi(s, q, k.omega_d, qd)
+            tau, tau_ff, a, sat = controller.torque(q, k, xi)
+            w, dc = k.omega_d, None
+        return q, qd, s, k, xi, tau, sat, dc, w, xi_e
 
     def rhs(t, x):
         if failure:
             return np.zeros_like(x)
         try:
-            q, qd, s, k, xi, tau, _ = evaluate(x)
+            q, qd, s, k, xi, tau, _, dc, w, xi_e = evaluate(t, x)
         except PvfcError as exc:
             failure.append(stop_message(t, exc))
             return np.zeros_like(x)
         dx = np.empty_like(x)
         dx[:n] = qd
         dx[n : 2 * n] = plant.acceleration(q, qd, tau)
-        dx[2 * n :] = est.derivative(s, q, k.omega_d, xi) if ns else 0.0
+        dx[2 * n : 2 * n + ns] = est.derivative(s, q, w, xi_e) if ns else 0.0
+        if nc:
+            dx[2 * n + ns :] = dc
         return dx
 
     def runaway(t, x):
@@ -378,7 +395,7 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
     t_eval = t_eval[t_eval <= config.duration + 1e-12]
     wall0 = time.perf_counter()
     sol = solve_ivp(
-        rhs, (0.0, config.duration), np.concatenate([q0, qdot0, s0]), method=config.method,
+        rhs, (0.0, config.duration), np.concatenate([q0, qdot0, s0, c0]), method=config.method,
         t_eval=t_eval, rtol=config.rtol, atol=config.atol, events=(runaway, stopped),
     )
     wall = time.perf_counter() - wall0
@@ -398,7 +415,7 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
     for i in range(N):
         x = sol.y[:, i]
         try:
-            q, qd, s, k, xi, tau, sat = evaluate(x)
+            q, qd, s, k, xi, tau, sat = evaluate(sol.t[i], x)[:7]
         except PvfcError:
             break
         out = _Out(k.omega_d, xi, tau, sat, k.v, getattr(k, "scale", 1.0))
@@ -407,7 +424,10 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
     stats.flush()
     if progress is not None:
         progress(1.0)
-    return _finish(controller, plant, log, stats, wall, config, message)
+    result = _finish(controller, plant, log, stats, wall, config, message)
+    if nc:  # the law's own state at the logged instants (docs/CONTRACTS.md "Controllers")
+        result.law_state = sol.y[2 * n + ns :, : log.k].T.copy()
+    return result
 
 
 class _Out:

@@ -1,0 +1,236 @@
+"""The alternative control laws (issue 31), each checked against the property its source states.
+
+The oracles are independent of the laws' code: the augmented kinetic energy is computed here
+from Pinocchio's CRBA and the logged state; the passivity check integrates the closed loop with
+its own ODE (Pinocchio's ABA, an external torque, the supplied energy as an extra state); the
+tracking reference of the paper's circle is written here in closed form (an angle advancing at
+v0 / r from the start's nearest point), not read from the law's spline.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from pvfc.capabilities import FUSED, LAW_STATE, TUNE, supports
+from pvfc.config import load_scenario
+from pvfc.controllers import CONTROLLERS, describe
+from pvfc.runner import build, run, simulate_setup
+
+#: the paper's arm and circle, no files
+BASE = ["output.plots=false", "output.animation=false", "output.csv=false"]
+
+
+def scenario(*overrides: str):
+    return load_scenario(None, [*BASE, *overrides])
+
+
+def kinetic(robot, q, qd) -> np.ndarray:
+    """(1/2) qd^T M(q) qd per sample, M from Pinocchio's CRBA on the robot's model [J]."""
+    model = robot.model
+    data = model.createData()
+    out = np.empty(len(q))
+    for i, (qi, wi) in enumerate(zip(q, qd, strict=True)):
+        M = pin.crba(model, data, robot.to_config(qi))
+        M = np.triu(M) + np.triu(M, 1).T
+        out[i] = 0.5 * wi @ M @ wi
+    return out
+
+
+def test_every_law_is_registered_with_its_capabilities():
+    info = describe()
+    assert list(info) == ["paper", "passive", "pi", "tracking"]
+    for name, cls in CONTROLLERS.items():
+        assert supports(cls, FUSED) is (name == "paper")
+        assert supports(cls, TUNE) is (name == "paper")
+        assert supports(cls, LAW_STATE) is (name != "paper")
+        assert {"continuous", "sampled", "estimator", "safety"} <= set(info[name]["capabilities"])
+    assert info["paper"]["params"] == {}
+    assert set(info["passive"]["params"]) == {"gain", "energy", "energy_factor", "gravity",
+                                              "feedforward", "feedforward_rate"}
+
+
+# --- passive: the augmented kinetic energy ---------------------------------------------------
+def test_pvfc_conserves_the_augmented_kinetic_energy():
+    """Plant friction 0, true velocity, continuous mode, no external force: E constant to 1e-6.
+
+    The arm starts at rest (all the energy in the flywheel) and must take a large share of it
+    (it moves along the field), so the check is not met by a law that does nothing.
+    """
+    scn = scenario("controller.type=passive", "estimator.type=velocity",
+                   "plant.friction_scale=0", "controller.friction=0", "simulation.mode=continuous",
+                   "simulation.duration=0.6")
+    setup = build(scn)
+    assert not np.any(setup.plant.F_v) and not np.any(setup.plant.F_c)
+    res = simulate_setup(setup)
+    assert not res.diverged, res.message
+    law = setup.controller
+    wf = res.law_state[:, 0]
+    E = kinetic(setup.robot, res.q, res.qd) + 0.5 * law.flywheel_inertia * wf**2
+    rel = np.abs(E - E[0]) / E[0]
+    print("largest relative change of E:", rel.max())
+    assert rel.max() <= 1e-6, rel.max()
+    assert E[0] == pytest.approx(law.energy, rel=1e-9)
+    arm = kinetic(setup.robot, res.q, res.qd)
+    assert arm.max() > 0.05 * E[0]  # the flywheel lent the arm its energy (0.45 of 4.8 J)
+    # and the arm moves along the field: the field error falls well below its start
+    assert res.metrics.field_error_rms < 0.3 * res.metrics.field_error_initial
+
+
+def _closed_loop(setup, force, friction: np.ndarray, duration: float = 0.4):
+    """Integrate arm + flywheel + supplied energy with this test's own ODE.
+
+    The arm: Pinocchio's ABA with viscous friction ``friction`` [N m s/rad] and the external
+    torque J^T f(t) of an end-effector force f [N] (world xy). The law reads the true velocity
+    (xi = omega_d - qdot: the ``velocity`` estimator). State: q, qdot, c (the law's), W (the
+    energy the environment supplied, W' = qdot^T J^T f).
+    """
+    from scipy.integrate import solve_ivp
+
+    robot, law = setup.robot, setup.controller
+    model = robot.model
+    data = model.createData()
+    n = robot.n
+    q0 = setup.q0
+    c0, _ = law.continuous_start(q0, np.zeros(n))
+
+    def external(t, q):
+        ws = robot.workspace()
+        _, J = ws.kinematics(q)
+        return J.T @ force(t)
+
+    def rhs(t, x):
+        q, qd, c = x[:n], x[n:2 * n], x[2 * n:-1]
+        k = law.law_kinematics(t, q, c)
+        _, _, _, tau, _, _, dc = law.evaluate(t, q, k, c, lambda w: w - qd)  # true velocity
+        te = external(t, q)
+        qdd = pin.aba(model, data, q, qd, tau + te - friction * qd)
+        return np.concatenate([qd, qdd, dc, [qd @ te]])
+
+    t = np.linspace(0.0, duration, 41)
+    sol = solve_ivp(rhs, (0, duration), np.concatenate([q0, np.zeros(n), c0, [0.0]]),
+                    method="DOP853", rtol=1e-9, atol=1e-11, t_eval=t)
+    assert sol.success
+    q, qd, wf, W = sol.y[:n].T, sol.y[n:2 * n].T, sol.y[2 * n], sol.y[-1]
+    E = kinetic(robot, q, qd) + 0.5 * law.flywheel_inertia * wf**2
+    return E, W
+
+
+@pytest.mark.parametrize("friction", [0.0, 1.0])
+def test_pvfc_is_passive_under_a_disturbance(friction):
+    """Supplied energy >= change of the stored (augmented kinetic) energy, at every instant.
+
+    Without friction the two are equal (the law is power-less); with friction the difference is
+    the dissipated energy (> 0).
+    """
+    setup = build(scenario("controller.type=passive", "estimator.type=velocity",
+                           "plant.friction_scale=0", "controller.friction=0"))
+    robot = setup.robot
+    fv = friction * np.asarray(robot.F_v)
+
+    def force(t):
+        return np.array([4.0 * math.sin(9.0 * t), 3.0 * math.cos(6.0 * t) - 1.0])
+
+    E, W = _closed_loop(setup, force, fv)
+    stored = E - E[0]
+    assert np.abs(W).max() > 1e-3  # the environment does work
+    assert np.all(W - stored >= -1e-7 * E[0]), (W - stored).min()
+    if friction == 0.0:
+        np.testing.assert_allclose(stored, W, atol=1e-6 * E[0])
+    else:
+        assert (W - stored)[-1] > 1e-3  # dissipated
+
+
+# --- pi: converges without the model --------------------------------------------------------
+def test_pi_converges_on_the_paper_arm_without_the_model(monkeypatch):
+    """Given gains, the PI law calls no dynamics (M, C, g, RNEA, J') and still converges."""
+    scn = scenario("controller.type=pi", "controller.params={Kp: [67.0, 2.5], Ki: [3350.0, 127.0]}",
+                   "simulation.mode=sampled", "simulation.duration=3.0")
+    setup = build(scn)
+    law = setup.controller
+    law.reset(setup.q0)  # the start reads nothing of the model either
+
+    def forbidden(*_a, **_k):
+        raise AssertionError("the model-free law evaluated the dynamics")
+
+    for name in ("mass", "coriolis", "gravity", "rnea", "jacobian_dot", "forward_dynamics"):
+        monkeypatch.setattr(law._ws, name, forbidden)
+    res = simulate_setup(setup)
+    m = res.metrics
+    assert not res.diverged, res.message
+    assert m.converged, (m.contour_error_final, m.convergence_time)
+    assert m.contour_error_rms < 2e-3 and m.field_error_rms < 0.05 * 0.65
+
+
+# --- tracking: follows its timed reference --------------------------------------------------
+@pytest.mark.parametrize("variant", ["computed_torque", "pd_plus"])
+def test_tracking_follows_its_timed_reference_on_a_free_run(variant):
+    """The reference in closed form on the paper's circle; after 1 s the tip is on it (< 1 mm)."""
+    scn = scenario("controller.type=tracking", f"controller.params.variant={variant}",
+                   "simulation.mode=sampled", "simulation.duration=2.0")
+    setup = build(scn)
+    res = simulate_setup(setup)
+    assert not res.diverged, res.message
+    field = setup.field
+    c, r, v0 = np.array([0.26, 0.0]), 0.085, 0.65
+    y0 = setup.robot.h(setup.q0)
+    phi0 = math.atan2(y0[1] - c[1], y0[0] - c[0])
+    p0 = c + r * np.array([math.cos(phi0), math.sin(phi0)])
+    tangent = np.array([-math.sin(phi0), math.cos(phi0)])
+    sense = math.copysign(1.0, field.velocity(p0) @ tangent)
+    phi = phi0 + sense * v0 * res.t / r
+    ref = c + r * np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    err = np.linalg.norm(res.y - ref, axis=1)
+    late = res.t >= 1.0
+    assert err[late].max() < 1e-3, err[late].max()
+    # it moves at the nominal speed, along the curve
+    assert np.median(np.linalg.norm(res.ydot[late], axis=1)) == pytest.approx(v0, rel=0.01)
+    assert res.metrics.contour_error_rms < 1e-3
+
+
+def test_the_reference_runs_at_the_nominal_speed_from_the_nearest_point():
+    from pvfc.controllers import CurveReference
+
+    setup = build(scenario())
+    y0 = setup.robot.h(setup.q0)
+    ref = CurveReference(setup.field, y0, 0.65)
+    pts = setup.field.curve_points(4096)
+    start = ref.at(0.0)[0]
+    assert np.linalg.norm(start - y0) == pytest.approx(np.linalg.norm(pts - y0, axis=1).min(),
+                                                       abs=1e-6)
+    for t in np.linspace(0.0, 2.0, 17):
+        y, yd, ydd = ref.at(t)
+        assert abs(np.linalg.norm(y - [0.26, 0.0]) - 0.085) < 1e-9
+        assert np.linalg.norm(yd) == pytest.approx(0.65, rel=1e-5)
+        assert np.linalg.norm(ydd) == pytest.approx(0.65**2 / 0.085, rel=1e-3)
+    # the derivatives are those of y_r: central differences
+    h = 1e-5
+    for t in (0.1, 0.77):
+        yp, ym = ref.at(t + h)[0], ref.at(t - h)[0]
+        np.testing.assert_allclose((yp - ym) / (2 * h), ref.at(t)[1], rtol=1e-6, atol=1e-8)
+        dp, dm = ref.at(t + h)[1], ref.at(t - h)[1]
+        np.testing.assert_allclose((dp - dm) / (2 * h), ref.at(t)[2], rtol=1e-4, atol=1e-6)
+
+
+# --- every law in both modes, behind the safety layer ----------------------------------------
+@pytest.mark.parametrize("law", ["passive", "pi", "tracking"])
+def test_every_law_runs_sampled_with_the_filter_and_the_safety_layer(law):
+    out = run(scenario(f"controller.type={law}", "simulation.mode=sampled",
+                       "simulation.duration=0.6", "safety.enabled=true"))
+    assert not out.result.diverged, out.result.message
+    s = out.summary
+    assert s["chosen"]["controller"]["type"] == law
+    assert s["field_error_rms"] < s["field_error_initial"]
+    assert s["safety"] is not None
+
+
+def test_the_paper_law_is_unchanged_by_the_registry():
+    """controller.type: paper builds the paper's controller itself (compiled step and all)."""
+    from pvfc.controller import VelocityFieldController
+
+    setup = build(scenario())
+    assert type(setup.controller) is VelocityFieldController
+    assert setup.chosen["controller"] == {"type": "paper", "params": {}}
