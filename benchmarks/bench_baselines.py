@@ -322,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     args = C.parse(__doc__.splitlines()[0], argv, extend)
     global T_BLOCK, HOLD
     if args.tiny:
-        robots, duration = ["paper_2link"], 0.3
+        robots, duration = ["paper_2link"], 0.25
         T_BLOCK, HOLD = 0.1, 0.1
         grids = {lab: grid[1:2] for lab, (_, _, grid) in CONTROLLERS.items()}
         conditions, ests = ["nominal", "blocked"], ["filter"]

@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
 NAMES = ("step", "scaling", "simulate", "coldstart", "startup", "memory", "estimators",
-         "robustness", "realtime", "estimator_study", "learned")
+         "robustness", "realtime", "estimator_study", "learned", "baselines")
 
 
 def run(names: list[str], results: Path, tiny: bool) -> None:
@@ -46,6 +46,8 @@ def run(names: list[str], results: Path, tiny: bool) -> None:
             cmd += ["--png", str(results / "robustness.png")]
         if name == "estimator_study":
             cmd += ["--png", str(results / "estimator_pareto.png")]
+        if name == "baselines":  # its RESULTS.md section is written by write_report below
+            cmd.append("--no-results-md")
         if name == "learned" and not tiny:  # the README figure of a learned field
             cmd += ["--figure", str(C.HERE.parent / "docs" / "img" / "learned_field.png")]
         if tiny:
@@ -663,6 +665,13 @@ def learned_section(d: dict[str, Any]) -> list[str]:
     return out
 
 
+def baselines_section(d: dict[str, Any]) -> list[str]:
+    """The baselines study (bench_baselines.py writes the same section itself)."""
+    from bench_baselines import report_section
+
+    return report_section(d)
+
+
 def sweep_section(d: dict[str, Any]) -> list[str]:
     """The sweep benchmark (another module's), if it saved its JSON."""
     cols = d.get("columns") or (list(d["rows"][0]) if d.get("rows") else [])
@@ -731,7 +740,7 @@ def write_report(results: Path, out: Path) -> Path:
                 "memory": memory_section,
                 "estimators": estimators_section, "robustness": robustness_section,
                 "realtime": realtime_section, "estimator_study": estimator_study_section,
-                "learned": learned_section}
+                "learned": learned_section, "baselines": baselines_section}
     for name, fn in sections.items():
         if name in data:
             lines += fn(data[name])

@@ -234,3 +234,34 @@ def test_the_paper_law_is_unchanged_by_the_registry():
     setup = build(scenario())
     assert type(setup.controller) is VelocityFieldController
     assert setup.chosen["controller"] == {"type": "paper", "params": {}}
+
+
+# --- the study's smoke size -------------------------------------------------------------------
+def test_the_baselines_study_runs_its_protocol_at_tiny_size(tmp_path):
+    """bench_baselines.py --tiny: tuning, every controller, nominal and blocked, the plot."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out, png = tmp_path / "b.json", tmp_path / "b.png"
+    proc = subprocess.run([sys.executable, str(root / "benchmarks" / "bench_baselines.py"),
+                           "--tiny", "--json", str(out), "--png", str(png)],
+                          capture_output=True, text=True, cwd=root, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    data = json.loads(out.read_text())
+    assert data["benchmark"] == "baselines" and data["tiny"] is True
+    labels = {"paper", "passive", "pi", "ct", "pd+"}
+    assert set(data["chosen"]["paper_2link"]) == labels
+    rows = data["rows"]
+    assert {r["controller"] for r in rows} == labels
+    assert {r["condition"] for r in rows} == {"nominal", "blocked"}
+    for r in rows:
+        assert math.isfinite(r["contour_mm"]) and r["tau_peak"] > 0
+        if r["condition"] == "blocked":
+            assert r["excursion_mm"] is not None and r["rel_tau_peak"] is not None
+    assert png.stat().st_size > 10_000 and data["findings"]
+    # the blocked tip was held: the anchor's window shows in the timed tracker's lag
+    assert next(r for r in rows if r["controller"] == "ct" and r["condition"] == "blocked"
+                )["lag_mm"] > 10.0

@@ -1,4 +1,4 @@
-"""Hostile ``controller.type`` / ``controller.params`` (issue 31): exit 2, one line, nothing written.
+"""Hostile ``controller.type`` / ``controller.params`` (issue 31): exit 2, one line, no file.
 
 A sibling of ``tests/test_hostile.py``: every bad value of the new keys is refused before the run
 with its key path and what is valid; a law that cannot serve the scenario (a field without a

@@ -276,7 +276,9 @@ class FeedbackLaw(VelocityFieldController):
         """The law at one instant given the estimator (shared by the step and the ODE).
 
         Args:
-            t: the law's clock [s]; q: joint positions [rad]; k: :meth:`law_kinematics`.
+            t: the law's clock [s].
+            q: joint positions (n,) [rad].
+            k: the kinematic state of :meth:`law_kinematics`.
             c: the state (own, then the handed velocity).
             xi_of: the estimator's xi for a handed omega_d (``w -> xi``).
 
@@ -309,6 +311,10 @@ class FeedbackLaw(VelocityFieldController):
         """:meth:`law_command` with the torque limit and the finiteness check.
 
         Args:
+            t: the law's clock [s].
+            q: joint positions (n,) [rad].
+            k: the kinematic state.
+            xi: omega_d - vartheta (n,) [rad/s].
             c: the law's own state (without the handed velocity).
 
         Returns:

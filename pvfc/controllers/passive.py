@@ -160,6 +160,7 @@ class PassiveVelocityField(FeedbackLaw):
         return tau_arm, tau_F
 
     def law_command(self, t, q, k, xi, c):
+        """tau = taubar_arm + g(q) + F_v vartheta; the flywheel's rate q_F'' = taubar_F / M_F."""
         theta = k.omega_d - xi  # the velocity estimate vartheta (20)
         wf = float(c[0])
         tau_arm, tau_F = self.coupling(q, k.omega_d, theta, wf)

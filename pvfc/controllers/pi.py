@@ -67,6 +67,7 @@ class PIVelocityField(FeedbackLaw):
         return c if self._c_max is None else np.clip(c, -self._c_max, self._c_max)
 
     def law_command(self, t, q, k, xi, c):
+        """tau = K_p xi + K_i c [+ g(q)], c' = xi (held at the integral limit)."""
         model = self._ws.gravity().copy() if self.params["gravity"] else np.zeros(self.n)
         tau = self.Kp * xi + self.Ki * c + model
         dc = xi.copy()

@@ -188,8 +188,9 @@ class TimedTracking(FeedbackLaw):
             dq = J.T @ (damped_gram(J, self.damping).G @ e)
             step = float(np.linalg.norm(dq))
             q = q + (dq if step <= 0.2 else dq * (0.2 / step))
-        raise ConfigError(f"controller.type 'tracking' (pd_plus): the reference's start {y.tolist()}"
-                          f" m is not reached by inverse kinematics from q0 ({err:.3g} m off)")
+        raise ConfigError(f"controller.type 'tracking' (pd_plus): the reference's start "
+                          f"{y.tolist()} m is not reached by inverse kinematics from q0 "
+                          f"({err:.3g} m off)")
 
     def joint_reference(self, t: float, qr: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray]:
@@ -207,6 +208,7 @@ class TimedTracking(FeedbackLaw):
         return qdr, qddr
 
     def law_kinematics(self, t, q, c):
+        """(15) at q with omega_d replaced by the reference joint velocity at t [rad/s]."""
         k = self.resolve(q)  # the field's v(y) for the metrics, J and the damped Gram matrix
         if self.params["variant"] == "pd_plus":
             wr = self.joint_reference(t, c[: self.n])[0]
@@ -215,6 +217,7 @@ class TimedTracking(FeedbackLaw):
         return k._replace(omega_d=wr, scale=1.0, omega_free=None, scaling=None)
 
     def law_command(self, t, q, k, xi, c):
+        """The variant's torque (see the module); the PD+ state's rate is q_r'."""
         ws = self._ws
         J, G = k.J, k.G
         theta = k.omega_d - xi  # vartheta
