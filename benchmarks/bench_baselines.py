@@ -24,7 +24,8 @@ Protocol (written to RESULTS.md):
    time, the peak torque (largest |tau_i|), the chatter, the actuator work integral |tau^T
    qdot| dt [J]; for ``blocked`` also, after the release: the peak torque, the largest distance
    from the curve (the excursion), the time until the distance stays below 2 % of the radius,
-   and (tracking) the lag of the timed reference behind the tip when released [m of arc].
+   and (tracking) how far the timed reference ran ahead of the tip by the release (the
+   straight-line distance between them) [mm].
 
 No torque saturation (the figures are the laws'). The sampled loop runs its general (NumPy)
 path for every law in the blocked condition (the anchor is a plant wrapper without a kernel).
@@ -177,7 +178,7 @@ def figures(setup, result, radius: float, blocked: bool) -> dict[str, Any]:
         if bad.size and bad[-1] == t.size - 1:
             row["recover_s"] = None  # not back on the curve by the end
         ref = getattr(setup.controller, "reference", None)
-        if ref is not None:  # the timed reference's lead over the tip at the release, as arc
+        if ref is not None:  # how far the timed reference is from the tip at the release
             k = int(np.argmin(np.abs(t - t_rel)))
             y_ref = ref.at(t[k])[0]
             row["lag_mm"] = 1e3 * float(np.linalg.norm(y_ref - result.y[k]))

@@ -22,7 +22,7 @@ controller:
   type: passive
   A: 1000.0
   params:
-    gain: 20.0
+    gain: 10.0
     energy_factor: 2.0
 estimator:
   type: filter

@@ -22,7 +22,7 @@ controller:
   type: pi
   A: 1000.0
   params:
-    bandwidth: 100.0
+    bandwidth: 200.0
     gravity: false
 estimator:
   type: filter
