@@ -1,9 +1,11 @@
 """Passive velocity field control (PVFC): the arm augmented with a fictitious flywheel.
 
 Source: P. Y. Li and R. Horowitz, "Passive velocity field control of mechanical manipulators",
-IEEE Transactions on Robotics and Automation 15(4), 751-763, 1999 (the augmented system, Section
-III; the control law, Section IV). Implemented as follows (notation of the source; the joint
-velocity field is the paper's kinematic control (15), V(q) = omega_d(q) = J(q)^+ v(h(q))).
+IEEE Transactions on Robotics and Automation 15(4), 751-763, 1999; the same law in its geometric
+form in "Passive velocity field control (PVFC): Part I - Geometry and robustness", IEEE
+Transactions on Automatic Control 46(9), 2001. Implemented as follows (their notation; the
+joint velocity field is the paper's kinematic control (15), V(q) = omega_d(q) = J(q)^+ v(h(q));
+equation numbers of the sources are not quoted here: their text was not at hand).
 
 **Augmented system.** The arm (2) without friction and with gravity compensated, and a
 flywheel of constant inertia M_F with speed q_F' (its angle plays no part):
@@ -16,7 +18,7 @@ kinetic energy is a constant Ebar::
 
     Vbar(q) = (V(q), V_F(q)),  V_F = sqrt((2 / M_F) (Ebar - (1/2) V^T M V)).
 
-**Control law** (the source's (25)-(27); ``gain`` is gamma0 = 2 Ebar gamma [1/s])::
+**Control law** (``gain`` is gamma0 = 2 Ebar gamma [1/s])::
 
     taubar = (1 / (2 Ebar)) (w Pbar^T - Pbar w^T) qbar' + gamma (Pbar p^T - p Pbar^T) qbar'
     Pbar = Mbar Vbar          (the desired momentum)
