@@ -48,7 +48,7 @@ def run(names: list[str], results: Path, tiny: bool) -> None:
             cmd += ["--png", str(results / "estimator_pareto.png")]
         if name == "baselines":  # its RESULTS.md section is written by write_report below
             cmd.append("--no-results-md")
-        if name == "learned" and not tiny:  # the README figure of a learned field
+        if name == "learned" and not tiny:  # the docs figure of a learned field
             cmd += ["--figure", str(C.HERE.parent / "docs" / "img" / "learned_field.png")]
         if tiny:
             cmd.append("--tiny")
