@@ -149,7 +149,6 @@ def build(scn: Scenario) -> Setup:
         posture=_joint_vector(c.posture, n, "controller.posture"),
         velocity_limit=c.velocity_limit, joint_limit_gain=c.joint_limit_gain,
     )
-    chosen["controller"] = {"type": c.type, "params": dict(getattr(controller, "params", {}))}
     sim = scn.simulation
     if sim.plant != "pinocchio" and sim.mode == "continuous":
         raise ConfigError(f"simulation.plant: {sim.plant!r} runs simulation.mode 'sampled' only "
@@ -264,6 +263,13 @@ def versions() -> dict[str, str]:
     }
 
 
+def controller_summary(controller) -> dict[str, Any]:
+    """``summary["controller"]``: the law's ``controller.type`` and its resolved parameters."""
+    params = getattr(controller, "params", None)
+    return {"type": getattr(controller, "name", "paper"),
+            "params": dict(params) if isinstance(params, dict) else {}}
+
+
 def summarize(setup: Setup, result: Result) -> dict[str, Any]:
     """The ``summary.json`` mapping: metrics, the run's context, versions, resolved scenario."""
     robot = setup.robot
@@ -280,6 +286,7 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
                     "simulated_time": float(result.t[-1]) if result.t.size else 0.0},
         q0=setup.q0.tolist(),
         chosen=setup.chosen,
+        controller=controller_summary(setup.controller),
         safety=result.safety,
         realtime=result.realtime,
         interrupted=bool(getattr(result, "interrupted", False)),

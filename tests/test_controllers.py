@@ -222,7 +222,7 @@ def test_every_law_runs_sampled_with_the_filter_and_the_safety_layer(law):
                        "simulation.duration=0.6", "safety.enabled=true"))
     assert not out.result.diverged, out.result.message
     s = out.summary
-    assert s["chosen"]["controller"]["type"] == law
+    assert s["controller"]["type"] == law and s["controller"]["params"]
     assert s["field_error_rms"] < s["field_error_initial"]
     assert s["safety"] is not None
 
@@ -231,9 +231,11 @@ def test_the_paper_law_is_unchanged_by_the_registry():
     """controller.type: paper builds the paper's controller itself (compiled step and all)."""
     from pvfc.controller import VelocityFieldController
 
+    from pvfc.runner import controller_summary
+
     setup = build(scenario())
     assert type(setup.controller) is VelocityFieldController
-    assert setup.chosen["controller"] == {"type": "paper", "params": {}}
+    assert controller_summary(setup.controller) == {"type": "paper", "params": {}}
 
 
 # --- the study's smoke size -------------------------------------------------------------------
