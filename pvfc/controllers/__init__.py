@@ -74,7 +74,7 @@ def check_params(kind: str, params: Mapping[str, Any]) -> dict[str, Any]:
     return check_law_params(check_type(kind), params_of(kind), params)
 
 
-def make(kind: str, params: Mapping[str, Any] | None, robot, field, estimator, Kv=5.0,
+def make(kind: str, params: Mapping[str, Any] | None, robot, field, estimator, Kv=None,
          **options: Any):
     """Build the law ``kind`` on robot, field and estimator.
 
@@ -84,7 +84,8 @@ def make(kind: str, params: Mapping[str, Any] | None, robot, field, estimator, K
         robot: the :class:`pvfc.robot.Robot`.
         field: the :class:`pvfc.fields.Field`.
         estimator: the :class:`pvfc.estimators.Estimator`.
-        Kv: K_v [N m] of the paper's law (ignored by the others).
+        Kv: K_v [N m] of the paper's law (ignored by the others; None: the paper law's
+            deprecated default, with its warning).
         **options: the kinematic control's options (damping, friction, torque_limit, ...).
 
     Raises:
