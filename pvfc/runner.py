@@ -80,6 +80,8 @@ class Setup:
     chosen: dict[str, Any] = field(default_factory=dict)
     safety: Any = None
     realtime: Any = None
+    #: ``summary["driver"]`` of a run on a driver (``pvfc drive``); None for a simulation
+    driver_info: dict[str, Any] | None = None
 
 
 @dataclass
@@ -342,6 +344,7 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
         safety=result.safety,
         realtime=result.realtime,
         interrupted=bool(getattr(result, "interrupted", False)),
+        driver=setup.driver_info,
         start_time=_start_time_iso(getattr(result, "start_time", None)),
         joint_units=list(getattr(robot, "joint_units", ())),
         trajectory_columns={c.name: c.unit for c in result.columns()},

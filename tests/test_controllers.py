@@ -230,7 +230,6 @@ def test_every_law_runs_sampled_with_the_filter_and_the_safety_layer(law):
 def test_the_paper_law_is_unchanged_by_the_registry():
     """controller.type: paper builds the paper's controller itself (compiled step and all)."""
     from pvfc.controller import VelocityFieldController
-
     from pvfc.runner import controller_summary
 
     setup = build(scenario())
