@@ -95,8 +95,16 @@ def prepare(scn, driver: Driver, *, dry_run: bool = False):
     Raises:
         PvfcError: anything that does not fit (exit 2): nothing has moved.
     """
+    from pvfc.capabilities import DRIVER, supports
+    from pvfc.controllers import CONTROLLERS
     from pvfc.runner import build
 
+    law = scn.controller.type  # capability "driver" (docs/CONTRACTS.md): before connecting
+    if not supports(CONTROLLERS[law], DRIVER):
+        valid = ", ".join(k for k, c in CONTROLLERS.items() if supports(c, DRIVER))
+        raise ConfigError(f"pvfc drive: controller.type {law!r} cannot drive a robot (it runs "
+                          f"the NumPy path, and the driver's stop uses the paper law's K_v); "
+                          f"valid: {valid}")
     driver.connect()
     state = driver.read()
     driver.check(state)

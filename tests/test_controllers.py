@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pvfc.capabilities import FUSED, LAW_STATE, TUNE, supports
+from pvfc.capabilities import DRIVER, FUSED, LAW_STATE, TUNE, supports
 from pvfc.config import load_scenario
 from pvfc.controllers import CONTROLLERS, describe
 from pvfc.runner import build, run, simulate_setup
@@ -47,6 +47,7 @@ def test_every_law_is_registered_with_its_capabilities():
         assert supports(cls, FUSED) is (name == "paper")
         assert supports(cls, TUNE) is (name == "paper")
         assert supports(cls, LAW_STATE) is (name != "paper")
+        assert supports(cls, DRIVER) is (name == "paper")
         assert {"continuous", "sampled", "estimator", "safety"} <= set(info[name]["capabilities"])
     assert info["paper"]["params"] == {}
     assert set(info["passive"]["params"]) == {"gain", "energy", "energy_factor", "gravity",

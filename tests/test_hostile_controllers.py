@@ -92,3 +92,20 @@ def test_tune_refuses_another_law(tmp_path, capsys):
     _, err = capsys.readouterr()
     assert got == 2, err
     assert "controller.type is 'pi'" in err and err.count("\n") == 1, err
+
+
+def test_drive_refuses_a_law_without_the_driver_capability_before_connecting(tmp_path):
+    import numpy as np
+
+    from pvfc.config import data_dir, load_scenario
+    from pvfc.drive import drive
+    from pvfc.drivers.fake import FakeDriver
+    from pvfc.exceptions import ConfigError
+    from pvfc.robot import load_robot
+
+    scn = load_scenario(data_dir("fields") / "panda_circle3d.yaml",
+                        ["controller.type=passive", "simulation.duration=0.05"])
+    d = FakeDriver(load_robot("panda"), np.array(scn.robot.q0))
+    with pytest.raises(ConfigError, match="controller.type 'passive' cannot drive"):
+        drive(scn, d, tmp_path / "o")
+    assert "connect" not in d.calls and not d.sent and not (tmp_path / "o").exists()

@@ -45,7 +45,6 @@ FEEDFORWARD_PARAMS: dict[str, ControllerParam] = {}  # filled below ControllerPa
 #: the capabilities every law of this package declares (docs/CONTRACTS.md)
 LAW_CAPABILITIES = frozenset({
     "continuous", "sampled", "estimator", "law_state", "safety", "inspect", "auto_gains",
-    "driver",
 })
 
 
