@@ -13,6 +13,7 @@ import argparse
 import logging
 import math
 import sys
+import time
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -165,6 +166,7 @@ def print_summary(summary: dict, out: Path | None) -> None:
         ("torque peak [N m]", _fmt(summary["torque_peak"])),
         ("wall time [s]", _fmt(summary["wall_time"])),
         ("real-time factor", _fmt(summary["real_time_factor"])),
+        ("start-up [s] (not in the wall time)", _fmt(summary.get("startup_time"))),
         ("diverged", str(summary["diverged"]) + (f": {summary['message']}"
                                                  if summary["message"] else "")),
     ]
@@ -206,7 +208,7 @@ def cmd_run(args) -> int:
                                        "name (set name: in the scenario)")
                             if args.scenario else "paper_circle")
         out = check_output_dir(Path("out") / name, OUTPUT_FILES)
-    setup = build(scn)
+    setup = build(scn, started=getattr(args, "started", None))
     bar, update = (None, None) if args.quiet else _progress_bar(scn.simulation.duration)
     try:
         result = simulate_setup(setup, progress=update)
@@ -435,7 +437,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     :class:`~pvfc.exceptions.PvfcError` is bad input (2), an error after a run started, an
     ``OSError`` or an unexpected exception is 4, Ctrl-C is 130.
     """
+    started = time.perf_counter()  # the origin of a run's startup_time
     args = build_parser().parse_args(argv)
+    args.started = started
     debug = bool(getattr(args, "debug", False))
     with warnings.catch_warnings():
         if not debug:  # numerical warnings before a one-line error are noise

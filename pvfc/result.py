@@ -37,7 +37,9 @@ class Metrics:
         joint_drift: max |q_i(t) - q_i(0)| over the run, per joint [rad] (self-motion indicator).
         joint_limits_violated: names of joints that left their position limits.
         saturated_fraction: fraction of control samples in which a torque was clipped.
-        wall_time: wall-clock duration of the simulation [s].
+        wall_time: wall-clock duration of the simulation loop [s], from its first control
+            period to its end: building the model and the controller, compiling or loading the
+            kernels and writing the outputs are not in it (``startup_time``).
         real_time_factor: simulated time / wall time (> 1 is faster than real time).
         diverged: whether the run was stopped by the divergence monitor.
         undefined_samples: logged samples at which the field (its velocity or its distance) is
@@ -54,6 +56,10 @@ class Metrics:
         velocity_lag: the shift of the estimate against the true velocity that maximises their
             cross-correlation over the last half (positive: the estimate lags) [s]; ``None``
             when undefined (no motion).
+        startup_time: wall-clock time from the start of the run (:func:`pvfc.runner.build`;
+            ``pvfc run``: the command's start) to the loop's first control period [s]: loading
+            the robot, building the field and the controller, compiling the kernels (the first
+            time) or loading them from the cache; ``None`` when the loop ran without a build.
     """
 
     field_error_rms: float
@@ -78,6 +84,7 @@ class Metrics:
     convergence_window: float = 0.5
     velocity_error_rms: float = float("nan")
     velocity_lag: float | None = None
+    startup_time: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """Return the metrics as a JSON-ready mapping."""
@@ -143,6 +150,9 @@ class Result:
     realtime: dict[str, Any] | None = None
     #: stopped by Ctrl-C before the end (the data up to then are kept)
     interrupted: bool = False
+    #: ``time.perf_counter()`` [s] at the loop's first control period (a process-local clock;
+    #: the runner turns it into ``metrics.startup_time``), or None
+    loop_started: float | None = field(default=None, repr=False, compare=False)
 
     @property
     def field_error(self) -> np.ndarray:

@@ -9,9 +9,11 @@ interrupted run never leaves a file that looks complete.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,6 +80,9 @@ class Setup:
     chosen: dict[str, Any] = field(default_factory=dict)
     safety: Any = None
     realtime: Any = None
+    #: ``time.perf_counter()`` [s] when the run started (its build, or the command's start):
+    #: the origin of ``metrics.startup_time``
+    started: float = field(default_factory=time.perf_counter)
 
 
 @dataclass
@@ -89,14 +94,20 @@ class RunOutcome:
     files: list[Path]
 
 
-def build(scn: Scenario) -> Setup:
+def build(scn: Scenario, started: float | None = None) -> Setup:
     """Build robot, field, controller, plant and sensor from a validated scenario.
+
+    Args:
+        scn: the validated scenario.
+        started: ``time.perf_counter()`` [s] at the start of the run, the origin of
+            ``metrics.startup_time`` (default: now; ``pvfc run`` passes the command's start).
 
     Raises:
         PvfcError: (typed) anything that does not fit: unknown robot or frame, a field of the
             wrong dimension, bad gains, a q0 of the wrong length, a start where the field or
             the Jacobian is undefined.
     """
+    started = time.perf_counter() if started is None else float(started)
     robot = load_robot_from(scn.robot)
     n = robot.n
     c, e, sim = scn.controller, scn.estimator, scn.simulation
@@ -176,7 +187,7 @@ def build(scn: Scenario) -> Setup:
         check_reach(robot, field, q0, controller.damping.epsilon)
     safety, realtime = _safety_and_realtime(scn, controller)
     return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0, chosen,
-                 safety=safety, realtime=realtime)
+                 safety=safety, realtime=realtime, started=started)
 
 
 def _safety_and_realtime(scn: Scenario, controller) -> tuple[Any, Any]:
@@ -250,6 +261,10 @@ def simulate_setup(setup: Setup, progress: Callable[[float], None] | None = None
         sensor=setup.sensor, progress=progress, safety=setup.safety, realtime=setup.realtime,
     )
     result.scenario = setup.scenario.model_dump(mode="json")
+    if result.metrics is not None and result.loop_started is not None:
+        # the loop's wall_time starts at its first period; what came before is start-up
+        result.metrics = dataclasses.replace(
+            result.metrics, startup_time=max(0.0, result.loop_started - setup.started))
     return result
 
 

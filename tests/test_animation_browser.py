@@ -165,3 +165,110 @@ def test_panda_meshes_render(chromium, panda, tmp_path):
     light = shot.min(axis=2) > 200
     assert np.count_nonzero(dark & robot) > 500
     assert np.count_nonzero(light & robot) > 2000
+
+
+# ------------------------------------------------------------------------------------------
+# the poster frame: the whole path, drawn over the meshes in the legend's colours (issue 30)
+# ------------------------------------------------------------------------------------------
+def _page_config(page) -> dict:
+    import json
+
+    text = page.read_text(encoding="utf-8")
+    m = re.search(r'<script id="pvfc-config" type="application/json">(.*?)</script>', text, re.S)
+    return json.loads(m.group(1).replace("<\\/", "</"))
+
+
+def _legend_colors(page) -> dict[str, np.ndarray]:
+    """The legend's swatch colours (the page's own HTML), by what they stand for."""
+    text = page.read_text(encoding="utf-8")
+    path = re.search(r'class="sw" style="background:#([0-9a-f]{6})"></span>end-effector path',
+                     text)
+    ee = re.search(r'class="dot" style="background:#([0-9a-f]{6})"></span>end-effector<', text)
+    assert path and ee, "the legend has no path or end-effector swatch"
+    return {k: np.array([int(m.group(1)[i:i + 2], 16) for i in (0, 2, 4)])
+            for k, m in (("path", path), ("ee", ee))}
+
+
+def _project(points: np.ndarray, camera: dict, width: int, height: int,
+             fov_deg: float = 75.0) -> np.ndarray:
+    """Pixel coordinates (u right, v down) of world points [m] seen by the page's camera.
+
+    The oracle is written here from the camera's position and target alone: meshcat's world
+    is z-up and three.js's y-up ((x, y, z) -> (x, z, -y)), the camera looks at its target with
+    y up, and its perspective has a vertical field of view of 75 degrees (meshcat's default).
+    """
+    p3 = np.column_stack([points[:, 0], points[:, 2], -points[:, 1]])
+    eye, target = np.asarray(camera["position"]), np.asarray(camera["target"])
+    fwd = (target - eye) / np.linalg.norm(target - eye)
+    side = np.cross(fwd, [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)
+    up = np.cross(side, fwd)
+    rel = p3 - eye
+    depth = rel @ fwd
+    t = np.tan(np.radians(fov_deg) / 2)
+    x_ndc = (rel @ side) / (depth * t * width / height)
+    y_ndc = (rel @ up) / (depth * t)
+    return np.column_stack([(x_ndc + 1) / 2 * width, (1 - y_ndc) / 2 * height])
+
+
+def _near(mask: np.ndarray, uv: np.ndarray, radius: int) -> np.ndarray:
+    """For each pixel position, whether ``mask`` holds within ``radius`` px of it."""
+    h, w = mask.shape
+    out = np.zeros(len(uv), dtype=bool)
+    for i, (u, v) in enumerate(np.rint(uv).astype(int)):
+        lo_u, hi_u, lo_v, hi_v = max(u - radius, 0), min(u + radius + 1, w), \
+            max(v - radius, 0), min(v + radius + 1, h)
+        out[i] = lo_u < hi_u and lo_v < hi_v and bool(mask[lo_v:hi_v, lo_u:hi_u].any())
+    return out
+
+
+def test_poster_frame_shows_the_whole_path_over_the_meshes(chromium, panda, tmp_path):
+    from pvfc.viz import write_animation
+
+    # A small circle (3 cm) 4 cm from the hand: inside the last links' meshes, where a
+    # depth-tested path was hidden.
+    res, field = panda_result(panda, duration=1.2, radius=0.03, offset=(0.0, 0.04, 0.0))
+    page = write_animation(res, panda, field, tmp_path / "panda.html")
+    width, height = 900, 600
+    poster = _rgb(browser.screenshot(page, tmp_path / "poster.png", fragment="poster",
+                                     width=width, height=height, budget_ms=15000))
+    colors = _legend_colors(page)
+
+    def colored(img, rgb, tol=24):  # the unlit overlays are drawn in exactly their colour
+        return np.abs(img - rgb[None, None, :]).sum(axis=2) <= tol
+
+    path_px = colored(poster, colors["path"])
+    uv = _project(np.asarray(res.p_world, dtype=float), _page_config(page)["camera"],
+                  width, height)
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
+    assert inside.mean() > 0.99  # the camera frames the path
+    covered = _near(path_px, uv[inside], radius=3)
+    assert covered.mean() >= 0.9, covered.mean()
+    # The path's colour is used by nothing else: without the path, (almost) no such pixel.
+    hidden = _rgb(browser.screenshot(page, tmp_path / "nopath.png",
+                                     fragment="poster&hide=pvfc/path", width=width,
+                                     height=height, budget_ms=15000))
+    # (the legend's own swatch has that colour too: the info box in the upper left is left out)
+    scene_only = np.ones(path_px.shape, dtype=bool)
+    scene_only[:120, :420] = False
+    assert colored(hidden, colors["path"])[scene_only].sum() < 0.02 * path_px[scene_only].sum()
+    # The end-effector marker (at the run's end in the poster) has the legend's colour.
+    end = np.rint(uv[inside][-1]).astype(int)
+    tip = poster[end[1] - 2:end[1] + 3, end[0] - 2:end[0] + 3].reshape(-1, 3)
+    assert (np.abs(tip - colors["ee"]).sum(axis=1) <= 24).mean() > 0.8, (tip, colors["ee"])
+
+
+def test_whole_path_only_after_playing(chromium, planar_page, tmp_path):
+    # At t = 0 only the faint copy of the path is there; at the end, the whole path in full
+    # colour; the poster frame is the end.
+    colors = _legend_colors(planar_page)
+    shots = {name: _rgb(browser.screenshot(planar_page, tmp_path / f"{name}.png",
+                                           fragment=frag, width=960, height=600,
+                                           budget_ms=5000))
+             for name, frag in (("start", "t=0"), ("poster", "poster"))}
+
+    def count(img):
+        return int((np.abs(img - colors["path"][None, None, :]).sum(axis=2) <= 24).sum())
+
+    assert count(shots["poster"]) > 2000
+    assert count(shots["start"]) < 0.2 * count(shots["poster"])

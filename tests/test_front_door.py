@@ -9,6 +9,7 @@ The oracle is that log: which calls reached pip.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import stat
 import subprocess
@@ -138,3 +139,97 @@ def test_stamp_outside_a_git_checkout(checkout):
     second = subprocess.run(["bash", "run", "stamp"], cwd=repo, capture_output=True,
                             text=True, check=True).stdout.strip()
     assert second != first
+
+
+# ------------------------------------------------------------------------------------------
+# the first compile says so; the wall time excludes the start-up (issue 30)
+# ------------------------------------------------------------------------------------------
+class _FakeDispatcher:
+    """What :func:`pvfc.kernels._numba.entry` uses of a numba dispatcher."""
+
+    __name__ = "resolve"
+
+    def __init__(self, index_path: Path):
+        self.overloads: dict = {}
+        self.compiled: list = []
+
+        class _File:
+            _index_path = str(index_path)
+
+        class _Cache:
+            _cache_file = _File()
+
+        self._cache = _Cache()
+
+    @staticmethod
+    def typeof_pyval(value):
+        return type(value).__name__
+
+    def compile(self, sig):
+        self.compiled.append(sig)
+        self.overloads[sig] = "overload"
+        return "overload"
+
+
+def test_first_compile_is_announced_with_progress(tmp_path, monkeypatch):
+    from pvfc.kernels import _numba
+
+    lines: list[tuple[str, str]] = []
+    monkeypatch.setattr(_numba, "_reporter", lambda text, end: lines.append((text, end)))
+    monkeypatch.setattr(_numba, "_compiled_here", 0)
+    cold = _FakeDispatcher(tmp_path / "absent.nbi")  # no index in the cache: a compile
+    assert _numba.entry(cold, 1.0, 2) == "overload" and cold.compiled == [("float", "int")]
+    text = "".join(t + e for t, e in lines)
+    assert re.search(r"compiling kernels \(once, ~\d+ s", text), text
+    assert re.search(r"\[1\] resolve \.\.\. \d+\.\d s\n", text), text
+    # a second kernel: one more progress line, no second announcement
+    other = _FakeDispatcher(tmp_path / "absent2.nbi")
+    other.__name__ = "torque"
+    _numba.entry(other, 1.0)
+    text = "".join(t + e for t, e in lines)
+    assert text.count("compiling kernels") == 1 and "[2] torque ..." in text
+    # cached on disk (its index exists), or already in memory: silent
+    lines.clear()
+    (tmp_path / "there.nbi").write_text("")
+    _numba.entry(_FakeDispatcher(tmp_path / "there.nbi"), 1.0)
+    _numba.entry(cold, 3.0, 4)
+    assert lines == []
+    # silenced
+    monkeypatch.setattr(_numba, "_reporter", None)
+    _numba.entry(_FakeDispatcher(tmp_path / "absent3.nbi"), 1.0)
+    assert lines == []
+
+
+def test_cache_probe_matches_numba():
+    # _cached reads numba's private cache attributes: fail loudly when a numba release moves
+    # them (the notice would go silent, not wrong).
+    from pvfc import kernels
+
+    if not kernels.jit_enabled():
+        pytest.skip("PVFC_NO_JIT: no numba")
+    from pvfc.kernels import _lawk
+
+    index = Path(_lawk.resolve._cache._cache_file._index_path)
+    assert index.suffix == ".nbi"
+    assert index.is_relative_to(kernels.kernel_cache_dir())
+
+
+@pytest.mark.parametrize("mode", ["sampled", "continuous"])
+def test_wall_time_excludes_the_start_up(mode):
+    import time
+
+    from pvfc.config import load_scenario
+    from pvfc.runner import run as run_scenario
+
+    scn = load_scenario(str(ROOT / "fields" / "paper_circle.yaml"),
+                        [f"simulation.mode={mode}", "simulation.duration=0.05",
+                         "output.plots=false", "output.animation=false"])
+    t0 = time.perf_counter()
+    outcome = run_scenario(scn)
+    total = time.perf_counter() - t0
+    m = outcome.result.metrics
+    assert m.startup_time is not None and m.startup_time > 0
+    # the loop's clock and the start-up do not overlap, and both fit in the call
+    assert m.wall_time > 0 and m.startup_time + m.wall_time <= total + 1e-6
+    assert outcome.summary["startup_time"] == m.startup_time  # summary.json reports it
+    assert m.real_time_factor == pytest.approx(0.05 / m.wall_time, rel=1e-9)

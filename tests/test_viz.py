@@ -221,14 +221,18 @@ def panda():
     return StandinRobot("panda", model, visual, "panda_hand", ("x", "y", "z"))
 
 
-def panda_result(robot: StandinRobot, duration=1.0, dt=0.004, lag=0.05):
-    """Panda's hand following a tilted circle by damped differential IK (3-D task)."""
+def panda_result(robot: StandinRobot, duration=1.0, dt=0.004, lag=0.05, radius=0.1,
+                 offset=(0.0, 0.12, 0.05)):
+    """Panda's hand following a tilted circle by damped differential IK (3-D task).
+
+    The circle's centre is ``offset`` [m] from the hand's start, its radius ``radius`` [m].
+    """
     model, data = robot.model, robot.model.createData()
     fid = model.getFrameId(robot.ee_frame)
     q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
     pin.framesForwardKinematics(model, data, q)
     p0 = data.oMf[fid].translation.copy()
-    field = TiltedCircleField(center=p0 + np.array([0.0, 0.12, 0.05]), radius=0.1)
+    field = TiltedCircleField(center=p0 + np.asarray(offset, dtype=float), radius=radius)
     ydot = np.zeros(3)
     rows = []
     for k in range(int(round(duration / dt)) + 1):
@@ -531,7 +535,7 @@ def test_animation_commands(planar, planar_html):
     clips = {a["path"]: a["clip"] for a in anim["animations"]}
     assert set(robot_paths) <= set(clips)
     # The path grows: one chunk per frame interval (36), each shown from when it is reached.
-    chunks = sorted(p for p in objects if p.startswith("/pvfc/path/"))
+    chunks = sorted(p for p in objects if re.fullmatch(r"/pvfc/path/\d+", p))
     assert len(chunks) == 36 and chunks[0] not in clips
     appear = []
     for p in chunks[1:]:
@@ -540,7 +544,22 @@ def test_animation_commands(planar, planar_html):
         appear.append(np.frombuffer(track["times"].data, dtype=np.float32)[1] / 30.0)
     hidden_at_start = [c["path"] for c in cmds if c["type"] == "set_property"
                        and c["property"] == "visible" and c["value"] is False]
-    assert hidden_at_start[1:] == chunks[1:]  # [0] is the viewer's axes
+    # [0] is the viewer's axes; the whole path in full colour waits for the page to show it
+    # (once played, or in the poster frame), its faint copy is there from the start
+    assert hidden_at_start[1:] == ["/pvfc/path/full", *chunks[1:]]
+    assert {"/pvfc/path/ghost", "/pvfc/path/full"} <= set(objects)
+    assert "/pvfc/path/ghost" not in clips and "/pvfc/path/full" not in clips
+    # The overlays (curve, path, marker) are unlit and drawn over the meshes, in this order
+    order = {}
+    for path in ("/pvfc/desired_curve", "/pvfc/path/ghost", chunks[0], "/pvfc/path/full",
+                 "/pvfc/ee"):
+        (material,) = objects[path]["object"]["materials"]
+        assert material["type"] == "MeshBasicMaterial" and material["depthTest"] is False
+        order[path] = objects[path]["object"]["object"]["renderOrder"]
+    assert order["/pvfc/desired_curve"] < order["/pvfc/path/ghost"] < order[chunks[0]] \
+        == order["/pvfc/path/full"] < order["/pvfc/ee"]
+    (ghost,) = objects["/pvfc/path/ghost"]["object"]["materials"]
+    assert 0 < ghost["opacity"] < 1
     # Chunk k (k >= 1) appears at the last logged sample before frame k: within one 2 ms step.
     np.testing.assert_allclose(appear, np.arange(1, 36) / 30.0, atol=0.002 + 1e-6)
     # 1.2 s at 30 fps: 37 keyframes; the tip's visual follows the Result's p_world.

@@ -9,11 +9,13 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["NO_JIT_ENV", "cache_dir", "decorators", "entry", "jit_enabled", "kernel_cache_dir",
-           "numba_module", "sources_digest"]
+__all__ = ["COMPILE_ESTIMATE_S", "NO_JIT_ENV", "cache_dir", "decorators", "entry", "jit_enabled",
+           "kernel_cache_dir", "numba_module", "set_compile_reporter", "sources_digest"]
 
 #: environment variable that selects the NumPy reference path (no numba import at all)
 NO_JIT_ENV = "PVFC_NO_JIT"
@@ -89,6 +91,45 @@ def decorators() -> tuple[Any, Any]:
             nb.njit(cache=True, error_model="numpy", inline="always"))
 
 
+#: what compiling every kernel of a sampled run takes on a fresh cache [s]: 15-27 s measured by
+#: benchmarks/bench_coldstart.py on this project's 2-core machine (the step's kernels, then the
+#: fused period's); the notice quotes it as "~N s"
+COMPILE_ESTIMATE_S = 30
+
+
+def _stderr_reporter(text: str, end: str) -> None:
+    sys.stderr.write(text + end)
+    sys.stderr.flush()
+
+
+_reporter: Callable[[str, str], None] | None = _stderr_reporter
+_compiled_here = 0  # kernels compiled (not loaded from the cache) by this process
+
+
+def set_compile_reporter(reporter: Callable[[str, str], None] | None) -> None:
+    """Where the first compile's notice goes: ``reporter(text, end)``; ``None`` silences it.
+
+    The default writes to standard error. ``end`` is a newline, or empty for a line that the
+    next call completes (the kernel's name before its compile, its time after).
+    """
+    global _reporter
+    _reporter = reporter
+
+
+def _cached(dispatcher: Any, sig: tuple[Any, ...]) -> bool:
+    """True if ``dispatcher`` has the overload in memory or an index in numba's disk cache.
+
+    A missing index means a compile of seconds; a present one a load in milliseconds (or, for
+    a signature the index lacks, a compile this notice does not announce).
+    """
+    if sig in getattr(dispatcher, "overloads", {}):
+        return True
+    try:
+        return Path(dispatcher._cache._cache_file._index_path).is_file()
+    except AttributeError:  # another numba release: no notice rather than a wrong one
+        return True
+
+
 def entry(dispatcher: Any, *args: Any) -> Any:
     """The compiled overload of a kernel for the types of ``args``, called without dispatch.
 
@@ -102,4 +143,18 @@ def entry(dispatcher: Any, *args: Any) -> Any:
         dispatcher: an ``njit`` function.
         args: sample arguments (values of the types the caller will pass).
     """
-    return dispatcher.compile(tuple(dispatcher.typeof_pyval(a) for a in args))
+    global _compiled_here
+    sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+    if _reporter is None or _cached(dispatcher, sig):
+        return dispatcher.compile(sig)
+    if _compiled_here == 0:
+        _reporter(f"pvfc: compiling kernels (once, ~{COMPILE_ESTIMATE_S} s; later runs load "
+                  f"them from {cache_dir()})", "\n")
+    _compiled_here += 1
+    name = getattr(dispatcher, "__name__", "kernel")
+    _reporter(f"pvfc:   [{_compiled_here}] {name} ...", "")
+    t0 = time.perf_counter()
+    try:
+        return dispatcher.compile(sig)
+    finally:
+        _reporter(f" {time.perf_counter() - t0:.1f} s", "\n")

@@ -227,7 +227,6 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
     stats = _TorqueStats(n, start=steps // 2)
     trace = _ErrorTrace(controller, steps + 1) if log_every > 1 else None
     sensor.reset()
-    wall0 = time.perf_counter()
     q, qd = q0, qdot0
     law = controller if safety is None else safety  # the one place the safety layer is wired
     try:
@@ -248,6 +247,9 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
     # the fused period (pvfc.kernels.period) where the kernels stand for every part
     fused = None if safety is not None else _kernels.fused_loop(controller, plant, sensor,
                                                                  log_every)
+    # the loop's clock starts here: the controller's reset and the fused period above built
+    # (compiled, or loaded from the cache) the kernels, which is start-up, not simulation
+    wall0 = time.perf_counter()
     if fused is not None:
         message, interrupted = _run_fused(fused, log, stats, q, qd, out.tau, steps, config,
                                           progress, report)
@@ -260,6 +262,7 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
     result = _finish(controller, plant, log, stats, wall, config, message,
                      stopped=interrupted or (safety is not None and safety.finished))
     result.interrupted = interrupted
+    result.loop_started = wall0
     if safety is not None:
         result.safety = {"counts": safety.counts, "finished": safety.finished,
                          "reason": safety.reason}
@@ -407,7 +410,9 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
     stats.flush()
     if progress is not None:
         progress(1.0)
-    return _finish(controller, plant, log, stats, wall, config, message)
+    result = _finish(controller, plant, log, stats, wall, config, message)
+    result.loop_started = wall0
+    return result
 
 
 class _Out:

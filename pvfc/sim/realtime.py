@@ -232,6 +232,7 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
     stats.flush()
     wall = time.perf_counter() - wall0
     result = _finish(controller, plant, log, stats, wall, config, message, stopped=stopped)
+    result.loop_started = wall0
     result.realtime = {
         "control_period": T, "policy": options.policy, "samples": k, "ticks": tick,
         "overruns": overruns, "ticks_lost": lost, "overrun_times": overrun_at,

@@ -18,8 +18,15 @@ from pvfc.viz._data import finite_rows
 ROOT = "/pvfc"
 ROBOT_PATH = ROOT + "/robot"
 CURVE_PATH = ROOT + "/desired_curve"
-TRAVEL_PATH = ROOT + "/path"
+TRAVEL_PATH = ROOT + "/path"  # the growing chunks /pvfc/path/NNN, and:
+PATH_GHOST = TRAVEL_PATH + "/ghost"  # the whole path, faint, from the start
+PATH_FULL = TRAVEL_PATH + "/full"  # the whole path, shown once played (and in the poster frame)
 EE_PATH = ROOT + "/ee"
+
+# Drawing order of the overlays, all drawn over the robot's meshes (no depth test): the curve,
+# then the path, then the end-effector marker on top.
+ORDER_CURVE, ORDER_GHOST, ORDER_PATH, ORDER_EE = 10, 11, 12, 13
+GHOST_OPACITY = 0.35
 
 # Colours rare on robots, so the curve and the path stand out from the links.
 CURVE_COLOR = (0.85, 0.2, 0.65)  # magenta
@@ -65,11 +72,30 @@ def _phong(rgba: Any, **extra: Any) -> dict[str, Any]:
     return material
 
 
+def _overlay(rgba: Any) -> dict[str, Any]:
+    """An unlit material drawn over everything (no depth test): the curve, the path, the marker.
+
+    Unlit (``MeshBasicMaterial``), an opaque overlay is drawn in exactly its colour, the one
+    the legend shows; without the depth test the robot's meshes cannot hide it. Every overlay
+    is marked transparent, opaque ones too: three.js draws transparent objects after the
+    opaque ones, and only within one list does ``renderOrder`` decide (the faint copy of the
+    path must go under the path and the marker, not over them).
+    """
+    rgba = list(rgba) + [1.0] * (4 - len(list(rgba)))
+    opacity = float(rgba[3])
+    return {
+        "uuid": _uid(), "type": "MeshBasicMaterial", "color": _color_int(rgba), "side": 2,
+        "transparent": True, "opacity": opacity, "depthTest": False,
+        "depthWrite": False,
+    }
+
+
 def _mesh_object(
     geometry: dict[str, Any], material: dict[str, Any], matrix: np.ndarray | None = None,
+    render_order: int | None = None,
 ) -> dict[str, Any]:
     """A three.js JSON object holding one ``Mesh`` (the ``object`` of ``set_object``)."""
-    return {
+    obj = {
         "metadata": {"version": 4.5, "type": "Object"},
         "geometries": [geometry],
         "materials": [material],
@@ -79,6 +105,9 @@ def _mesh_object(
             "matrix": _column_major(np.eye(4) if matrix is None else matrix),
         },
     }
+    if render_order is not None:
+        obj["object"]["renderOrder"] = int(render_order)
+    return obj
 
 
 def _buffer_geometry(vertices: np.ndarray, faces: np.ndarray) -> dict[str, Any]:
@@ -171,7 +200,13 @@ def _segments(points: np.ndarray) -> list[np.ndarray]:
 
 def _tube_object(
     polylines: list[np.ndarray], radius: float, rgb: Any, opacity: float = 1.0,
+    render_order: int | None = None,
 ) -> dict[str, Any] | None:
+    """Tubes of ``radius`` [m] along the polylines (None when no polyline has two points).
+
+    With ``render_order``, an overlay (:func:`_overlay`: unlit, drawn over the meshes in that
+    order); without, Phong-shaded.
+    """
     verts, faces, offset = [], [], 0
     for line in polylines:
         tube = _tube(line, radius)
@@ -183,7 +218,8 @@ def _tube_object(
         offset += v.shape[0]
     if not verts:
         return None
-    return _mesh_object(
-        _buffer_geometry(np.vstack(verts), np.vstack(faces)), _phong(list(rgb) + [opacity])
-    )
+    rgba = list(rgb)[:3] + [opacity]
+    material = _phong(rgba) if render_order is None else _overlay(rgba)
+    return _mesh_object(_buffer_geometry(np.vstack(verts), np.vstack(faces)), material,
+                        render_order=render_order)
 

@@ -90,6 +90,17 @@ def write_animation(
 ) -> Path:
     """Write the run as a self-contained meshcat HTML animation (offline playable).
 
+    The robot moves through the run; the desired curve, the end-effector path and the
+    end-effector marker are drawn over the robot's meshes, unlit, in the legend's colours. The
+    path grows with the playback over a faint copy of the whole path, and stays whole once the
+    animation has played. The page's URL fragment sets its first view (parameters joined by
+    ``&``):
+
+    - ``#poster``: the poster frame, the animation paused at its end with the whole path;
+    - ``#t=SECONDS``: paused at that time of the run [s];
+    - ``#hide=PATH,...``: hide scene objects, e.g. ``pvfc/robot``, ``pvfc/path``,
+      ``pvfc/desired_curve``, ``pvfc/ee``, ``Grid``.
+
     Args:
         result: the run: joint positions ``q`` (N, n) [rad], time ``t`` [s], and the
             end-effector path ``p_world`` (N, 3) [m, world frame] (computed from ``q`` with the

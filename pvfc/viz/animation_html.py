@@ -101,15 +101,39 @@ _PAGE_JS = r"""
     viewer.controls.target.set(cam.target[0], cam.target[1], cam.target[2]);
     viewer.controls.update();
     var params = new URLSearchParams(window.location.hash.replace(/^#/, ""));
+    var animator = viewer.animator;
+    // The whole path in full colour once the animation has played (its first loop, or its
+    // end), and in the poster frame: the animation paused at its end.
+    var wholeShown = false;
+    function showWholePath() {
+      if (wholeShown || !config.path_full) return;
+      wholeShown = true;
+      viewer.set_property(config.path_full.split("/"), "visible", true);
+      viewer.set_dirty();
+    }
+    if (animator && animator.mixer && animator.mixer.addEventListener) {
+      animator.mixer.addEventListener("loop", showWholePath);
+      animator.mixer.addEventListener("finished", showWholePath);
+    }
     if (params.has("hide")) {
       params.get("hide").split(",").forEach(function (p) {
         var parts = p.split("/").filter(function (x) { return x.length > 0; });
         if (parts.length) viewer.set_property(parts, "visible", false);
       });
     }
-    if (params.has("t") && viewer.animator) {
+    // Seeking to the very end of a repeating clip wraps it to its start: stop 0.1 ms short.
+    var last = Math.max(0, config.duration - 1e-4);
+    if (params.has("poster") && animator) {
+      animator.pause();
+      animator.seek(last);
+      showWholePath();
+    } else if (params.has("t") && animator) {
       var t = parseFloat(params.get("t"));
-      if (isFinite(t)) { viewer.animator.pause(); viewer.animator.seek(t); }
+      if (isFinite(t)) {
+        animator.pause();
+        animator.seek(Math.min(t, last));
+        if (t >= last) showWholePath();
+      }
     }
     viewer.set_dirty();
     report("ready", false);
@@ -173,7 +197,7 @@ def _render_page(commands: list[bytes], config: dict[str, Any], compress: bool) 
                       + html.escape(config.get("curve_label", "desired curve")))
     if config.get("has_path"):
         legend.append(f'<span class="sw" style="background:{colors["path"]}"></span>'
-                      "end-effector path"
+                      "end-effector path (faint: the whole run)"
                       f'<span class="dot" style="background:{colors["ee"]}"></span>end-effector')
     legend.append(f"{config['duration']:.2f} s, {config['frames']} frames at "
                   f"{config['fps']:.3g} fps" + (", diverged" if config.get("diverged") else ""))

@@ -39,13 +39,20 @@ from pvfc.viz._objects import (
     CURVE_PATH,
     EE_COLOR,
     EE_PATH,
+    GHOST_OPACITY,
+    ORDER_CURVE,
+    ORDER_EE,
+    ORDER_GHOST,
+    ORDER_PATH,
     PATH_COLOR,
+    PATH_FULL,
+    PATH_GHOST,
     TRAVEL_PATH,
     _color_int,
     _column_major,
     _ext,
     _mesh_object,
-    _phong,
+    _overlay,
     _segments,
     _tube_object,
     _uid,
@@ -270,7 +277,8 @@ def _build_scene(
     if curve_world is not None and float(np.ptp(curve_world, axis=0).max()) > 0:
         # Thinner than the path's tube: where the path has converged it covers the curve, and
         # the curve shows where the path is off it.
-        obj = _tube_object([_closed_world(curve_world)], 0.0035 * size, CURVE_COLOR)
+        obj = _tube_object([_closed_world(curve_world)], 0.0035 * size, CURVE_COLOR,
+                           render_order=ORDER_CURVE)
         if obj is not None:
             scene.set_object(CURVE_PATH, obj)
     elif curve_world is not None:  # an attractor: its target point
@@ -279,7 +287,8 @@ def _build_scene(
                   "widthSegments": 24, "heightSegments": 16}
         at = np.eye(4)
         at[:3, 3] = curve_world[0]
-        scene.set_object(CURVE_PATH, _mesh_object(target, _phong(list(CURVE_COLOR) + [1.0]), at))
+        scene.set_object(CURVE_PATH, _mesh_object(target, _overlay(CURVE_COLOR), at,
+                                                  render_order=ORDER_CURVE))
     # The travelled path grows with the animation: it is cut into chunks by time, each shown
     # from the moment the end-effector reaches it (a boolean ".visible" track).
     t_path, path_pts = t, p_all
@@ -289,6 +298,20 @@ def _build_scene(
     chunks = _path_chunks(t_path, path_pts, times, 0.005 * size)
     for k, (_, obj) in enumerate(chunks):
         scene.set_object(f"{TRAVEL_PATH}/{k:03d}", obj)
+    # The whole path twice more: faint from the start (a first look shows where the run goes),
+    # and in full colour once the animation has played (the page shows it at the first loop or
+    # the end, and in the poster frame, #poster).
+    whole = _segments(path_pts[t_path <= times[-1] + 1e-12])  # split at NaN gaps
+    has_full = False
+    if chunks:
+        ghost = _tube_object(whole, 0.005 * size, PATH_COLOR, GHOST_OPACITY,
+                             render_order=ORDER_GHOST)
+        full = _tube_object(whole, 0.005 * size, PATH_COLOR, render_order=ORDER_PATH)
+        if ghost is not None and full is not None:
+            scene.set_object(PATH_GHOST, ghost)
+            scene.set_object(PATH_FULL, full)
+            scene.set_property(PATH_FULL, "visible", len(times) <= 1)
+            has_full = True
 
     clips = []
     frames = (times - times[0]) * fps_used
@@ -303,7 +326,8 @@ def _build_scene(
         ee_frames = _resample(t[p_ok], p_all[p_ok], times)
         marker = {"uuid": _uid(), "type": "SphereGeometry", "radius": 0.012 * size,
                   "widthSegments": 24, "heightSegments": 16}
-        scene.set_object(EE_PATH, _mesh_object(marker, _phong(list(EE_COLOR) + [1.0])))
+        scene.set_object(EE_PATH, _mesh_object(marker, _overlay(EE_COLOR),
+                                               render_order=ORDER_EE))
         start = np.eye(4)
         start[:3, 3] = ee_frames[0]
         scene.set_transform(EE_PATH, start)
@@ -329,6 +353,8 @@ def _build_scene(
         "has_curve": curve_world is not None,
         "curve_label": curve_label,
         "has_path": bool(chunks),
+        # meshcat path of the whole path in full colour, that the page shows once played
+        "path_full": PATH_FULL.lstrip("/") if has_full else None,
         "colors": {"curve": _hex(CURVE_COLOR), "path": _hex(PATH_COLOR), "ee": _hex(EE_COLOR)},
     }
     return scene, config
@@ -374,7 +400,8 @@ def _path_chunks(
     for k in range(n_chunks):
         lo = max(int(bounds[k]) - 1, 0)
         hi = int(bounds[k + 1])
-        obj = _tube_object(_segments(points[lo:hi]), radius, PATH_COLOR) if hi - lo >= 2 else None
+        obj = (_tube_object(_segments(points[lo:hi]), radius, PATH_COLOR,
+                            render_order=ORDER_PATH) if hi - lo >= 2 else None)
         if obj is not None:
             chunks.append((float(t[lo]) if k else float(times[0]), obj))
     return chunks
