@@ -10,8 +10,9 @@ Each case is ``./run pvfc --help`` in a fresh process, timed from the parent (wa
 
 ``saved_s`` is the reinstall's median minus the current stamp's: the time the stamp saves on
 each call. The environment is ``./run``'s own (``PVFC_VENV`` as for ``./run``); the first round
-brings it up to date and is not timed. ``--tiny`` (the test suite's smoke run) times only the
-stamp and the floor, once (no pip).
+brings it up to date and is not timed. ``--tiny`` (the test suite's smoke run) times, once,
+what never calls pip: ``./run stamp`` (computing the stamp, what a current ``./run`` adds) and
+the floor.
 
 Usage: ``python benchmarks/bench_frontdoor.py [--tiny] [--repeats N] [--json FILE]
 [--compare OLD.json]``
@@ -57,11 +58,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     env = {k: v for k, v in os.environ.items() if k != "PVFC_REINSTALL"}
     venv = Path(env.get("PVFC_VENV", ROOT / ".venv"))
     front = ["bash", str(ROOT / "run"), "pvfc", "--help"]
-    cases = [("stamp current", front, env)]
-    if not args.tiny:
-        cases.append(("pip (reinstall)", front, {**env, "PVFC_REINSTALL": "1"}))
-    cases.append(("pvfc --help", [str(venv / "bin" / "pvfc"), "--help"], env))
-    timed(front, env)  # untimed: install if the stamp is stale, fill the file cache
+    if args.tiny:  # no pip, whatever the stamp says
+        cases = [("stamp computed", ["bash", str(ROOT / "run"), "stamp"], env),
+                 ("pvfc --help", [str(Path(sys.executable).parent / "pvfc"), "--help"], env)]
+    else:
+        cases = [("stamp current", front, env),
+                 ("pip (reinstall)", front, {**env, "PVFC_REINSTALL": "1"}),
+                 ("pvfc --help", [str(venv / "bin" / "pvfc"), "--help"], env)]
+        timed(front, env)  # untimed: install if the stamp is stale, fill the file cache
     times: dict[str, list[float]] = {name: [] for name, _, _ in cases}
     loads: list[float] = []
     for r in range(rounds):

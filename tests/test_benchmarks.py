@@ -30,6 +30,7 @@ FIGURES = {
                 "grid_success", "grid_success_base", "fit_s", "matches_shipped"),
     "coldstart": ("case", "cache", "process_s", "first_step_s"),
     "startup": ("case", "tree", "median_s", "min_s", "ratio_to_python", "ratio_to_imports"),
+    "frontdoor": ("case", "median_s", "min_s", "saved_s", "runs"),
 }
 MACHINE = ("cpu", "cores", "python", "numpy", "pinocchio", "date")
 

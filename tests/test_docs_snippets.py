@@ -37,7 +37,7 @@ REPO = Path(__file__).resolve().parents[1]
 # system), so that a loaded machine (two test workers, other jobs) does not fail a block that
 # does 10 s of work in 30 s of wall time; the wall-clock limit only catches a hang.
 SHELL_BUDGET_S = 10.0
-WALL_LIMIT_S = 120.0
+WALL_LIMIT_S = 600.0
 SHELLS = {"bash", "sh", "console", "shell"}
 _FENCE = re.compile(r"^(?P<indent>[ \t]*)(?P<fence>`{3,}|~{3,})[ \t]*(?P<info>[^`\n]*)$")
 _MARKER = re.compile(r"^\s*<!--\s*(?P<kind>skip|file)\s*:\s*(?P<value>.*?)\s*-->\s*$")
