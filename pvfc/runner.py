@@ -9,6 +9,7 @@ interrupted run never leaves a file that looks complete.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
@@ -22,13 +23,12 @@ import numpy as np
 import pinocchio
 
 import pvfc
-from pvfc import auto, estimators
+from pvfc import auto, controllers, estimators
 from pvfc._atomic import atomic_open
 from pvfc._outdir import check_output_dir, previous_outputs, retire, staging
 from pvfc._scenario import _joint_vector, load_robot_from, make_field  # (public here too)
 from pvfc._warnings import collected
 from pvfc.config import Scenario
-from pvfc.controller import VelocityFieldController
 from pvfc.dls import Damping
 from pvfc.exceptions import ConfigError, PvfcError
 from pvfc.reach import check_reach
@@ -84,6 +84,9 @@ class Setup:
     realtime: Any = None
     #: ``summary["driver"]`` of a run on a driver (``pvfc drive``); None for a simulation
     driver_info: dict[str, Any] | None = None
+    #: ``time.perf_counter()`` [s] when the run started (its build, or the command's start):
+    #: the origin of ``metrics.startup_time``
+    started: float = field(default_factory=time.perf_counter)
 
 
 @dataclass
@@ -95,14 +98,20 @@ class RunOutcome:
     files: list[Path]
 
 
-def build(scn: Scenario) -> Setup:
+def build(scn: Scenario, started: float | None = None) -> Setup:
     """Build robot, field, controller, plant and sensor from a validated scenario.
+
+    Args:
+        scn: the validated scenario.
+        started: ``time.perf_counter()`` [s] at the start of the run, the origin of
+            ``metrics.startup_time`` (default: now; ``pvfc run`` passes the command's start).
 
     Raises:
         PvfcError: (typed) anything that does not fit: unknown robot or frame, a field of the
             wrong dimension, bad gains, a q0 of the wrong length, a start where the field or
             the Jacobian is undefined.
     """
+    started = time.perf_counter() if started is None else float(started)
     robot = load_robot_from(scn.robot)
     n = robot.n
     c, e, sim = scn.controller, scn.estimator, scn.simulation
@@ -154,8 +163,8 @@ def build(scn: Scenario) -> Setup:
     )
     if scn.simulation.mode == "continuous":
         estimators.check_continuous(estimator)
-    controller = VelocityFieldController(
-        robot, field, estimator, Kv,
+    controller = controllers.make(
+        c.type, c.params, robot, field, estimator, Kv,
         damping=Damping(c.damping.epsilon, c.damping.lambda_max),
         torque_path=c.torque_path, jdot_pinv=c.jdot_pinv, friction=c.friction,
         torque_limit=c.torque_limit, nullspace_gain=c.nullspace_gain,
@@ -196,7 +205,7 @@ def build(scn: Scenario) -> Setup:
         check_reach(robot, field, q0, controller.damping.epsilon)
     safety, realtime = _safety_and_realtime(scn, controller)
     return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0, chosen,
-                 safety=safety, realtime=realtime)
+                 safety=safety, realtime=realtime, started=started)
 
 
 #: the largest a_i T pvfc runs with the implicit filter or the dirty derivative: their pole
@@ -311,6 +320,10 @@ def simulate_setup(setup: Setup, progress: Callable[[float], None] | None = None
     )
     result.scenario = setup.scenario.model_dump(mode="json")
     result.start_time = start
+    if result.metrics is not None and result.loop_started is not None:
+        # the loop's wall_time starts at its first period; what came before is start-up
+        result.metrics = dataclasses.replace(
+            result.metrics, startup_time=max(0.0, result.loop_started - setup.started))
     return result
 
 
@@ -323,6 +336,13 @@ def versions() -> dict[str, str]:
         "pvfc": pvfc.__version__, "pinocchio": pinocchio.__version__, "numpy": np.__version__,
         "scipy": scipy.__version__, "python": platform.python_version(),
     }
+
+
+def controller_summary(controller) -> dict[str, Any]:
+    """``summary["controller"]``: the law's ``controller.type`` and its resolved parameters."""
+    params = getattr(controller, "params", None)
+    return {"type": getattr(controller, "name", "paper"),
+            "params": dict(params) if isinstance(params, dict) else {}}
 
 
 def summarize(setup: Setup, result: Result) -> dict[str, Any]:
@@ -342,6 +362,7 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
         q0=setup.q0.tolist(),
         chosen=setup.chosen,
         robot_repairs=[r._asdict() for r in getattr(robot, "inertia_repairs", ())],
+        controller=controller_summary(setup.controller),
         safety=result.safety,
         realtime=result.realtime,
         interrupted=bool(getattr(result, "interrupted", False)),
