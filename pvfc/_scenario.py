@@ -28,6 +28,8 @@ def load_robot_from(section) -> Any:
         task=section.task,
         lock_joints=section.lock_joints,
         friction_viscous=section.friction_viscous,
+        friction_coulomb=section.friction_coulomb,
+        armature=section.armature,
     )
 
 

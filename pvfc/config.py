@@ -111,6 +111,26 @@ class RobotSection(_Section):
     )
     qdot0: list[float] | None = Field(None, description="initial joint velocities [rad/s]")
     friction_viscous: Gain | None = Field(None, description="override F_v [N m s/rad]")
+    friction_coulomb: Gain | None = Field(
+        None, description="override F_c [N m] (default: the URDF's <dynamics friction>)")
+    armature: Gain | None = Field(
+        None, description="rotor inertia per joint [kg m^2] (Pinocchio's model.armature; "
+        "default 0)")
+
+    @field_validator("armature", "friction_coulomb")
+    @classmethod
+    def _nonnegative(cls, value: Gain | None) -> Gain | None:
+        return _check_nonnegative(value)
+
+
+def _check_nonnegative(value: Gain | None) -> Gain | None:
+    """A scalar or per-joint value that must be finite and >= 0 (the length: at load)."""
+    if value is None:
+        return None
+    vals = value if isinstance(value, list) else [value]
+    if not vals or any(not (math.isfinite(v) and v >= 0) for v in vals):
+        raise ValueError("must be finite and >= 0 (a scalar or one value per joint)")
+    return value
 
 
 class DampingSection(_Section):
@@ -135,6 +155,11 @@ class ControllerSection(_Section):
     torque_path: Literal["rnea", "explicit"] = "rnea"
     jdot_pinv: Literal["analytic", "finite_difference"] = "analytic"
     friction: Gain | None = Field(None, description="model F_v [N m s/rad]; default robot's")
+    coulomb: Gain | None = Field(
+        None, description="model F_c [N m] of the Coulomb compensation F_c tanh(omega_d / eps) "
+        "(default the robot's; 0: off)")
+    coulomb_smoothing: float | None = Field(
+        None, gt=0, description="eps [rad/s] of the compensation (default the robot's, 0.01)")
     torque_limit: Literal["effort"] | Gain | None = Field(
         None, description="null, 'effort' (URDF limits) or per-joint limits [N m]"
     )
@@ -215,6 +240,7 @@ class MismatchSection(_Section):
         None, description="centre-of-mass offset [m] (random: per axis, uniform +-value)"
     )
     friction: float | None = Field(None, ge=0, description="random relative friction error [1]")
+    armature: float | None = Field(None, ge=0, description="random relative armature error [1]")
     seed: int = 0
 
 
@@ -246,6 +272,12 @@ class PlantSection(_Section):
     )
     friction_viscous: Gain | None = Field(None, description="plant F_v [N m s/rad]")
     friction_coulomb: Gain | None = Field(None, description="plant F_c [N m]")
+    armature: Gain | None = Field(None, description="plant rotor inertia per joint [kg m^2]")
+
+    @field_validator("armature")
+    @classmethod
+    def _nonnegative(cls, value: Gain | None) -> Gain | None:
+        return _check_nonnegative(value)
 
 
 class RealtimeSection(_Section):

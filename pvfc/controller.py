@@ -9,6 +9,7 @@ Two loops, as in the paper:
 2. **Joint velocity loop** (19)::
 
        tau = M(q) omega_d*' + C(q, omega_d) omega_d + g(q) + K_v tanh(xi) + F_v omega_d
+             + F_c tanh(omega_d / eps)
 
    with xi = omega_d - vartheta (20) from an estimator (:mod:`pvfc.estimators`; the paper's filter
    (23)-(24) by default) and the desired acceleration evaluated along omega_d, not along a measured
@@ -20,6 +21,21 @@ Two loops, as in the paper:
    exact derivative of omega_d(q) along qdot = omega_d otherwise). The feedforward
    M a + C(q, w) w + g is one RNEA call at (q, omega_d, omega_d*') (``torque_path="rnea"``, the
    default) or the explicit M, C, g of the paper (``"explicit"``); both agree to rounding.
+   The last term is pvfc's extension of (19) for joints with Coulomb friction (the paper's (2)
+   has viscous friction only): a smooth sign of the *desired* velocity, so it needs no velocity
+   measurement. M includes the joints' armature (Pinocchio's ``model.armature``).
+
+   What it changes in the paper's stability argument (Section 3.4; ``docs/dynamics.md``): with
+   a plant friction F_c s(q') (s = tanh(. / eps) or sign), (27) gains the term
+   D = F_c [tanh(omega_d / eps) - s(q')]. Where the model matches (same F_c and s), s is
+   monotone, so omega~^T D >= 0: in W' and V' the term -omega~^T D only adds dissipation, like
+   -omega~^T F_v omega~; the cross term alpha tanh(xi)^T D of V' is bounded by
+   alpha (lambda_max{F_c} / eps) ||tanh(xi)|| ||omega~|| (tanh is 1/eps-Lipschitz), so
+   gamma_1 of (32) grows by lambda_max{F_c} / eps and the admissible alpha of (35) shrinks: a
+   sharper sign (smaller eps) asks more of the gains. Where F_c or s differ (an estimate, or a
+   plant whose friction is a constraint), D keeps a bounded part |D_i| <= |F_c,i - F^_c,i| +
+   F_c,i |tanh(omega_d,i / eps) - s(omega_d,i)|: the error is then ultimately bounded (it
+   shrinks with K_v), not asymptotically zero.
 
 The public step has the shape of a real-time loop callback (libfranka): :meth:`reset` once with
 the first measurement, then :meth:`step` with each new joint position measurement and the time
@@ -147,6 +163,10 @@ class VelocityFieldController:
             ``"finite_difference"`` (central differences of J^+ along omega_d).
         friction: the controller's model of the viscous friction F_v, (n,) [N m s/rad];
             default the robot's. ``0`` drops the F_v omega_d term.
+        coulomb: the controller's model of the Coulomb friction F_c, (n,) [N m]; default the
+            robot's. ``0`` drops the compensation F_c tanh(omega_d / eps).
+        coulomb_smoothing: eps [rad/s] of the compensation (> 0); default the robot's
+            ``coulomb_smoothing`` (0.01 rad/s, the Pinocchio plant's own smoothing).
         torque_limit: ``None`` (no saturation), ``"effort"`` (the robot's effort limits) or
             per-joint limits (n,) [N m].
         nullspace_gain: k_N [1/s] of the posture term (redundant arms); ``None`` disables it.
@@ -180,6 +200,8 @@ class VelocityFieldController:
         posture: np.ndarray | None = None,
         velocity_limit: str | float | np.ndarray | None = "robot",
         joint_limit_gain: float | None = None,
+        coulomb: float | np.ndarray | None = None,
+        coulomb_smoothing: float | None = None,
     ) -> None:
         self.robot = robot
         self.field = field
@@ -214,6 +236,20 @@ class VelocityFieldController:
             raise InvalidGainError(f"controller.friction must be finite and >= 0; got {fv}")
         self.F_v = fv
         self._use_friction = bool(np.any(fv))
+        fc = getattr(robot, "F_c", 0.0) if coulomb is None else coulomb
+        fc = np.broadcast_to(np.asarray(fc, dtype=float), (n,)).copy()
+        if not np.all(np.isfinite(fc)) or np.any(fc < 0):
+            raise InvalidGainError(f"controller.coulomb must be finite and >= 0 [N m]; got {fc}")
+        eps = (getattr(robot, "coulomb_smoothing", 0.01) if coulomb_smoothing is None
+               else coulomb_smoothing)
+        eps = float(eps)
+        if not (math.isfinite(eps) and eps > 0):
+            raise InvalidGainError(
+                f"controller.coulomb_smoothing must be > 0 [rad/s]; got {eps}")
+        #: F_c of the compensation (n,) [N m] and its 1 / eps [s/rad]
+        self.F_c = fc
+        self.coulomb_smoothing = eps
+        self._use_coulomb = bool(np.any(fc))
         self.torque_limit = self._torque_limit(torque_limit)
         if nullspace_gain is not None:
             k = float(nullspace_gain)
@@ -441,6 +477,8 @@ class VelocityFieldController:
         tau += tau_ff
         if self._use_friction:
             tau += self.F_v * wd
+        if self._use_coulomb:
+            tau += self.F_c * np.tanh(wd / self.coulomb_smoothing)
         saturated = False
         lim = self.torque_limit
         if lim is not None and np.any(np.abs(tau) > lim):
@@ -516,12 +554,16 @@ class VelocityFieldController:
         return self.resolve(self._check_q(q)).omega_d.copy()
 
     def feedforward(self, q: np.ndarray) -> np.ndarray:
-        """The model part of (19), M omega_d*' + C omega_d + g + F_v omega_d, at q [N m]."""
+        """The model part of (19), M omega_d*' + C omega_d + g + F_v omega_d, at q [N m].
+
+        With the Coulomb compensation, + F_c tanh(omega_d / eps).
+        """
         q = self._check_q(q)
         k = self.resolve(q)
         a = self.desired_acceleration(q, k)
         tau = self._ws.rnea(k.omega_d, a)
-        return tau + self.F_v * k.omega_d
+        return (tau + self.F_v * k.omega_d
+                + self.F_c * np.tanh(k.omega_d / self.coulomb_smoothing))
 
 
 def _jdot_pinv(J: np.ndarray, G: np.ndarray, Jdot: np.ndarray, lam2dot: float, p: np.ndarray

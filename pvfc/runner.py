@@ -149,6 +149,7 @@ def build(scn: Scenario) -> Setup:
         torque_limit=c.torque_limit, nullspace_gain=c.nullspace_gain,
         posture=_joint_vector(c.posture, n, "controller.posture"),
         velocity_limit=c.velocity_limit, joint_limit_gain=c.joint_limit_gain,
+        coulomb=c.coulomb, coulomb_smoothing=c.coulomb_smoothing,
     )
     sim = scn.simulation
     if sim.plant != "pinocchio" and sim.mode == "continuous":

@@ -426,6 +426,17 @@ def test_a_file_size_limit_in_a_real_process_is_exit_4(tmp_path):
     ("controller.A=[true, 3]", "controller.A: must be a number"),
     ("simulation.control_period=0.1", "longer than duration"),
     ("name=[unclosed", "--set name: malformed YAML"),
+    # issue 28: the armature (model and plant), the Coulomb friction and its compensation
+    ("robot.armature=-0.1", "robot.armature: must be finite and >= 0"),
+    ("robot.armature=.nan", "robot.armature"),
+    ("robot.armature=[0.1, 0.2, 0.3]", "armature must have shape (2,)"),
+    ("robot.armature=[0.1, x]", "robot.armature"),
+    ("robot.friction_coulomb=[-1, 0]", "robot.friction_coulomb: must be finite and >= 0"),
+    ("plant.armature=[1e-3, -1e-3]", "plant.armature: must be finite and >= 0"),
+    ("plant.armature=[0.1, 0.2, 0.3]", "plant.armature: needs 1 or 2 values"),
+    ("plant.mismatch.armature=-0.5", "plant.mismatch.armature"),
+    ("controller.coulomb=[0.1, -0.1]", "controller.coulomb must be finite and >= 0"),
+    ("controller.coulomb_smoothing=0", "controller.coulomb_smoothing"),
 ])
 def test_bad_values_that_ran_before_are_exit_2(tmp_path, capsys, override, expected):
     refused(capsys, tmp_path, ["run", "--out", str(tmp_path / "o"), *QUICK, "--set", override],

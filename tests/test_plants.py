@@ -18,14 +18,20 @@ from pvfc.sim.plant_mujoco import MujocoPlant, mujoco_urdf  # noqa: E402
 QUIET = ["output.plots=false", "output.animation=false", "simulation.mode=sampled"]
 
 
+@pytest.mark.parametrize("armature", [False, True])
 @pytest.mark.parametrize("name", ["paper_2link", "panda", "kinova", "z1"])
-def test_mujoco_one_step_acceleration_equals_pinocchio_aba_with_friction(name):
+def test_mujoco_one_step_acceleration_equals_pinocchio_aba_with_friction(name, armature):
     """Random (q, qdot, tau): MuJoCo's qacc = ABA(q, qdot, tau - F_v qdot) to 1e-9 (relative to
     the acceleration's size). Panda and z1 lock fingers / a gripper (fixed at pvfc's position),
-    kinova has continuous joints (angles, not cos/sin), all mapped by joint name."""
+    kinova has continuous joints (angles, not cos/sin), all mapped by joint name. With armature
+    (issue 28: Pinocchio's model.armature in ABA, MuJoCo's joint armature) they still agree.
+    Coulomb friction is off here (z1's URDF declares some): MuJoCo's friction loss is a
+    constraint, not pvfc's tanh (tests/test_dynamics.py compares it)."""
     r = robot(name)
     assert np.any(r.F_v > 0) or name == "kinova"
-    p, mp = Plant(r), MujocoPlant(r)
+    if armature:
+        r = r.with_dynamics(armature=np.linspace(0.05, 0.2, r.n))
+    p, mp = Plant(r, friction_coulomb=0.0), MujocoPlant(r, friction_coulomb=0.0)
     rng = np.random.default_rng(15)
     for _ in range(10):
         q = r.random_q(rng)
@@ -68,7 +74,9 @@ def test_closed_loop_on_mujoco_matches_pinocchio_within_2_percent(scenario):
     from pvfc._resources import data_dir
 
     path = None if scenario is None else data_dir("fields") / scenario
-    m = _pair(path, "simulation.duration=1.0")
+    # Coulomb friction off (z1's URDF declares some, read since issue 28): MuJoCo's friction
+    # loss is a soft constraint, pvfc's plant a tanh; they are compared in test_dynamics.py
+    m = _pair(path, "simulation.duration=1.0", "robot.friction_coulomb=0")
     for key in ("contour_error_rms", "field_error_rms"):
         a, b = getattr(m["pinocchio"], key), getattr(m["mujoco"], key)
         assert abs(a - b) <= 0.02 * a, key

@@ -7,7 +7,8 @@ compiled kernels that the step calls once each, between its Pinocchio calls:
 1. ``resolve`` -- task rows of J, y = h(q), the field's v and dv/dy (compiled field program),
    the damped inverse Gram matrix, omega_d = J^+ v and the posture term (15);
 2. ``accelerate`` -- the estimator's update (xi, (20)) and the desired acceleration omega_d*';
-3. ``torque`` -- K_v tanh(xi) + (RNEA) + F_v omega_d, saturation and the finiteness check (19).
+3. ``torque`` -- K_v tanh(xi) + (RNEA) + F_v omega_d + F_c tanh(omega_d / eps), saturation
+   and the finiteness check (19).
 
 Pinocchio's calls stay as they are (:class:`pvfc.kernels.step.CompiledStep`). The step calls
 the kernels through their compiled entry points (:func:`entry`: the argument types are fixed

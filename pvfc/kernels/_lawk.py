@@ -55,7 +55,8 @@ I_WX = 32  # scratch (work): J J^T, V^T A V's two factors, omega_d*' before scal
 I_WQ, I_CF0 = 33, 34  # q of the step (work, kept by resolve for accelerate); where cf starts
 I_WTH = 35  # tanh(xi) from the torque kernel (work), the filter's first Newton step reuses it
 I_WIO = 36  # the step's products (io_layout) in the work; torque copies them out
-I_ROWS = 37
+I_COULOMB, I_FC = 37, 38  # Coulomb compensation on (1) / off (0); F_c (n) then eps (cf)
+I_ROWS = 39
 # ---- cf scalars (at buf[ci[I_CF0] + C_*])
 C_EPS, C_LAM = 0, 1
 # ---- work scalars
@@ -673,7 +674,7 @@ def accelerate(buf, Jd6, dt):
 
 @_jit
 def torque(buf, tau_ff, io):
-    """tau = K_v tanh(xi) + tau_ff + F_v omega_d (19), saturated.
+    """tau = K_v tanh(xi) + tau_ff + F_v omega_d (19) + F_c tanh(omega_d / eps), saturated.
 
     Returns (status, sigma_min [m], lambda^2 [m^2], velocity scale): status 1.0 if a torque was
     clipped, -1.0 if one is not finite, else 0.0 (what the step's output needs, in one tuple).
@@ -689,6 +690,9 @@ def torque(buf, tau_ff, io):
     owd, oxi, otau = b, b + 2 * n, b + 3 * n
     kv, fv, lim = int(buf[I_KV]), int(buf[I_FV]), int(buf[I_LIM])
     fric = int(buf[I_FRICTION])
+    coul = int(buf[I_COULOMB])
+    fc = int(buf[I_FC])
+    eps = buf[fc + n]
     oth = c0 + int(buf[I_WTH])
     total = 0.0
     filt = int(buf[I_EST]) == EST_FILTER_IMPLICIT or int(buf[I_EST]) == EST_FILTER_EULER
@@ -699,6 +703,8 @@ def torque(buf, tau_ff, io):
         t = th * buf[kv + i] + tau_ff[i]
         if fric:
             t += buf[fv + i] * buf[owd + i]
+        if coul:
+            t += buf[fc + i] * math.tanh(buf[owd + i] / eps)
         buf[otau + i] = t
     sat = 0
     if int(buf[I_SATURATE]):

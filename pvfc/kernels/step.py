@@ -73,6 +73,8 @@ KNOWN_ATTRIBUTES = frozenset({
     # issue 12: the joint velocity limit and the null-space joint-limit avoidance (in the
     # kernels: resolve scales omega_d, accelerate applies the scaled command's derivative)
     "velocity_limit", "joint_limit_gain", "_z_gain", "_z_target",
+    # issue 28: the Coulomb compensation F_c tanh(omega_d / eps) (in the torque kernel)
+    "F_c", "coulomb_smoothing", "_use_coulomb",
 })
 #: the controller methods the kernels stand for (a subclass overriding one: NumPy path)
 EVALUATIONS = ("resolve", "desired_acceleration", "torque", "_finish", "_check_q")
@@ -210,6 +212,7 @@ class CompiledStep:
         put("vlim", np.zeros(2 * n) if vlim is None else vlim)
         put("kv", ctrl.Kv)
         put("fv", ctrl.F_v)
+        put("fc", np.concatenate([ctrl.F_c, [ctrl.coulomb_smoothing]]))
         put("lim", np.zeros(n) if ctrl.torque_limit is None else ctrl.torque_limit)
         put("epar", np.zeros(0) if eprog is None else eprog[1])
         put("fpar", np.zeros(0) if self.field_program is None else self.field_program.par)
@@ -255,6 +258,7 @@ class CompiledStep:
         ci[K.I_FIELD] = int(self.field_program is not None)
         ci[K.I_LIMIT] = int(vlim is not None)
         ci[K.I_FRICTION] = int(ctrl._use_friction)
+        ci[K.I_COULOMB], ci[K.I_FC] = int(ctrl._use_coulomb), off["fc"]
         ci[K.I_SATURATE] = int(ctrl.torque_limit is not None)
         ci[K.I_KV], ci[K.I_FV], ci[K.I_LIM] = off["kv"], off["fv"], off["lim"]
         ci[K.I_EPAR], ci[K.I_POST] = off["epar"], off["post"]

@@ -46,6 +46,7 @@ def load_robot(
     friction_viscous: float | Sequence[float] | None = None,
     friction_coulomb: float | Sequence[float] | None = None,
     q_ref: Sequence[float] | None = None,
+    armature: float | Sequence[float] | None = None,
 ) -> Robot:
     """Load a fixed-base arm into Pinocchio, by catalog name or from a URDF file.
 
@@ -73,11 +74,14 @@ def load_robot(
             clipped into the joint's limits.
         friction_viscous: Viscous friction F_v [N m s/rad]: a scalar for every joint or a
             sequence (n,). Default: the URDF's ``<dynamics damping>`` (0 where absent).
-        friction_coulomb: Coulomb friction F_c [N m]: scalar or (n,). Default: 0 (the paper's
-            model (2) has viscous friction only; the URDF's ``<dynamics friction>`` is ignored
-            unless given here).
+        friction_coulomb: Coulomb friction F_c [N m]: scalar or (n,). Default: the URDF's
+            ``<dynamics friction>`` (0 where absent; the paper's model (2) has viscous friction
+            only; pvfc extends it, see docs/dynamics.md).
         q_ref: Reference posture (n,) [rad]. Default: the catalog's; for a URDF the middle of
             each finite joint range (0 where unlimited).
+        armature: Rotor inertia reflected at each joint, I_a [kg m^2] ([kg] for prismatic):
+            scalar or (n,), finite and >= 0; Pinocchio's ``model.armature`` (added to M's
+            diagonal by ``crba``, honoured by ``rnea`` and ``aba`` alike). Default: 0.
 
     Returns:
         The robot.
@@ -106,6 +110,7 @@ def load_robot(
         "friction_viscous": friction_viscous,
         "friction_coulomb": friction_coulomb,
         "q_ref": q_ref,
+        "armature": armature,
     }
     entry: CatalogEntry | None = None
     if urdf is None:
@@ -157,7 +162,8 @@ def load_robot(
     fid = find_frame(model, ee_frame, label)
 
     # -- limits and friction (angle coordinates) ---------------------------------------------
-    lower, upper, effort, velocity, damping = _joint_arrays(info, joint_names, label, entry)
+    lower, upper, effort, velocity, damping, coulomb = _joint_arrays(info, joint_names, label,
+                                                                      entry)
     # the catalog's per-joint values are aligned with its default (reduced) joint list; match
     # them by joint name, since lock_joints may have changed which joints are controlled
     entry_joints = tuple(j for j in full.names[1:] if j not in entry.lock_joints) if entry else ()
@@ -173,10 +179,14 @@ def load_robot(
         else _per_joint(friction_viscous, n, "friction_viscous", "[N m s/rad]", joint_names)
     )
     F_c = (
-        np.zeros(n)
+        coulomb
         if friction_coulomb is None
         else _per_joint(friction_coulomb, n, "friction_coulomb", "[N m]", joint_names)
     )
+
+    if armature is not None:
+        model.armature[:] = _per_joint(armature, n, "armature", "[kg m^2]", joint_names,
+                                       "an armature (rotor inertia)")
 
     # -- reference posture -------------------------------------------------------------------
     if q_ref is None:
@@ -377,6 +387,7 @@ def _joint_arrays(
     n = len(joint_names)
     lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
     effort, velocity, damping = np.full(n, np.inf), np.full(n, np.inf), np.zeros(n)
+    coulomb = np.zeros(n)
     for i, jn in enumerate(joint_names):
         ji = info.joints[jn]
         if ji.lower < ji.upper:
@@ -396,7 +407,8 @@ def _joint_arrays(
         if ji.velocity is not None and ji.velocity > 0:
             velocity[i] = ji.velocity
         damping[i] = max(ji.damping, 0.0)
-    return lower, upper, effort, velocity, damping
+        coulomb[i] = max(ji.friction, 0.0)
+    return lower, upper, effort, velocity, damping, coulomb
 
 
 def _by_name(
@@ -419,8 +431,13 @@ def _vector(x: Any, n: int, name: str, unit: str) -> np.ndarray:
     return arr
 
 
-def _per_joint(x: Any, n: int, name: str, unit: str, joint_names: tuple[str, ...]) -> np.ndarray:
-    arr = np.asarray(x, dtype=float)
+def _per_joint(x: Any, n: int, name: str, unit: str, joint_names: tuple[str, ...],
+               what: str = "friction coefficients") -> np.ndarray:
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ShapeError(f"{name} must be a number or {n} numbers {unit}; got "
+                         f"{str(x)[:60]!r}") from None
     arr = np.full(n, float(arr)) if arr.ndim == 0 else _vector(arr, n, name, unit)
     if not np.all(np.isfinite(arr)):
         raise NonFiniteInputError(f"{name} must be finite {unit}, got {arr.tolist()}")
@@ -428,7 +445,7 @@ def _per_joint(x: Any, n: int, name: str, unit: str, joint_names: tuple[str, ...
         i = int(np.flatnonzero(arr < 0)[0])
         raise RobotError(
             f"{name}[{i}] (joint {joint_names[i]!r}) = {arr[i]:g} {unit} is negative; "
-            "friction coefficients must be >= 0"
+            f"{what} must be >= 0"
         )
     return arr
 

@@ -275,6 +275,16 @@ class Robot:
 
     # -- geometry ----------------------------------------------------------------------------
     @property
+    def armature(self) -> np.ndarray:
+        """Rotor inertia reflected at each joint (n,) [kg m^2]: Pinocchio's ``model.armature``.
+
+        ``crba`` adds it to M's diagonal, ``rnea`` adds I_a q'' and ``aba`` honours it, so
+        :meth:`mass`, :meth:`rnea` and :meth:`forward_dynamics` include it (a new read-only
+        array).
+        """
+        return _readonly(np.asarray(self.model.armature, dtype=float).reshape(-1)[: self.n])
+
+    @property
     def nq(self) -> int:
         """Length of Pinocchio's configuration vector (> n when there are continuous joints)."""
         return int(self.model.nq)
@@ -516,6 +526,53 @@ class Robot:
         """
         check_controllable(model, self.to_config(self.q_ref), label=label or name)
         return self._on_model(model, name)
+
+    def with_dynamics(self, *, armature: Any = None, F_v: Any = None, F_c: Any = None,
+                      inertias: Any = None, name: str | None = None,
+                      label: str | None = None) -> Robot:
+        """A copy of this robot with other joint dynamics (a plant's truth, an identified model).
+
+        Args:
+            armature: rotor inertias (n,) [kg m^2] (Pinocchio's ``model.armature``); None keeps.
+            F_v: viscous friction (n,) [N m s/rad]; None keeps.
+            F_c: Coulomb friction (n,) [N m]; None keeps.
+            inertias: per moving body, Pinocchio's 10 dynamic parameters (n, 10) (m, m c [kg m],
+                I about the joint frame's origin [kg m^2]: xx, xy, yy, xz, yz, zz); None keeps.
+            name: the new robot's name (default: this one's).
+            label: how the controllable-model check names it.
+
+        Raises:
+            ShapeError / NonFiniteInputError: a vector of the wrong length or with NaN/inf.
+            RobotError: a negative armature or friction.
+            UncontrollableModelError: the changed model is not physical.
+        """
+        where = label or name or self.name
+        model = self.model.copy()
+        if armature is not None:
+            a = _vector(np.broadcast_to(np.asarray(armature, dtype=float), (self.n,)), self.n,
+                        "armature", "[kg m^2]", where)
+            if np.any(a < 0):
+                raise RobotError(f"{where}: armature must be >= 0 [kg m^2]; got {a.tolist()}")
+            model.armature[:] = a
+        if inertias is not None:
+            p = np.asarray(inertias, dtype=float)
+            if p.shape != (self.n, 10) or not np.all(np.isfinite(p)):
+                raise ShapeError(f"{where}: inertias must be finite, shape ({self.n}, 10)")
+            for i in range(self.n):
+                model.inertias[i + 1] = pin.Inertia.FromDynamicParameters(p[i])
+        fric = {}
+        for key, value in (("F_v", F_v), ("F_c", F_c)):
+            if value is not None:
+                f = _vector(np.broadcast_to(np.asarray(value, dtype=float), (self.n,)), self.n,
+                            key, "(friction)", where)
+                if np.any(f < 0):
+                    raise RobotError(f"{where}: {key} must be >= 0; got {f.tolist()}")
+                fric[key] = _readonly(f)
+        check_controllable(model, self.to_config(self.q_ref), label=where)
+        clone = self._on_model(model, name or self.name)
+        for key, value in fric.items():
+            object.__setattr__(clone, key, value)
+        return clone
 
     def _on_model(self, model: pin.Model, name: str) -> Robot:
         clone = object.__new__(Robot)

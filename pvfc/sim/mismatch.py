@@ -9,7 +9,9 @@ errors in every link's mass, rotational inertia and centre of mass, and in the j
 * ``com: d`` -- centre of mass moved by d [m] (3,) in the link's frame (the child frame of its
   joint, as in the URDF), mass and rotational inertia about the centre of mass kept;
 * ``friction: e`` -- each joint's F_v and F_c -> (1 + u) times, u uniform in +-e (random only);
-  ``plant.friction_scale`` multiplies every joint's friction by one factor.
+  ``plant.friction_scale`` multiplies every joint's friction by one factor;
+* ``armature: e`` -- each joint's rotor inertia I_a -> (1 + u) times, u uniform in +-e (random
+  only; kind 4); ``plant.armature`` sets the plant's armature outright [kg m^2].
 
 Each of mass / inertia / com is either a number a (random: one draw per moving link, uniform in
 +-a, per axis for com) or a mapping link name -> value, with ``"*"`` for every moving link not
@@ -32,7 +34,7 @@ import numpy as np
 
 from pvfc.exceptions import ConfigError
 
-KINDS = ("mass", "inertia", "com", "friction")
+KINDS = ("mass", "inertia", "com", "friction", "armature")
 
 
 def moving_links(robot) -> list[str]:
@@ -130,6 +132,28 @@ def mismatched_robot(robot, mass=None, inertia=None, com=None, seed: int = 0):
         model.inertias[i + 1] = pin.Inertia(old.mass * fm, lever, np.array(old.inertia) * fi)
     return robot.with_model(model, f"{robot.name}+mismatch",
                             label=f"{robot.name} (plant.mismatch)")
+
+
+def plant_armature(robot, armature=None, random: float | None = None, seed: int = 0):
+    """The plant's robot with its armature (n,) [kg m^2]: given, else the model's, x (1 + u).
+
+    ``armature`` replaces the robot's (absolute, plant only); ``random`` draws u uniform in
+    +-random per joint (kind ``armature``). Returns ``robot`` itself when neither is given.
+    """
+    if armature is None and random is None:
+        return robot
+    n = robot.n
+    a = robot.armature if armature is None else armature
+    try:
+        a = np.broadcast_to(np.asarray(a, dtype=float), (n,)).copy()
+    except ValueError:
+        raise ConfigError(f"plant.armature: needs 1 or {n} values (one per joint) [kg m^2]; got "
+                          f"{np.size(a)}") from None
+    if random is not None:
+        a = a * (1.0 + np.random.default_rng([int(seed), KINDS.index("armature")]).uniform(
+            -random, random, n))
+    return robot.with_dynamics(armature=a, name=f"{robot.name}+armature",
+                               label=f"{robot.name} (plant.armature)")
 
 
 def plant_friction(F: np.ndarray, scale: float = 1.0, random: float | None = None,

@@ -1,7 +1,8 @@
 """Building the simulated arm of a scenario.
 
 Engine (``simulation.plant``), model error (``plant.mismatch``, ``plant.friction_scale``,
-payload) and process force (``plant.disturbance``).
+``plant.friction_viscous`` / ``friction_coulomb`` / ``armature``, payload) and process force
+(``plant.disturbance``).
 
 The controller always keeps the nominal robot; only the plant changes.
 """
@@ -31,12 +32,13 @@ def make_plant(robot, section, engine: str = "pinocchio"):
         ConfigError: unknown engine or bad mismatch / disturbance values.
         UncontrollableModelError: a mismatched model that is not physical.
     """
-    from pvfc.sim.mismatch import mismatched_robot, plant_friction
+    from pvfc.sim.mismatch import mismatched_robot, plant_armature, plant_friction
 
     if engine not in ENGINES:
         raise ConfigError(f"simulation.plant: unknown {engine!r}; valid: {', '.join(ENGINES)}")
     mm = section.mismatch
     plant_robot = mismatched_robot(robot, mm.mass, mm.inertia, mm.com, mm.seed)
+    plant_robot = plant_armature(plant_robot, section.armature, mm.armature, mm.seed)
     if section.payload_mass > 0:
         plant_robot = plant_robot.with_payload(section.payload_mass,
                                                np.asarray(section.payload_com, dtype=float))
