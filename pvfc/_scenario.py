@@ -30,6 +30,7 @@ def load_robot_from(section) -> Any:
         friction_viscous=section.friction_viscous,
         friction_coulomb=section.friction_coulomb,
         armature=section.armature,
+        dynamics=section.dynamics,
     )
 
 

@@ -2,7 +2,8 @@
 
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc estimators``,
-``pvfc inspect``, ``pvfc tune`` and ``pvfc sweep`` are the other subcommands. Exit codes:
+``pvfc inspect``, ``pvfc tune``, ``pvfc sweep``, ``pvfc learn`` and ``pvfc identify`` are the
+other subcommands. Exit codes:
 :data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the README).
 The help texts are plain text (what a terminal shows), not reStructuredText.
 """
@@ -117,6 +118,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--q0-spread", type=float, default=None,
                    help="half-width of the random q0 perturbation per joint [rad] (default 0.1)")
     p.add_argument("--quiet", action="store_true")
+    p = sub.add_parser("identify", help="identify the arm's dynamics (inertias, armature, "
+                       "friction) from an excitation run; writes DIR/dynamics.yaml",
+                       description="Run a multi-sine excitation on the scenario's plant, fit "
+                       "Pinocchio's joint-torque regressor plus armature, viscous and Coulomb "
+                       "columns from the measured positions and commanded torques, and write "
+                       "dynamics.yaml (use it with robot.dynamics: PATH). Exit 3: some "
+                       "parameters were not identified (named; the rest is written).")
+    _add_scenario_args(p, optional=False)
+    p.add_argument("--out", required=True, help="output folder (dynamics.yaml, excitation.npz, "
+                   "identify.json)")
+    p.add_argument("--duration", type=float, default=5.0, help="excitation length [s] "
+                   "(default 5)")
+    p.add_argument("--params", default="all", choices=("all", "drive"),
+                   help="what to fit: all (link inertias, armature, friction) or drive "
+                   "(armature and friction; the link inertias kept at the model's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the excitation")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
     from pvfc.fields.learned.cli import add_parser as _add_learn  # issue 17: pvfc learn
 
     _add_learn(sub)
@@ -423,9 +441,59 @@ def cmd_learn(args) -> int:
     return learn_main(args)
 
 
+def cmd_identify(args) -> int:
+    """``pvfc identify``: see :mod:`pvfc.identify` (exit 0, 1 diverged, 3 not all identified)."""
+    import json
+
+    from pvfc._outdir import check_output_dir
+    from pvfc.config import load_scenario
+    from pvfc.identify import OUTPUT_FILES, identify
+
+    scn = load_scenario(args.scenario, list(args.overrides))
+    out = check_output_dir(args.out, OUTPUT_FILES)
+    try:
+        outcome = identify(scn, out, duration=args.duration, mode=args.params, seed=args.seed)
+    except PvfcError:
+        raise
+    except OSError as exc:
+        if args.debug:
+            raise
+        raise _AfterStart(f"cannot write into {out}: {_one_line(exc)}") from None
+    rep = outcome.report
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    elif outcome.fit is not None:
+        _print_identified(outcome, out)
+    if outcome.fit is None:
+        print(f"pvfc: the excitation diverged (a joint beyond simulation.max_joint_speed); its "
+              f"data is in {out / 'excitation.npz'}, nothing was fitted", file=sys.stderr)
+        return EXIT_DIVERGED
+    if outcome.fit.unexcited:
+        names = outcome.fit.unexcited
+        shown = ", ".join(names[:12]) + (f", ... ({len(names)} in all)" if len(names) > 12
+                                         else "")
+        print(f"pvfc: ill-conditioned: the excitation did not identify {shown} (kept at the "
+              f"model's values in {out / 'dynamics.yaml'}; lengthen --duration, or fit "
+              "--params drive)", file=sys.stderr)
+        return EXIT_VERDICT
+    return EXIT_OK
+
+
+def _print_identified(outcome, out: Path) -> None:
+    fit, robot = outcome.fit, outcome.robot
+    n = robot.n
+    print(f"  identified {robot.name}: {fit.rows} rows, condition number "
+          f"{fit.condition_number:.4g}; written to {out / 'dynamics.yaml'}")
+    print(f"  {'joint':<24} {'armature':>10} {'viscous':>10} {'coulomb':>10} {'residual':>10}")
+    for i, name in enumerate(robot.joint_names):
+        a, v, c = (fit.theta[(10 + k) * n + i] for k in range(3))
+        print(f"  {name:<24} {a:>10.4g} {v:>10.4g} {c:>10.4g} {fit.residual_rms[i]:>10.3g}")
+
+
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
             "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep, "inspect": cmd_inspect,
-            "estimators": cmd_estimators, "learn": cmd_learn}
+            "estimators": cmd_estimators, "learn": cmd_learn,
+            "identify": cmd_identify}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -116,6 +116,9 @@ class RobotSection(_Section):
     armature: Gain | None = Field(
         None, description="rotor inertia per joint [kg m^2] (Pinocchio's model.armature; "
         "default 0)")
+    dynamics: str | None = Field(
+        None, description="identified dynamics file (the dynamics.yaml of `pvfc identify`; "
+        "relative to the scenario's folder)")
 
     @field_validator("armature", "friction_coulomb")
     @classmethod
@@ -553,7 +556,7 @@ def load_scenario(path: str | Path | None, overrides: Sequence[str] = ()) -> Sce
 
 
 def _resolve_paths(data: dict[str, Any], base: Path) -> None:
-    """Make the file's relative ``robot.urdf``, ``robot.package_dirs``, ``field.file`` absolute.
+    """Make the file's relative paths absolute (robot.urdf, .package_dirs, .dynamics, field.file).
 
     They are taken relative to ``base`` (the scenario's folder).
 
@@ -571,6 +574,9 @@ def _resolve_paths(data: dict[str, Any], base: Path) -> None:
     urdf = robot.get("urdf")
     if isinstance(urdf, str) and urdf and not Path(urdf).is_absolute():
         robot["urdf"] = str(base / urdf)
+    dyn = robot.get("dynamics")  # issue 28: an identified dynamics file
+    if isinstance(dyn, str) and dyn and not Path(dyn).is_absolute():
+        robot["dynamics"] = str(base / dyn)
     dirs = robot.get("package_dirs")
     if isinstance(dirs, list):
         robot["package_dirs"] = [

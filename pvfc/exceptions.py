@@ -53,6 +53,14 @@ class UncontrollableModelError(RobotError):
     """
 
 
+class DynamicsFileError(RobotError):
+    """A dynamics file (``robot.dynamics``, written by ``pvfc identify``) that cannot be used."""
+
+
+class IdentificationError(PvfcError):
+    """``pvfc identify`` cannot run or fit (an excitation that does not fit, too few data)."""
+
+
 class TaskSpecError(RobotError):
     """Task coordinates that do not exist or do not fit the robot (axes, dimension)."""
 

@@ -156,7 +156,7 @@ def build(scn: Scenario) -> Setup:
         raise ConfigError(f"simulation.plant: {sim.plant!r} runs simulation.mode 'sampled' only "
                           "(the continuous mode integrates the Pinocchio model); valid with "
                           "'continuous': 'pinocchio'")
-    plant = make_plant(robot, scn.plant, sim.plant)
+    plant = make_plant(plant_robot(scn, robot), scn.plant, sim.plant)
     substeps = sim.substeps
     if substeps == "auto":
         substeps = auto_substeps(plant, q0, sim.control_period)
@@ -178,6 +178,17 @@ def build(scn: Scenario) -> Setup:
     safety, realtime = _safety_and_realtime(scn, controller)
     return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0, chosen,
                  safety=safety, realtime=realtime)
+
+
+def plant_robot(scn: Scenario, robot):
+    """The robot a simulated plant starts from (before the ``plant.*`` changes).
+
+    The controller's robot, except with ``robot.dynamics``: an identified model is what the
+    controller believes, so the simulated arm stays the URDF's (``plant.*`` keys change it).
+    """
+    if scn.robot.dynamics is None:
+        return robot
+    return load_robot_from(scn.robot.model_copy(update={"dynamics": None}))
 
 
 def _safety_and_realtime(scn: Scenario, controller) -> tuple[Any, Any]:

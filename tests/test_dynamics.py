@@ -154,3 +154,180 @@ def test_coulomb_compensation_cuts_the_contour_error(plant):
     on = run(load_scenario(None, base)).result.metrics.contour_error_rms
     off = run(load_scenario(None, [*base, "controller.coulomb=0"])).result.metrics
     assert on < 0.2 * off.contour_error_rms, (on, off.contour_error_rms)
+
+
+# --- 3. identification ------------------------------------------------------------------------
+#: FR3-like drive parameters (MuJoCo Menagerie's FR3: joints 1-4, then 5, 6, 7)
+FR3_ARMATURE = [0.195] * 4 + [0.074] * 3
+FR3_COULOMB = [1.137] * 4 + [0.763, 0.44, 0.248]
+PANDA = "panda_circle3d.yaml"
+
+
+def _scenario_path(name):
+    from pvfc._resources import data_dir
+
+    return data_dir("fields") / name
+
+
+def test_the_regressor_with_drive_columns_equals_mujoco_inverse_dynamics():
+    """The oracle is MuJoCo's mj_inverse (no code shared with Pinocchio's regressor): at random
+    states, [Y | diag(q'') | diag(q') | .] theta = qfrc_inverse with the plant's armature and
+    damping (friction loss off: mj_inverse's constraint force is not a function of the state)."""
+    mujoco = pytest.importorskip("mujoco")
+    from pvfc.identify.fit import prior_parameters, regressor
+    from pvfc.sim.plant_mujoco import MujocoPlant
+
+    r = robot("panda").with_dynamics(armature=FR3_ARMATURE, F_v=np.linspace(0.1, 0.3, 7))
+    mp = MujocoPlant(r, friction_coulomb=0.0)
+    m, d = mp.model, mp.data
+    rng = np.random.default_rng(8)
+    q, qd, qdd = r.random_q(rng)[None], rng.normal(size=(1, 7)), rng.normal(size=(1, 7))
+    theta = prior_parameters(r)
+    for _ in range(5):
+        q, qd, qdd = r.random_q(rng)[None], rng.normal(size=(1, 7)), 3 * rng.normal(size=(1, 7))
+        d.qpos[mp._qadr], d.qvel[mp._vadr], d.qacc[mp._vadr] = q[0], qd[0], qdd[0]
+        mujoco.mj_inverse(m, d)
+        oracle = d.qfrc_inverse[mp._vadr]
+        got = regressor(r, q, qd, qdd) @ theta
+        assert np.max(np.abs(got - oracle)) <= 1e-8 * max(1.0, np.max(np.abs(oracle)))
+
+
+@pytest.fixture(scope="module")
+def fr3_like(tmp_path_factory):
+    """`pvfc identify --params drive` on the MuJoCo Panda with FR3-like armature and Coulomb
+    friction set in the plant only (5 s at 1 kHz)."""
+    pytest.importorskip("mujoco")
+    from pvfc.cli import main
+
+    out = tmp_path_factory.mktemp("fr3") / "id"
+    code = main(["identify", str(_scenario_path(PANDA)), "--out", str(out), "--params", "drive",
+                 "--duration", "5", "--set", "simulation.plant=mujoco",
+                 "--set", f"plant.armature={FR3_ARMATURE}",
+                 "--set", f"plant.friction_coulomb={FR3_COULOMB}"])
+    return code, out
+
+
+def test_identify_recovers_fr3_like_armature_and_coulomb_on_mujoco(fr3_like):
+    """Acceptance: armature and Coulomb friction within 10 % (measured: 0.1 %), the Panda's
+    viscous 0.003 N m s/rad within 0.002; exit 0, the three files written."""
+    import yaml
+
+    code, out = fr3_like
+    assert code == 0
+    assert sorted(p.name for p in out.iterdir()) == ["dynamics.yaml", "excitation.npz",
+                                                      "identify.json"]
+    doc = yaml.safe_load((out / "dynamics.yaml").read_text())
+    assert doc["format"] == "pvfc-dynamics-1" and doc["parameters"] == "drive"
+    r = robot("panda")
+    a = np.array([doc["joints"][j]["armature"]["value"] for j in r.joint_names])
+    c = np.array([doc["joints"][j]["coulomb"]["value"] for j in r.joint_names])
+    v = np.array([doc["joints"][j]["viscous"]["value"] for j in r.joint_names])
+    np.testing.assert_allclose(a, FR3_ARMATURE, rtol=0.10)
+    np.testing.assert_allclose(c, FR3_COULOMB, rtol=0.10)
+    np.testing.assert_allclose(v, 0.003, atol=0.002)
+    se = [doc["joints"][j]["coulomb"]["std_error"] for j in r.joint_names]
+    assert all(s is not None and 0 < s < 0.05 for s in se)
+    assert 1.0 <= doc["condition_number"] < 1e3
+    assert doc["coulomb_smoothing"] == pytest.approx(0.001)  # MuJoCo's friction is a sign
+
+
+def test_the_identified_model_brings_the_contour_error_back(fr3_like):
+    """Acceptance: on the MuJoCo plant with the FR3-like drive in the plant only, the Panda
+    circle's contour error RMS (last half) with robot.dynamics = the identified file is within
+    1.5x of the run without mismatch (measured 0.95x; 15 mm with the mismatch unidentified)."""
+    _, out = fr3_like
+    base = [*QUIET, "simulation.plant=mujoco", "simulation.duration=3.0"]
+    plant = [f"plant.armature={FR3_ARMATURE}", f"plant.friction_coulomb={FR3_COULOMB}"]
+    path = _scenario_path(PANDA)
+    nominal = run(load_scenario(path, base)).result.metrics.contour_error_rms
+    ident = run(load_scenario(path, [*base, *plant, f"robot.dynamics={out / 'dynamics.yaml'}"]))
+    assert ident.result.metrics.contour_error_rms <= 1.5 * nominal, (
+        ident.result.metrics.contour_error_rms, nominal)
+    setup = build(load_scenario(path, [*base, *plant, f"robot.dynamics={out / 'dynamics.yaml'}"]))
+    np.testing.assert_allclose(setup.controller.robot.armature, FR3_ARMATURE, rtol=0.1)
+    np.testing.assert_array_equal(setup.plant.robot.armature, FR3_ARMATURE)  # the truth
+    assert setup.controller.coulomb_smoothing == pytest.approx(0.001)
+
+
+def test_identify_all_on_the_paper_arm_names_the_structural_parameters(tmp_path):
+    """--params all on the 2-link arm (Pinocchio plant, plant-only armature and Coulomb): joint
+    2's armature and both Coulomb levels within 10 %; joint 1's armature is named structural
+    (it only appears beside link 1's inertia about the same axis); the fitted model is
+    physical and reads back."""
+    from pvfc.cli import main
+
+    code = main(["identify", str(_scenario_path("paper_circle.yaml")), "--out",
+                 str(tmp_path / "id"), "--duration", "4",
+                 "--set", "plant.armature=[0.05, 0.02]",
+                 "--set", "plant.friction_coulomb=[0.6, 0.3]"])
+    assert code == 0
+    import yaml
+
+    doc = yaml.safe_load((tmp_path / "id" / "dynamics.yaml").read_text())
+    assert "joint1.armature" in doc["unidentifiable"]["structural"]
+    assert "link1.m" in doc["unidentifiable"]["structural"]
+    assert doc["joints"]["joint1"]["armature"]["std_error"] is None
+    assert doc["joints"]["joint2"]["armature"]["value"] == pytest.approx(0.02, rel=0.1)
+    for j, fc in (("joint1", 0.6), ("joint2", 0.3)):
+        assert doc["joints"][j]["coulomb"]["value"] == pytest.approx(fc, rel=0.1)
+    r = load_robot("paper", dynamics=tmp_path / "id" / "dynamics.yaml")
+    # the structurally combined sum I_zz,1 + I_a,1 is what the data fixes: M(q) is right
+    truth = robot("paper").with_dynamics(armature=[0.05, 0.02])
+    for q in ([0.3, 0.4], [1.0, -0.7]):
+        np.testing.assert_allclose(r.mass(np.array(q)), truth.mass(np.array(q)), rtol=0.02,
+                                   atol=2e-3)
+
+
+def test_an_unexcited_joint_is_named_and_exit_3(tmp_path, capsys, monkeypatch):
+    """An excitation that leaves joint 2 still: its armature, viscous and Coulomb friction are
+    not identified: exit 3 naming them, dynamics.yaml written with the model's values there."""
+    import yaml
+
+    from pvfc.cli import main
+    from pvfc.identify import excitation
+
+    init = excitation.MultiSine.__init__
+
+    def frozen(self, *a, **k):
+        init(self, *a, **k)
+        self.scale = self.scale * np.array([1.0, 0.0])
+
+    monkeypatch.setattr(excitation.MultiSine, "__init__", frozen)
+    code = main(["identify", str(_scenario_path("paper_circle.yaml")), "--out",
+                 str(tmp_path / "id"), "--params", "drive", "--duration", "2"])
+    err = capsys.readouterr().err
+    assert code == 3, err
+    assert err.count("\n") == 1 and "ill-conditioned" in err
+    for name in ("joint2.armature", "joint2.viscous", "joint2.coulomb"):
+        assert name in err
+    assert "joint1" not in err
+    doc = yaml.safe_load((tmp_path / "id" / "dynamics.yaml").read_text())
+    assert doc["joints"]["joint2"]["viscous"]["value"] == pytest.approx(0.1713)  # the prior
+    assert doc["joints"]["joint2"]["viscous"]["std_error"] is None
+    assert set(doc["unidentifiable"]["unexcited"]) == {"joint2.armature", "joint2.viscous",
+                                                        "joint2.coulomb"}
+
+
+def test_the_excitation_stays_within_limits():
+    """The multi-sine reference: within POSITION_FRACTION of each range around its centre,
+    VELOCITY_FRACTION of the speed limits, at rest at both ends; the model's torque along it
+    within TORQUE_FRACTION of the effort limits."""
+    from pvfc.identify import excitation as ex
+
+    r = robot("panda")
+    ref = ex.MultiSine(r, r.q_ref, 5.0, seed=3)
+    t = np.linspace(0, 5.0, 2001)
+    q, qd, qdd = ref.at(t)
+    assert np.all(q >= r.position_lower) and np.all(q <= r.position_upper)
+    assert np.all(np.abs(qd) <= ex.VELOCITY_FRACTION * r.velocity_limit + 1e-9)
+    np.testing.assert_allclose(qd[[0, -1]], 0.0, atol=1e-12)
+    np.testing.assert_allclose(q[0], ref.centre, atol=1e-12)
+    tau = np.array([r.rnea(q[k], qd[k], qdd[k]) for k in range(0, len(t), 10)])
+    assert np.all(np.abs(tau) <= ex.TORQUE_FRACTION * r.effort_limit * 1.05)
+    # the derivatives are the derivatives (finite differences, central, step 1e-4 s)
+    h = 1e-4
+    for tk in (0.3, 1.7, 4.8):
+        qp, qm = ref.at(np.array([tk + h]))[0], ref.at(np.array([tk - h]))[0]
+        np.testing.assert_allclose((qp - qm) / (2 * h), ref.at(np.array([tk]))[1], atol=1e-6)
+        vp, vm = ref.at(np.array([tk + h]))[1], ref.at(np.array([tk - h]))[1]
+        np.testing.assert_allclose((vp - vm) / (2 * h), ref.at(np.array([tk]))[2], atol=1e-5)

@@ -805,3 +805,76 @@ def test_a_urdf_over_the_size_cap_is_refused(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(urdf_mod, "MAX_URDF_BYTES", 1000)
     s = write(tmp_path, GOOD.replace("name: paper_2link", f"urdf: {urdf}, ee_frame: tip"))
     refused(capsys, tmp_path, ["validate", str(s)], "more than the 1000 pvfc reads")
+
+
+# --- issue 28: the dynamics file (robot.dynamics) --------------------------------------------
+_DYN_OK = """\
+format: pvfc-dynamics-1
+joints:
+  joint1: {armature: {value: 0.01, std_error: 0.001}, viscous: 0.27, coulomb: 0.1}
+  joint2: {armature: 0.0, viscous: 0.17, coulomb: {value: 0.05}}
+"""
+
+
+@pytest.mark.parametrize("text,expected", [
+    (_DYN_OK.replace("pvfc-dynamics-1", "pvfc-dynamics-9"), "this pvfc reads 'pvfc-dynamics-1'"),
+    (_DYN_OK.replace("joint2:", "joint9:"), "joints.'joint9': not a joint of"),
+    (_DYN_OK.replace("  joint2: {armature: 0.0, viscous: 0.17, coulomb: {value: 0.05}}\n", ""),
+     "joint2 missing"),
+    (_DYN_OK.replace("viscous: 0.27", "viscous: -0.27"), "joints.joint1.viscous = -0.27"),
+    (_DYN_OK.replace("viscous: 0.27", "viscous: .nan"), "joints.joint1.viscous: must be finite"),
+    (_DYN_OK.replace("viscous: 0.27", "viscous: [1, 2]"), "joints.joint1.viscous: must be a num"),
+    (_DYN_OK.replace("viscous: 0.27", "viscous: true"), "joints.joint1.viscous: must be a num"),
+    (_DYN_OK.replace("viscous: 0.27, ", ""), "joints.joint1.viscous: missing"),
+    (_DYN_OK.replace("coulomb: 0.1", "coulomb: 0.1, stiction: 2"), "'stiction': unknown key"),
+    (_DYN_OK.replace("{value: 0.05}", "{val: 0.05}"), "needs a 'value'"),
+    (_DYN_OK + "links: {link9: {m: 1.0}}\n", "links.'link9': not a moving link"),
+    (_DYN_OK + "links: {link2: {m: 0.0}}\n", "links.link2.m = 0 kg"),
+    (_DYN_OK + "links: {link2: {Ixx: -5.0}}\n", "has no controllable model"),
+    (_DYN_OK + "coulomb_smoothing: -1\n", "coulomb_smoothing = -1 rad/s"),
+    ("- 1\n- 2\n", "a dynamics file is a mapping"),
+    ("format: [unclosed\n", "malformed YAML"),
+    ("a: &a [*a]\n", "contains itself"),
+])
+def test_a_bad_dynamics_file_is_exit_2(tmp_path, capsys, text, expected):
+    dyn = tmp_path / "dynamics.yaml"
+    dyn.write_text(text)
+    s = write(tmp_path, GOOD)
+    refused(capsys, tmp_path, ["validate", str(s), "--set", f"robot.dynamics={dyn}"], expected)
+
+
+def test_a_dynamics_file_over_the_cap_or_missing_is_exit_2(tmp_path, capsys):
+    from pvfc.identify.dynfile import MAX_BYTES
+
+    dyn = tmp_path / "dynamics.yaml"
+    dyn.write_bytes(_DYN_OK.encode() + b"#" * MAX_BYTES)
+    s = write(tmp_path, GOOD)
+    refused(capsys, tmp_path, ["validate", str(s), "--set", f"robot.dynamics={dyn}"],
+            "larger than")
+    refused(capsys, tmp_path, ["validate", str(s), "--set",
+                               f"robot.dynamics={tmp_path / 'nope.yaml'}"], "is not a file")
+
+
+def test_a_good_dynamics_file_is_read_relative_to_the_scenario(tmp_path, capsys):
+    (tmp_path / "dyn.yaml").write_text(_DYN_OK)
+    s = write(tmp_path, GOOD.replace("q0: [0.5, 1.2]}", "q0: [0.5, 1.2], dynamics: dyn.yaml}"))
+    code, _, err = cli(capsys, "validate", str(s))
+    assert code == 0, err
+    from pvfc.config import load_scenario
+    from pvfc.runner import build
+
+    setup = build(load_scenario(s))
+    assert list(setup.robot.armature) == [0.01, 0.0]
+    assert list(setup.robot.F_c) == [0.1, 0.05]
+    assert list(setup.plant.robot.armature) == [0.0, 0.0]  # the plant stays the URDF's
+
+
+@pytest.mark.parametrize("args,expected", [
+    (["--duration", "0"], "--duration"),
+    (["--duration", "1e9"], "--duration"),
+    (["--set", "plant.armature=[1, 2, 3]"], "plant.armature: needs 1 or 2 values"),
+])
+def test_bad_identify_input_is_exit_2_and_writes_nothing(tmp_path, capsys, args, expected):
+    s = write(tmp_path, GOOD)
+    refused(capsys, tmp_path, ["identify", str(s), "--out", str(tmp_path / "o"), *args],
+            expected)

@@ -47,6 +47,7 @@ def load_robot(
     friction_coulomb: float | Sequence[float] | None = None,
     q_ref: Sequence[float] | None = None,
     armature: float | Sequence[float] | None = None,
+    dynamics: str | Path | None = None,
 ) -> Robot:
     """Load a fixed-base arm into Pinocchio, by catalog name or from a URDF file.
 
@@ -82,6 +83,10 @@ def load_robot(
         armature: Rotor inertia reflected at each joint, I_a [kg m^2] ([kg] for prismatic):
             scalar or (n,), finite and >= 0; Pinocchio's ``model.armature`` (added to M's
             diagonal by ``crba``, honoured by ``rnea`` and ``aba`` alike). Default: 0.
+        dynamics: a ``dynamics.yaml`` written by ``pvfc identify``
+            (:mod:`pvfc.identify.dynfile`): its armature, friction and link inertias replace the
+            URDF's; ``friction_viscous``, ``friction_coulomb`` and ``armature`` given here win
+            over the file's.
 
     Returns:
         The robot.
@@ -98,6 +103,7 @@ def load_robot(
         ShapeError: An array override of the wrong length.
         NonFiniteInputError: A NaN or infinite override.
         RobotError: Other invalid overrides (negative friction, q_ref outside the limits).
+        DynamicsFileError: a ``dynamics`` file that cannot be read or does not fit the robot.
     """
     load_args: dict[str, Any] = {
         "name": name,
@@ -111,6 +117,7 @@ def load_robot(
         "friction_coulomb": friction_coulomb,
         "q_ref": q_ref,
         "armature": armature,
+        "dynamics": dynamics,
     }
     entry: CatalogEntry | None = None
     if urdf is None:
@@ -227,7 +234,7 @@ def load_robot(
                 obj.meshPath = str(p.resolve())
         return geom
 
-    return Robot(
+    robot = Robot(
         name=label,
         model=model,
         ee_frame=ee_frame,
@@ -248,6 +255,14 @@ def load_robot(
         load_args=load_args,
         rebuild=_rebuild,
     )
+    if dynamics is not None:
+        from pvfc.identify.dynfile import apply_dynamics, read_dynamics
+
+        robot = apply_dynamics(robot, read_dynamics(dynamics, robot),
+                               keep_viscous=friction_viscous is not None,
+                               keep_coulomb=friction_coulomb is not None,
+                               keep_armature=armature is not None)
+    return robot
 
 
 def _rebuild(kwargs: dict[str, Any]) -> Robot:

@@ -528,8 +528,8 @@ class Robot:
         return self._on_model(model, name)
 
     def with_dynamics(self, *, armature: Any = None, F_v: Any = None, F_c: Any = None,
-                      inertias: Any = None, name: str | None = None,
-                      label: str | None = None) -> Robot:
+                      inertias: Any = None, coulomb_smoothing: float | None = None,
+                      name: str | None = None, label: str | None = None) -> Robot:
         """A copy of this robot with other joint dynamics (a plant's truth, an identified model).
 
         Args:
@@ -538,6 +538,7 @@ class Robot:
             F_c: Coulomb friction (n,) [N m]; None keeps.
             inertias: per moving body, Pinocchio's 10 dynamic parameters (n, 10) (m, m c [kg m],
                 I about the joint frame's origin [kg m^2]: xx, xy, yy, xz, yz, zz); None keeps.
+            coulomb_smoothing: eps [rad/s] of the smooth Coulomb sign (> 0); None keeps.
             name: the new robot's name (default: this one's).
             label: how the controllable-model check names it.
 
@@ -568,6 +569,11 @@ class Robot:
                 if np.any(f < 0):
                     raise RobotError(f"{where}: {key} must be >= 0; got {f.tolist()}")
                 fric[key] = _readonly(f)
+        if coulomb_smoothing is not None:
+            eps = float(coulomb_smoothing)
+            if not (math.isfinite(eps) and eps > 0):
+                raise RobotError(f"{where}: coulomb_smoothing must be > 0 [rad/s]; got {eps}")
+            fric["coulomb_smoothing"] = eps
         check_controllable(model, self.to_config(self.q_ref), label=where)
         clone = self._on_model(model, name or self.name)
         for key, value in fric.items():

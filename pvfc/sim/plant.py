@@ -62,6 +62,11 @@ class Plant(PlantBase):
         self._ws = robot.workspace()
         self._compiled_rk4 = _kernels.plant_rk4(self)  # None: the NumPy reference form
 
+    @property
+    def friction_smoothing(self) -> float:
+        """The plant's own Coulomb smoothing v_eps [rad/s] (friction F_c tanh(q' / v_eps))."""
+        return self.v_eps
+
     def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """qddot [rad/s^2] from (2) at state (q [rad], qd [rad/s]) under torque tau [N m]."""
         t = tau - self.F_v * qd

@@ -38,6 +38,15 @@ class PlantBase(ABC):
     capabilities: ClassVar[frozenset[str]] = frozenset()
     disturbance = None
 
+    @property
+    def friction_smoothing(self) -> float | None:
+        """eps [rad/s] of the smooth sign tanh(q' / eps) that models this engine's Coulomb friction.
+
+        What the law's compensation F_c tanh(omega_d / eps) should use on this plant (``pvfc
+        identify`` records it in ``dynamics.yaml``); None: the engine does not say.
+        """
+        return None
+
     def _set_friction(self, robot, friction_viscous, friction_coulomb) -> None:
         """``F_v`` [N m s/rad] and ``F_c`` [N m], shape (n,): the given values, else the robot's."""
         n = robot.n

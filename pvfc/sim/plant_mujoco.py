@@ -36,6 +36,12 @@ import numpy as np
 from pvfc.exceptions import ConfigError, RobotError
 from pvfc.sim.plant_base import PlantBase
 
+#: eps [rad/s] of the smooth sign that stands for MuJoCo's friction loss in the law's
+#: compensation: the friction loss is a constraint, nearly a sign (it holds a joint at rest);
+#: on the Panda circle with FR3-like friction the contour error was 0.28 mm with eps = 0.01,
+#: 0.079 with 0.003, 0.055 with 0.001 and 0.053 with 0.0003 rad/s (0.059 without friction)
+SIGN_SMOOTHING = 0.001
+
 #: URDF elements MuJoCo does not need for the dynamics (and whose meshes it could not find)
 DROPPED_ELEMENTS = ("visual", "collision", "transmission", "gazebo", "mimic", "safety_controller")
 
@@ -208,6 +214,11 @@ class MujocoPlant(PlantBase):
         self.model, self._qadr, self._vadr = build_mujoco_model(robot, self.F_v, self.F_c,
                                                                 timestep)
         self.data = self._mujoco.MjData(self.model)
+
+    @property
+    def friction_smoothing(self) -> float:
+        """:data:`SIGN_SMOOTHING`: MuJoCo's friction loss is a constraint, nearly a sign."""
+        return SIGN_SMOOTHING
 
     def _load(self, q, qd, tau) -> None:
         d = self.data
