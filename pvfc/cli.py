@@ -4,7 +4,7 @@
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc estimators``,
 ``pvfc inspect``, ``pvfc tune``, ``pvfc sweep``, ``pvfc learn`` and ``pvfc identify`` are the
 other subcommands. Exit codes:
-:data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the README).
+:data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the docs).
 The help texts are plain text (what a terminal shows), not reStructuredText.
 """
 
