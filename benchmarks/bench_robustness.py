@@ -23,9 +23,21 @@ smallest error that doubles the contour error, the smallest that loses the path 
 above 10 % of the curve's radius) and the smallest that makes the run diverge (joint speed
 above ``simulation.max_joint_speed``; "-" when none in the range).
 
+**The drives** (issue 28, :func:`drive_study`): the Panda circle with FR3-like drive
+parameters in the plant only (MuJoCo Menagerie's FR3: armature 0.195 kg m^2 on joints 1-4,
+0.074 on 5-7; viscous 0.21 N m s/rad on 1-4; Coulomb 1.137 N m on 1-4, 0.763, 0.44, 0.248 on
+5, 6, 7), each kind alone and all three together, on the Pinocchio plant (Coulomb as
+F_c tanh(q'/0.01)) and on the MuJoCo plant (Coulomb as friction loss, a soft constraint), each
+run three ways: ``model`` (the URDF's model, unaware of the drives), ``identified``
+(``pvfc identify --params drive`` on that plant, 5 s, then ``robot.dynamics``: armature,
+friction and the law's Coulomb compensation) and ``identified, no compensation``
+(``controller.coulomb=0``). The reference is the run without any drive in plant and model.
+The hand gains of ``fields/panda_circle3d.yaml`` (wrist K_v 1.1, 1.4, 0.17 N m) are kept.
+
 Usage::
 
     python benchmarks/bench_robustness.py [--tiny] [--json FILE] [--png FILE] [--workers N]
+        [--no-drives]
 """
 
 from __future__ import annotations
@@ -70,6 +82,71 @@ RADIUS = {"paper_2link": 0.085, "panda": 0.06}
 LOST_FRACTION = 0.1
 TINY_KINDS = {"mass": [1.0]}
 
+#: issue 28: FR3-like drive parameters (per joint of the Panda)
+FR3 = {"armature": [0.195] * 4 + [0.074] * 3,
+       "damping": [0.21] * 4 + [0.003] * 3,
+       "coulomb": [1.137] * 4 + [0.763, 0.44, 0.248]}
+#: the plant keys of each drive kind
+DRIVE_KEYS = {"armature": "plant.armature", "damping": "plant.friction_viscous",
+              "coulomb": "plant.friction_coulomb"}
+DRIVE_KINDS = ("armature", "damping", "coulomb", "all")
+DRIVE_WAYS = ("model", "identified", "identified, no compensation")
+
+
+def drive_study(tiny: bool) -> list[dict]:
+    """The drives section of the module docstring: one row per plant, kind and way."""
+    import time
+
+    from pvfc.config import load_scenario
+    from pvfc.identify import identify
+    from pvfc.runner import run
+
+    if tiny:
+        scenario, extra, plants, kinds = None, ["simulation.duration=0.3"], ["pinocchio"], ["all"]
+        fr3 = {"armature": [0.05, 0.02], "damping": [0.3, 0.2], "coulomb": [0.6, 0.3]}
+        robot, ident_s = "paper_2link", 1.2
+    else:
+        scenario, extra = ROBOTS["panda"][0], ["simulation.duration=3.0"]
+        plants, kinds, fr3, robot, ident_s = ["pinocchio", "mujoco"], DRIVE_KINDS, FR3, "panda", 5.0
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="pvfc-drives-") as tmp:
+        for plant in plants:
+            base = [*QUIET, *extra, f"simulation.plant={plant}"]
+            ref = run(load_scenario(scenario, base)).result.metrics.contour_error_rms
+            rows.append({"robot": robot, "plant": plant, "kind": "none", "way": "reference",
+                         "contour_error_rms_mm": 1e3 * ref, "contour_ratio": 1.0})
+            for kind in kinds:
+                names = list(DRIVE_KEYS) if kind == "all" else [kind]
+                mis = [f"{DRIVE_KEYS[k]}={fr3[k]}" for k in names]
+                scn = load_scenario(scenario, [*base, *mis])
+                out = Path(tmp) / f"{plant}-{kind}"
+                t0 = time.perf_counter()
+                fit = identify(scn, out, duration=ident_s, mode="drive").fit
+                ident_wall = time.perf_counter() - t0
+                n = len(fit.theta) // 13
+                errs = {}
+                for k, col in (("armature", 10), ("damping", 11), ("coulomb", 12)):
+                    got = fit.theta[col * n:(col + 1) * n]
+                    if k in names:
+                        errs[k] = max(abs(g / t - 1.0) for g, t in zip(got, fr3[k], strict=True))
+                for way in DRIVE_WAYS:
+                    over = [*base, *mis]
+                    if way != "model":
+                        over.append(f"robot.dynamics={out / 'dynamics.yaml'}")
+                    if way.endswith("no compensation"):
+                        over.append("controller.coulomb=0")
+                    C.log(f"robustness drives: {plant} {kind} {way}")
+                    res = run(load_scenario(scenario, over))
+                    m = res.result.metrics
+                    ce = m.contour_error_rms if not res.result.diverged else math.nan
+                    rows.append({"robot": robot, "plant": plant, "kind": kind, "way": way,
+                                 "contour_error_rms_mm": 1e3 * ce,
+                                 "contour_ratio": ce / ref,
+                                 "identify_max_rel_error": (max(errs.values()) if errs
+                                                            and way != "model" else None),
+                                 "identify_wall_s": ident_wall if way == "identified" else None})
+    return rows
+
 
 def _size_of(kind: str, value) -> float:
     if kind in ("com", "random_force"):
@@ -77,6 +154,10 @@ def _size_of(kind: str, value) -> float:
     if kind == "force":
         return -float(value[2])
     return float(value)
+
+
+DRIVE_COLUMNS = ["robot", "plant", "kind", "way", "contour_error_rms_mm", "contour_ratio",
+                 "identify_max_rel_error", "identify_wall_s"]
 
 
 def run_study(tiny: bool, workers: int) -> list[dict]:
@@ -193,13 +274,18 @@ def main(argv=None) -> int:
     args = C.parse(__doc__.splitlines()[0], argv, extend=lambda p: (
         p.add_argument("--png", default=None, help="write the plot here"),
         p.add_argument("--workers", type=int, default=2, help="Dask workers"),
-        p.add_argument("--replot", default=None, metavar="JSON", help="only redraw --png")))
+        p.add_argument("--replot", default=None, metavar="JSON", help="only redraw --png"),
+        p.add_argument("--no-drives", action="store_true", help="skip the drives study")))
     if args.replot:  # redraw the plot of a saved run (no simulation)
         plot(json.loads(Path(args.replot).read_text())["rows"], Path(args.png))
         return 0
     info = C.machine_info()
     rows = run_study(args.tiny, 1 if args.tiny else args.workers)
     found = findings(rows)
+    drives = [] if args.no_drives else drive_study(args.tiny)
+    if drives:
+        print(C.markdown_table(drives, DRIVE_COLUMNS))
+        print()
     if args.png:
         plot(rows, Path(args.png))
     print(C.markdown_table(found, ["robot", "kind", "direction", "unit", "range", "doubles_at",
@@ -208,7 +294,8 @@ def main(argv=None) -> int:
     C.finish(args, "robustness", rows,
              ["robot", "dof", "kind", "size", "unit", "status", "contour_error_rms_mm",
               "contour_ratio", "field_error_rms", "field_ratio"], ["robot", "kind", "size"],
-             extra={"findings": found}, info=info)
+             extra={"findings": found, "drives": drives, "drive_columns": DRIVE_COLUMNS},
+             info=info)
     return 0
 
 

@@ -468,6 +468,19 @@ def robustness_section(d: dict[str, Any]) -> list[str]:
                                     "doubles_at", "lost_at", "diverges_at", "worst_ok_ratio"]),
            ""]
     out += ["### Findings", "", *robustness_findings(d["rows"], found), ""]
+    if d.get("drives"):
+        out += ["### The drives: armature, damping, Coulomb friction (issue 28)", "",
+                "The Panda circle (hand gains of `fields/panda_circle3d.yaml`, 3 s) with "
+                "FR3-like drive parameters in the plant only, each kind alone and all together, "
+                "on both plants; `model` = the URDF's model, `identified` = `pvfc identify "
+                "--params drive` (5 s) on that plant then `robot.dynamics` (with the law's "
+                "Coulomb compensation), `identified, no compensation` = the same with "
+                "`controller.coulomb=0`. Ratio to the run without drives; "
+                "`identify_max_rel_error` is the worst relative error of the identified drive "
+                "parameters of that kind. See docs/dynamics.md for what MuJoCo's friction loss "
+                "(a soft constraint) changes.", "",
+                C.markdown_table(d["drives"], d.get("drive_columns") or list(d["drives"][0])),
+                ""]
     out += ["<details><summary>Every cell</summary>", "",
             C.markdown_table(d["rows"], d["columns"]), "", "</details>", ""]
     return out

@@ -64,6 +64,8 @@ def test_benchmark_script_tiny_writes_its_json(name, tmp_path):
         nominal = [r for r in data["rows"] if r["nominal"]]
         assert nominal and all(r["contour_ratio"] == 1.0 for r in nominal)
         assert data["findings"]
+        ways = {r["way"] for r in data["drives"]}  # issue 28: the drives study
+        assert {"reference", "model", "identified", "identified, no compensation"} <= ways
     if name == "scaling":
         assert "median_us old" in proc.stdout and "median_us ratio" in proc.stdout
     if name == "startup":  # both commands, against references measured in the same run
