@@ -10,6 +10,7 @@ interrupted run never leaves a file that looks complete.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import platform
 from collections.abc import Callable
@@ -37,6 +38,8 @@ from pvfc.sim.plants import make_plant
 from pvfc.sim.realtime import RealtimeOptions
 from pvfc.sim.record import check_log_size
 from pvfc.verdict import verdict as convergence_verdict
+
+_log = logging.getLogger(__name__)
 
 #: the files a run may write (stale ones from an earlier run in the same folder are removed)
 OUTPUT_FILES = (
@@ -214,20 +217,65 @@ def _safety_and_realtime(scn: Scenario, controller) -> tuple[Any, Any]:
 RK4_STIFFNESS_LIMIT = 1.5
 
 
+#: Coulomb friction may raise the substeps to at most max(the viscous friction's, this)
+COULOMB_SUBSTEPS = 4
+#: a widened Coulomb smoothing above this [rad/s] means a friction far too large for the joint
+MAX_COULOMB_SMOOTHING = 10.0
+
+
 def auto_substeps(plant, q0: np.ndarray, period: float) -> int:
     """Plant substeps per control period so that h * lambda_max <= RK4_STIFFNESS_LIMIT.
 
     lambda_max [1/s] is the fastest decay rate of the joint friction, the largest generalized
     eigenvalue of (F_v + F_c / v_eps, M(q0)): e.g. 1.4e4 1/s for the xArm7's wrist (damping 2 N m
     s/rad on 1.4e-4 kg m^2), against 13 1/s for the paper arm.
+
+    The smoothed Coulomb term F_c tanh(q' / v_eps) of the Pinocchio plant is as stiff as a
+    viscous friction F_c / v_eps: on the xArm7's wrist (its URDF's friction 1 N m, read since
+    issue 28) 7e5 1/s, 491 substeps. It may raise the substeps to max(the viscous friction's,
+    :data:`COULOMB_SUBSTEPS`); beyond, the plant widens v_eps on the joints that need it to
+    F_c,i h / (RK4_STIFFNESS_LIMIT M_ii) (logged; the xArm7's joint 7: 0.48 rad/s), the
+    friction's level unchanged. MuJoCo's friction loss is a constraint of its solver, not an
+    explicit force: it does not count.
     """
     from scipy.linalg import eigh
 
     M = plant.robot.mass(q0)
-    D = np.diag(plant.F_v + plant.F_c / plant.v_eps)
-    with np.errstate(all="ignore"):
-        lam = float(np.max(eigh(D, M, eigvals_only=True))) if np.all(np.isfinite(D)) else np.inf
-        need = period * lam / RK4_STIFFNESS_LIMIT
+    explicit = hasattr(plant, "widen_coulomb")
+    F_c = np.asarray(plant.F_c, dtype=float) if explicit else np.zeros(plant.n)
+
+    def rate(D: np.ndarray) -> float:
+        with np.errstate(all="ignore"):
+            if not np.all(np.isfinite(D)):
+                return np.inf
+            return float(np.max(eigh(np.diag(D), M, eigvals_only=True)))
+
+    lam = rate(plant.F_v + F_c / plant.v_eps)
+    need = period * lam / RK4_STIFFNESS_LIMIT
+    if np.isfinite(need) and explicit and np.any(F_c > 0):
+        cap = max(COULOMB_SUBSTEPS, int(np.ceil(period * rate(np.asarray(plant.F_v, float))
+                                                / RK4_STIFFNESS_LIMIT)))
+        if need > cap:
+            h = period / cap
+            wide = F_c * h / (RK4_STIFFNESS_LIMIT * np.diag(M))
+            current = np.broadcast_to(plant.v_eps, (plant.n,))
+            if not np.all(wide <= MAX_COULOMB_SMOOTHING):
+                i = int(np.argmax(np.where(np.isfinite(wide), wide, np.inf)))
+                raise ConfigError(
+                    f"simulation.substeps: joint {plant.robot.joint_names[i]!r}'s Coulomb "
+                    f"friction {F_c[i]:.3g} N m on {M[i, i]:.3g} kg m^2: the friction is "
+                    "unphysically large (its smooth sign would span more than "
+                    f"{MAX_COULOMB_SMOOTHING:g} rad/s); lower plant.friction_coulomb / "
+                    "robot.friction_coulomb, or set simulation.substeps")
+            if np.any(wide > current):
+                joints = [plant.robot.joint_names[i] for i in np.flatnonzero(wide > current)]
+                _log.info("plant: Coulomb smoothing widened to %s rad/s on %s (F_c tanh(q'/"
+                             "v_eps) too stiff for %d substeps on their inertia)",
+                             np.round(np.maximum(wide, current)[wide > current], 4).tolist(),
+                             ", ".join(joints), cap)
+                plant.widen_coulomb(wide)
+            lam = rate(plant.F_v + F_c / plant.v_eps)
+            need = min(float(cap), period * lam / RK4_STIFFNESS_LIMIT)
     if not np.isfinite(need) or need > MAX_PLANT_STEPS:
         raise ConfigError(
             f"simulation.substeps: auto would take {need:.3g} plant steps per control period "

@@ -25,7 +25,8 @@ __all__ = ["CompiledRK4"]
 (R_Q, R_QD, R_V2, R_V3, R_V4, R_A1, R_A2, R_A3, R_QS, R_VS, R_TS, R_TAU, R_FV, R_FC,
  R_PAR) = range(15)
 R_Z = 15  # the sensor's reading of q (the fused loop, pvfc.kernels.period)
-ROWS = 16
+R_VEPS = 16  # v_eps per joint [rad/s] (issue 28: widened on a joint too light for it)
+ROWS = 17
 #: R_PAR row: the step h [s], v_eps [rad/s], Coulomb on (1.0) / off (0.0); the fused loop's
 #: control period T [s] and its sample counter k (pvfc.kernels.period)
 P_H, P_VEPS, P_COULOMB, P_PERIOD, P_SAMPLE = 0, 1, 2, 3, 4
@@ -34,12 +35,11 @@ P_H, P_VEPS, P_COULOMB, P_PERIOD, P_SAMPLE = 0, 1, 2, 3, 4
 @_jit
 def _net(S, n):
     """S[R_TS] = tau - F_v v (- F_c tanh(v / v_eps)) at the stage velocity v = S[R_VS]."""
-    veps = S[R_PAR, P_VEPS]
     coulomb = S[R_PAR, P_COULOMB] != 0.0
     for i in range(n):
         t = S[R_TAU, i] - S[R_FV, i] * S[R_VS, i]
         if coulomb:
-            t = t - S[R_FC, i] * math.tanh(S[R_VS, i] / veps)
+            t = t - S[R_FC, i] * math.tanh(S[R_VS, i] / S[R_VEPS, i])
         S[R_TS, i] = t
 
 
@@ -117,7 +117,9 @@ def state_array(plant: Any) -> np.ndarray:
     S = np.zeros((ROWS, max(n, 5)))
     S[R_FV, :n] = plant.F_v
     S[R_FC, :n] = plant.F_c
-    S[R_PAR, P_VEPS] = float(plant.v_eps)
+    veps = np.broadcast_to(np.asarray(plant.v_eps, dtype=float), (n,))
+    S[R_VEPS, :n] = veps
+    S[R_PAR, P_VEPS] = float(np.min(veps))
     S[R_PAR, P_COULOMB] = 1.0 if plant._coulomb else 0.0
     return S
 

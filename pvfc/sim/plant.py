@@ -64,8 +64,20 @@ class Plant(PlantBase):
 
     @property
     def friction_smoothing(self) -> float:
-        """The plant's own Coulomb smoothing v_eps [rad/s] (friction F_c tanh(q' / v_eps))."""
-        return self.v_eps
+        """The plant's own Coulomb smoothing v_eps [rad/s] (friction F_c tanh(q' / v_eps)).
+
+        The robot's value (the smallest, where :meth:`widen_coulomb` widened some joints).
+        """
+        return float(np.min(self.v_eps))
+
+    def widen_coulomb(self, v_eps: np.ndarray) -> None:
+        """Raise the Coulomb smoothing per joint to at least ``v_eps`` (n,) [rad/s].
+
+        For a joint whose friction F_c tanh(q' / v_eps) is too stiff for the integration step
+        on its inertia (:func:`pvfc.runner.auto_substeps`); the compiled stages are rebuilt.
+        """
+        self.v_eps = np.maximum(np.broadcast_to(self.v_eps, (self.n,)), v_eps)
+        self._compiled_rk4 = _kernels.plant_rk4(self)
 
     def acceleration(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """qddot [rad/s^2] from (2) at state (q [rad], qd [rad/s]) under torque tau [N m]."""
