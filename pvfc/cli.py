@@ -22,6 +22,8 @@ from pvfc.exceptions import PvfcError, SweepError
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VERDICT = 0, 1, 2, 3
 EXIT_IO, EXIT_INTERRUPTED = 4, 130
+#: the exit code of a command whose reader closed the pipe (as a program killed by SIGPIPE)
+EXIT_BROKEN_PIPE = 141
 #: failed cells of ``pvfc sweep`` listed on stderr (the rest are in results.csv)
 MAX_ERROR_LINES = 10
 
@@ -44,6 +46,20 @@ def exit_code_table() -> str:
     return "exit codes:\n" + "\n".join(f"  {code:<4} {text}" for code, text in EXIT_CODES)
 
 
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null: the final flush into the closed pipe is then silent.
+
+    Python's documented recipe for SIGPIPE.
+    """
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is not a file descriptor (captured): nothing to do
+        pass
+
+
 class _AfterStart(Exception):
     """An error after the run started (exit 4): carries the one line to print."""
 
@@ -60,7 +76,9 @@ class _Parser(argparse.ArgumentParser):
 
 def _add_scenario_args(p: argparse.ArgumentParser, optional: bool) -> None:
     p.add_argument("scenario", nargs="?" if optional else None, default=None,
-                   help="scenario YAML (default: the paper's example, fields/paper_circle.yaml)")
+                   help="scenario YAML (default: the paper's example, fields/paper_circle.yaml)"
+                   if optional else "scenario YAML (required; the paper's example is "
+                   "fields/paper_circle.yaml, `pvfc fields` lists the field types)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key, VALUE parsed as YAML (repeatable)")
 
@@ -71,6 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--debug", action="store_true",
                         help="show tracebacks and numerical warnings instead of one line")
+    from pvfc import __version__  # cheap: importlib.metadata only
+
+    parser.add_argument("--version", action="version", version=f"pvfc {__version__}",
+                        help="print pvfc's version and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("run", help="run a scenario and write its outputs",
                        description="Run a scenario (default: the paper's example) and write "
@@ -106,9 +128,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="run a grid of scenario overrides on Dask (exit 1: some "
                        "cells failed; their rows are still written)")
     _add_scenario_args(p, optional=True)
-    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...")
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="a scenario key and the values it takes, each value parsed as YAML "
+                   "(repeatable: the cells are every combination), e.g. controller.Kv=2,5,10")
     p.add_argument("--samples", type=int, default=0, help="random initial states per cell")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the random initial states (--samples); same seed, same "
+                   "states (default 0)")
     p.add_argument("--out", default=None, help="sweep folder (results.csv, plot)")
     p.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
     p.add_argument("--workers", type=int, default=None, help="local cluster workers")
@@ -117,7 +143,32 @@ def build_parser() -> argparse.ArgumentParser:
                    help="grid keys of the plot axes (default: the first two)")
     p.add_argument("--q0-spread", type=float, default=None,
                    help="half-width of the random q0 perturbation per joint [rad] (default 0.1)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bar, no summary lines and no Dask warnings (failed cells "
+                   "are still listed on stderr)")
+    p = sub.add_parser("drive", help="run a scenario on a real arm (a Franka over libfranka)",
+                       description="Run a scenario on a real arm: pvfc's controller in the "
+                       "robot's 1 kHz torque loop, behind the hardware safety profile "
+                       "(docs/hardware.md). Exit codes: 2 anything found before torque control "
+                       "(nothing written, nothing moved); 1 a robot error or a safety stop "
+                       "(outputs written, the robot stopped); 130 / 143 Ctrl-C / SIGTERM (the "
+                       "motion finished first, outputs written); else the verdict, 0 or 3.",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenario", help="scenario YAML (the same files as pvfc run)")
+    p.add_argument("--franka", required=True, metavar="IP",
+                   help="the Franka's FCI address (pylibfranka: pip install 'pvfc[franka]')")
+    p.add_argument("--dry-run", action="store_true",
+                   help="connect, check and read in a loop without torque control; record "
+                   "what the controller would command (open loop)")
+    p.add_argument("--yes", action="store_true",
+                   help="move to robot.q0 (when the scenario gives one) without asking")
+    p.add_argument("--out", default=None, help="output folder (default out/<scenario name>)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key, VALUE parsed as YAML (repeatable)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
+    p.add_argument("--no-hardware-profile", action="store_true",
+                   help="DANGEROUS: send the law's torque without the hardware safety profile "
+                   "(no soft start, torque-rate, effort, limit or watchdog checks)")
     p = sub.add_parser("identify", help="identify the arm's dynamics (inertias, armature, "
                        "friction) from an excitation run; writes DIR/dynamics.yaml",
                        description="Run a multi-sine excitation on the scenario's plant, fit "
@@ -168,6 +219,34 @@ def _fmt(value) -> str:
     return str(value)
 
 
+def _plant_label(summary: dict) -> str:
+    """The simulated arm: its engine and what differs from the controller's model."""
+    plant = str(summary.get("plant", "pinocchio"))
+    engine = {"pinocchio": "Pinocchio ABA, RK4", "mujoco": "MuJoCo"}.get(plant, plant)
+    scn = (summary.get("scenario") or {}).get("plant") or {}
+    diffs = []
+    mismatch = scn.get("mismatch") or {}
+    if any(mismatch.get(k) for k in ("mass", "inertia", "com", "friction")):
+        diffs.append("model mismatch")
+    if (scn.get("disturbance") or {}).get("type", "none") != "none":
+        diffs.append("disturbance")
+    if scn.get("payload_mass"):
+        diffs.append(f"payload {scn['payload_mass']:g} kg")
+    if scn.get("friction_scale", 1.0) != 1.0:
+        diffs.append(f"friction x {scn['friction_scale']:g}")
+    return f"{plant} ({engine}" + (f"; {', '.join(diffs)}" if diffs else "") + ")"
+
+
+def _torque_row(summary: dict) -> tuple[str, str]:
+    """``torque peak`` with [N m] per revolute and [N] per prismatic joint."""
+    peak = summary["torque_peak"]
+    units = summary.get("joint_units") or []
+    if not isinstance(peak, list) or "m" not in units or len(units) != len(peak):
+        return "torque peak [N m]", _fmt(peak)
+    return "torque peak", "[" + ", ".join(
+        f"{_fmt(v)} {'N' if u == 'm' else 'N m'}" for v, u in zip(peak, units, strict=True)) + "]"
+
+
 def print_summary(summary: dict, out: Path | None) -> None:
     """The end-of-run table on stdout."""
     sim = summary["simulation"]
@@ -175,12 +254,13 @@ def print_summary(summary: dict, out: Path | None) -> None:
         ("robot", f"{summary['robot']['name']} ({summary['robot']['dof']} DOF)"),
         ("field", summary["field"]["type"]),
         ("mode", f"{sim['mode']}, T = {sim['control_period']:g} s"),
+        ("plant", _plant_label(summary)),
         ("field error RMS, last half [m/s]", _fmt(summary["field_error_rms"])),
         ("field error max, last half [m/s]", _fmt(summary["field_error_max"])),
         ("contour error RMS, last half [m]", _fmt(summary["contour_error_rms"])),
         ("convergence time [s]", _fmt(summary["convergence_time"])),
         ("converged", str(summary.get("converged"))),
-        ("torque peak [N m]", _fmt(summary["torque_peak"])),
+        _torque_row(summary),
         ("wall time [s]", _fmt(summary["wall_time"])),
         ("real-time factor", _fmt(summary["real_time_factor"])),
         ("diverged", str(summary["diverged"]) + (f": {summary['message']}"
@@ -211,19 +291,20 @@ def cmd_run(args) -> int:
     """
     from pvfc._outdir import check_output_dir
     from pvfc.config import check_name, load_scenario
-    from pvfc.runner import OUTPUT_FILES, build, simulate_setup, write_outputs
+    from pvfc.runner import OUTPUT_FILES, build, output_folders, simulate_setup, write_outputs
 
     overrides = list(args.overrides)
     if getattr(args, "realtime", False):  # a clock paces sampled runs (before the user's --set)
         overrides[:0] = ["simulation.mode=sampled", "simulation.realtime.enabled=true"]
     scn = load_scenario(args.scenario, overrides)
+    folders = output_folders(scn)
     if args.out is not None:
-        out = check_output_dir(args.out, OUTPUT_FILES)
+        out = check_output_dir(args.out, OUTPUT_FILES, folders=folders)
     else:
         name = scn.name or (check_name(Path(args.scenario).stem, f"{args.scenario}: the file "
                                        "name (set name: in the scenario)")
                             if args.scenario else "paper_circle")
-        out = check_output_dir(Path("out") / name, OUTPUT_FILES)
+        out = check_output_dir(Path("out") / name, OUTPUT_FILES, folders=folders)
     setup = build(scn)
     bar, update = (None, None) if args.quiet else _progress_bar(scn.simulation.duration)
     try:
@@ -269,6 +350,45 @@ def cmd_run(args) -> int:
               file=sys.stderr)
         return EXIT_VERDICT
     return EXIT_OK
+
+
+def cmd_drive(args) -> int:
+    """``pvfc drive``: see :mod:`pvfc.drive` (exit codes there and in docs/CONTRACTS.md)."""
+    from pvfc._outdir import check_output_dir
+    from pvfc.config import check_name
+    from pvfc.drive import drive, load_for_drive
+    from pvfc.drivers.franka import FrankaDriver
+    from pvfc.runner import OUTPUT_FILES
+
+    scn = load_for_drive(args.scenario, args.overrides)
+    name = scn.name or check_name(Path(args.scenario).stem, f"{args.scenario}: the file name "
+                                  "(set name: in the scenario, or give --out)")
+    out = check_output_dir(args.out if args.out is not None else Path("out") / name,
+                           OUTPUT_FILES)
+    driver = FrankaDriver(args.franka)
+    if args.no_hardware_profile:
+        print("pvfc: WARNING: --no-hardware-profile: the hardware safety profile is OFF; only "
+              "the robot's own limits and your hand on the user stop protect the arm",
+              file=sys.stderr)
+    bar, update = (None, None) if args.quiet else _progress_bar(scn.simulation.duration)
+    try:
+        outcome = drive(scn, driver, out, dry_run=args.dry_run, yes=args.yes,
+                        profile_enabled=not args.no_hardware_profile, progress=update)
+    except PvfcError:
+        raise
+    except OSError as exc:
+        if args.debug:
+            raise
+        raise _AfterStart(f"cannot write the outputs into {out}: {_one_line(exc)}") from None
+    finally:
+        if bar is not None:
+            bar.close()
+    if outcome.summary is not None and not args.quiet:
+        print_summary(outcome.summary, outcome.out)
+    if outcome.message:
+        kept = f" (outputs kept in {outcome.out})" if outcome.summary is not None else ""
+        print(f"pvfc: {outcome.message}{kept}", file=sys.stderr)
+    return outcome.code
 
 
 def cmd_validate(args) -> int:
@@ -492,7 +612,7 @@ def _print_identified(outcome, out: Path) -> None:
 
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
             "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep, "inspect": cmd_inspect,
-            "estimators": cmd_estimators, "learn": cmd_learn,
+            "estimators": cmd_estimators, "learn": cmd_learn, "drive": cmd_drive,
             "identify": cmd_identify}
 
 
@@ -509,7 +629,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not debug:  # numerical warnings before a one-line error are noise
             warnings.simplefilter("ignore", RuntimeWarning)
         try:
-            return COMMANDS[args.command](args)
+            code = COMMANDS[args.command](args)
+            sys.stdout.flush()  # a reader that left shows here, inside the handlers below
+            return code
         except _AfterStart as exc:
             print(f"pvfc: error: {exc}", file=sys.stderr)
             return EXIT_IO
@@ -519,6 +641,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         except KeyboardInterrupt:
             print("pvfc: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
+        except BrokenPipeError:  # `pvfc estimators | head`: the reader left; not an error
+            _silence_stdout()
+            return EXIT_BROKEN_PIPE
         except OSError as exc:
             if debug:
                 raise
