@@ -139,10 +139,33 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
         "gravity": np.asarray(robot.gravity(q0)).tolist(),
         "workspace": {"min": pts.min(axis=0).tolist(), "max": pts.max(axis=0).tolist(),
                       "reach": reach, "base": base.tolist(), "samples": WORKSPACE_SAMPLES},
+        "friction": friction_report(robot, Kv),
         "auto_gains": {"Kv": Kv.tolist(), "A": A, "mode": mode, "control_period": period,
                        "encoder_counts": counts},
         "suggested_placement": placement,
     }
+
+
+#: K_v,i / F_c,i below this: the joint's feedback cannot overpower a full reversal error of the
+#: Coulomb compensation (up to 2 F_c where sgn omega_d and sgn q' differ), issue 28
+FRICTION_MARGIN = 2.0
+
+
+def friction_report(robot, Kv: np.ndarray) -> dict[str, Any]:
+    """The joints' friction and armature beside the gains: the friction margin K_v,i / F_c,i.
+
+    K_v tanh(xi) is the law's only feedback and saturates at K_v: where the Coulomb friction
+    F_c (declared, or identified: ``robot.dynamics``) is not cancelled, a joint with K_v below
+    F_c stalls. The margin is None where F_c = 0.
+    """
+    fc = np.asarray(robot.F_c, dtype=float)
+    kv = np.broadcast_to(np.asarray(Kv, dtype=float), fc.shape)
+    margin = [None if f <= 0 else float(k / f) for k, f in zip(kv, fc, strict=True)]
+    low = [j for j, m in zip(robot.joint_names, margin, strict=True)
+           if m is not None and m < FRICTION_MARGIN]
+    return {"coulomb": fc.tolist(), "viscous": np.asarray(robot.F_v).tolist(),
+            "armature": np.asarray(robot.armature).tolist(), "margin": margin,
+            "margin_needed": FRICTION_MARGIN, "below_margin": low}
 
 
 def _f(x: Any, fmt: str = ".4g") -> str:
@@ -203,6 +226,16 @@ def format_report(rep: dict[str, Any]) -> str:
         f"{g['encoder_counts'] or 'ideal'}): Kv = {vec(g['Kv'], 'effort_gain', 'N m')}, "
         f"A = {g['A']:.4g} 1/s",
     ]
+    fr = rep.get("friction")
+    if fr is not None and any(fr["coulomb"]):
+        lines.append(
+            f"Coulomb friction F_c [N m]: {_f(fr['coulomb'], '.3g')}; friction margin K_v / F_c: "
+            f"{_f(fr['margin'], '.3g')}" + (
+                f" (below {fr['margin_needed']:g} on {', '.join(fr['below_margin'])}: the "
+                "feedback cannot overpower a reversal error of the compensation; raise "
+                "controller.Kv there)" if fr["below_margin"] else ""))
+    if fr is not None and any(fr["armature"]):
+        lines.append(f"armature [kg m^2]: {_f(fr['armature'], '.3g')}")
     pl = rep["suggested_placement"]
     if pl is not None:
         lines.append("suggested field: " + json.dumps(pl["field"])

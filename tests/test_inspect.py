@@ -71,3 +71,26 @@ def test_tune_reports_the_automatic_gains_beside_the_conditions(capsys):
     assert code == 0
     line = next(ln for ln in out.splitlines() if ln.startswith("Conditions at"))
     assert "(auto)" in line and "25 1/s x M_ii(q0)" in line
+
+
+def test_inspect_prints_the_friction_margin(capsys):
+    """Issue 28: K_v,i / F_c,i beside the friction (the xArm7's URDF declares F_c = 1 N m);
+    a joint below the margin of 2 is named."""
+    from pvfc import auto, inspection
+    from pvfc.cli import main
+    from tests.conftest import robot
+
+    assert main(["inspect", "xarm7", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    fr = rep["friction"]
+    r = robot("xarm7")
+    q0 = np.array(rep["q0"]["value"])
+    Kv = auto.auto_gains(r, q0, "sampled", 1e-3, None)[0]
+    np.testing.assert_allclose(fr["margin"], Kv / r.F_c)
+    assert fr["below_margin"] == [j for j, k in zip(r.joint_names, Kv, strict=True)
+                                  if k < inspection.FRICTION_MARGIN * 1.0]
+    assert main(["inspect", "xarm7"]) == 0
+    out = capsys.readouterr().out
+    assert "friction margin K_v / F_c" in out
+    assert main(["inspect", "ur5", "--json"]) == 0  # no Coulomb friction declared
+    assert json.loads(capsys.readouterr().out)["friction"]["margin"] == [None] * 6
