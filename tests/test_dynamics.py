@@ -31,18 +31,17 @@ def _urdf_with_friction(tmp_path, friction: str):
     return p
 
 
-def test_the_urdf_coulomb_friction_is_read_by_default(tmp_path):
-    """<dynamics friction> is F_c unless overridden (before issue 28 it was ignored: F_c = 0)."""
+def test_the_coulomb_friction_is_set_by_the_scenario(tmp_path):
+    """robot.friction_coulomb sets F_c beside the URDF's damping; the URDF's <dynamics friction>
+    is parsed but not applied by default (item 4, gains above the friction, is not in yet)."""
     from pvfc.robot.urdf import read_urdf
 
-    r = load_robot(urdf=_urdf_with_friction(tmp_path, "0.25"))
-    np.testing.assert_array_equal(r.F_c, [0.25, 0.25])
-    np.testing.assert_array_equal(r.F_v, [0.2741, 0.1713])  # damping beside it, as before
-    assert not np.any(load_robot(urdf=r.urdf_path, friction_coulomb=0.0).F_c)
-    x = robot("xarm7")  # the catalog's xArm7 declares friction in its URDF
-    info = read_urdf(x.urdf_path)
-    np.testing.assert_array_equal(x.F_c, [info.joints[j].friction for j in x.joint_names])
-    assert np.all(x.F_c > 0)
+    path = _urdf_with_friction(tmp_path, "0.25")
+    assert read_urdf(path).joints["joint1"].friction == 0.25
+    r = load_robot(urdf=path)
+    assert not np.any(r.F_c)
+    np.testing.assert_array_equal(load_robot(urdf=path, friction_coulomb=0.25).F_c, [0.25] * 2)
+    np.testing.assert_array_equal(r.F_v, [0.2741, 0.1713])
 
 
 def test_armature_enters_mass_rnea_and_aba_alike():

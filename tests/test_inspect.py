@@ -74,22 +74,22 @@ def test_tune_reports_the_automatic_gains_beside_the_conditions(capsys):
 
 
 def test_inspect_prints_the_friction_margin(capsys):
-    """Issue 28: K_v,i / F_c,i beside the friction (the xArm7's URDF declares F_c = 1 N m);
-    a joint below the margin of 2 is named."""
+    """Issue 28: K_v,i / F_c,i beside the friction (the xArm7 with F_c = 1 N m, the value its
+    URDF declares); a joint below the margin of 2 is named."""
     from pvfc import auto, inspection
     from pvfc.cli import main
-    from tests.conftest import robot
 
-    assert main(["inspect", "xarm7", "--json"]) == 0
+    x = "fields/xarm7_circle3d.yaml"
+    assert main(["inspect", x, "--set", "robot.friction_coulomb=1", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
     fr = rep["friction"]
-    r = robot("xarm7")
+    r = load_robot("xarm7", friction_coulomb=1.0)
     q0 = np.array(rep["q0"]["value"])
     Kv = auto.auto_gains(r, q0, "sampled", 1e-3, None)[0]
     np.testing.assert_allclose(fr["margin"], Kv / r.F_c)
     assert fr["below_margin"] == [j for j, k in zip(r.joint_names, Kv, strict=True)
                                   if k < inspection.FRICTION_MARGIN * 1.0]
-    assert main(["inspect", "xarm7"]) == 0
+    assert main(["inspect", x, "--set", "robot.friction_coulomb=1"]) == 0
     out = capsys.readouterr().out
     assert "friction margin K_v / F_c" in out
     assert main(["inspect", "ur5", "--json"]) == 0  # no Coulomb friction declared

@@ -144,11 +144,12 @@ def test_auto_substeps_follow_the_stiffest_friction_rate():
     # joint 7: F_v / M77 = 2 / 1.4e-4 ~ 1.4e4 1/s -> h <= 1.5 / 1.4e4 s: ~10 substeps of 1 ms
     assert 8 <= xarm.sim.substeps <= 14
     assert auto_substeps(xarm.plant, xarm.q0, 1e-3) == xarm.sim.substeps
-    # issue 28: the URDF's Coulomb friction (1 N m) is read; on joint 7 (1.4e-4 kg m^2) its
+    # issue 28: Coulomb friction of 1 N m on every joint; on joint 7 (1.4e-4 kg m^2) its
     # tanh(q'/0.01) would need ~500 substeps: the plant widens v_eps there instead, to
     # F_c h / (1.5 M77) ~ 0.48 rad/s, and keeps 0.01 where the step allows it
-    assert np.all(xarm.plant.F_c == 1.0)
-    v = np.asarray(xarm.plant.v_eps)
+    xf = build(load_scenario("fields/xarm7_circle3d.yaml", ["robot.friction_coulomb=1"]))
+    assert xf.sim.substeps == xarm.sim.substeps
+    v = np.asarray(xf.plant.v_eps)
     assert 0.3 < v[6] < 0.7 and np.all(v[:4] == 0.01)
 
 

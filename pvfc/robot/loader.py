@@ -75,9 +75,9 @@ def load_robot(
             clipped into the joint's limits.
         friction_viscous: Viscous friction F_v [N m s/rad]: a scalar for every joint or a
             sequence (n,). Default: the URDF's ``<dynamics damping>`` (0 where absent).
-        friction_coulomb: Coulomb friction F_c [N m]: scalar or (n,). Default: the URDF's
-            ``<dynamics friction>`` (0 where absent; the paper's model (2) has viscous friction
-            only; pvfc extends it, see docs/dynamics.md).
+        friction_coulomb: Coulomb friction F_c [N m]: scalar or (n,). Default: 0 (the paper's
+            model (2) has viscous friction only; the URDF's ``<dynamics friction>`` is not
+            applied by default: docs/dynamics.md).
         q_ref: Reference posture (n,) [rad]. Default: the catalog's; for a URDF the middle of
             each finite joint range (0 where unlimited).
         armature: Rotor inertia reflected at each joint, I_a [kg m^2] ([kg] for prismatic):
@@ -185,8 +185,12 @@ def load_robot(
         if friction_viscous is None
         else _per_joint(friction_viscous, n, "friction_viscous", "[N m s/rad]", joint_names)
     )
+    # the URDF's <dynamics friction> (``coulomb``) is parsed but not applied by default: with it,
+    # the automatic gains stall TIAGo's and hextilt's light joints (tests/test_arms.py) until
+    # the gains stand above the friction (issue 28, item 4); give friction_coulomb to use it
+    del coulomb
     F_c = (
-        coulomb
+        np.zeros(n)
         if friction_coulomb is None
         else _per_joint(friction_coulomb, n, "friction_coulomb", "[N m]", joint_names)
     )
