@@ -111,6 +111,33 @@ class _BoundedLoader(yaml.SafeLoader):
             self._depth -= 1
 
 
+    def construct_mapping(self, node, deep=False):  # noqa: D102 - PyYAML's hook
+        if isinstance(node, yaml.MappingNode):  # a key given twice: refused, not "last wins"
+            seen: dict[Any, Any] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue  # `<<: *base` keys may be overridden, that is what merging is
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.setdefault(key, key_node.start_mark)
+                except TypeError:  # an unhashable key: PyYAML's own error follows
+                    continue
+                if first is not key_node.start_mark:
+                    raise ConfigError(
+                        f"the key {short(key, 80)} appears twice in one mapping (lines "
+                        f"{first.line + 1} and {key_node.start_mark.line + 1}); YAML would "
+                        "keep the last silently: remove one")
+        return super().construct_mapping(node, deep=deep)
+
+
+def _no_binary(loader: _BoundedLoader, node: yaml.Node) -> Any:
+    raise ConfigError(f"a !!binary value (line {node.start_mark.line + 1}): a scenario holds "
+                      "text and numbers only")
+
+
+_BoundedLoader.add_constructor("tag:yaml.org,2002:binary", _no_binary)
+
+
 def _expanded_size(root: yaml.Node) -> int:
     """Number of nodes of the document with every alias expanded (ConfigError past the cap).
 

@@ -34,6 +34,37 @@ STAGING_PREFIX = ".pvfc-staging-"
 MAX_SUMMARY_BYTES = 64 << 20
 
 
+def check_output_file(path: str | os.PathLike[str], option: str = "--out") -> Path:
+    """Check that ``path`` can become a new or replaced regular file, creating nothing.
+
+    The rules of :func:`check_output_dir` for a single file (``pvfc learn --out``): the path is
+    not empty, is not a folder and not a device or other special file (``/dev/null``); its
+    folder exists and pvfc can create files in it (probed with an empty temporary folder).
+
+    Raises:
+        ConfigError: naming the option, the path and what is valid.
+    """
+    if str(path) == "":
+        raise ConfigError(f"{option} '': an empty file name; give a file such as FIELD.npz")
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{option} {short(str(p))}: is a folder; give a file name inside it, "
+                          "e.g. FOLDER/field.npz")
+    if (p.exists() or p.is_symlink()) and not p.is_file():
+        raise ConfigError(f"{option} {short(str(p))}: exists and is not a regular file; give "
+                          "another file name")
+    parent = p.absolute().parent
+    if not parent.is_dir():
+        raise ConfigError(f"{option} {short(str(p))}: the folder {short(str(parent))} does not "
+                          "exist")
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=parent, prefix=".pvfc-probe-"))
+    except OSError as exc:
+        raise ConfigError(f"{option} {short(str(p))}: cannot write in {short(str(parent))} "
+                          f"({exc.strerror or exc})") from None
+    return p
+
+
 def check_output_dir(path: str | os.PathLike[str], names: Collection[str] = (),
                      option: str = "--out") -> Path:
     """Check that ``path`` can receive a run's outputs, creating nothing; return it.

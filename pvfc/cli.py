@@ -17,10 +17,11 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
+from pvfc import _signals, budget
 from pvfc.exceptions import PvfcError, SweepError
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VERDICT = 0, 1, 2, 3
-EXIT_IO, EXIT_INTERRUPTED = 4, 130
+EXIT_IO, EXIT_INTERRUPTED, EXIT_TERMINATED = 4, 130, 143
 #: failed cells of ``pvfc sweep`` listed on stderr (the rest are in results.csv)
 MAX_ERROR_LINES = 10
 
@@ -33,6 +34,7 @@ EXIT_CODES = (
     (3, "ran to the end, verdict failed; outputs written, reasons on stderr"),
     (4, "I/O or internal error after the run started; one line on stderr"),
     (130, "interrupted (Ctrl-C); a sampled run writes what it computed (`interrupted: true`)"),
+    (143, "terminated (SIGTERM): handled as Ctrl-C, outputs as for 130"),
 )
 DESCRIPTION = ("Velocity field control of robot arms from joint position measurements only: "
                "run, check and tune scenarios.")
@@ -62,6 +64,13 @@ def _add_scenario_args(p: argparse.ArgumentParser, optional: bool) -> None:
                    help="scenario YAML (default: the paper's example, fields/paper_circle.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key, VALUE parsed as YAML (repeatable)")
+    _add_allow_python(p)
+
+
+def _add_allow_python(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--allow-python", action="store_true",
+                   help="run the code a 'type: python' field names (module:callable); without "
+                   "it such a scenario is refused (targets inside pvfc excepted)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -94,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", default=None, help="task axes, e.g. xyz (robot or URDF)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key (scenario targets)")
+    _add_allow_python(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p = sub.add_parser("estimators", help="list the velocity estimators and their parameters")
     p.add_argument("--json", action="store_true", help="print the listing as JSON")
@@ -116,6 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="grid keys of the plot axes (default: the first two)")
     p.add_argument("--q0-spread", type=float, default=None,
                    help="half-width of the random q0 perturbation per joint [rad] (default 0.1)")
+    p.add_argument("--max-cells", type=int, default=None, metavar="N",
+                   help=f"run more than the {budget.MAX_SWEEP_CELLS} cells (grid points x "
+                   "samples) pvfc sweeps by default (pvfc.budget)")
     p.add_argument("--quiet", action="store_true")
     from pvfc.fields.learned.cli import add_parser as _add_learn  # issue 17: pvfc learn
 
@@ -198,7 +211,7 @@ def cmd_run(args) -> int:
     overrides = list(args.overrides)
     if getattr(args, "realtime", False):  # a clock paces sampled runs (before the user's --set)
         overrides[:0] = ["simulation.mode=sampled", "simulation.realtime.enabled=true"]
-    scn = load_scenario(args.scenario, overrides)
+    scn = load_scenario(args.scenario, overrides, allow_python=args.allow_python)
     if args.out is not None:
         out = check_output_dir(args.out, OUTPUT_FILES)
     else:
@@ -226,7 +239,8 @@ def cmd_run(args) -> int:
         if bar is not None:
             bar.close()
     try:
-        summary, _ = write_outputs(setup, result, out)
+        with _signals.deferred():  # a signal now waits for the outputs (then exit 130 / 143)
+            summary, _ = write_outputs(setup, result, out)
     except (OSError, PvfcError) as exc:
         if args.debug:
             raise
@@ -236,9 +250,10 @@ def cmd_run(args) -> int:
     if not args.quiet:
         print_summary(summary, out)
     rt = result.realtime
-    if result.interrupted or (rt is not None and rt.get("interrupted")):
-        print(f"pvfc: interrupted: {result.message} (outputs kept in {out})", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    if result.interrupted or (rt is not None and rt.get("interrupted")) or _signals.received():
+        message = result.message or f"after the run, while writing {out}"
+        print(f"pvfc: {_signals.name()}: {message} (outputs kept in {out})", file=sys.stderr)
+        return _signals.exit_code()
     if (result.safety or {}).get("finished"):  # stopped early by the safety layer
         print(f"pvfc: run stopped: {result.message} (outputs kept in {out})", file=sys.stderr)
         return EXIT_DIVERGED
@@ -258,7 +273,7 @@ def cmd_validate(args) -> int:
     from pvfc.config import load_scenario
     from pvfc.runner import build
 
-    scn = load_scenario(args.scenario, args.overrides)
+    scn = load_scenario(args.scenario, args.overrides, allow_python=args.allow_python)
     setup = build(scn)
     print(f"{args.scenario}: ok ({setup.robot.name}, {setup.robot.n} DOF, task "
           f"{''.join(setup.robot.task.axes) if setup.robot.task.kind == 'position' else 'pose'}, "
@@ -311,7 +326,8 @@ def cmd_inspect(args) -> int:
 
     from pvfc.inspection import format_report, inspect_target
 
-    rep = inspect_target(args.target, args.ee_frame, args.task, args.overrides)
+    rep = inspect_target(args.target, args.ee_frame, args.task, args.overrides,
+                         allow_python=args.allow_python)
     print(json.dumps(rep, indent=2) if args.json else format_report(rep))
     return EXIT_OK
 
@@ -389,6 +405,8 @@ def cmd_sweep(args) -> int:
         seed=args.seed, out_dir=out, scheduler=args.scheduler, n_workers=args.workers,
         progress=not args.quiet, metric=args.metric, plot_keys=plot_keys,
         q0_spread=DEFAULT_Q0_SPREAD if spread is None else spread,
+        allow_python=getattr(args, "allow_python", False),
+        max_cells=getattr(args, "max_cells", None),
     )
     c = report.counts
     if not args.quiet:
@@ -433,8 +451,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Every error path prints one line on stderr (``--debug``: the traceback): a
     :class:`~pvfc.exceptions.PvfcError` is bad input (2), an error after a run started, an
-    ``OSError`` or an unexpected exception is 4, Ctrl-C is 130.
+    ``OSError`` or an unexpected exception is 4, Ctrl-C is 130, SIGTERM (handled as Ctrl-C:
+    :mod:`pvfc._signals`) is 143.
     """
+    with _signals.handled():
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     debug = bool(getattr(args, "debug", False))
     with warnings.catch_warnings():
@@ -449,8 +473,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"pvfc: error: {_one_line(exc)}", file=sys.stderr)
             return EXIT_BAD_INPUT
         except KeyboardInterrupt:
-            print("pvfc: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            print(f"pvfc: {_signals.name()}", file=sys.stderr)
+            return _signals.exit_code()
         except OSError as exc:
             if debug:
                 raise

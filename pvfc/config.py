@@ -35,6 +35,7 @@ from pydantic import (
     model_validator,
 )
 
+from pvfc import budget
 from pvfc._limits import (
     MAX_SCENARIO_BYTES,
     MAX_VALUE_CHARS,
@@ -53,6 +54,14 @@ Gain = float | list[float]
 
 #: a scenario name (it names the output folder ``out/<name>``): one plain path component
 NAME_RE = re.compile(r"[A-Za-z0-9._-]{1,64}")
+#: largest seed of a random generator (NumPy takes any integer >= 0; this keeps it a 64-bit one)
+MAX_SEED = 2**63 - 1
+#: smallest solver tolerances of the continuous mode: SciPy raises a smaller rtol to
+#: 100 x machine epsilon (2.2e-14) with a warning; an atol below 1e-14 [rad, rad/s] asks for
+#: more digits than doubles hold near 1
+MIN_RTOL, MIN_ATOL = 1e-13, 1e-14
+#: longest moving-RMS window of the convergence time [s] (a day: any run is shorter)
+MAX_CONVERGENCE_WINDOW = 86_400.0
 #: the ``solve_ivp`` methods of the continuous mode
 ODE_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
@@ -75,6 +84,23 @@ def _accepts_bool(annotation: Any) -> bool:
     return any(_accepts_bool(a) for a in typing.get_args(annotation))
 
 
+def _accepts_text(annotation: Any, text: str) -> bool:
+    """Whether ``annotation`` takes the string ``text`` as a string (str, Any, a Literal)."""
+    if annotation is str or annotation is Any:
+        return True
+    if typing.get_origin(annotation) is Literal:
+        return text in typing.get_args(annotation)
+    return any(_accepts_text(a, text) for a in typing.get_args(annotation))
+
+
+def _has_bytes(value: Any) -> bool:
+    if isinstance(value, bytes | bytearray):
+        return True
+    if isinstance(value, dict):
+        return any(_has_bytes(k) or _has_bytes(v) for k, v in value.items())
+    return isinstance(value, list) and any(_has_bytes(v) for v in value)
+
+
 def _has_bool(value: Any) -> bool:
     if isinstance(value, bool):
         return True
@@ -87,11 +113,22 @@ class _Section(BaseModel):
     @field_validator("*", mode="before")
     @classmethod
     def _no_bool_numbers(cls, value: Any, info: ValidationInfo) -> Any:
-        """A YAML ``true`` is not a number (pydantic would read it as 1)."""
-        if _has_bool(value) and info.field_name is not None:
-            annotation = cls.model_fields[info.field_name].annotation
-            if not _accepts_bool(annotation):
-                raise ValueError("must be a number, not true/false")
+        """Refuse values pydantic would coerce silently.
+
+        A YAML ``true`` is not a number (pydantic would read it as 1), a text such as
+        ``"yes"`` is not a boolean (pydantic would read it as true), and binary data is not
+        text.
+        """
+        if _has_bytes(value):
+            raise ValueError("must not hold binary data (!!binary)")
+        if info.field_name is None:
+            return value
+        annotation = cls.model_fields[info.field_name].annotation
+        if _has_bool(value) and not _accepts_bool(annotation):
+            raise ValueError("must be a number, not true/false")
+        if (isinstance(value, str) and _accepts_bool(annotation)
+                and not _accepts_text(annotation, value)):
+            raise ValueError(f"must be true or false, not the text {short(value)}")
         return value
 
 
@@ -111,6 +148,13 @@ class RobotSection(_Section):
     )
     qdot0: list[float] | None = Field(None, description="initial joint velocities [rad/s]")
     friction_viscous: Gain | None = Field(None, description="override F_v [N m s/rad]")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RobotSection:
+        if self.name is not None and self.urdf is not None:
+            raise ValueError(f"give name ({short(self.name)}) or urdf ({short(self.urdf)}), "
+                             "not both (a --set of one replaces the other)")
+        return self
 
 
 class DampingSection(_Section):
@@ -194,7 +238,8 @@ class SensorSection(_Section):
     )
     noise_std: float = Field(0.0, ge=0, description="additive noise std [rad]")
     delay: int = Field(0, ge=0, le=1, description="samples of delay (0 or 1)")
-    seed: int = Field(0, ge=0, description="seed of the noise generator (an integer >= 0)")
+    seed: int = Field(0, ge=0, le=MAX_SEED,
+                      description="seed of the noise generator (an integer >= 0)")
 
 
 class MismatchSection(_Section):
@@ -215,7 +260,7 @@ class MismatchSection(_Section):
         None, description="centre-of-mass offset [m] (random: per axis, uniform +-value)"
     )
     friction: float | None = Field(None, ge=0, description="random relative friction error [1]")
-    seed: int = 0
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="seed of the random errors (>= 0)")
 
 
 class DisturbanceSection(_Section):
@@ -231,7 +276,7 @@ class DisturbanceSection(_Section):
                                 description="moment [N m] (as force)")
     frequency: float = Field(1.0, gt=0, description="sinusoid frequency [Hz]")
     bandwidth: float = Field(5.0, gt=0, description="random process bandwidth [Hz]")
-    seed: int = 0
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="seed of the random process (>= 0)")
 
 
 class PlantSection(_Section):
@@ -288,14 +333,17 @@ class SimulationSection(_Section):
         description="plant RK4 steps per period; 'auto' keeps h * (fastest friction rate) <= 1.5",
     )
     check_reach: bool = Field(True, description="check the curve is reachable before running")
-    rtol: float = Field(1e-9, gt=0)
-    atol: float = Field(1e-10, gt=0)
+    rtol: float = Field(1e-9, ge=MIN_RTOL, le=0.1,
+                        description="relative tolerance of the continuous mode's solver")
+    atol: float = Field(1e-10, ge=MIN_ATOL, le=1.0,
+                        description="absolute tolerance of the continuous mode's solver")
     method: Literal["RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA"] = Field(
         "DOP853", description="solve_ivp method of the continuous mode"
     )
     max_joint_speed: float = Field(200.0, gt=0, description="divergence threshold [rad/s]")
     convergence_window: float = Field(
-        0.5, gt=0, description="moving-RMS window of the convergence time [s] (pvfc.verdict)"
+        0.5, gt=0, le=MAX_CONVERGENCE_WINDOW,
+        description="moving-RMS window of the convergence time [s] (pvfc.verdict)"
     )
 
     plant: Literal["pinocchio", "mujoco"] = Field(
@@ -315,8 +363,10 @@ class SimulationSection(_Section):
     @field_validator("substeps")
     @classmethod
     def _substeps(cls, value: int | str) -> int | str:
-        if isinstance(value, int) and value < 1:
-            raise ValueError("must be >= 1 or 'auto'")
+        if isinstance(value, int) and not 1 <= value <= budget.MAX_PLANT_STEPS:
+            raise ValueError(f"must be 'auto' or an integer from 1 to "
+                             f"{budget.MAX_PLANT_STEPS:.3g} (the plant steps pvfc.budget allows "
+                             "a run)")
         return value
 
 
@@ -481,8 +531,15 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
         except ConfigError as exc:
             raise ConfigError(f"{exc}; quote a text value, e.g. --set {key}='\"...\"'") \
                 from None
+        if key in ROBOT_SOURCES and value is not None and isinstance(data.get("robot"), dict):
+            for other in ROBOT_SOURCES:  # --set robot.urdf=X replaces the file's robot.name
+                data["robot"].pop(other.partition(".")[2], None)
         set_key(data, key, value)
     return data
+
+
+#: the keys that say which arm a scenario runs: one of them, a --set of one replaces the other
+ROBOT_SOURCES = ("robot.name", "robot.urdf")
 
 
 def set_key(data: dict[str, Any], key: str, value: Any, option: str = "--set") -> None:
@@ -506,18 +563,82 @@ def set_key(data: dict[str, Any], key: str, value: Any, option: str = "--set") -
     node[parts[-1]] = value
 
 
-def load_scenario(path: str | Path | None, overrides: Sequence[str] = ()) -> Scenario:
+def load_scenario(path: str | Path | None, overrides: Sequence[str] = (), *,
+                  allow_python: bool = False) -> Scenario:
     """Read, override and validate a scenario; ``None`` loads the paper's example.
 
+    Args:
+        path: the scenario file, or None for the paper's example.
+        overrides: ``KEY=VALUE`` strings (``--set``).
+        allow_python: run the code a ``type: python`` field names (see
+            :func:`check_python_fields`); False refuses such a scenario.
+
     Raises:
-        ConfigError: missing file, malformed YAML, unknown key, wrong type or range.
+        ConfigError: missing file, malformed YAML, unknown key, wrong type or range, a
+            ``type: python`` field outside the pvfc package without ``allow_python``.
     """
     if path is None:
         path = data_dir("fields") / "paper_circle.yaml"
     data = read_yaml(path)
     _resolve_paths(data, Path(path).resolve().parent)
     apply_overrides(data, overrides)
-    return parse_scenario(data, source=str(Path(path).name))
+    source = str(Path(path).name)
+    check_python_fields(data.get("field"), source, allow_python)
+    return parse_scenario(data, source=source)
+
+
+#: the parameters of a ``type: python`` field that name code ("module:callable")
+PYTHON_CODE_KEYS = ("target", "jacobian", "distance", "curve")
+#: the option that allows them, named in the refusal
+ALLOW_PYTHON = "--allow-python"
+
+
+def python_code_refs(spec: Any) -> list[str]:
+    """The ``module:callable`` references of every ``type: python`` field in a field spec.
+
+    Nested fields (``pose.position``, ``sum.fields``, ``scale.field``...) are searched too:
+    any mapping with ``type: python`` anywhere in the spec counts.
+    """
+    refs: list[str] = []
+    stack = [spec]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, dict):
+            if node.get("type") == "python":
+                refs += [str(node[k]) for k in PYTHON_CODE_KEYS if node.get(k) is not None]
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+    return refs
+
+
+def _in_package(ref: str) -> bool:
+    module = ref.partition(":")[0].strip()
+    return module == "pvfc" or module.startswith("pvfc.")
+
+
+def check_python_fields(field_spec: Any, source: str = "", allow_python: bool = False) -> None:
+    """Refuse a scenario whose field runs code it names, unless the user allowed it.
+
+    A ``type: python`` field imports and calls ``module:callable`` references from the
+    scenario: running a scenario file would run any code it names. pvfc runs such a field only
+    with ``--allow-python`` on the command line (``allow_python=True`` from Python); references
+    into the ``pvfc`` package itself (the bundled ``fields/python_field.yaml``'s
+    ``pvfc.fields.examples``) need no opt-in.
+
+    Raises:
+        ConfigError: a reference outside the pvfc package and ``allow_python`` False.
+    """
+    if allow_python:
+        return
+    outside = [r for r in python_code_refs(field_spec) if not _in_package(r)]
+    if outside:
+        where = f"{source}: " if source else ""
+        raise ConfigError(
+            f"{where}field: a type: python field runs the code it names ({short(outside[0])}"
+            f"{f' and {len(outside) - 1} more' if len(outside) > 1 else ''}); pvfc runs it "
+            f"only when you pass {ALLOW_PYTHON} (allow_python=True from Python)"
+        )
 
 
 def _resolve_paths(data: dict[str, Any], base: Path) -> None:

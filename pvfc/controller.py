@@ -314,7 +314,11 @@ class VelocityFieldController:
             if spec != keyword:
                 raise ConfigError(f"controller.{key}: unknown {spec!r}; valid: {valid}")
             return np.asarray(getattr(self.robot, attr), dtype=float)
-        return np.broadcast_to(np.asarray(spec, dtype=float), (self.n,)).copy()
+        arr = np.asarray(spec, dtype=float)
+        if arr.ndim > 1 or arr.size not in (1, self.n):
+            raise ConfigError(f"controller.{key}: one value for every joint or one per joint "
+                              f"({self.n}); got {arr.size} values; valid: {valid}")
+        return np.broadcast_to(arr.reshape(-1)[0] if arr.size == 1 else arr, (self.n,)).copy()
 
     def _check_q(self, q) -> np.ndarray:
         if type(q) is not np.ndarray or q.dtype != np.float64:

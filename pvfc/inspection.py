@@ -24,9 +24,10 @@ import numpy as np
 import pinocchio as pin
 
 from pvfc import auto
+from pvfc._limits import short
 from pvfc._scenario import _joint_vector, load_robot_from
 from pvfc.config import load_scenario
-from pvfc.exceptions import PvfcError
+from pvfc.exceptions import ConfigError, PvfcError
 from pvfc.robot import load_robot
 from pvfc.robot.model import ConfigMap
 
@@ -53,22 +54,31 @@ def _num(x: float) -> float | None:
 
 
 def inspect_target(target: str, ee_frame: str | None = None, task: str | None = None,
-                   overrides: list[str] | None = None) -> dict[str, Any]:
+                   overrides: list[str] | None = None, *,
+                   allow_python: bool = False) -> dict[str, Any]:
     """The report of ``pvfc inspect`` as a JSON-ready mapping (module docstring).
 
     Args:
         target: a catalog name, a ``.urdf`` path or a scenario ``.yaml`` path.
         ee_frame: end-effector frame (URDF or catalog robot; a scenario gives its own).
         task: task axes (URDF or catalog robot).
-        overrides: ``--set`` overrides of a scenario.
+        overrides: ``--set`` overrides of a scenario (refused for a robot or URDF target).
+        allow_python: a scenario's ``type: python`` field may name code outside pvfc (see
+            :func:`pvfc.config.check_python_fields`).
 
     Raises:
-        PvfcError: unknown robot, unreadable file, a model that fails the controllable check.
+        PvfcError: unknown robot, unreadable file, a model that fails the controllable check,
+            ``--set`` with a target that is not a scenario.
     """
     mode, period, counts, eps, q0 = "sampled", 1e-3, None, 0.02, None
     p = Path(target)
-    if p.suffix in (".yaml", ".yml"):
-        scn = load_scenario(p, overrides or [])
+    is_scenario = p.suffix in (".yaml", ".yml")
+    if overrides and not is_scenario:
+        raise ConfigError(f"--set {short(overrides[0])}: overrides apply to a scenario target "
+                          f"(.yaml), not to {short(target)}; use --ee-frame / --task for a "
+                          "robot or a URDF")
+    if is_scenario:
+        scn = load_scenario(p, overrides or [], allow_python=allow_python)
         robot = load_robot_from(scn.robot)
         mode, period = scn.simulation.mode, scn.simulation.control_period
         counts, eps = scn.sensor.encoder_counts, scn.controller.damping.epsilon

@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio
 
 import pvfc
-from pvfc import auto, estimators
+from pvfc import auto, budget, estimators
 from pvfc._atomic import atomic_open
 from pvfc._outdir import check_output_dir, previous_outputs, staging
 from pvfc._scenario import _joint_vector, load_robot_from, make_field  # (public here too)
@@ -47,9 +47,9 @@ OUTPUT_FILES = (
 NPZ_THRESHOLD = 500_000
 #: version of the summary.json layout (keys are added, never renamed)
 SUMMARY_SCHEMA_VERSION = 2
-#: most plant RK4 steps (control steps x substeps) a run may take: at ~10 us a step, about
-#: half an hour; beyond, the scenario is refused before it starts
-MAX_PLANT_STEPS = 200_000_000
+#: most plant RK4 steps (control steps x substeps) a run may take (:mod:`pvfc.budget`);
+#: beyond, the scenario is refused before it starts
+MAX_PLANT_STEPS = budget.MAX_PLANT_STEPS
 #: test hook: called with the name of each point of :func:`write_outputs` between two file
 #: system changes ("staged", "summary-removed", "stale-removed", "renamed:<file>", "done"), so
 #: the regression suite can stop a run there as a kill would
@@ -167,6 +167,12 @@ def build(scn: Scenario) -> Setup:
         convergence_window=sim.convergence_window,
     ).validated()
     qdot0 = _joint_vector(scn.robot.qdot0, n, "robot.qdot0")
+    if qdot0 is not None and float(np.max(np.abs(qdot0))) > sim.max_joint_speed:
+        raise ConfigError(
+            f"robot.qdot0: {float(np.max(np.abs(qdot0))):.3g} rad/s is above "
+            f"simulation.max_joint_speed = {sim.max_joint_speed:g} rad/s (the run would stop "
+            "as diverged at its first step); give a smaller initial speed"
+        )
     try:
         controller.desired_velocity(q0)
     except PvfcError as exc:
@@ -226,20 +232,38 @@ def auto_substeps(plant, q0: np.ndarray, period: float) -> int:
     return max(1, int(np.ceil(need)))
 
 
+#: fewest logged samples after the start that a decimated log (output.log_every > 1) may keep
+MIN_LOGGED_SAMPLES = 10
+
+
 def check_work(sim, substeps: int, log_every: int, n: int, m: int) -> None:
     """Refuse a run whose work (steps x substeps) or time-series log is too large, before it starts.
 
     Raises:
-        ConfigError: more than :data:`MAX_PLANT_STEPS` plant steps, or a log over
-            :data:`pvfc.sim.loop.LOG_MEMORY_LIMIT`; the message names the keys to change.
+        ConfigError: more than :data:`MAX_PLANT_STEPS` plant steps, a continuous run longer
+            than :data:`pvfc.budget.MAX_CONTINUOUS_DURATION`, a log over
+            :data:`pvfc.sim.loop.LOG_MEMORY_LIMIT` or decimated below
+            :data:`MIN_LOGGED_SAMPLES`; the message names the keys to change.
     """
     steps = int(round(sim.duration / sim.control_period))
     check_log_size(steps // log_every + 2, n, m)
     if sim.mode == "sampled" and steps * substeps > MAX_PLANT_STEPS:
         raise ConfigError(
             f"simulation: {steps} control steps x {substeps} substeps = {steps * substeps:.3g} "
-            f"plant steps, more than the {MAX_PLANT_STEPS:.3g} pvfc runs; lower "
+            f"plant steps, more than the {MAX_PLANT_STEPS:.3g} pvfc runs (pvfc.budget); lower "
             "simulation.substeps or simulation.duration, or lengthen simulation.control_period"
+        )
+    if sim.mode == "continuous" and sim.duration > budget.MAX_CONTINUOUS_DURATION:
+        raise ConfigError(
+            f"simulation.duration: {sim.duration:g} s in continuous mode is more than the "
+            f"{budget.MAX_CONTINUOUS_DURATION:g} s pvfc integrates (pvfc.budget: the ODE solver "
+            "runs near real time); shorten it, or use simulation.mode=sampled"
+        )
+    if log_every > 1 and steps // log_every < MIN_LOGGED_SAMPLES:
+        raise ConfigError(
+            f"output.log_every: {log_every} keeps {steps // log_every} of the run's {steps} "
+            f"samples after the start; the metrics need at least {MIN_LOGGED_SAMPLES}: use at "
+            f"most {max(1, steps // MIN_LOGGED_SAMPLES)}"
         )
 
 

@@ -68,6 +68,7 @@ from typing import Any
 
 import numpy as np
 
+from pvfc import budget
 from pvfc.config import load_scenario
 from pvfc.dls import pinv
 from pvfc.exceptions import ConfigError, PvfcError
@@ -649,7 +650,7 @@ def tune(
         ConfigError: bad arguments, an estimator other than the paper's filter, or no usable
             configuration; any typed error of :func:`pvfc.runner.build`.
     """
-    samples = _check_int(samples, "samples", 2)
+    samples = _check_int(samples, "samples", 2, budget.MAX_TUNE_SAMPLES)
     seed = _check_int(seed, "seed", 0)
     d = _check_positive(d, "d")
     safety = _check_positive(safety, "safety")
@@ -738,9 +739,12 @@ def tune(
     )
 
 
-def _check_int(value: Any, name: str, minimum: int) -> int:
+def _check_int(value: Any, name: str, minimum: int, maximum: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ConfigError(f"pvfc tune: {name} must be an integer >= {minimum}; got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ConfigError(f"pvfc tune: {name} must be at most {maximum} (pvfc.budget); got "
+                          f"{value!r}")
     return int(value)
 
 
@@ -867,7 +871,9 @@ def main(args: Any) -> int:
     """
     if args.json is not None and not Path(args.json).parent.is_dir():
         raise ConfigError(f"--json {args.json}: folder {Path(args.json).parent} does not exist")
-    scn = load_scenario(args.scenario, args.overrides)
+    _check_int(args.samples, "--samples", 2, budget.MAX_TUNE_SAMPLES)  # before any work
+    scn = load_scenario(args.scenario, args.overrides,
+                        allow_python=getattr(args, "allow_python", False))
     if not scn.name and args.scenario:
         scn = scn.model_copy(update={"name": Path(args.scenario).stem})
     report = tune(scn, samples=args.samples, d=args.d)

@@ -190,11 +190,15 @@ def test_help_texts_are_plain_text():
 
 
 def test_exit_code_table_in_help_and_readme():
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    root = Path(__file__).resolve().parents[1]
+    # the table's rows are on the front page or a page of the documentation site (the README
+    # is being split into docs/ pages: a row may live on either)
+    pages = [p.read_text(encoding="utf-8") for p in [root / "README.md",
+                                                     *sorted((root / "docs").glob("**/*.md"))]]
     top = cli.build_parser().format_help()
     run_help = dict(_all_parsers())["pvfc run"].format_help()
-    assert [c for c, _ in cli.EXIT_CODES] == [0, 1, 2, 3, 4, 130]
+    assert [c for c, _ in cli.EXIT_CODES] == [0, 1, 2, 3, 4, 130, 143]
     for code, text in cli.EXIT_CODES:
         line = f"  {code:<4} {text}"
         assert line in top and line in run_help, line
-        assert f"| {code} | {text} |" in readme, code
+        assert any(f"| {code} | {text} |" in page for page in pages), code

@@ -245,6 +245,8 @@ def test_only_the_estimator_reads_velocity():
     garbage = [rng.normal(size=2) * 100 for _ in qs]
     a = _steps(paper_controller(), qs, 1e-3, [None] * len(qs))
     b = _steps(paper_controller(), qs, 1e-3, garbage)
+    # equal by construction (issue 24 audit): the same controller type, the same compiled step,
+    # the same positions; only the ignored velocity argument differs
     for x, y in zip(a, b, strict=True):  # the filter ignores a velocity handed to step
         np.testing.assert_array_equal(x.tau, y.tau)
         np.testing.assert_array_equal(x.xi, y.xi)
@@ -256,6 +258,8 @@ def test_only_the_estimator_reads_velocity():
         np.testing.assert_allclose(z.xi, z.omega_d - measured, rtol=0, atol=1e-15)
         np.testing.assert_allclose(x.tau - Kv * np.tanh(x.xi), z.tau - Kv * np.tanh(z.xi),
                                    rtol=0, atol=1e-12)
+        # equal by construction: both controllers take the compiled step (the estimator runs
+        # after the kinematic stage, which sees the same q through the same kernels)
         for field in ("omega_d", "omega_d_dot", "v", "y", "tau_feedforward"):
             np.testing.assert_array_equal(getattr(x, field), getattr(z, field))
 
@@ -274,6 +278,7 @@ def test_torque_saturation_flags_and_clips():
     free = paper_controller().reset(PAPER_Q0)
     assert not free.saturated
     within = np.abs(free.tau) < [0.5, 0.2]
+    # equal by construction: the same step; the limit only clips the joints outside it
     np.testing.assert_array_equal(out.tau[within], free.tau[within])
 
 

@@ -171,6 +171,57 @@ def test_contract_of_every_type(name):
     np.testing.assert_array_equal(h.velocity(pts[1]), f.velocity(pts[1]))
 
 
+def _given_in(given, stored, where="spec"):
+    """Every key the user gave is in the stored spec with the same value (nested fields too)."""
+    if isinstance(given, dict):
+        assert isinstance(stored, dict), where
+        for key, value in given.items():
+            assert key in stored, f"{where}.{key} missing"
+            _given_in(value, stored[key], f"{where}.{key}")
+    elif isinstance(given, list) and given and isinstance(given[0], dict):
+        assert len(given) == len(stored), where
+        for i, (a, b) in enumerate(zip(given, stored, strict=True)):
+            _given_in(a, b, f"{where}[{i}]")
+    else:  # numbers as given: e.g. an un-normalised normal is not stored normalised
+        assert np.array_equal(np.asarray(given, dtype=object), np.asarray(stored, dtype=object)
+                              ), f"{where}: gave {given!r}, spec() holds {stored!r}"
+
+
+ROUND_TRIP_SPECS = {
+    **BUILTIN_SPECS,
+    # un-normalised vectors and a matrix that is a rotation only to 1e-9: each would be
+    # normalised (or re-orthonormalised) again on every rebuild if spec() stored the result
+    "ellipse3d_axis": {"type": "ellipse3d", "normal": [0.3, -0.5, 1.0], "axis": [2.0, 1.0, 0.1],
+                       "angle": 0.4},
+    "circle3d_tilted": {"type": "circle3d", "normal": [1.0, 1.0, 1.0]},
+    "pose_quaternion": {"type": "pose", "position": {"type": "ellipse3d", "normal": [0, 1, 1]},
+                        "quaternion": [0.1, 0.2, 0.3, 0.9]},
+    "pose_matrix": {"type": "pose", "position": {"type": "circle3d"},
+                    "matrix": [[1.0, 1e-9, 0.0], [-1e-9, 1.0, 0.0], [0.0, 0.0, 1.0]]},
+}
+
+
+@pytest.mark.parametrize("name", sorted(ROUND_TRIP_SPECS))
+def test_spec_stores_what_was_given_and_rebuilds_to_the_last_bit(name):
+    """Issue 24: spec() stored the normal after normalising it; the rebuilt field normalised it
+    again and its velocities differed by 1 ulp, depending on the CPU's summation order.
+
+    Equal by construction now: spec() holds the given values, so ``make(spec)`` repeats the
+    same operations on the same inputs (in one process, on one CPU) and the fields agree to the
+    last bit; the spec is a fixed point of the round trip."""
+    given = ROUND_TRIP_SPECS[name]
+    f = make(given)
+    spec = json.loads(json.dumps(f.spec()))
+    _given_in(given, spec)
+    g = make(spec)
+    assert json.loads(json.dumps(g.spec())) == spec
+    for y in f.sample(np.random.default_rng(5), 10):
+        v, jac = f.velocity_and_jacobian(y)
+        w, jw = g.velocity_and_jacobian(y)
+        np.testing.assert_array_equal(w, v)
+        np.testing.assert_array_equal(jw, jac)
+
+
 @pytest.mark.parametrize("name", sorted(set(BUILTIN_SPECS) - {"python", "attractor"}))
 def test_curve_points_lie_on_the_curve_and_carry_the_nominal_speed(name):
     f = make(BUILTIN_SPECS[name])

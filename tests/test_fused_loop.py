@@ -3,6 +3,11 @@
 Both paths call the same kernels and the same Pinocchio functions in the same order on IEEE
 doubles, so every logged series, metric and message must be *equal* (not close). The general
 loop is forced by making ``pvfc.kernels.fused_loop`` decline.
+
+Equal by construction on any CPU (issue 24's audit): both paths run in one process on one
+machine, the kernels are compiled without fast-math (so LLVM neither reorders sums nor
+contracts a * b + c into an FMA), and neither path hands these numbers to NumPy's BLAS, whose
+kernels differ by CPU; ``.ci/run`` runs this file under ``OPENBLAS_CORETYPE=Prescott`` too.
 """
 
 from __future__ import annotations

@@ -541,7 +541,7 @@ def test_a_field_calling_sys_exit_is_a_stopped_run_not_success(tmp_path, capsys,
         output: {plots: false, animation: false}
     """)
     out = tmp_path / "o"
-    code, _, err = cli(capsys, "run", str(s), "--out", str(out), "--quiet")
+    code, _, err = cli(capsys, "run", str(s), "--out", str(out), "--quiet", "--allow-python")
     assert code == 1 and one_line(err, "pvfc: run diverged:"), err
     assert "SystemExit" in err
     summary = json.loads((out / "summary.json").read_text())

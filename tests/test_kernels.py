@@ -543,6 +543,7 @@ def test_compiled_step_reads_any_float_array_of_q_and_keeps_no_reference_to_it()
         ro = q.copy()
         ro.flags.writeable = False
         given = (wide[::2], ro, q.tolist(), q.copy())[k % 4]
+        # both compiled (equal by construction: one kernel, the same values in other layouts)
         a, b = fast.step(given, 1e-3), ref.step(q.copy(), 1e-3)
         for name in a._fields:
             x, y = getattr(a, name), getattr(b, name)

@@ -136,7 +136,7 @@ def test_field_contract_vectorised_and_jacobian(spec):
         v, jac = f.velocity_and_jacobian(pts[k])
         np.testing.assert_allclose(v, V[k], rtol=0, atol=1e-15)
         np.testing.assert_allclose(jac, J[k], rtol=0, atol=1e-12)
-        np.testing.assert_array_equal(v, f.velocity(pts[k]))
+        np.testing.assert_array_equal(v, f.velocity(pts[k]))  # one evaluation serves both
     h = 1e-6 * f.size
     for y in pts[:15]:
         jac = f.jacobian(y)

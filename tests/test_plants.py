@@ -93,6 +93,8 @@ def test_controller_sees_only_encoder_positions():
 
     setup.controller.step = spy
     res = simulate_setup(setup)
+    # the spied step runs the general loop, ref the fused period: equal by construction
+    # (tests/test_fused_loop.py says why)
     assert np.array_equal(res.tau, ref.tau) and np.array_equal(res.q, ref.q)
     lsb = setup.sensor.resolution
     assert len(seen) == 50
@@ -114,6 +116,8 @@ def test_nominal_mismatch_factors_reproduce_the_exact_model_bit_for_bit():
                                  'plant.mismatch.inertia={"*": 0.0}',
                                  'plant.mismatch.com={"*": [0, 0, 0]}',
                                  "plant.friction_scale=1.0"])).result
+    # equal by construction: factors of exactly 1 and offsets of exactly 0 leave every
+    # parameter, so every operation of the run, unchanged
     assert np.array_equal(a.q, b.q) and np.array_equal(a.tau, b.tau)
 
 

@@ -17,7 +17,7 @@ def test_pose_field_position_field_is_its_translational_part():
     pos = pose.position_field
     assert pos.kind == "position" and pos.dim == 3 and pos.type_name == "circle3d"
     rng = np.random.default_rng(0)
-    for y in pose.sample(rng, 10):
+    for y in pose.sample(rng, 10):  # equal by construction: the pose calls its position field
         np.testing.assert_array_equal(pos.velocity(y[:3]), pose.velocity(y)[:3])
         assert pos.distance(y[:3]) == pose.distance(y)
     np.testing.assert_array_equal(pos.curve_points(16), pose.curve_points(16))

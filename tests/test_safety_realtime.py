@@ -247,6 +247,8 @@ def test_fake_clock_run_on_time_equals_the_offline_run():
     r = simulate_setup(setup)
     ref = run(load_scenario(None, [*QUIET, "simulation.duration=0.2"])).result
     assert r.realtime["overruns"] == 0 and r.realtime["samples"] == 200
+    # the paced general loop against the offline fused period: equal by construction (the
+    # same kernels in the same order, tests/test_fused_loop.py)
     assert np.array_equal(r.q, ref.q) and np.array_equal(r.tau, ref.tau)
 
 

@@ -42,6 +42,8 @@ class Param:
             (an integer in ``choices``), ``"choice"`` (a string in ``choices``) or ``"bool"``.
         choices: the valid values of an ``"int"`` or ``"choice"`` parameter.
         nullable: ``None`` is a valid value (the derived default).
+        maximum: the largest valid value of a ``"positive"`` parameter (beyond it the
+            estimator's arithmetic overflows or its buffers outgrow memory).
     """
 
     unit: str
@@ -50,6 +52,7 @@ class Param:
     kind: str = "positive"
     choices: tuple[Any, ...] = ()
     nullable: bool = False
+    maximum: float = math.inf
 
     def check(self, estimator: str, key: str, value: Any) -> Any:
         """Return ``value`` validated, or raise :class:`ConfigError` naming the key path."""
@@ -71,6 +74,10 @@ class Param:
                 raise ConfigError(
                     f"{where}: must be a finite number > 0 [{self.unit}] (or one per joint); "
                     f"got {value!r}"
+                )
+            if any(v > self.maximum for v in vals):
+                raise ConfigError(
+                    f"{where}: must be at most {self.maximum:g} [{self.unit}]; got {value!r}"
                 )
             return [float(v) for v in vals] if isinstance(value, (list, tuple)) else float(value)
         if self.kind == "bool":

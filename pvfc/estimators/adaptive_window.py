@@ -71,7 +71,7 @@ class AdaptiveWindow(Estimator):
     description: ClassVar[str] = ("adaptive windowing, end-fit FOAW (Janabi-Sharifi, Hayward "
                                   "& Chen 2000)")
     PARAMS: ClassVar[dict[str, Param]] = {
-        "max_window": Param("s", 0.003, "longest window M T"),
+        "max_window": Param("s", 0.003, "longest window M T", maximum=10.0),
         "band": Param("rad", None, "uncertainty band d of a reading (null: Delta/2 + 2 sigma "
                       "from the sensor)", nullable=True),
         "fit": Param("", "best", "the window's line: least-squares ('best') or through its "

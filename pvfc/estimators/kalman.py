@@ -110,9 +110,11 @@ class KalmanEstimator(Estimator):
     description: ClassVar[str] = ("Kalman filter, white-jerk model, quantization as noise "
                                   "Delta^2/12 (Belanger 1992)")
     PARAMS: ClassVar[dict[str, Param]] = {
-        "jerk_psd": Param("rad^2/s^5", 1.0e6, "power spectral density q of the white jerk"),
+        "jerk_psd": Param("rad^2/s^5", 1.0e6, "power spectral density q of the white jerk",
+                          maximum=1e18),
         "measurement_std": Param("rad", None, "measurement noise std (null: "
-                                 "sqrt(Delta^2/12 + sigma^2) from the sensor)", nullable=True),
+                                 "sqrt(Delta^2/12 + sigma^2) from the sensor)", nullable=True,
+                                 maximum=10.0),
         "steady_state": Param("", True, "constant steady-state gain (DARE) instead of the "
                               "time-varying filter", kind="bool"),
         "feedforward": feedforward_param(False),

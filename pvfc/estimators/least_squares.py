@@ -71,7 +71,7 @@ class LeastSquaresEndpoint(Estimator):
     description: ClassVar[str] = ("least-squares polynomial end-point derivative over the last "
                                   "samples (Savitzky-Golay)")
     PARAMS: ClassVar[dict[str, Param]] = {
-        "window": Param("s", 0.01, "window length (N - 1) T"),
+        "window": Param("s", 0.01, "window length (N - 1) T", maximum=10.0),
         "order": Param("", 2, "polynomial degree", kind="int", choices=(1, 2)),
         "feedforward": feedforward_param(False),
     }

@@ -192,7 +192,7 @@ def plane_basis(normal: np.ndarray, angle: float = 0.0) -> tuple[np.ndarray, np.
     """
     ref = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = ref - (ref @ normal) * normal
-    e1 /= np.linalg.norm(e1)
+    e1 /= math.hypot(*e1.tolist())
     e2 = np.cross(normal, e1)
     c, s = math.cos(angle), math.sin(angle)
     return c * e1 + s * e2, -s * e1 + c * e2

@@ -478,13 +478,18 @@ def check_direction(type_name: str, name: str, value: Any) -> float:
 def check_unit_vector(type_name: str, name: str, value: Any) -> np.ndarray:
     """Return a 3-vector normalised to unit length or raise FieldParameterError.
 
+    The norm is ``math.hypot`` (plain double arithmetic, not NumPy's BLAS, whose kernels and
+    so whose last bit depend on the CPU). A field stores the vector as given in its
+    :meth:`Field.spec`, never this normalised copy (normalising a unit vector again can move
+    it by 1 ulp), so ``make(f.spec())`` rebuilds ``f`` to the last bit (issue 24).
+
     Args:
         type_name: the field type, for the message.
         name: the parameter name, for the message.
         value: a non-zero 3-vector.
     """
     arr = check_vector(type_name, name, value, 3)
-    nrm = float(np.linalg.norm(arr))
+    nrm = math.hypot(*arr.tolist())
     if nrm < 1e-12:
         raise FieldParameterError(
             f"{_where(type_name, name)} must be a non-zero 3-vector, got {value!r}"

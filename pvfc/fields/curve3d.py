@@ -339,7 +339,10 @@ class Circle3DField(_PlanarConic3D):
         r = check_float(t, "radius", radius, unit="m", positive=True)
         e1, _ = plane_basis(n)
         self._set_plane(c, n, e1, r, r)
-        self._shape_params = {"center": c.tolist(), "normal": n.tolist(), "radius": r}
+        # the normal as given: normalising it again on rebuild could move it by 1 ulp
+        self._shape_params = {"center": c.tolist(),
+                              "normal": check_vector(t, "normal", normal, 3).tolist(),
+                              "radius": r}
         super().__init__(**profile)
 
     def distance(self, y: Any) -> float:
@@ -395,18 +398,18 @@ class Ellipse3DField(_PlanarConic3D):
         else:
             ax = check_unit_vector(t, "axis", axis)
             e1 = ax - (ax @ n) * n
-            if np.linalg.norm(e1) < 1e-6:
+            if math.hypot(*e1.tolist()) < 1e-6:
                 raise FieldParameterError(
                     f"field {t!r}, parameter 'axis' {ax.tolist()} is parallel to 'normal' "
                     f"{n.tolist()}; it must have a component in the plane"
                 )
-            e1 /= np.linalg.norm(e1)
+            e1 /= math.hypot(*e1.tolist())
             e2 = np.cross(n, e1)
             e1 = math.cos(ang) * e1 + math.sin(ang) * e2
         self._set_plane(c, n, e1, float(ab[0]), float(ab[1]))
         self._shape_params = {
             "center": c.tolist(),
-            "normal": n.tolist(),
+            "normal": check_vector(t, "normal", normal, 3).tolist(),  # as given (see base)
             "semi_axes": ab.tolist(),
             "axis": None if axis is None else np.asarray(axis, float).tolist(),
             "angle": ang,

@@ -91,8 +91,9 @@ class PoseField(Field):
             params["rpy"] = check_vector(t, "rpy", rpy, 3).tolist()
         elif quaternion is not None:
             params["quaternion"] = np.asarray(quaternion, float).tolist()
-        else:
-            params["matrix"] = self._Rt.tolist()
+        else:  # as given (the SVD of an SVD's result can move the last bit): round trip exact
+            params["matrix"] = (np.eye(3) if matrix is None else np.asarray(matrix, float)
+                                ).tolist()
         super().__init__(
             dim=6, ny=12, nominal_speed=pos.nominal_speed, size=pos.size, params=params
         )
@@ -236,7 +237,7 @@ def _target_rotation(rpy: Any, quaternion: Any, matrix: Any) -> np.ndarray:
         return rpy_to_matrix(check_vector(t, "rpy", rpy, 3, unit="rad"))
     if quaternion is not None:
         q = check_vector(t, "quaternion", quaternion, 4)
-        nq = float(np.linalg.norm(q))
+        nq = math.hypot(*q.tolist())  # plain doubles, not BLAS: the same on every CPU
         if nq < 1e-9:
             raise FieldParameterError(
                 f"field {t!r}, parameter 'quaternion' (x, y, z, w) must be non-zero, got "

@@ -379,6 +379,15 @@ def _joint_arrays(
     effort, velocity, damping = np.full(n, np.inf), np.full(n, np.inf), np.zeros(n)
     for i, jn in enumerate(joint_names):
         ji = info.joints[jn]
+        where = f"{label}: joint {jn!r}"
+        # a user's URDF is refused; a catalog model (a file pvfc does not own, e.g. from
+        # example-robot-data, whose double pendulum has velocity="0") keeps the old reading
+        if entry is None and ji.lower > ji.upper:
+            raise URDFParseError(f"{where}: <limit lower> {ji.lower:g} is above upper "
+                                 f"{ji.upper:g}; swap them (equal limits: unlimited)")
+        if entry is None and ji.velocity is not None and not ji.velocity > 0.0:
+            raise URDFParseError(f"{where}: <limit velocity> is {ji.velocity:g}; a joint speed "
+                                 "limit is > 0 [rad/s] (leave the attribute out for none)")
         if ji.lower < ji.upper:
             lower[i], upper[i] = ji.lower, ji.upper
         elif ji.type in ("revolute", "prismatic") and not (entry and entry.unlimited_positions):

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from pvfc import budget
 from pvfc.exceptions import FloatingBaseError, URDFNotFoundError, URDFParseError
 
 _log = logging.getLogger(__name__)
@@ -159,6 +160,13 @@ def read_urdf(path: str | Path) -> UrdfInfo:
             f"URDF file {str(p)!r} has root element <{root.tag}>; a URDF's root element must be "
             "<robot>"
         )
+    joints_in_file = len(root.findall("joint"))
+    if joints_in_file > budget.MAX_URDF_JOINTS:
+        raise URDFParseError(
+            f"URDF file {str(p)!r} has {joints_in_file} joints, more than the "
+            f"{budget.MAX_URDF_JOINTS} pvfc loads (pvfc.budget: model building and the "
+            "controllability checks grow with the joint count)"
+        )
     check_inertials(root, str(p))
     import yourdfpy  # lazy: only needed when a file is loaded
 
@@ -203,7 +211,13 @@ def read_urdf(path: str | Path) -> UrdfInfo:
         if j.child in children:
             raise URDFParseError(f"link {j.child!r} in {str(p)!r} is the child of two joints")
         children.add(j.child)
-        joints[j.name] = _joint_info(j)
+        joints[j.name] = info = _joint_info(j)
+        for what, value in (("<dynamics damping>", info.damping),
+                            ("<dynamics friction>", info.friction)):
+            if not (math.isfinite(value) and value >= 0.0):  # robot.friction_viscous's rule
+                raise URDFParseError(
+                    f"joint {j.name!r} in {str(p)!r}: {what} is {value:g}; friction "
+                    "coefficients are finite and >= 0 (a negative one feeds energy in)")
     roots = [name for name in links if name not in children]
     if len(roots) != 1:
         raise URDFParseError(

@@ -38,6 +38,12 @@ class Encoder:
         seed: int = 0,
     ) -> None:
         self.n = n
+        for key, value in (("encoder_counts", counts), ("noise_std", noise_std)):
+            size = None if value is None else np.size(value)
+            if size is not None and (np.ndim(value) > 1 or size not in (1, n)):
+                raise ConfigError(
+                    f"sensor.{key}: one value for every joint or one per joint ({n}); got "
+                    f"{size} values")
         if counts is None:
             self.resolution = None
         else:

@@ -24,9 +24,16 @@ from typing import Any
 
 import numpy as np
 
+from pvfc import budget
 from pvfc._resources import data_dir
 from pvfc.auto import start_posture
-from pvfc.config import apply_overrides, parse_scenario, read_yaml, set_key
+from pvfc.config import (
+    apply_overrides,
+    check_python_fields,
+    parse_scenario,
+    read_yaml,
+    set_key,
+)
 from pvfc.exceptions import ConfigError, DivergenceError, PvfcError, SweepError
 from pvfc.runner import load_robot_from, run
 from pvfc.sweep.columns import DEFAULT_Q0_SPREAD, LIST_METRICS, SCALAR_METRICS
@@ -110,6 +117,8 @@ def plan_cells(
     samples: int = 0,
     seed: int = 0,
     q0_spread: float = DEFAULT_Q0_SPREAD,
+    allow_python: bool = False,
+    max_cells: int | None = None,
 ) -> list[CellSpec]:
     """Return the cells of a sweep, validated, in run order.
 
@@ -123,9 +132,14 @@ def plan_cells(
         samples: random initial states per grid point (0: the scenario's own state only).
         seed: seed of the random initial states.
         q0_spread: half-width of the uniform perturbation of q0 [rad].
+        allow_python: a ``type: python`` field may name code outside pvfc
+            (:func:`pvfc.config.check_python_fields`), in the scenario or a grid point.
+        max_cells: most runs (grid points x max(1, samples)); default
+            :data:`pvfc.budget.MAX_SWEEP_CELLS`.
 
     Raises:
-        SweepError: bad grid, samples, seed or spread.
+        SweepError: bad grid, samples, seed or spread; more cells than ``max_cells``
+            (checked before any cell is made).
         ConfigError: a scenario that does not load, or a grid point that does not validate
             (the message names the point).
     """
@@ -136,7 +150,19 @@ def plan_cells(
         raise SweepError(f"seed = {seed!r}: must be an integer >= 0")
     if not (isinstance(q0_spread, (int, float)) and math.isfinite(q0_spread) and q0_spread >= 0):
         raise SweepError(f"q0_spread = {q0_spread!r}: must be a finite number >= 0 [rad]")
+    cap = budget.MAX_SWEEP_CELLS if max_cells is None else max_cells
+    if isinstance(cap, bool) or not isinstance(cap, int) or cap < 1:
+        raise SweepError(f"--max-cells {cap!r}: must be an integer >= 1")
+    total = math.prod(len(v) for v in grid.values()) * max(1, samples)
+    if total > cap:
+        raise SweepError(
+            f"the sweep has {total:.4g} cells (grid points x max(1, --samples)), more than "
+            f"the {cap} allowed (pvfc.budget); pass --max-cells {total} if you mean it"
+            if total <= 10**12 else
+            f"the sweep has {total:.4g} cells (grid points x max(1, --samples)), more than "
+            f"the {cap} allowed (pvfc.budget); use fewer grid values or samples")
     base, source, _ = _base_mapping(scenario_path, base_overrides)
+    check_python_fields(base.get("field"), source, allow_python)
     parse_scenario(copy.deepcopy(base), source=source)
     keys = list(grid)
     cells: list[CellSpec] = []
@@ -145,7 +171,9 @@ def plan_cells(
         overrides = tuple(zip(keys, values, strict=True))
         probe = CellSpec("", 0, combo, overrides, None, seed, float(q0_spread), base, source)
         try:
-            parse_scenario(_cell_mapping(probe), source=source)
+            mapping = _cell_mapping(probe)
+            check_python_fields(mapping.get("field"), "", allow_python)
+            parse_scenario(mapping, source=source)
         except ConfigError as exc:
             text = str(exc).removeprefix(f"{source}: ")
             raise ConfigError(f"{source}: grid point {describe(overrides)}: {text}") from None

@@ -77,7 +77,8 @@ def _connect(scheduler: str, timeout: str = "10s"):
 
     try:
         return Client(scheduler, timeout=timeout)
-    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+    except Exception as exc:  # noqa: BLE001 - whatever answered (MemoryError: bytes read as a
+        # frame length from a server that is not Dask's); every failure here is one line
         text = " ".join(str(exc).split())[:200]
         raise SweepError(f"--scheduler {scheduler[:200]!r}: cannot connect ({type(exc).__name__}: "
                          f"{text}); give the address of a running Dask scheduler, e.g. "
@@ -148,6 +149,8 @@ def run_sweep(
     plot_keys: Sequence[str] | None = None,
     q0_spread: float = DEFAULT_Q0_SPREAD,
     retries: int = 2,
+    allow_python: bool = False,
+    max_cells: int | None = None,
 ) -> SweepReport:
     """Run a parameter sweep on Dask, resuming from ``out_dir/results.csv`` (see :mod:`pvfc.sweep`).
 
@@ -169,6 +172,10 @@ def run_sweep(
         retries: Dask retries of a task that raised (``run_cell`` itself records cell errors;
             this covers failures around it). A task whose worker died is rescheduled by Dask
             independently of this.
+        allow_python: run the code a ``type: python`` field names (the scenario's or a grid
+            point's; see :func:`pvfc.config.check_python_fields`).
+        max_cells: most cells (grid points x max(1, samples)); default
+            :data:`pvfc.budget.MAX_SWEEP_CELLS`.
 
     Returns:
         The :class:`SweepReport`.
@@ -190,7 +197,8 @@ def run_sweep(
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise SweepError(f"retries = {retries!r}: must be an integer >= 0")
     cells = plan_cells(scenario_path, grid, base_overrides=base_overrides, samples=samples,
-                       seed=seed, q0_spread=q0_spread)
+                       seed=seed, q0_spread=q0_spread, allow_python=allow_python,
+                       max_cells=max_cells)
     out = Path(out_dir)
     _check_out(out)
     if scheduler is not None:  # unreachable: fail before anything is written in out

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from pvfc._atomic import atomic_open
+from pvfc._limits import short
 from pvfc.exceptions import SweepError
 from pvfc.sweep.columns import (
     ADDED_COLUMNS,
@@ -97,15 +98,42 @@ def _decode_cell(column: str, text: str, grid_keys: set[str]) -> Any:
     return text
 
 
+def _parse_line(line: str) -> list[str] | None:
+    """The fields of one line of results.csv, or None for a line no pvfc run wrote.
+
+    pvfc writes every row on one line (see the module docstring), so a line is parsed on its
+    own: a corrupt line (a NUL byte, a field over the csv module's size limit, an unclosed
+    quote) is not a row, and cannot swallow the lines after it.
+    """
+    if "\x00" in line or "\ufffd" in line:  # NUL, or bytes that are not UTF-8
+        return None
+    try:
+        rows = list(csv.reader([line], _Dialect))
+    except csv.Error:
+        return None
+    return rows[0] if len(rows) == 1 else None
+
+
 def _read_raw(path: Path) -> tuple[list[str] | None, list[list[str]], int]:
-    """Header, complete data lines and the byte length of the complete lines."""
+    """Header, complete data lines and the byte length of the complete lines.
+
+    Lines that are not CSV records (see :func:`_parse_line`) come back as empty lists (the
+    readers drop them with a note, like lines with the wrong number of fields).
+
+    Raises:
+        SweepError: the header line itself is corrupt (the file is not a sweep's journal).
+    """
     data = path.read_bytes() if path.exists() else b""
     end = data.rfind(b"\n") + 1  # a trailing line without newline is a crash mid-write
-    lines = data[:end].decode(errors="replace").splitlines()
+    lines = data[:end].decode(errors="replace").split("\n")[:-1]
     if not lines:
         return None, [], 0
-    rows = list(csv.reader(lines, _Dialect))
-    return rows[0], rows[1:], end
+    header = _parse_line(lines[0])
+    if header is None or not header or header[0] != FIXED_COLUMNS[0]:
+        raise SweepError(f"{path}: its first line is not the header of a pvfc sweep's "
+                         f"results ({short(lines[0])}); move the file away or choose another "
+                         "--out")
+    return header, [_parse_line(line) or [] for line in lines[1:]], end
 
 
 def read_results(path: str | Path, grid_keys: Iterable[str] | None = None) -> list[dict]:
@@ -130,8 +158,8 @@ def read_results(path: str | Path, grid_keys: Iterable[str] | None = None) -> li
     by_id: dict[str, dict] = {}
     for fields_ in lines:
         if len(fields_) != len(header):
-            log.warning("%s: dropping a malformed line (%d fields, %d expected)",
-                        p, len(fields_), len(header))
+            log.warning("%s: dropping a malformed or corrupt line (%d fields, %d expected); "
+                        "its cell runs again", p, len(fields_), len(header))
             continue
         row = {c: _decode_cell(c, t, keys) for c, t in zip(header, fields_, strict=True)}
         if row.get("cell_id"):
@@ -175,9 +203,16 @@ class _ResultsFile:
         if header is not None and header != wanted:
             old = set(header) < set(wanted) and set(wanted) - set(header) <= ADDED_COLUMNS
             if set(header) != set(wanted) and not old:
+                had = _grid_columns(header)
+                if sorted(had) == sorted(grid_keys):  # same keys: other columns differ
+                    odd = sorted(set(header) ^ set(wanted))
+                    raise SweepError(
+                        f"{self.path}: its header has other columns than pvfc writes "
+                        f"({short(', '.join(odd))}); move the file away or choose another "
+                        "--out")
                 raise SweepError(
                     f"{self.path}: holds a sweep over the grid keys "
-                    f"{', '.join(_grid_columns(header)) or '(none)'}, not "
+                    f"{', '.join(had) or '(none)'}, not "
                     f"{', '.join(grid_keys) or '(none)'}; use the same keys or another --out")
             wanted = header  # same keys, other order: keep the file's columns
         self.header = wanted

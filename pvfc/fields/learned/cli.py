@@ -5,7 +5,8 @@
     pvfc learn --list
 
 The fit is deterministic (seeded; the same versions on the same machine give the same file
-to rounding). Exit codes: 0 written, 2 bad input (one line on stderr).
+to rounding). Exit codes: 0 written, 2 bad input (one line on stderr; checked before the fit,
+the output file's folder included), 4 the file could not be written (one line).
 """
 
 from __future__ import annotations
@@ -14,10 +15,13 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
+from pvfc._outdir import check_output_file
+from pvfc.config import MAX_SEED
 from pvfc.exceptions import DemonstrationError
 from pvfc.fields.learned.demos import lasa_names, load_demo_file, load_lasa
-from pvfc.fields.learned.model import fit, save_model
+from pvfc.fields.learned.model import fit, model_path, save_model
 
 
 def add_parser(sub) -> None:
@@ -46,14 +50,22 @@ def main(args: argparse.Namespace) -> int:
         return 0
     if not args.out:
         raise DemonstrationError("pvfc learn: --out FIELD.npz is required")
+    if not 0 <= args.seed <= MAX_SEED:
+        raise DemonstrationError(f"pvfc learn: --seed {args.seed}: must be an integer from 0 to "
+                                 f"{MAX_SEED}")
+    # the file written is FIELD.npz (the suffix added when missing): checked before the fit
+    out = check_output_file(model_path(args.out))
+    if out != Path(args.out):
+        check_output_file(args.out)  # --out FOLDER would write FOLDER.npz beside it: refused
     demos = load_lasa(args.lasa) if args.lasa else load_demo_file(args.demo)
     t0 = time.perf_counter()
     model = fit(demos, n_components=args.components, seed=args.seed, rate=args.rate)
     seconds = time.perf_counter() - t0
     try:
-        path = save_model(model, args.out)
-    except OSError as exc:
-        raise DemonstrationError(f"pvfc learn: cannot write {args.out}: {exc}") from None
+        path = save_model(model, out)
+    except OSError as exc:  # after the work: an I/O error (exit 4), nothing left half-written
+        raise OSError(exc.errno, f"pvfc learn: cannot write {out}: "
+                      f"{exc.strerror or exc}") from None
     info = model.info
     if args.json:
         print(json.dumps({**info, "fit_seconds": seconds, "file": str(path)}, indent=2))

@@ -31,6 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from pvfc import budget
 from pvfc.exceptions import DemonstrationError
 
 __all__ = [
@@ -44,8 +45,8 @@ __all__ = [
 
 #: largest demonstration file read [bytes]
 MAX_DEMO_BYTES = 64 * 1024 * 1024
-#: largest number of samples (rows) in a demonstration file
-MAX_ROWS = 1_000_000
+#: largest number of samples (rows) in a demonstration file (:data:`pvfc.budget.MAX_DEMO_ROWS`)
+MAX_ROWS = budget.MAX_DEMO_ROWS
 #: LASA positions are in mm
 LASA_UNIT = 1e-3
 
@@ -203,7 +204,7 @@ def _read_table(path: Path) -> np.ndarray:
                 f"{path}, line {lineno}: expected numbers separated by commas, got {line[:80]!r}"
             ) from None
         if len(rows) > MAX_ROWS:
-            raise DemonstrationError(f"{path}: more than {MAX_ROWS} rows")
+            raise DemonstrationError(f"{path}: more than {MAX_ROWS} rows (pvfc.budget)")
         if len(rows[-1]) != len(rows[0]):
             raise DemonstrationError(
                 f"{path}, line {lineno}: {len(rows[-1])} columns, the first row has "
@@ -242,7 +243,9 @@ def load_demo_file(path: str | os.PathLike[str], min_samples: int = 10) -> Demon
             f"4, 5, 6 or 8 columns, got shape {arr.shape}"
         )
     if arr.shape[0] > MAX_ROWS:
-        raise DemonstrationError(f"{p}: more than {MAX_ROWS} rows")
+        raise DemonstrationError(f"{p}: more than {MAX_ROWS} rows (pvfc.budget)")
+    if arr.shape[0] == 0:
+        raise DemonstrationError(f"{p}: the table has no rows (no demonstration)")
     if not np.isfinite(arr).all():
         bad = int(np.argwhere(~np.isfinite(arr))[0, 0])
         raise DemonstrationError(f"{p}: row {bad} holds a NaN or infinite value")

@@ -296,6 +296,12 @@ _ARRAYS = ("priors", "means", "covs", "P", "demo_pos", "demo_id", "demo_t")
 _SCALARS = ("c", "c_far", "q_ref", "c_target", "ell_target", "ell", "median_speed", "duration")
 
 
+def model_path(path: str | os.PathLike[str]) -> Path:
+    """The file :func:`save_model` writes for ``path``: ``.npz`` appended when missing."""
+    out = Path(path)
+    return out if out.suffix == ".npz" else out.with_name(out.name + ".npz")
+
+
 def save_model(model: LearnedModel, path: str | os.PathLike[str]) -> Path:
     """Write a model as an ``.npz`` of plain arrays (no pickles); atomically.
 
@@ -306,9 +312,7 @@ def save_model(model: LearnedModel, path: str | os.PathLike[str]) -> Path:
     Returns:
         The path written.
     """
-    out = Path(path)
-    if out.suffix != ".npz":
-        out = out.with_name(out.name + ".npz")
+    out = model_path(path)
     arrays: dict[str, np.ndarray] = {k: np.asarray(getattr(model, k)) for k in _ARRAYS}
     arrays.update({k: np.asarray(float(getattr(model, k))) for k in _SCALARS})
     arrays["meta"] = np.asarray(model.meta)
