@@ -44,7 +44,8 @@ MAX_PLANT_STEPS = 20_000_000
 MAX_CONTINUOUS_DURATION = 120.0
 #: configurations of ``pvfc tune --samples``
 MAX_TUNE_SAMPLES = 100_000
-#: rows of a demonstration table (``pvfc learn --demo``)
-MAX_DEMO_ROWS = 200_000
+#: rows of a demonstration table (``pvfc learn --demo``): the fit takes ~1-3 ms a row (the
+#: 7 000 rows of a LASA shape: seconds), so about a minute at the limit
+MAX_DEMO_ROWS = 20_000
 #: joints of one URDF (every ``<joint>`` element of the robot)
 MAX_URDF_JOINTS = 128

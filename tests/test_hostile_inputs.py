@@ -448,7 +448,7 @@ def test_negative_urdf_friction_is_refused(tmp_path, capsys, new, expected):
 
 @pytest.mark.parametrize("attrs,expected", [
     ('lower="1" upper="-1" velocity="1"', "is above upper"),
-    ('lower="-1" upper="1" velocity="0"', "<limit velocity> is 0"),
+    ('lower="-1" upper="1" velocity="-1"', "<limit velocity> is -1"),
 ])
 def test_urdf_limits_that_make_no_sense_are_refused(tmp_path, capsys, attrs, expected):
     import re
@@ -464,6 +464,23 @@ def test_urdf_limits_that_make_no_sense_are_refused(tmp_path, capsys, attrs, exp
         "name: paper_2link", f"urdf: {tmp_path / 'arm.urdf'}, ee_frame: tip"))
     err = refused(capsys, tmp_path, ["run", str(s), "--out", str(tmp_path / "o")], expected)
     assert "joint2" in err
+
+
+def test_a_zero_urdf_speed_limit_is_read_as_none_and_said(tmp_path, caplog):
+    """velocity="0" is what many published URDFs write for "unknown" (example-robot-data's
+    double pendulum): read as no limit, with a warning naming the joint, never silently."""
+    import re
+
+    from pvfc._resources import data_dir
+    from pvfc.robot import load_robot
+
+    text = (data_dir("robots") / "paper_2link.urdf").read_text()
+    text = re.sub(r'(<joint name="joint2".*?)velocity="[^"]*"', r'\1velocity="0"', text, count=1,
+                  flags=re.S)
+    (tmp_path / "arm.urdf").write_text(text)
+    robot = load_robot(urdf=tmp_path / "arm.urdf", ee_frame="tip")
+    assert robot.velocity_limit[1] == np.inf
+    assert "joint2" in caplog.text and 'velocity="0"' in caplog.text
 
 
 def test_inspect_set_on_a_robot_is_refused(tmp_path, capsys):

@@ -508,6 +508,35 @@ def test_an_interrupted_sweep_resumes_without_rerunning_or_duplicating(tmp_path,
     assert {c.cell_id for c in plan_cells(None, report.grid, base_overrides=SLOWER)} == set(by_id)
 
 
+def _session_processes(sid: int) -> set[int]:
+    """Live processes of session ``sid`` (the sweep's, started with start_new_session)."""
+    alive = set()
+    for p in psutil.process_iter(["pid", "status"]):
+        try:
+            if os.getsid(p.pid) == sid and p.info["status"] != psutil.STATUS_ZOMBIE:
+                alive.add(p.pid)
+        except (ProcessLookupError, PermissionError, psutil.NoSuchProcess):
+            pass
+    return alive
+
+
+def test_sigterm_ends_a_sweep_like_ctrl_c_and_leaves_no_process(tmp_path):
+    """Issue 24: SIGTERM is handled as Ctrl-C (exit 143, the cluster closed, rows kept); no
+    process of the sweep's session outlives it (the resource tracker included)."""
+    out = tmp_path / "sweep"
+    code, rows, group = _start_and_interrupt(out, 1, signal.SIGTERM)
+    assert code == 143
+    assert len(group) >= 3  # driver + nanny + worker: the check below is not vacuous
+    assert not _wait_gone(group)
+    deadline = time.monotonic() + 10
+    left = {p for g in group for p in _session_processes(g)}  # the driver's pid is the sid
+    while left and time.monotonic() < deadline:
+        time.sleep(0.1)
+        left = {p for g in group for p in _session_processes(g)}
+    assert not left, [psutil.Process(p).cmdline() for p in left if psutil.pid_exists(p)]
+    assert len(read_results(out / "results.csv")) >= rows >= 1
+
+
 def test_the_cluster_listens_on_loopback_only(cluster):
     _, client = cluster
     pids = [os.getpid(), *client.run(os.getpid).values()]

@@ -45,7 +45,7 @@ def test_undefined_samples_fail_the_verdict_with_exit_3(tmp_path, importable, ca
     # the tip starts at (0.259, -0.090) m and circles the centre (0.26, 0) m counter-clockwise
     # at 0.2 m/s: it passes y2 = -0.06 m after ~0.15 s, so the field's distance is undefined
     # at a good part of the 0.4 s
-    code = cli.main(["run", *_scenario(tmp_path, -0.06)])
+    code = cli.main(["run", *_scenario(tmp_path, -0.06), "--allow-python"])
     err = capsys.readouterr().err.strip().splitlines()
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     samples = summary["simulation"]["samples"]
@@ -59,7 +59,8 @@ def test_undefined_samples_fail_the_verdict_with_exit_3(tmp_path, importable, ca
 
 def test_a_field_defined_everywhere_passes(tmp_path, importable, capsys):
     # 2 s: long enough for the convergence verdict too (0.5 s window, half the duration)
-    code = cli.main(["run", *_scenario(tmp_path, 10.0), "--set", "simulation.duration=2.0"])
+    code = cli.main(["run", *_scenario(tmp_path, 10.0), "--set", "simulation.duration=2.0",
+                     "--allow-python"])
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["undefined_samples"] == 0
     assert summary["verdict"] == {"passed": True, "reasons": []}

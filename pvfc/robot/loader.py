@@ -385,9 +385,9 @@ def _joint_arrays(
         if entry is None and ji.lower > ji.upper:
             raise URDFParseError(f"{where}: <limit lower> {ji.lower:g} is above upper "
                                  f"{ji.upper:g}; swap them (equal limits: unlimited)")
-        if entry is None and ji.velocity is not None and not ji.velocity > 0.0:
-            raise URDFParseError(f"{where}: <limit velocity> is {ji.velocity:g}; a joint speed "
-                                 "limit is > 0 [rad/s] (leave the attribute out for none)")
+        if ji.velocity == 0.0:  # many published URDFs (e.g. example-robot-data's) write 0
+            _log.warning("%s: joint %r has <limit velocity=\"0\">: read as no speed limit",
+                         label, jn)
         if ji.lower < ji.upper:
             lower[i], upper[i] = ji.lower, ji.upper
         elif ji.type in ("revolute", "prismatic") and not (entry and entry.unlimited_positions):

@@ -213,11 +213,14 @@ def read_urdf(path: str | Path) -> UrdfInfo:
         children.add(j.child)
         joints[j.name] = info = _joint_info(j)
         for what, value in (("<dynamics damping>", info.damping),
-                            ("<dynamics friction>", info.friction)):
+                            ("<dynamics friction>", info.friction),
+                            ("<limit velocity>", info.velocity or 0.0),
+                            ("<limit effort>", info.effort or 0.0)):
             if not (math.isfinite(value) and value >= 0.0):  # robot.friction_viscous's rule
-                raise URDFParseError(
-                    f"joint {j.name!r} in {str(p)!r}: {what} is {value:g}; friction "
-                    "coefficients are finite and >= 0 (a negative one feeds energy in)")
+                why = ("friction coefficients are finite and >= 0 (a negative one feeds energy "
+                       "in)" if "dynamics" in what else "a limit is finite and >= 0 (0: none)")
+                raise URDFParseError(f"joint {j.name!r} in {str(p)!r}: {what} is {value:g}; "
+                                     f"{why}")
     roots = [name for name in links if name not in children]
     if len(roots) != 1:
         raise URDFParseError(

@@ -18,10 +18,12 @@ import time
 from pathlib import Path
 
 from pvfc._outdir import check_output_file
-from pvfc.config import MAX_SEED
 from pvfc.exceptions import DemonstrationError
 from pvfc.fields.learned.demos import lasa_names, load_demo_file, load_lasa
 from pvfc.fields.learned.model import fit, model_path, save_model
+
+#: largest --seed (NumPy takes any integer >= 0; this keeps it a 64-bit one, as config.MAX_SEED)
+MAX_SEED = 2**63 - 1
 
 
 def add_parser(sub) -> None:
