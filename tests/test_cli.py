@@ -189,16 +189,14 @@ def test_help_texts_are_plain_text():
         assert not markup.search(text), (name, markup.search(text).group(0))
 
 
-def test_exit_code_table_in_help_and_readme():
-    root = Path(__file__).resolve().parents[1]
-    # the table's rows are on the front page or a page of the documentation site (the README
-    # is being split into docs/ pages: a row may live on either)
-    pages = [p.read_text(encoding="utf-8") for p in [root / "README.md",
-                                                     *sorted((root / "docs").glob("**/*.md"))]]
+def test_exit_code_table_in_help_and_docs():
+    # the table lives on the documentation site's getting-started page (issue 30)
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "getting-started.md").read_text(
+        encoding="utf-8")
     top = cli.build_parser().format_help()
     run_help = dict(_all_parsers())["pvfc run"].format_help()
     assert [c for c, _ in cli.EXIT_CODES] == [0, 1, 2, 3, 4, 130, 143]
     for code, text in cli.EXIT_CODES:
         line = f"  {code:<4} {text}"
         assert line in top and line in run_help, line
-        assert any(f"| {code} | {text} |" in page for page in pages), code
+        assert f"| {code} | {text} |" in readme, code
