@@ -16,7 +16,7 @@ limit                          what it bounds
 :data:`MAX_PLANT_STEPS`        plant RK4 steps of a sampled run: control steps x substeps
                                (~1 to 10 us each: about a minute on a small arm)
 :data:`MAX_CONTINUOUS_DURATION`  simulated time of a continuous-mode run [s] (the ODE solver
-                               at ``rtol`` 1e-9 runs near or below real time)
+                               at ``rtol`` 1e-9 takes ~2-3 s of CPU a simulated second)
 :data:`MAX_TUNE_SAMPLES`       configurations ``pvfc tune --samples`` evaluates
 :data:`MAX_DEMO_ROWS`          rows of a demonstration file for ``pvfc learn``
 :data:`MAX_URDF_JOINTS`        joints of a URDF (all kinds, fixed ones included)
@@ -38,12 +38,14 @@ __all__ = [
 
 #: runs of one sweep (grid points x max(1, samples)); ``pvfc sweep --max-cells`` raises it
 MAX_SWEEP_CELLS = 10_000
-#: plant RK4 steps of one sampled run (control steps x substeps)
+#: plant RK4 steps of one sampled run (control steps x substeps; ~1-10 us each)
 MAX_PLANT_STEPS = 20_000_000
-#: simulated time of one continuous-mode run [s]
-MAX_CONTINUOUS_DURATION = 120.0
-#: configurations of ``pvfc tune --samples``
-MAX_TUNE_SAMPLES = 100_000
+#: simulated time of one continuous-mode run [s] (the paper's arm at rtol 1e-9 takes ~2-3 s of
+#: CPU a simulated second: about a minute at the limit)
+MAX_CONTINUOUS_DURATION = 30.0
+#: configurations of ``pvfc tune --samples`` (~4 ms of CPU each on the paper's arm: under a
+#: minute at the limit)
+MAX_TUNE_SAMPLES = 10_000
 #: rows of a demonstration table (``pvfc learn --demo``): the fit takes ~1-3 ms a row (the
 #: 7 000 rows of a LASA shape: seconds), so about a minute at the limit
 MAX_DEMO_ROWS = 20_000

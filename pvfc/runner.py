@@ -257,7 +257,7 @@ def check_work(sim, substeps: int, log_every: int, n: int, m: int) -> None:
         raise ConfigError(
             f"simulation.duration: {sim.duration:g} s in continuous mode is more than the "
             f"{budget.MAX_CONTINUOUS_DURATION:g} s pvfc integrates (pvfc.budget: the ODE solver "
-            "runs near real time); shorten it, or use simulation.mode=sampled"
+            "takes seconds per simulated second); shorten it, or use simulation.mode=sampled"
         )
     if log_every > 1 and steps // log_every < MIN_LOGGED_SAMPLES:
         raise ConfigError(
