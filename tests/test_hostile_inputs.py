@@ -119,9 +119,10 @@ def evil(tmp_path, monkeypatch):
     return write_scenario(tmp_path, text)
 
 
-@pytest.mark.parametrize("command", ["run", "validate", "inspect", "tune", "sweep"])
+@pytest.mark.parametrize("command", ["run", "validate", "inspect", "tune", "sweep", "drive"])
 def test_a_python_field_needs_allow_python(tmp_path, capsys, evil, command):
     args = {"run": ["run", str(evil), "--out", str(tmp_path / "o")],
+            "drive": ["drive", str(evil), "--franka", "127.0.0.1", "--out", str(tmp_path / "o")],
             "validate": ["validate", str(evil)], "inspect": ["inspect", str(evil)],
             "tune": ["tune", str(evil)],
             "sweep": ["sweep", str(evil), "--out", str(tmp_path / "o")]}[command]
