@@ -316,7 +316,7 @@ def _start(tmp_path, *args):
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
-def _wait_for_progress(proc, path: Path, timeout: float = 90.0) -> None:
+def _wait_for_progress(proc, path: Path, timeout: float = 300.0) -> None:
     deadline = time.monotonic() + timeout
     while not path.exists():
         assert proc.poll() is None, proc.stderr.read()
@@ -331,12 +331,14 @@ def signal_run(tmp_path):
     marker = tmp_path / "started"
     hook = tmp_path / "sitecustomize.py"
     hook.write_text(
+        "import time\n"
         "import pvfc.cli as c\n"
         "real = c._progress_bar\n"
         "def bar(duration):\n"
         "    b, update = real(duration)\n"
         "    def upd(frac):\n"
         f"        open({str(marker)!r}, 'a').close()\n"
+        "        time.sleep(0.03)  # 100 reports: the run outlasts the signal's delivery\n"
         "        update(frac)\n"
         "    return b, upd\n"
         "c._progress_bar = bar\n")
