@@ -117,7 +117,7 @@ def test_without_rosbags_the_scenario_is_refused_before_the_run(tmp_path, capsys
 
 
 @pytest.mark.parametrize("value,expected", [
-    ("yes please", "output.rosbag: Input should be a valid boolean"),
+    ("yes please", "output.rosbag: must be true or false"),
     ("[true]", "output.rosbag: Input should be a valid boolean"),
     ("{a: 1}", "output.rosbag: Input should be a valid boolean"),
 ])

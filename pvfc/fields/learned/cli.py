@@ -17,7 +17,6 @@ import sys
 import time
 from pathlib import Path
 
-from pvfc._outdir import check_output_file
 from pvfc.exceptions import DemonstrationError
 from pvfc.fields.learned.demos import lasa_names, load_demo_file, load_lasa
 from pvfc.fields.learned.model import fit, model_path, save_model
@@ -55,6 +54,8 @@ def main(args: argparse.Namespace) -> int:
     if not 0 <= args.seed <= MAX_SEED:
         raise DemonstrationError(f"pvfc learn: --seed {args.seed}: must be an integer from 0 to "
                                  f"{MAX_SEED}")
+    from pvfc._outdir import check_output_file  # lazy: `pvfc --help` imports no YAML
+
     # the file written is FIELD.npz (the suffix added when missing): checked before the fit
     out = check_output_file(model_path(args.out))
     if out != Path(args.out):
