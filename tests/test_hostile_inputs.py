@@ -397,9 +397,9 @@ def test_sigterm_before_the_run_is_143_and_writes_nothing(tmp_path, capsys, monk
 
     real = runner.build
 
-    def build(scn):
+    def build(scn, *args, **kwargs):
         os.kill(os.getpid(), signal.SIGTERM)
-        return real(scn)
+        return real(scn, *args, **kwargs)
 
     monkeypatch.setattr(runner, "build", build)
     before = tree(tmp_path)
