@@ -168,6 +168,16 @@ def print_summary(summary: dict, out: Path | None) -> None:
         ("diverged", str(summary["diverged"]) + (f": {summary['message']}"
                                                  if summary["message"] else "")),
     ]
+    if summary.get("encoder_floor"):
+        rows.append(("encoder floor / threshold [m/s]",
+                     f"{_fmt(summary['encoder_floor'])} / "
+                     f"{_fmt(summary.get('convergence_threshold'))}"))
+    for o in summary.get("effort_exceeded") or []:
+        rows.append((f"over effort limit: {o['joint']}",
+                     f"peak {o['peak']:.4g} > {o['limit']:.4g} N m in "
+                     f"{100 * o['fraction']:.3g} % of samples"))
+    if summary.get("saturated_fraction"):
+        rows.append(("torque-limited samples", f"{100 * summary['saturated_fraction']:.3g} %"))
     if summary.get("undefined_samples"):
         rows.append(("undefined field samples", str(summary["undefined_samples"])))
     for key, item in summary.get("chosen", {}).items():
@@ -361,7 +371,7 @@ def cmd_sweep(args) -> int:
     """
     from pvfc.config import check_name
     from pvfc.sweep.columns import DEFAULT_Q0_SPREAD
-    from pvfc.sweep.execution import run_sweep, sweep_exit_code
+    from pvfc.sweep.execution import failed_verdicts, run_sweep, sweep_exit_code
     from pvfc.sweep.grid import describe, parse_grid
     from pvfc.viz.sweep_plots import metric_value
 
@@ -393,7 +403,9 @@ def cmd_sweep(args) -> int:
     c = report.counts
     if not args.quiet:
         print(f"  cells     {c['total']} ({c['skipped']} already done, {c['ran']} run now)")
-        print(f"  status    {c['ok']} ok, {c['diverged']} diverged, {c['error']} error")
+        print(f"  status    {c['ok']} ok ({failed_verdicts(report.rows)} did not converge or "
+              f"failed the verdict: see results.csv, columns converged and verdict), "
+              f"{c['diverged']} diverged, {c['error']} error")
         ok = [r for r in report.rows if r["status"] == "ok"
               and math.isfinite(metric_value(r, report.metric))]
         if ok:

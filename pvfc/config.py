@@ -268,6 +268,9 @@ class SafetySection(_Section):
     soft_start: float | None = Field(0.2, gt=0, description="torque ramp-in time [s]")
     watchdog_late: float | None = Field(2.5, gt=1, description="late sample: dt > this x T")
     watchdog_stop: float | None = Field(20.0, gt=1, description="stop: dt > this x T")
+    watchdog_grace: float = Field(
+        0.1, ge=0,
+        description="start-up grace [s]: no watchdog stop before (at most safety.soft_start)")
     glitch_speed: float | None = Field(
         None, gt=0, description="fastest physical joint speed [rad/s] (default: 2 x limits)"
     )
@@ -294,16 +297,31 @@ class SimulationSection(_Section):
         "DOP853", description="solve_ivp method of the continuous mode"
     )
     max_joint_speed: float = Field(200.0, gt=0, description="divergence threshold [rad/s]")
-    convergence_window: float = Field(
-        0.5, gt=0, description="moving-RMS window of the convergence time [s] (pvfc.verdict)"
+    convergence_window: float | Literal["auto"] = Field(
+        "auto", description="moving-RMS window of the convergence time [s] (pvfc.verdict); "
+        "auto: min(0.5 s, duration / 2)"
     )
 
     plant: Literal["pinocchio", "mujoco"] = Field(
         "pinocchio", description="physics engine of the simulated arm (mujoco: sampled mode)"
     )
     realtime: RealtimeSection = Field(default_factory=lambda: RealtimeSection())
+    @field_validator("convergence_window")
+    @classmethod
+    def _window(cls, value: float | str) -> float | str:
+        if not isinstance(value, str) and not value > 0:
+            raise ValueError("must be > 0 [s] or 'auto'")
+        return value
+
     @model_validator(mode="after")
     def _period_fits(self) -> SimulationSection:
+        from pvfc.verdict import window_for
+
+        try:  # too short to judge: the message names the minimum duration
+            window_for(self.duration, None if self.convergence_window == "auto"
+                       else self.convergence_window)
+        except ConfigError as exc:
+            raise ValueError(str(exc).removeprefix("simulation.")) from None
         if self.control_period > self.duration:
             raise ValueError(
                 f"control_period = {self.control_period:g} s is longer than duration = "

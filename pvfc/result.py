@@ -54,6 +54,15 @@ class Metrics:
         velocity_lag: the shift of the estimate against the true velocity that maximises their
             cross-correlation over the last half (positive: the estimate lags) [s]; ``None``
             when undefined (no motion).
+        convergence_threshold: the field-error threshold of the convergence time [m/s]:
+            max(5 % of the nominal speed, 2 x ``encoder_floor``) (:mod:`pvfc.verdict`).
+        encoder_floor: the field error's floor set by the position sensor's quantization and
+            noise through the joint loop [m/s] (:func:`pvfc.verdict.encoder_floor`; 0 ideal).
+        effort_limit: the URDF's effort limit per joint [N m] (``None`` where it has none).
+        effort_exceeded_fraction: share of the control samples whose applied |tau_i| is above
+            joint i's effort limit.
+        effort_exceeded: one ``{"joint", "peak", "limit", "fraction"}`` per joint above its
+            limit (the verdict fails).
     """
 
     field_error_rms: float
@@ -78,6 +87,11 @@ class Metrics:
     convergence_window: float = 0.5
     velocity_error_rms: float = float("nan")
     velocity_lag: float | None = None
+    convergence_threshold: float = float("nan")
+    encoder_floor: float = 0.0
+    effort_limit: list[float | None] = field(default_factory=list)
+    effort_exceeded_fraction: list[float] = field(default_factory=list)
+    effort_exceeded: list[dict[str, Any]] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         """Return the metrics as a JSON-ready mapping."""
@@ -115,6 +129,8 @@ class Result:
         realtime: achieved period, compute time, jitter, overruns of a real-time run.
         interrupted: the run was stopped by Ctrl-C (``KeyboardInterrupt``) before its end; the
             series hold what was computed up to then (``pvfc run`` writes them, exit 130).
+        effort_limit: the robot's effort limit per joint, shape (n,) [N m] (inf where none;
+            ``torques.png`` draws them), or None.
     """
 
     t: np.ndarray
@@ -143,6 +159,8 @@ class Result:
     realtime: dict[str, Any] | None = None
     #: stopped by Ctrl-C before the end (the data up to then are kept)
     interrupted: bool = False
+    #: the robot's effort limits (n,) [N m], inf where none (None: unknown)
+    effort_limit: np.ndarray | None = None
 
     @property
     def field_error(self) -> np.ndarray:

@@ -36,6 +36,7 @@ from pvfc.sim import Encoder, SimulationConfig, simulate
 from pvfc.sim.plants import make_plant
 from pvfc.sim.realtime import RealtimeOptions
 from pvfc.sim.record import check_log_size
+from pvfc.verdict import UNDEFINED_LIMIT  # noqa: F401  (its home is pvfc.verdict)
 from pvfc.verdict import verdict as convergence_verdict
 
 #: the files a run may write (stale ones from an earlier run in the same folder are removed)
@@ -164,7 +165,7 @@ def build(scn: Scenario) -> Setup:
         mode=sim.mode, duration=sim.duration, control_period=sim.control_period,
         substeps=substeps, log_every=scn.output.log_every, rtol=sim.rtol, atol=sim.atol,
         method=sim.method, max_joint_speed=sim.max_joint_speed,
-        convergence_window=sim.convergence_window,
+        convergence_window=None if sim.convergence_window == "auto" else sim.convergence_window,
     ).validated()
     qdot0 = _joint_vector(scn.robot.qdot0, n, "robot.qdot0")
     try:
@@ -291,27 +292,13 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
     return summary
 
 
-#: the verdict fails when the field is undefined at more than this fraction of the samples
-UNDEFINED_LIMIT = 0.01
-
-
 def verdict(summary: dict[str, Any]) -> dict[str, Any]:
     """The run's verdict from its summary: ``{"passed": bool, "reasons": [str, ...]}``.
 
-    Each failed criterion adds one reason that says by how much (docs/CONTRACTS.md); a run
-    that did not diverge exits 3 when ``passed`` is false. Criteria: the field undefined at more
-    than :data:`UNDEFINED_LIMIT` of the logged samples (``undefined_samples``), and the
-    convergence criteria of :func:`pvfc.verdict.verdict` (did not converge, by how much).
+    :func:`pvfc.verdict.verdict` (every reason and its constants live there; docs/verdict.md);
+    a run that did not diverge exits 3 when ``passed`` is false.
     """
-    reasons: list[str] = list(convergence_verdict(summary)["reasons"])
-    samples = int(summary["simulation"]["samples"])
-    undefined = int(summary.get("undefined_samples", 0))
-    if undefined > UNDEFINED_LIMIT * samples:
-        reasons.append(
-            f"the field is undefined at {undefined} of {samples} samples "
-            f"({100.0 * undefined / max(samples, 1):.3g} %, limit {100 * UNDEFINED_LIMIT:g} %)"
-        )
-    return {"passed": not reasons, "reasons": reasons}
+    return convergence_verdict(summary)
 
 
 def write_timeseries(result: Result, folder: Path, csv: bool = True) -> list[Path]:

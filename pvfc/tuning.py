@@ -68,6 +68,7 @@ from typing import Any
 
 import numpy as np
 
+from pvfc import auto
 from pvfc.config import load_scenario
 from pvfc.dls import pinv
 from pvfc.exceptions import ConfigError, PvfcError
@@ -129,13 +130,15 @@ class TuningReport:
         bounds: the estimated bounds (see the module table), plus the gains' and F_v's extreme
             eigenvalues, ``sech2_d`` = sech^2(d) and ``n``. Floats, SI units.
         gains: the configured K_v [N m] and A [1/s] (diagonals) and the plant's F_v
-            [N m s/rad].
+            [N m s/rad]; ``Kv_auto`` / ``A_auto``: the automatic gains (:mod:`pvfc.auto`).
         conditions: one mapping per condition: ``equation`` ("(31)"...), ``description``,
             ``lhs``, ``relation`` ("<", ">" or "<="), ``rhs``, ``holds`` (bool), ``note``.
             A side that does not exist (e.g. the (38) bound when (37) fails) is ``None``.
         recommendation: ``k_v`` [N m], ``eps_a`` [sqrt(1/s)], ``A`` = eps_a^2 [1/s], the
-            thresholds of (42)-(46), the margin, ``overrides`` (``--set`` strings),
-            ``conditions_hold`` (the conditions re-evaluated at the recommended gains),
+            thresholds of (42)-(46), the margin, ``overrides`` (``--set`` strings; printed
+            only when ``usable``), ``usable`` / ``why_not`` (:func:`usable_on_arm`: k_v within
+            the effort limits and A T <= 1), ``conditions_hold`` (the conditions re-evaluated
+            at the recommended gains),
             ``alpha_interval``, and ``natural_frequency`` [rad/s] and ``damping_ratio`` of the
             joint loop linearised at xi = w~ = 0 with m = lambda_min{M}.
             Empty values (``None``) when no gain can satisfy (45) (e.g. F_v = 0).
@@ -590,6 +593,33 @@ def recommend(b: dict[str, float], d: float, safety: float = SAFETY) -> dict[str
     return rec
 
 
+#: the largest A T with which the sampled filter is still a filter (PAPER-NOTES, discrete time:
+#: at A T = 1 it is nearly the backward difference, forward Euler is unstable beyond 2)
+MAX_AT = 1.0
+
+
+def usable_on_arm(rec: dict[str, Any], robot: Any, period: float) -> dict[str, Any]:
+    """Can an arm run the recommended gains? ``{"usable": bool, "why_not": [str, ...]}``.
+
+    Not usable when k_v is above a joint's effort limit (K_v tanh(xi) asks for up to k_v N m)
+    or when A T > :data:`MAX_AT` at the control period T [s] (the filter is no filter there).
+    ``pvfc tune`` prints the ``--set`` line only for usable gains.
+    """
+    why: list[str] = []
+    if rec.get("k_v") is None:
+        return {"usable": False, "why_not": ["no recommendation"]}
+    lim = np.asarray(getattr(robot, "effort_limit", []), dtype=float)
+    lim = lim[np.isfinite(lim) & (lim > 0)]
+    if lim.size and rec["k_v"] > float(lim.min()):
+        why.append(f"k_v = {rec['k_v']:.3g} N m is above the URDF's effort limits "
+                   f"({float(lim.min()):.3g}-{float(lim.max()):.3g} N m)")
+    at = float(rec["A"]) * float(period)
+    if at > MAX_AT:
+        why.append(f"A T = {at:.3g} > {MAX_AT:g} at T = {period:g} s (the filter would be a "
+                   "backward difference or unstable)")
+    return {"usable": not why, "why_not": why}
+
+
 # ------------------------------------------------------------------------------------------
 # the tool
 # ------------------------------------------------------------------------------------------
@@ -727,13 +757,18 @@ def tune(
         )
     else:
         notes.append(f"No recommendation: {rec['reason']}.")
+    Kv_auto, A_auto = auto.auto_gains(setup.robot, setup.q0, scn.simulation.mode,
+                                      scn.simulation.control_period, scn.sensor.encoder_counts)
+    rec.update(usable_on_arm(rec, setup.robot, scn.simulation.control_period))
     return TuningReport(
         scenario=scn.name or "", robot={"name": setup.robot.name, "dof": n},
         d=d, seed=seed, sampling=sampling, bounds=b,
         gains={"Kv": Kv.tolist(), "A": A.tolist(), "F_v": F_v.tolist(),
                # "auto" (pvfc.auto: chosen from M(q0) and T) or "scenario"
                "Kv_source": setup.chosen.get("Kv", {}).get("source", "scenario"),
-               "A_source": setup.chosen.get("A", {}).get("source", "scenario")},
+               "A_source": setup.chosen.get("A", {}).get("source", "scenario"),
+               # what pvfc.auto picks when controller.Kv / controller.A are omitted
+               "Kv_auto": np.asarray(Kv_auto, dtype=float).tolist(), "A_auto": float(A_auto)},
         conditions=conditions, recommendation=rec, notes=notes, q_samples=used,
     )
 
@@ -809,9 +844,15 @@ def format_report(report: TuningReport) -> str:
         mark = "yes" if c["holds"] else "NO  <<"
         lines.append(f"  {c['equation']:<5} {mark:<7} {_g(c['lhs']):>10} {c['relation']:>2} "
                      f"{_g(c['rhs']):>10}  {c['description']}")
+    lines += [
+        "",
+        f"Automatic gains (pvfc.auto, used when controller.Kv / controller.A are omitted): "
+        f"K_v = {_g_list(g['Kv_auto'])} N m, A = {_g(g['A_auto'])} 1/s",
+    ] if "Kv_auto" in g else []
     r = report.recommendation
-    lines += ["", "Recommendation (Appendix A, A = eps_a^2 I, K_v = k_v I, margin "
-              f"x{r['safety']:g})"]
+    lines += ["", "The paper's sufficient gains (Appendix A, A = eps_a^2 I, K_v = k_v I, margin "
+              f"x{r['safety']:g}): sufficient, not necessary, and very conservative (sampled "
+              "bounds of the whole path; gains far below them converge, e.g. the paper's own)"]
     if r["k_v"] is None:
         lines.append(f"  none: {r.get('reason', '')}")
     else:
@@ -825,8 +866,14 @@ def format_report(report: TuningReport) -> str:
             f"{_g(r['alpha_interval'][1])}); conditions hold: {r['conditions_hold']}",
             f"  joint loop at these gains (linearised, m = lambda_min{{M}}): omega_n = "
             f"{_g(r['natural_frequency'])} rad/s, damping ratio {_g(r['damping_ratio'])}",
-            "  --set " + " --set ".join(r["overrides"]),
         ]
+        if r.get("usable", True):
+            lines.append("  --set " + " --set ".join(r["overrides"]))
+        else:
+            lines.append("  not usable on an arm: " + "; ".join(r.get("why_not", []))
+                         + ". Keep the automatic gains (omit controller.Kv and controller.A) "
+                         "or the scenario's; the conditions above show how far they are from "
+                         "the sufficient ones.")
     lines += ["", "Notes"]
     lines += [f"  - {note}" for note in report.notes]
     return "\n".join(lines)

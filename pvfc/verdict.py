@@ -37,14 +37,92 @@ from typing import Any
 
 import numpy as np
 
-#: moving-RMS window of the convergence time [s]
+#: the longest moving-RMS window of the convergence time [s]; ``simulation.convergence_window:
+#: auto`` (the default) takes min(DEFAULT_WINDOW, duration / 2) (:func:`window_for`)
 DEFAULT_WINDOW = 0.5
 #: the field-error threshold, as a fraction of the field's nominal speed
 CONVERGENCE_FRACTION = 0.05
+#: the threshold is at least this many times the encoder's floor of the field error
+#: (:func:`encoder_floor`, a white-noise bound): on ``fields/circle.yaml`` at 2^12-2^16 counts
+#: the field error's RMS was 0.20-0.25 x the bound (a slowly turning encoder's error is
+#: correlated, not white), so half the bound leaves it a factor 2 of room
+FLOOR_FACTOR = 0.5
 #: contour distance at the end must be below this fraction of the field's size ...
 CONTOUR_TOLERANCE_FRACTION = 0.1
 #: ... and at least this [m]
 CONTOUR_TOLERANCE_MIN = 1e-3
+#: the verdict fails when the field is undefined at more than this fraction of the samples
+UNDEFINED_LIMIT = 0.01
+#: an applied torque counts as above the URDF's effort limit when |tau| > limit (1 + EFFORT_RTOL)
+#: (a torque clipped to the limit by ``controller.torque_limit`` is at it, not above)
+EFFORT_RTOL = 1e-9
+
+
+def window_for(duration: float, window: float | None) -> float:
+    """The moving-RMS window W of a run of ``duration`` [s]: ``window``, or auto when None.
+
+    Auto: W = min(:data:`DEFAULT_WINDOW`, duration / 2), so a short run is judged over its last
+    half. A given window must fit twice in the run (the convergence time lies in the first half
+    and a full window follows it): a shorter run cannot be judged.
+
+    Raises:
+        ConfigError: ``window`` given and duration < 2 window; the message names the minimum.
+    """
+    if window is None:
+        return min(DEFAULT_WINDOW, 0.5 * float(duration))
+    if float(duration) < 2.0 * float(window) * (1.0 - 1e-12):
+        from pvfc.exceptions import ConfigError
+
+        raise ConfigError(
+            f"simulation.duration: {duration:g} s is too short to judge convergence over "
+            f"simulation.convergence_window = {window:g} s windows: the minimum is "
+            f"{2.0 * float(window):g} s (the convergence time must fall in the first half and a "
+            "full window follow it); lengthen the run, shorten the window, or set "
+            "simulation.convergence_window: auto (min(0.5 s, duration / 2))"
+        )
+    return float(window)
+
+
+def encoder_floor(mass: np.ndarray, jacobian: np.ndarray, kv: np.ndarray, period: float,
+                  variance: np.ndarray) -> float:
+    """The field error's floor set by the position sensor [m/s] (docs/verdict.md).
+
+    The estimators difference positions: the measurement error (quantization Delta^2 / 12 and
+    noise sigma^2, ``variance`` per joint [rad^2]) enters the estimate as a white noise of
+    spectral density 2 var / T [(rad/s)^2 / Hz] (the difference of two readings over T). The
+    joint loop (19) passes it to the true velocity through its linearised dynamics
+    qdot' = -B qdot + B w, B = M^-1 K_v (tanh' = 1): the stationary covariance P of qdot solves
+    the Lyapunov equation B P + P B^T = B S B^T with S = diag(2 var / T). The floor is the task
+    velocity's RMS, sqrt(trace(J P J^T)). One joint: sqrt(var K_v / (M T)), independent of
+    the estimator as long as its bandwidth is well above K_v / M (it is an upper bound
+    otherwise).
+
+    Args:
+        mass: M(q), (n, n) [kg m^2].
+        jacobian: J(q), (m, n) [m].
+        kv: K_v per joint, (n,) [N m].
+        period: control period T [s].
+        variance: measurement variance per joint, (n,) [rad^2].
+
+    Returns:
+        The floor [m/s] (0 for an ideal sensor).
+    """
+    var = np.asarray(variance, dtype=float)
+    if not np.any(var > 0):
+        return 0.0
+    from scipy.linalg import solve_continuous_lyapunov
+
+    B = np.linalg.solve(np.asarray(mass, dtype=float), np.diag(np.asarray(kv, dtype=float)))
+    S = np.diag(2.0 * var / float(period))
+    P = solve_continuous_lyapunov(B, B @ S @ B.T)
+    J = np.asarray(jacobian, dtype=float)
+    tr = float(np.trace(J @ P @ J.T))
+    return math.sqrt(tr) if tr > 0 and math.isfinite(tr) else 0.0
+
+
+def threshold_for(nominal_speed: float, floor: float = 0.0) -> float:
+    """The field-error threshold [m/s]: max(5 % of the nominal speed, FLOOR_FACTOR x floor)."""
+    return max(CONVERGENCE_FRACTION * float(nominal_speed), FLOOR_FACTOR * float(floor))
 
 
 def moving_rms(err: np.ndarray, width: int) -> np.ndarray:
@@ -72,26 +150,54 @@ def moving_rms(err: np.ndarray, width: int) -> np.ndarray:
     return np.sqrt(ms)
 
 
+def window_rms(t: np.ndarray, err: np.ndarray, window: float) -> tuple[np.ndarray, int]:
+    """Moving RMS over windows of ``window`` seconds taken from the time stamps themselves.
+
+    Entry i is the RMS of ``err`` over the samples with t_i <= t < t_i + W (half a median
+    sample spacing short of t_i + W, so evenly spaced samples give windows of W / dt samples,
+    as :func:`moving_rms`); the stamps may be unevenly spaced (a real-time run's late samples,
+    a decimated log). Non-finite samples count as +inf.
+
+    Returns:
+        (rms (N,), last): windows starting at index <= ``last`` are full (they end inside the
+        run, at most one sample spacing after its last stamp); -1 if none is.
+    """
+    t = np.asarray(t, dtype=float)
+    e = np.asarray(err, dtype=float)
+    n = t.size
+    dt = float(np.median(np.diff(t))) if n > 1 else 1.0
+    fin = np.isfinite(e)
+    c = np.concatenate([[0.0], np.cumsum(np.where(fin, e * e, 0.0))])
+    bad = np.concatenate([[0], np.cumsum(~fin)])
+    lo = np.arange(n)
+    hi = np.maximum(np.searchsorted(t, t + window - 0.5 * dt, side="left"), lo + 1)
+    ms = np.maximum((c[hi] - c[lo]) / (hi - lo), 0.0)  # max: rounding of the cumulative sum
+    ms[(bad[hi] - bad[lo]) > 0] = np.inf
+    full = np.nonzero(t + window <= t[-1] + dt * (1.0 + 1e-9))[0] if n else np.array([], int)
+    last = int(full[-1]) if full.size else (0 if n else -1)
+    return np.sqrt(ms), last
+
+
 def convergence_time(
     t: np.ndarray, err: np.ndarray, threshold: float, window: float = DEFAULT_WINDOW
 ) -> float | None:
     """The robust convergence time (module docstring) [s], or ``None`` if never.
 
+    The windows are taken from the time stamps (:func:`window_rms`), so unevenly spaced
+    samples are judged over the same W seconds.
+
     Args:
-        t: sample times, shape (N,), increasing, evenly spaced [s].
+        t: sample times, shape (N,), increasing [s].
         err: field error at those times, shape (N,) [m/s].
         threshold: the field-error threshold [m/s].
         window: moving-RMS window [s].
     """
     t = np.asarray(t, dtype=float)
     e = np.asarray(err, dtype=float)
-    n = t.size
-    if n == 0:
+    if t.size == 0:
         return None
-    dt = float(t[1] - t[0]) if n > 1 else 1.0
-    width = max(1, int(round(window / dt))) if dt > 0 else 1
-    below = moving_rms(e, width) < threshold
-    last_full = max(n - width, 0)  # windows starting later are inside the last full one
+    rms, last_full = window_rms(t, e, window)
+    below = rms < threshold
     # ok[i]: every full window starting in [i, last_full] is below; later starts lie inside the
     # last full window, and a convergence time leaves at least one full window after it
     ok = np.flip(np.logical_and.accumulate(np.flip(below[: last_full + 1])))
@@ -106,7 +212,7 @@ def contour_tolerance(field) -> float:
 
 def is_converged(diverged: bool, conv_time: float | None, duration: float,
                  final_distance: float, tolerance: float) -> bool:
-    """The ``converged`` flag (module docstring)."""
+    """The ``converged`` flag (module docstring); ``duration``: the run's last time stamp [s]."""
     return (
         not diverged
         and conv_time is not None
@@ -116,32 +222,86 @@ def is_converged(diverged: bool, conv_time: float | None, duration: float,
     )
 
 
+def effort_excess(peak, limit, fraction, joints) -> list[dict[str, Any]]:
+    """The joints whose applied torque went above their effort limit.
+
+    Args:
+        peak: max |tau_i| per joint [N m].
+        limit: the URDF's effort limit per joint [N m] (None / inf: none).
+        fraction: share of the control samples above the limit per joint.
+        joints: joint names.
+
+    Returns:
+        One ``{"joint", "peak", "limit", "fraction"}`` per joint above its limit.
+    """
+    out = []
+    for name, p, lim, f in zip(joints, peak, limit, fraction, strict=False):
+        if lim is None or not math.isfinite(float(lim)) or p is None:
+            continue
+        if float(p) > float(lim) * (1.0 + EFFORT_RTOL) and float(f) > 0.0:
+            out.append({"joint": name, "peak": float(p), "limit": float(lim),
+                        "fraction": float(f)})
+    return out
+
+
+def _not_converged(summary: dict[str, Any]) -> str:
+    nominal = float(summary.get("field", {}).get("nominal_speed", float("nan")))
+    rms = summary.get("field_error_rms")
+    ct = summary.get("convergence_time")
+    end = summary.get("simulation", {}).get("simulated_time",
+                                             summary.get("simulation", {}).get("duration"))
+    dist = summary.get("contour_error_final")
+    tol = summary.get("contour_tolerance")
+    floor = float(summary.get("encoder_floor") or 0.0)
+    threshold = summary.get("convergence_threshold")
+    if threshold is None and nominal > 0:
+        threshold = threshold_for(nominal, floor)
+    parts = []
+    if ct is None:
+        what = f"{100 * CONVERGENCE_FRACTION:g} % of the nominal speed"
+        if threshold is not None and floor > 0:
+            what = (f"the threshold {threshold:.3g} m/s = max({100 * CONVERGENCE_FRACTION:g} % "
+                    f"of {nominal:g} m/s, {FLOOR_FACTOR:g} x the encoder's floor "
+                    f"{floor:.3g} m/s)")
+        parts.append("the field error's moving RMS never stayed below " + what)
+    elif end is not None and ct > 0.5 * end:
+        parts.append(f"convergence time {ct:.3g} s > half the duration ({0.5 * end:g} s)")
+    if dist is not None and tol is not None and not (dist <= tol):
+        parts.append(f"final contour distance {1e3 * dist:.3g} mm > tolerance "
+                     f"{1e3 * tol:.3g} mm")
+    if rms is not None and nominal > 0:
+        text = (f"field error RMS over the last half {rms:.3g} m/s = "
+                f"{100 * rms / nominal:.3g} % of {nominal:g} m/s")
+        if floor > 0:
+            text += f" (the encoder's floor: {floor:.3g} m/s = {100 * floor / nominal:.3g} %)"
+        parts.append(text)
+    return "not converged: " + "; ".join(parts)
+
+
 def verdict(summary: dict[str, Any]) -> dict[str, Any]:
     """``{"passed": bool, "reasons": [str, ...]}`` from a summary's metrics.
 
-    Reasons so far: the run diverged; it did not converge (with by how much).
+    One ``if`` per reason (docs/verdict.md lists them): the run diverged; it did not converge
+    (with by how much, and the encoder's floor where it set the threshold); the field was
+    undefined at more than :data:`UNDEFINED_LIMIT` of the samples; an applied torque went above
+    the URDF's effort limit (joint, peak, limit, share of samples).
     """
     reasons: list[str] = []
     if summary.get("diverged"):
         reasons.append(f"diverged: {summary.get('message', '')}")
     elif not summary.get("converged", False):
-        nominal = float(summary.get("field", {}).get("nominal_speed", float("nan")))
-        rms = summary.get("field_error_rms")
-        ct = summary.get("convergence_time")
-        dur = summary.get("simulation", {}).get("duration")
-        dist = summary.get("contour_error_final")
-        tol = summary.get("contour_tolerance")
-        parts = []
-        if ct is None:
-            parts.append("the field error's moving RMS never stayed below "
-                         f"{100 * CONVERGENCE_FRACTION:g} % of the nominal speed")
-        elif dur is not None and ct > 0.5 * dur:
-            parts.append(f"convergence time {ct:.3g} s > half the duration ({0.5 * dur:g} s)")
-        if dist is not None and tol is not None and not (dist <= tol):
-            parts.append(f"final contour distance {1e3 * dist:.3g} mm > tolerance "
-                         f"{1e3 * tol:.3g} mm")
-        if rms is not None and nominal > 0:
-            parts.append(f"field error RMS over the last half {rms:.3g} m/s = "
-                         f"{100 * rms / nominal:.3g} % of {nominal:g} m/s")
-        reasons.append("not converged: " + "; ".join(parts))
+        reasons.append(_not_converged(summary))
+    samples = int(summary.get("simulation", {}).get("samples", 0))
+    undefined = int(summary.get("undefined_samples", 0) or 0)
+    if undefined > UNDEFINED_LIMIT * samples:
+        reasons.append(
+            f"the field is undefined at {undefined} of {samples} samples "
+            f"({100.0 * undefined / max(samples, 1):.3g} %, limit {100 * UNDEFINED_LIMIT:g} %)"
+        )
+    over = summary.get("effort_exceeded") or []
+    if over:
+        reasons.append("torque above the URDF's effort limit: " + "; ".join(
+            f"{o['joint']} peak {o['peak']:.4g} N m > limit {o['limit']:.4g} N m "
+            f"({100 * o['fraction']:.3g} % of samples)" for o in over)
+            + " (controller.torque_limit: effort clips the torque to the limits)")
     return {"passed": not reasons, "reasons": reasons}

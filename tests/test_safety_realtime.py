@@ -21,6 +21,7 @@ from pvfc.safety import (
     Watchdog,
 )
 from pvfc.sim.realtime import FakeClock, RealtimeOptions
+from pvfc.warmup import WARM_CALLS
 
 QUIET = ["output.plots=false", "output.animation=false", "simulation.mode=sampled"]
 vec = st.lists(st.floats(-200, 200, allow_nan=False), min_size=3, max_size=3).map(np.array)
@@ -260,9 +261,10 @@ def test_injected_slow_step_triggers_the_policy_and_is_counted(policy):
 
     def slow(q, dt, qd=None):
         k[0] += 1
-        seen_dt.append(dt)
+        if k[0] > WARM_CALLS:  # the warm-up's calls (pvfc.warmup) come first
+            seen_dt.append(dt)
         out = step(q, dt, qd)
-        if k[0] == 50:
+        if k[0] == WARM_CALLS + 50:
             clock.advance(2.5 * T)  # this step takes 2.5 periods
         return out
 
@@ -295,7 +297,7 @@ def test_policies_differ_only_in_the_late_torque():
         def slow(q, dt, qd=None, _k=k, _step=step, _clock=clock):
             _k[0] += 1
             out = _step(q, dt, qd)
-            if _k[0] == 50:
+            if _k[0] == WARM_CALLS + 50:
                 _clock.advance(1.5 * T)
             return out
 

@@ -612,3 +612,21 @@ assert not {"distributed", "dask", "matplotlib"} & set(sys.modules)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120, cwd=REPO)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_sweep_rows_carry_the_verdict_and_the_summary_counts_them(tmp_path, cluster, capsys):
+    """Issue 26, item 4: "4 ok, 0 diverged, 0 error" and exit 3 said nothing of why (failed
+    before: no verdict column, no count of the cells that did not converge)."""
+    from pvfc.cli import main as cli_main
+
+    c, _ = cluster
+    args = ["sweep", "--scheduler", c.scheduler_address, "--out", str(tmp_path),
+            "--grid", "controller.Kv=0.05,5", "--set", "simulation.duration=0.4",
+            "--set", "output.plots=false", "--set", "output.animation=false"]
+    assert cli_main(args) == 3
+    out = capsys.readouterr().out
+    assert "2 ok (1 did not converge or failed the verdict" in out
+    rows = {r["controller.Kv"]: r for r in read_results(tmp_path)}
+    assert rows[0.05]["converged"] is False and rows[0.05]["passed"] is False
+    assert rows[0.05]["verdict"].startswith("not converged:")
+    assert rows[5]["passed"] is True and not rows[5]["verdict"]

@@ -76,8 +76,10 @@ def test_sampled_paper_runs_converge_within_0_3_s(sets):
 
 def test_a_run_that_does_not_converge_exits_3_and_writes_its_outputs(tmp_path, capsys):
     out = tmp_path / "o"
+    # a joint loop far too weak to follow the field (K_v = 0.05 N m): a short run is judged
+    # over its last half (issue 26), so only a run that truly does not converge fails
     code = main(["run", "--out", str(out), "--quiet", "--set", "simulation.duration=0.4",
-                 *NO_FILES])
+                 "--set", "controller.Kv=0.05", *NO_FILES])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 3
     assert len(err) == 1 and err[0].startswith("pvfc: verdict failed: not converged")

@@ -17,7 +17,8 @@ elements are wired, in this order:
 Defaults (each element on; ``safety.*`` keys): torque rate 5000 N m/s (see
 :data:`pvfc.safety.torque_rate.DEFAULT_RATE`: libfranka's 1000 N m/s is too tight for the paper's
 fast circle), soft start
-0.2 s, watchdog late 2.5 T / stop 20 T, glitch speed twice the URDF's velocity limits (20 rad/s
+0.2 s, watchdog late 2.5 T / stop 20 T with a start-up grace of 0.1 s (at most the soft start),
+glitch speed twice the URDF's velocity limits (20 rad/s
 where none) plus 1e-3 rad, undefined field: gravity for 0.05 s then stop. The layer assumes the
 arm is at rest and held when it starts (brakes released against gravity): the first torque sent
 is g(q0). When the layer finishes (``finished`` is True, ``reason`` says why) the driver stops
@@ -91,7 +92,10 @@ class SafetyLayer:
             section = SafetySection()
         els: list[SafetyElement] = [StopRequest()]
         if section.watchdog_stop is not None:
-            els.append(Watchdog(period, section.watchdog_late or 2.5, section.watchdog_stop))
+            # the start-up grace stays inside the soft start (none without one)
+            grace = min(section.watchdog_grace, section.soft_start or 0.0)
+            els.append(Watchdog(period, section.watchdog_late or 2.5, section.watchdog_stop,
+                                grace))
         speed = section.glitch_speed
         els.append(GlitchFilter(default_glitch_speed(robot) if speed is None else
                                 np.full(robot.n, float(speed))))

@@ -35,6 +35,7 @@ from typing import Literal
 import numpy as np
 
 from pvfc import kernels as _kernels
+from pvfc import verdict as _verdict
 from pvfc.capabilities import CONTINUOUS, supports
 from pvfc.exceptions import ConfigError, PvfcError
 from pvfc.result import Result
@@ -48,6 +49,7 @@ from pvfc.sim.record import (  # noqa: F401  (re-exported: the log, the figures,
     _TorqueStats,
     check_log_size,
     compute_metrics,
+    effort_limits,
     interrupt_message,
     safety_message,
     speed_message,
@@ -76,8 +78,9 @@ class SimulationConfig:
         method: ``solve_ivp`` method of the continuous mode.
         max_joint_speed: divergence threshold on |qdot_i| [rad/s].
         convergence_fraction: field error threshold for ``convergence_time``, as a fraction of the
-            field's nominal speed.
-        convergence_window: moving-RMS window of ``convergence_time`` [s] (:mod:`pvfc.verdict`).
+            field's nominal speed (:data:`pvfc.verdict.CONVERGENCE_FRACTION`).
+        convergence_window: moving-RMS window of ``convergence_time`` [s], or ``None`` (auto:
+            min(0.5 s, duration / 2), :func:`pvfc.verdict.window_for`).
     """
 
     mode: Mode = "sampled"
@@ -89,8 +92,13 @@ class SimulationConfig:
     atol: float = 1e-10
     method: str = "DOP853"
     max_joint_speed: float = 200.0
-    convergence_fraction: float = 0.05
-    convergence_window: float = 0.5
+    convergence_fraction: float = _verdict.CONVERGENCE_FRACTION
+    convergence_window: float | None = None
+
+    @property
+    def window(self) -> float:
+        """The moving-RMS window of this run [s] (:func:`pvfc.verdict.window_for`)."""
+        return _verdict.window_for(self.duration, self.convergence_window)
 
     def validated(self) -> SimulationConfig:
         """Return self after range checks (ConfigError naming the key otherwise)."""
@@ -100,7 +108,8 @@ class SimulationConfig:
             "simulation.substeps": self.substeps >= 1,
             "simulation.log_every": self.log_every >= 1,
             "simulation.max_joint_speed": self.max_joint_speed > 0,
-            "simulation.convergence_window": self.convergence_window > 0,
+            "simulation.convergence_window": self.convergence_window is None
+            or self.convergence_window > 0,
         }
         for key, ok in checks.items():
             if not ok:
@@ -111,6 +120,7 @@ class SimulationConfig:
             )
         if self.mode == "sampled":
             check_whole_periods(self.duration, self.control_period)
+        _verdict.window_for(self.duration, self.convergence_window)  # long enough to judge
         return self
 
 
@@ -224,7 +234,7 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
     log_every = config.log_every
     n = plant.n
     log = _Log(steps // log_every + 2, n, controller.robot.m)
-    stats = _TorqueStats(n, start=steps // 2)
+    stats = _TorqueStats(n, start=steps // 2, limit=effort_limits(controller))
     trace = _ErrorTrace(controller, steps + 1) if log_every > 1 else None
     sensor.reset()
     wall0 = time.perf_counter()
@@ -258,7 +268,8 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
     wall = time.perf_counter() - wall0
     stats.errors = None if trace is None else trace.series(T)
     result = _finish(controller, plant, log, stats, wall, config, message,
-                     stopped=interrupted or (safety is not None and safety.finished))
+                     stopped=interrupted or (safety is not None and safety.finished),
+                     sensor=sensor)
     result.interrupted = interrupted
     if safety is not None:
         result.safety = {"counts": safety.counts, "finished": safety.finished,
@@ -394,7 +405,7 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
         message = f"the ODE solver failed: {sol.message}"
     N = sol.t.size
     log = _Log(N, n, controller.robot.m)
-    stats = _TorqueStats(n, start=N // 2)
+    stats = _TorqueStats(n, start=N // 2, limit=effort_limits(controller))
     for i in range(N):
         x = sol.y[:, i]
         try:

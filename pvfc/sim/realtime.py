@@ -14,10 +14,21 @@ since the previous sample it was given (a multiple of T after a late step: the e
 integrate over the dt they are given -- the paper's filter and the dirty derivative take one
 step of that length, the backward difference divides by it).
 
+**Warm-up**: before the clock starts, :func:`pvfc.warmup.warm` (the same warm-up a hardware
+driver does) compiles the kernels, makes the controller's first calls and resets it at q0, and
+the plant advances one period once (its kernel's first call) and is reset: the first paced
+cycles pay no one-time cost (issue 26: without it, the first cycles stalled past the watchdog).
+
 Figures (``summary.json`` ``realtime``): achieved period (mean, max) [s], the step's compute
 time from measurement to torque (p50, p99, max) [s], the wake-up jitter against the tick (p50,
-p99, max) [s], the overrun count and the ticks lost. Figures measured on a shared machine depend
-on its load: ``load_average`` is recorded with them.
+p99, max) [s], the overrun count and the ticks lost; ``warmup`` [s], the warm-up's wall time.
+The counts add up: every tick the plant advanced either brought a sample to the law or was
+lost, ``ticks = samples + ticks_lost``, and
+``ticks_lost = ticks_lost_overrun + ticks_lost_wakeup + ticks_lost_stop`` (ticks that passed
+while a step computed past its deadline; ticks the loop slept through, waking up late; the
+ticks of the last cycle when the run stopped before its sample reached the law). ``overruns``
+counts the late steps, ``late_wakeups`` the late wake-ups. Figures measured on a shared machine
+depend on its load: ``load_average`` is recorded with them.
 
 The wall-clock duration is bounded (``simulation.realtime.max_duration``); Ctrl-C ends the run
 cleanly: the result is kept (``interrupted`` True) and ``pvfc run`` writes the outputs and exits
@@ -40,6 +51,7 @@ from pvfc.sim.record import (
     _finish,
     _Log,
     _TorqueStats,
+    effort_limits,
     interrupt_message,
     safety_message,
     speed_message,
@@ -136,24 +148,32 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
     steps = int(round(config.duration / T))
     n = plant.n
     log = _Log(steps // config.log_every + 2, n, controller.robot.m)
-    stats = _TorqueStats(n, start=steps // 2)
+    stats = _TorqueStats(n, start=steps // 2, limit=effort_limits(controller))
     law = controller if safety is None else safety
     vmax = config.max_joint_speed
     sensor.reset()
     q, qd = q0, qdot0
+    # the warm-up (pvfc.warmup, shared with the drivers): kernels compiled, first calls made,
+    # the law (and the safety layer around it) reset at q0 again; the plant's first period
+    # likewise, then the plant is reset
+    from pvfc.warmup import timed_warm
+
     try:
         z = sensor.read(q)
         # vartheta(0) = 0 unless the estimator is the ideal reference that measures qdot
-        out = law.reset(z, qdot0 if controller.estimator.needs_velocity else None)
+        out, warm_s = timed_warm(law, z, T,
+                                 qdot0 if controller.estimator.needs_velocity else None)
     except PvfcError as exc:
         raise ConfigError(f"the controller cannot start at robot.q0 = {q0.tolist()}: {exc}") \
             from exc
+    plant.reset(q, qd, T, config.substeps)
+    plant.advance(out.tau, 1)
     plant.reset(q, qd, T, config.substeps)
     log.add(0.0, q, qd, z, out)
     stats.add(0, out)
     applied = out.tau
     compute, jitter, periods = [], [], []
-    overruns = lost = 0
+    overruns = lost = lost_wakeup = late_wakeups = 0
     overrun_at: list[float] = []  # the first overruns' times [s], for diagnosis
     message, stopped, interrupted = "", False, False
     # the cyclic garbage collector is paused while the clock runs (a gen-2 collection takes
@@ -176,6 +196,9 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
             due = min(max(int((now - t0) / T) - tick, 1), steps - tick)
             q, qd = plant.advance(applied, due)
             tick += due
+            if due > 1:  # woke up late: the ticks slept through bring no sample
+                late_wakeups += 1
+                lost_wakeup += due - 1
             jitter.append(now - (t0 + tick * T))
             speed = state_speed(q, qd)
             if not speed <= vmax:
@@ -231,10 +254,15 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
             gc.enable()
     stats.flush()
     wall = time.perf_counter() - wall0
-    result = _finish(controller, plant, log, stats, wall, config, message, stopped=stopped)
+    result = _finish(controller, plant, log, stats, wall, config, message, stopped=stopped,
+                     sensor=sensor)
+    # the ticks of a last cycle that advanced the plant but gave no sample to the law
+    lost_stop = tick - k - lost - lost_wakeup
     result.realtime = {
         "control_period": T, "policy": options.policy, "samples": k, "ticks": tick,
-        "overruns": overruns, "ticks_lost": lost, "overrun_times": overrun_at,
+        "overruns": overruns, "ticks_lost": tick - k, "ticks_lost_overrun": lost,
+        "ticks_lost_wakeup": lost_wakeup, "ticks_lost_stop": lost_stop,
+        "late_wakeups": late_wakeups, "warmup": warm_s, "overrun_times": overrun_at,
         "period_mean": float(np.mean(periods)) if periods else math.nan,
         "period_max": float(np.max(periods)) if periods else math.nan,
         "compute": _pct(compute), "jitter": _pct(jitter), "interrupted": interrupted,

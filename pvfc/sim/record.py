@@ -106,8 +106,12 @@ class _TorqueStats:
 
     BLOCK = 1024
 
-    def __init__(self, n: int, start: int) -> None:
+    def __init__(self, n: int, start: int, limit: np.ndarray | None = None) -> None:
         self.peak = np.zeros(n)
+        #: |tau_i| above this counts as over the effort limit (inf: no limit)
+        self.limit = (np.full(n, np.inf) if limit is None
+                      else np.asarray(limit, dtype=float) * (1.0 + verdict.EFFORT_RTOL))
+        self.over = np.zeros(n, dtype=np.int64)
         self.start = start
         self.prev: np.ndarray | None = None
         self.s1 = np.zeros(n)
@@ -161,7 +165,9 @@ class _TorqueStats:
         if i == 0:
             return
         blk = self._buf[:i]
-        np.maximum(self.peak, np.abs(blk).max(axis=0), out=self.peak)
+        mag = np.abs(blk)
+        np.maximum(self.peak, mag.max(axis=0), out=self.peak)
+        self.over += np.count_nonzero(mag > self.limit, axis=0)
         j = max(self.start - self._k0, 0)  # first row with k >= start
         if j < i:
             seg = blk[j:] if self.prev is None else np.vstack([self.prev, blk[j:]])
@@ -181,8 +187,42 @@ class _TorqueStats:
         return np.sqrt(np.maximum(self.s2 / self.count - mean * mean, 0.0))
 
 
+def effort_limits(controller) -> np.ndarray:
+    """The controller's robot's effort limits (n,) [N m] (inf where none): the verdict's."""
+    lim = getattr(controller.robot, "effort_limit", None)
+    n = controller.robot.n
+    if lim is None:
+        return np.full(n, np.inf)
+    lim = np.asarray(lim, dtype=float).reshape(-1)
+    return np.where(np.isfinite(lim) & (lim > 0), lim, np.inf) if lim.size == n \
+        else np.full(n, np.inf)
+
+
+def sensor_floor(controller, sensor, q: np.ndarray, period: float) -> float:
+    """The encoder's floor of the field error at posture q [m/s].
+
+    :func:`pvfc.verdict.encoder_floor` with the sensor's resolution and noise; 0 for an ideal
+    sensor or the ``velocity`` reference (which measures qdot).
+    """
+    if sensor is None or getattr(controller.estimator, "needs_velocity", False):
+        return 0.0
+    n = controller.robot.n
+    var = np.broadcast_to(np.asarray(getattr(sensor, "noise_std", 0.0), float), (n,)) ** 2
+    res = getattr(sensor, "resolution", None)
+    if res is not None:
+        var = var + np.broadcast_to(np.asarray(res, float), (n,)) ** 2 / 12.0
+    if not np.any(var > 0) or not np.all(np.isfinite(q)):
+        return 0.0
+    robot = controller.robot
+    try:
+        M, J = robot.mass(q), robot.jacobian(q)
+        return verdict.encoder_floor(M, J, np.broadcast_to(controller.Kv, (n,)), period, var)
+    except (PvfcError, np.linalg.LinAlgError, ValueError):
+        return 0.0
+
+
 def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, message,
-            stopped: bool = False) -> Result:
+            stopped: bool = False, sensor=None) -> Result:
     robot = controller.robot
     field = controller.field
     N = log.k
@@ -220,7 +260,9 @@ def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, mes
         task_axes=tuple(robot.task.axes), field_type=getattr(field, "type_name", ""),
         diverged=bool(message) and not stopped, message=message,
     )
-    result.metrics = compute_metrics(result, robot, field, stats, wall, config)
+    floor = sensor_floor(controller, sensor, q[-1], config.control_period) if N else 0.0
+    result.effort_limit = stats.limit / (1.0 + verdict.EFFORT_RTOL)
+    result.metrics = compute_metrics(result, robot, field, stats, wall, config, floor)
     return result
 
 
@@ -239,23 +281,31 @@ def _nan_max(x: np.ndarray) -> float:
     return float(np.max(x)) if x.size else float("nan")
 
 
-def compute_metrics(result: Result, robot, field, stats, wall: float, config) -> Metrics:
-    """The summary figures of a run (see :class:`pvfc.result.Metrics` for their definitions)."""
+def compute_metrics(result: Result, robot, field, stats, wall: float, config,
+                    floor: float = 0.0) -> Metrics:
+    """The summary figures of a run (see :class:`pvfc.result.Metrics` for their definitions).
+
+    ``floor``: the encoder's floor of the field error [m/s] (:func:`sensor_floor`).
+    """
     t = result.t
     err = result.field_error
     if t.size == 0:
         raise ConfigError("the run produced no sample")
     half = t >= 0.5 * t[-1]
-    threshold = config.convergence_fraction * float(field.nominal_speed)
+    threshold = max(config.convergence_fraction * float(field.nominal_speed),
+                    verdict.FLOOR_FACTOR * float(floor))
+    window = config.window
     te, ee = (t, err) if stats.errors is None else stats.errors
-    conv = None if result.diverged else verdict.convergence_time(
-        te, ee, threshold, config.convergence_window
-    )
-    last = t >= t[-1] - config.convergence_window
+    conv = None if result.diverged else verdict.convergence_time(te, ee, threshold, window)
+    last = t >= t[-1] - window
     final = _nan_mean(result.distance[last]) if np.any(np.isfinite(result.distance[last])) \
         else float("nan")
     tol = verdict.contour_tolerance(field)
-    converged = verdict.is_converged(result.diverged, conv, config.duration, final, tol)
+    converged = verdict.is_converged(result.diverged, conv, float(t[-1]), final, tol)
+    limit = stats.limit / (1.0 + verdict.EFFORT_RTOL)
+    over_frac = (stats.over / max(stats.samples, 1)).tolist()
+    names = list(robot.joint_names)
+    exceeded = verdict.effort_excess(stats.peak.tolist(), limit.tolist(), over_frac, names)
     lo, hi = np.asarray(robot.position_lower), np.asarray(robot.position_upper)
     out = np.any((result.q < lo - 1e-9) | (result.q > hi + 1e-9), axis=0)
     names = [robot.joint_names[i] for i in np.nonzero(out)[0]]
@@ -277,7 +327,12 @@ def compute_metrics(result: Result, robot, field, stats, wall: float, config) ->
         converged=converged,
         contour_error_final=final,
         contour_tolerance=tol,
-        convergence_window=float(config.convergence_window),
+        convergence_window=float(window),
+        convergence_threshold=float(threshold),
+        encoder_floor=float(floor),
+        effort_limit=[float(x) if math.isfinite(x) else None for x in limit.tolist()],
+        effort_exceeded_fraction=over_frac,
+        effort_exceeded=exceeded,
         wall_time=float(wall),
         real_time_factor=float(sim_time / wall) if wall > 0 else float("inf"),
         diverged=bool(result.diverged),

@@ -45,7 +45,9 @@ Outputs in ``DIR``:
   :class:`pvfc.result.Metrics` (scalars as numbers, empty when unknown; the per-joint lists
   ``torque_peak``, ``torque_chatter``, ``joint_drift``, ``joint_limits_violated`` as JSON lists,
   because the number of joints may change along a grid that sweeps ``robot.name`` and a CSV
-  header is fixed before the first row) and the run's ``message``.
+  header is fixed before the first row), ``diverged``, ``converged``, the run's ``message``,
+  ``passed`` (the run's verdict, ``summary["verdict"]["passed"]``) and ``verdict`` (its
+  reasons joined by "; ", empty when it passed; docs/verdict.md).
 - ``sweep.json``: what the sweep was (scenario, base overrides, grid, samples, seed, spread,
   a fingerprint of the base scenario).
 - ``<metric>.png``: the chosen metric (``--metric``, default ``contour_error_rms``; a per-joint

@@ -194,6 +194,9 @@ def run_cell(spec: CellSpec) -> dict[str, Any]:
         summary = outcome.summary
         for key in (*SCALAR_METRICS, *LIST_METRICS, "diverged", "converged", "message", "q0"):
             row[key] = summary.get(key)
+        v = summary.get("verdict") or {}
+        row["passed"] = bool(v.get("passed", False))
+        row["verdict"] = "; ".join(v.get("reasons", []))
         row["status"] = "diverged" if summary.get("diverged") else "ok"
     except DivergenceError as exc:  # runner.run returns diverged runs; this is in case
         metrics = getattr(getattr(exc, "result", None), "metrics", None)

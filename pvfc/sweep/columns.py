@@ -26,10 +26,12 @@ SCALAR_METRICS = (
 #: per-joint list metrics, stored as JSON lists
 LIST_METRICS = ("torque_peak", "torque_chatter", "joint_drift", "joint_limits_violated")
 #: columns after the grid keys
-TAIL_COLUMNS = ("q0", *SCALAR_METRICS, *LIST_METRICS, "diverged", "converged", "message")
+TAIL_COLUMNS = ("q0", *SCALAR_METRICS, *LIST_METRICS, "diverged", "converged", "message",
+                "passed", "verdict")
 #: columns added since the first version: a folder written without them resumes with its own
 #: header (their cells read as None)
-ADDED_COLUMNS = frozenset({"converged", "velocity_error_rms", "velocity_lag"})
+ADDED_COLUMNS = frozenset({"converged", "velocity_error_rms", "velocity_lag", "passed",
+                           "verdict"})
 #: metrics that can be plotted (list metrics as their maximum over joints) and their units
 PLOTTABLE = {
     "field_error_rms": "m/s", "field_error_max": "m/s", "field_error_initial": "m/s",

@@ -283,11 +283,17 @@ def sweep_exit_code(rows: list[dict[str, Any]]) -> int:
     """The exit code of ``pvfc sweep`` from its rows (``shared/DESIGN.md``).
 
     1 when some cell failed (status ``error``) or diverged; else 3 when some cell ran to its end
-    without converging (``converged`` false; rows of older folders without the column count as
-    unknown, not as failures); else 0.
+    without converging or failed the verdict otherwise (``converged`` / ``passed`` false; rows
+    of older folders without the columns count as unknown, not as failures); else 0.
     """
     if any(r["status"] in ("error", "diverged") or r.get("diverged") is True for r in rows):
         return 1
-    if any(r.get("converged") is False for r in rows):
+    if any(r.get("converged") is False or r.get("passed") is False for r in rows):
         return 3
     return 0
+
+
+def failed_verdicts(rows: list[dict[str, Any]]) -> int:
+    """Cells that ran to their end (status ``ok``) and did not converge or failed the verdict."""
+    return sum(1 for r in rows if r.get("status") == "ok"
+               and (r.get("converged") is False or r.get("passed") is False))

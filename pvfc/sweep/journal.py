@@ -90,7 +90,7 @@ def _decode_cell(column: str, text: str, grid_keys: set[str]) -> Any:
             return float(text)
         if column in _JSON_COLUMNS:
             return json.loads(text)
-        if column in ("diverged", "converged"):
+        if column in ("diverged", "converged", "passed"):
             return text == "true"
     except (ValueError, json.JSONDecodeError):
         return text

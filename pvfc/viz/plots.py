@@ -330,12 +330,51 @@ def plot_torques(
             ax.plot(t, tau[:, i], lw=1.1, marker=marker, label=name, color=_joint_color(i))
         ax.axhline(0.0, color="0.5", lw=0.6, zorder=0)
         _robust_ylim(ax, tau, diverged=_diverged(result))
+        _effort_limits(ax, result, tau)
         ax.set_xlabel("time $t$ [s]")
         ax.set_ylabel(r"joint torque $\tau$ [N m]")
         ax.set_title(_title("Joint torques (19)", result))
         ax.legend(loc="upper right", ncol=_ncol(len(names)), title="joint")
         _note_divergence(ax, result)
         return save(fig)
+
+
+#: an effort limit is drawn to scale when it is within this factor of the largest |tau|
+LIMIT_SCALE = 3.0
+
+
+def _effort_limits(ax: Axes, result: Result, tau: np.ndarray) -> None:
+    """Draw +-effort limit per joint (dashed, the joint's colour).
+
+    A joint whose limit is far off the torque's scale (> LIMIT_SCALE x its peak) is named in a
+    note instead.
+    """
+    lim = getattr(result, "effort_limit", None)
+    if lim is None:
+        return
+    lim = np.asarray(lim, dtype=float).reshape(-1)
+    if lim.size != tau.shape[1]:
+        return
+    fin = np.abs(tau[np.isfinite(tau).all(axis=1)]) if tau.size else np.zeros((0, lim.size))
+    top = float(fin.max()) if fin.size else 0.0
+    far = []
+    names = joint_labels(result)
+    for i, L in enumerate(lim):
+        if not np.isfinite(L):
+            continue
+        if L <= LIMIT_SCALE * max(top, 1e-12):
+            for sgn in (1.0, -1.0):
+                ax.axhline(sgn * L, color=_joint_color(i), lw=0.9, ls="--", alpha=0.8,
+                           zorder=1)
+            lo, hi = ax.get_ylim()
+            ax.set_ylim(min(lo, -1.05 * L), max(hi, 1.05 * L))
+        else:
+            far.append(f"{names[i]} {L:.3g}")
+    if far:
+        ax.text(0.01, 0.02, "effort limits off scale [N m]: " + ", ".join(far),
+                transform=ax.transAxes, fontsize=7, color="0.35", va="bottom")
+    if np.any(np.isfinite(lim)):
+        ax.plot([], [], color="0.3", ls="--", lw=0.9, label="effort limit")
 
 
 def plot_estimator(
