@@ -31,14 +31,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
 NAMES = ("step", "scaling", "simulate", "coldstart", "startup", "memory", "estimators",
-         "robustness", "realtime", "estimator_study", "learned")
+         "robustness", "realtime", "estimator_study", "estimator_defaults", "learned")
+#: benchmarks that are a mode of another script: name -> (script, extra arguments)
+MODES = {"estimator_defaults": ("estimator_study", ["--defaults", "--workers", "1"])}
 
 
 def run(names: list[str], results: Path, tiny: bool) -> None:
     """Run the benchmark scripts (and bench_sweep.py if present) into ``results``."""
     results.mkdir(parents=True, exist_ok=True)
     for name in (n for n in names if n not in ("sweep", "fuzz")):
-        cmd = [sys.executable, str(C.HERE / f"bench_{name}.py"), "--json",
+        script, extra = MODES.get(name, (name, []))
+        cmd = [sys.executable, str(C.HERE / f"bench_{script}.py"), *extra, "--json",
                str(results / f"{name}.json")]
         if name == "estimators":
             cmd += ["--png", str(results / "estimators.png")]
@@ -710,6 +713,39 @@ def fuzz_section(d: dict[str, Any]) -> list[str]:
     ]
 
 
+def estimator_defaults_section(d: dict[str, Any]) -> list[str]:
+    """Issue 26: every estimator at its derived defaults on the widened grid."""
+    g = d["grid"]
+    out = [
+        "## Estimators at their derived defaults (`bench_estimator_study.py --defaults`)", "",
+        f"Run on {d['date']}: {d['runs']} closed-loop runs of the paper arm "
+        f"(`fields/paper_circle.yaml`, sampled, {d['duration_s']:g} s) through `pvfc sweep` "
+        f"(one Dask worker) in **{d['wall_time_s']:.0f} s** wall time "
+        f"({d.get('cells_cpu_s', float('nan')):.0f} s of CPU time in the cells; load average "
+        f"{d['machine'].get('load_average_start')} at the start, "
+        f"{d['machine'].get('load_average_end')} at the end).", "",
+        f"- **Rule** (`pvfc/estimators/defaults.py`, tested by "
+        f"`tests/test_estimator_defaults.py`): {d['rule']}",
+        f"- **Grid**: T in {g['T_ms']} ms x encoder {g['counts']} counts x noise "
+        f"{g['noise_counts']} counts; every position-only estimator at its derived defaults "
+        "(no tuning), `controller.A` automatic.",
+        "- **Recommendation**: per condition, the estimator of lowest J = contour error RMS + "
+        "1e-4 m/(N m) x torque chatter among the runs that converged (contour error RMS < "
+        "5 mm); `failed`: the estimators that did not.",
+        "- **Held-back check**: conditions outside the grid vs the nearest grid condition in "
+        "(log T, log counts, log(1 + noise)); Kendall tau-b of the contour-error rankings "
+        "(ties within 10 %; a failed run ranks last), target >= 0.6.", "",
+        C.markdown_table(d["rows"], d["columns"]), "",
+        "| held-back condition | nearest grid condition | Kendall tau-b | met | not converged "
+        "(held back) |", "| --- | --- | --- | --- | --- |",
+    ]
+    for h in d["held_back"]:
+        out.append(f"| {h['condition']} | {h['nearest']} | {h['kendall_tau_b']:.3g} | "
+                   f"{'yes' if h['met'] else 'no'} | "
+                   f"{', '.join(h['not_converged_held_back']) or '-'} |")
+    return out + [""]
+
+
 def write_report(results: Path, out: Path) -> Path:
     """Write RESULTS.md from the JSON files in ``results``."""
     data = {name: d for name in NAMES if (d := load(results, name)) is not None}
@@ -731,6 +767,7 @@ def write_report(results: Path, out: Path) -> Path:
                 "memory": memory_section,
                 "estimators": estimators_section, "robustness": robustness_section,
                 "realtime": realtime_section, "estimator_study": estimator_study_section,
+                "estimator_defaults": estimator_defaults_section,
                 "learned": learned_section}
     for name, fn in sections.items():
         if name in data:

@@ -18,7 +18,9 @@ Every choice is deterministic and recorded in ``summary["chosen"]`` (``source: "
   filter, not a backward difference), A = :data:`A_CONTINUOUS` = 300 1/s in continuous mode;
   with an encoder of c counts per revolution, one count Delta = 2 pi / c moves the filter's
   estimate by ~A Delta [rad/s], so A is capped at :data:`XI_PER_COUNT` / Delta: a single count
-  then keeps xi within tanh's linear range (tanh(0.25) = 0.98 x 0.25).
+  then keeps xi within tanh's linear range (tanh(0.25) = 0.98 x 0.25). With measurement noise
+  sigma, Delta becomes Delta_eff = sqrt(Delta^2 + 12 sigma^2) (issue 26: the same bandwidth
+  rule derives every estimator's defaults, :mod:`pvfc.estimators.defaults`).
 
 **Start posture** (:func:`start_posture`), when ``robot.q0`` is not given: the robot's reference
 posture q_ref (the catalog's, or the middle of each joint range) if it is at least
@@ -49,6 +51,11 @@ import numpy as np
 import pinocchio as pin
 
 from pvfc._scenario import make_field
+from pvfc.estimators.defaults import (  # noqa: F401  (their one definition: the bandwidth rule)
+    ALPHA,
+    XI_PER_COUNT,
+    effective_resolution,
+)
 from pvfc.exceptions import (
     FieldParameterError,
     FieldRegionError,
@@ -64,12 +71,8 @@ KAPPA = 25.0
 INERTIA_FLOOR = 0.01
 #: ... but K_v,i T / M_ii stays at most this (sampled mode)
 KT_OVER_M = 0.5
-#: A T of the filter in sampled mode
-ALPHA = 0.3
 #: A in continuous mode [1/s]
 A_CONTINUOUS = 300.0
-#: the filter's jump per encoder count, A Delta, is capped at this [rad/s]
-XI_PER_COUNT = 0.25
 #: the reference posture is used when it is this fraction of each range inside the limits
 LIMIT_MARGIN = 0.1
 #: postures sampled when q_ref does not qualify
@@ -86,7 +89,8 @@ CENTER_TYPES = ("circle", "ellipse", "superellipse", "cassini", "paper_circle", 
 
 
 def auto_gains(robot, q0: np.ndarray, mode: str, period: float,
-               encoder_counts: int | list[int] | None) -> tuple[np.ndarray, float]:
+               encoder_counts: int | list[int] | None, noise_std: Any = 0.0
+               ) -> tuple[np.ndarray, float]:
     """The automatic (K_v [N m], A [1/s]) of the module docstring.
 
     Args:
@@ -95,15 +99,23 @@ def auto_gains(robot, q0: np.ndarray, mode: str, period: float,
         mode: ``"sampled"`` or ``"continuous"``.
         period: control period T [s].
         encoder_counts: counts per revolution (None: ideal; a list: the coarsest is used).
+        noise_std: measurement noise sigma [rad] (scalar or per joint): A is capped at
+            XI_PER_COUNT / Delta_eff, Delta_eff = sqrt(Delta^2 + 12 sigma^2)
+            (:func:`pvfc.estimators.defaults.bandwidth`, the rule of every estimator's
+            defaults).
     """
     M = np.diag(robot.mass(q0)).copy()
     Kv = KAPPA * np.maximum(M, INERTIA_FLOOR * float(M.max()))
     if mode != "continuous":
         Kv = np.minimum(Kv, KT_OVER_M * M / period)
     A = A_CONTINUOUS if mode == "continuous" else ALPHA / period
+    delta = None
     if encoder_counts is not None:
         counts = min(encoder_counts) if isinstance(encoder_counts, list) else encoder_counts
-        A = min(A, XI_PER_COUNT * counts / (2.0 * math.pi))
+        delta = 2.0 * math.pi / counts
+    de = effective_resolution(delta, noise_std)
+    if de > 0:
+        A = min(A, XI_PER_COUNT / de)
     return Kv, float(A)
 
 

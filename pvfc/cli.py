@@ -95,8 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key (scenario targets)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    p = sub.add_parser("estimators", help="list the velocity estimators and their parameters")
+    p = sub.add_parser("estimators", help="list the velocity estimators, their parameters, the "
+                       "rule of their defaults and the recommendation per condition")
     p.add_argument("--json", action="store_true", help="print the listing as JSON")
+    p.add_argument("--recommended", action="store_true",
+                   help="with --json: also the defaults rule and the recommendation per condition")
     p = sub.add_parser("tune", help="the paper's gain conditions (Appendix A) for a scenario")
     _add_scenario_args(p, optional=True)
     p.add_argument("--json", default=None, help="write the report as JSON here")
@@ -331,10 +334,16 @@ def cmd_estimators(args) -> int:
     import json
 
     from pvfc.estimators import describe
+    from pvfc.estimators._recommended import DATE, RECOMMENDED
+    from pvfc.estimators.defaults import rule_text
 
     info = describe()
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(json.dumps({"estimators": info, "defaults_rule": rule_text(),
+                          "recommended": [dict(zip(("T_ms", "counts", "noise_counts",
+                                                    "estimator", "contour_mm"), r, strict=True))
+                                          for r in RECOMMENDED], "study_date": DATE}
+                         if args.recommended else info, indent=2))
         return EXIT_OK
     for name, e in info.items():
         modes = ", ".join(e["modes"])
@@ -344,6 +353,17 @@ def cmd_estimators(args) -> int:
             unit = f" [{p['unit']}]" if p["unit"] else ""
             choices = f" (one of {p['choices']})" if p.get("choices") else ""
             print(f"    params.{pname}{unit} = {p['default']!r}{choices}  {p['description']}")
+    print()
+    print(rule_text())
+    if RECOMMENDED:
+        print()
+        print(f"Recommended estimator per condition (benchmarks/bench_estimator_study.py "
+              f"--defaults, {DATE}; paper arm, derived defaults, lowest contour error + "
+              "1e-4 m/(N m) x torque chatter):")
+        print(f"  {'T [ms]':>7}  {'counts':>6}  {'noise':>5}  {'estimator':<17} contour [mm]")
+        for t, counts, noise, kind, ce in RECOMMENDED:
+            print(f"  {t:>7g}  {counts:>6}  {noise:>5}  {kind or '(none)':<17} "
+                  f"{'-' if ce is None else f'{ce:.3g}'}")
     return EXIT_OK
 
 

@@ -123,7 +123,7 @@ def build(scn: Scenario) -> Setup:
     field = make_field(spec)
     # -- gains: given or from the model and the sample period (pvfc.auto) --------------------
     Kv_auto, A_auto = auto.auto_gains(robot, q0, sim.mode, sim.control_period,
-                                      scn.sensor.encoder_counts)
+                                      scn.sensor.encoder_counts, scn.sensor.noise_std)
     Kv = Kv_auto if c.Kv is None else c.Kv
     A = A_auto if c.A is None else c.A
     chosen["Kv"] = {"value": np.atleast_1d(np.asarray(Kv, float)).tolist(),
@@ -137,6 +137,14 @@ def build(scn: Scenario) -> Setup:
         est_spec["discretization"] = e.discretization
     s = scn.sensor
     sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
+    if e.type not in ("filter", "dirty_derivative"):  # their A: controller.A / auto above
+        # the estimator's other defaults derived from T and the sensor (estimators.defaults)
+        derived = {k: v for k, v in estimators.derived_params(
+            e.type, sim.control_period, sensor.resolution, sensor.noise_std).items()
+            if k not in est_spec}
+        if derived:
+            est_spec.update(derived)
+            chosen["estimator"] = {"value": derived, "source": "auto"}
     estimator = estimators.make(
         est_spec, n, measurement=estimators.MeasurementModel.of_encoder(sensor, n),
         continuous_joints=getattr(robot, "continuous", None),

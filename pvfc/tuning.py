@@ -758,7 +758,8 @@ def tune(
     else:
         notes.append(f"No recommendation: {rec['reason']}.")
     Kv_auto, A_auto = auto.auto_gains(setup.robot, setup.q0, scn.simulation.mode,
-                                      scn.simulation.control_period, scn.sensor.encoder_counts)
+                                      scn.simulation.control_period, scn.sensor.encoder_counts,
+                                      scn.sensor.noise_std)
     rec.update(usable_on_arm(rec, setup.robot, scn.simulation.control_period))
     return TuningReport(
         scenario=scn.name or "", robot={"name": setup.robot.name, "dof": n},

@@ -135,3 +135,33 @@ def test_kendall_tau_b_with_relative_ties():
     tau = S.kendall_tau_b([1.0, 1.05, 3.0], [1.0, 2.0, 3.0])
     assert tau == pytest.approx(2 / math.sqrt(2 * 3))
     assert S.nearest_grid(8e-4, 12000) == (1e-3, 16384)
+
+
+def test_estimator_defaults_study_tiny_runs_its_protocol(tmp_path):
+    """bench_estimator_study.py --defaults --tiny (issue 26): every position-only estimator at
+    its derived defaults, the recommendation per condition, the held-back tau; RESULTS.md's
+    section renders from its JSON."""
+    out = tmp_path / "defaults.json"
+    proc = run_script("estimator_study", "--defaults", "--json", str(out), "--workers", "1")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    data = json.loads(out.read_text())
+    assert data["benchmark"] == "estimator_defaults" and data["tiny"] is True
+    sys.path.insert(0, str(BENCH))
+    import bench_estimator_study as S
+    import run_all
+
+    assert {c["estimator"] for c in data["cells"]} == set(S.DEFAULT_KINDS)
+    assert len(data["recommended"]) == len(data["rows"]) == 1
+    (h,) = data["held_back"]
+    assert math.isnan(h["kendall_tau_b"]) or -1.0 <= h["kendall_tau_b"] <= 1.0
+    assert set(h["contour_mm_held_back"]) == set(S.DEFAULT_KINDS)
+    assert "bandwidth omega" in data["rule"]
+    text = "\n".join(run_all.estimator_defaults_section(data))
+    assert "derived defaults" in text and h["condition"] in text
+    # the nearest grid condition of a held-back one, and the generated table
+    near = S.nearest_cell({"T": 4e-4, "counts": 8192, "noise_counts": 1}, S.WIDE_PERIODS,
+                          S.WIDE_COUNTS, S.WIDE_NOISE)
+    assert near == {"T": 5e-4, "counts": 2**14, "noise_counts": 2}
+    table = S.recommendation_table([{"T_ms": 1.0, "counts": "2^12", "noise_counts": 0,
+                                     "recommended": "kalman", "contour_mm": 0.2}])
+    assert table[2] == "| 1 ms | kalman (0.2 mm) |"

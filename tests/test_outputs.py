@@ -25,9 +25,9 @@ FILES = {"summary.json", "trajectory.csv", "field_path.png", "field_error.png", 
 def paper_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
     code = main(["run", "--out", str(out), "--quiet", "--set", "simulation.duration=0.6"])
-    # 0.6 s is shorter than the convergence time plus one 0.5 s verdict window: exit 3, every
-    # output written
-    assert code == 3
+    # 0.6 s is judged over its last half (issue 26: auto window min(0.5 s, duration / 2)):
+    # the paper example converges well inside it, exit 0, every output written
+    assert code == 0
     return out
 
 
@@ -88,7 +88,8 @@ def test_rerun_replaces_stale_outputs_and_keeps_files_pvfc_did_not_write(tmp_pat
     out = tmp_path / "o"
     base = ["run", "--out", str(out), "--quiet", "--set", "simulation.duration=0.1",
             "--set", "simulation.mode=sampled"]
-    # 0.1 s ends before convergence: exit 3, outputs written all the same
+    # K_v = 0.05 N m cannot follow the field: exit 3, outputs written all the same
+    base += ["--set", "controller.Kv=0.05"]
     assert main(base + ["--set", "output.animation=false"]) == 3
     first = json.loads((out / "summary.json").read_text())
     assert "torques.png" in first["outputs"] and "animation.html" not in first["outputs"]

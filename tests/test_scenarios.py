@@ -91,14 +91,18 @@ def test_scenario_runs_shortened(path: Path, tmp_path: Path, capsys):
         args += ["--set", item]
     code = main(args)
     _, err = capsys.readouterr()
-    # 0.3 s is shorter than one 0.5 s verdict window: every shortened run ends with exit 3,
-    # outputs written (tests/test_generality.py and test_arms.py run long enough to pass)
-    expected = 3
-    assert code == expected, err
+    # 0.3 s is judged over its last half (auto window, issue 26): a fast scenario converges
+    # in it (exit 0), a slower one does not (exit 3, "not converged"); outputs are written
+    # either way (tests/test_generality.py and test_arms.py run long enough to pass)
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["verdict"]["passed"] is (expected == 0)
+    expected = 0 if summary["verdict"]["passed"] else 3
+    assert code == expected, err
+    assert summary["convergence_window"] == pytest.approx(0.15)
     if expected == 3:
-        assert err.strip().splitlines()[-1].startswith("pvfc: verdict failed: not converged")
+        assert err.strip().splitlines()[-1].startswith("pvfc: verdict failed:")
+        assert summary["verdict"]["reasons"]
+    else:
+        assert summary["converged"] and summary["convergence_time"] <= 0.15
     assert not summary["diverged"]
     assert summary["simulation"]["simulated_time"] == pytest.approx(0.3, abs=1e-9)
     for key in ("field_error_rms", "field_error_initial", "contour_error_rms"):

@@ -395,7 +395,8 @@ def test_2x2_sweep_on_a_local_two_worker_cluster(tmp_path, capsys):
     # the QUICK cells end before the verdict's convergence window: all ran, none converged -> 3
     assert cli_main(args) == 3
     out = capsys.readouterr().out
-    assert "4 (4 already done, 0 run now)" in out and "4 ok, 0 diverged, 0 error" in out
+    assert "4 (4 already done, 0 run now)" in out and "0 diverged, 0 error" in out
+    assert "4 ok (" in out and "did not converge or failed the verdict" in out
     assert (tmp_path / "results.csv").read_text() == text
     # options the parser may add later (--plot, --q0-spread) are read when present
     import matplotlib.image

@@ -58,13 +58,27 @@ def test_results_written_by_the_first_version_read_back_identically():
         assert _same(rows, _expected(expected)), csv_name
 
 
+#: columns added after the fixtures were written (issue 26): last in the header, empty in
+#: the fixtures' rows
+LATER_COLUMNS = ("passed", "verdict")
+
+
+def _with_later_columns(data: bytes) -> bytes:
+    lines = data.decode().split("\n")
+    head = ",".join([lines[0], *LATER_COLUMNS])
+    return "\n".join([head] + [ln + "," * len(LATER_COLUMNS) if ln else ln
+                                for ln in lines[1:]]).encode()
+
+
 def test_the_writer_writes_the_same_bytes(tmp_path):
     keys = ["estimator.type", "robot.q0", "x.flag", "sensor.encoder_counts", "controller.Kv"]
     rows = json.loads((DATA / "codec_rows.json").read_text(encoding="utf-8"))
-    assert _write(_mk(tmp_path / "a"), keys, rows) == (DATA / "codec_results.csv").read_bytes()
-    # the typed rows read back encode to the very same lines
+    assert _write(_mk(tmp_path / "a"), keys, rows) == _with_later_columns(
+        (DATA / "codec_results.csv").read_bytes())
+    # the typed rows read back encode to the very same lines (plus the later, empty columns)
     old = (DATA / "sweep_results.csv").read_bytes()
-    assert _write(_mk(tmp_path / "b"), list(GRID), read_results(DATA / "sweep_results.csv")) == old
+    assert _write(_mk(tmp_path / "b"), list(GRID), read_results(DATA / "sweep_results.csv")) \
+        == _with_later_columns(old)
 
 
 def test_an_old_sweep_folder_resumes_without_running_anything(tmp_path):

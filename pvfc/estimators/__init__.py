@@ -21,6 +21,7 @@ arm, ``benchmarks/bench_estimator_study.py``; retune for another arm or sensor);
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -153,6 +154,50 @@ def make(spec: Mapping[str, Any], n: int, *, measurement: MeasurementModel | Non
     return est
 
 
+def derived_params(kind: str, period: float, resolution: Any = None,
+                   noise_std: Any = 0.0) -> dict[str, Any]:
+    """The defaults of estimator ``kind`` derived from T [s] and the sensor [rad].
+
+    :func:`pvfc.estimators.defaults.derived_params` (the rule is documented there).
+    """
+    from pvfc.estimators.defaults import derived_params as _derived
+
+    return _derived(check_type(kind), period, resolution, noise_std)
+
+
+def recommendation(period: float, encoder_counts: int | None = None,
+                   noise_counts: float = 0.0) -> dict[str, Any] | None:
+    """The widened study's recommended estimator for the nearest condition (or None).
+
+    The study (``benchmarks/bench_estimator_study.py --defaults``) ran every position-only
+    estimator at its derived defaults on a grid of T x counts x noise; the condition nearest in
+    (log T, log counts, log(1 + noise counts)) is returned with its estimator and contour error.
+
+    Args:
+        period: control period T [s].
+        encoder_counts: counts per revolution (None: ideal, taken as the finest in the grid).
+        noise_counts: measurement noise sigma in counts.
+    """
+    from pvfc.estimators._recommended import DATE, RECOMMENDED
+
+    if not RECOMMENDED:
+        return None
+
+    def counts_of(label: str) -> float:
+        return 2.0 ** float(label[2:]) if label.startswith("2^") else float(label)
+
+    top = max(counts_of(r[1]) for r in RECOMMENDED)
+    c = float(encoder_counts) if encoder_counts else top
+
+    def dist(r: tuple) -> float:
+        return math.hypot(math.hypot(math.log(r[0] * 1e-3 / period), math.log(counts_of(r[1]) / c)),
+                          math.log1p(r[2]) - math.log1p(noise_counts))
+
+    r = min(RECOMMENDED, key=dist)
+    return {"T_ms": r[0], "counts": r[1], "noise_counts": r[2], "estimator": r[3],
+            "contour_mm": r[4], "date": DATE}
+
+
 def check_continuous(estimator: Estimator) -> None:
     """Refuse an estimator without a continuous-time form for ``simulation.mode: continuous``.
 
@@ -193,6 +238,8 @@ __all__ = [
     "MeasuredVelocity",
     "PositionFilter",
     "check_continuous",
+    "derived_params",
     "make",
+    "recommendation",
     "positive_gain",
 ]

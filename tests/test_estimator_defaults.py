@@ -1,0 +1,105 @@
+"""Issue 26, item 7: every estimator's defaults derived from T and the sensor by one documented
+rule (pvfc.estimators.defaults), wired into the runner and recorded as chosen."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pvfc import auto, estimators
+from pvfc.config import load_scenario
+from pvfc.estimators import defaults as D
+from pvfc.runner import build
+
+QUIET = ["output.plots=false", "output.animation=false", "simulation.mode=sampled"]
+DELTA_4096 = 2 * math.pi / 4096
+
+
+def test_bandwidth_closed_forms():
+    assert D.bandwidth(1e-3) == pytest.approx(300.0)  # ideal: 0.3 / T
+    assert D.bandwidth(1e-3, DELTA_4096) == pytest.approx(0.25 * 4096 / (2 * math.pi))
+    # one count of noise: Delta_eff = Delta sqrt(1 + 12)
+    assert D.bandwidth(1e-3, DELTA_4096, DELTA_4096) == pytest.approx(
+        0.25 / (DELTA_4096 * math.sqrt(13)))
+    assert D.bandwidth(1e-4, 2 * math.pi / 2**18) == pytest.approx(3000.0)  # T-limited
+    # per-joint arrays: the coarsest joint counts
+    assert D.effective_resolution(np.array([1e-3, 2e-3]), np.array([0.0, 1e-4])) == \
+        pytest.approx(math.sqrt(4e-6 + 12 * 1e-8))
+
+
+@pytest.mark.parametrize("T, counts, noise", [(1e-3, 4096, 0), (5e-4, 16384, 1),
+                                              (2e-3, 2048, 2), (1.25e-4, 2**18, 0)])
+def test_each_estimator_follows_the_rule(T, counts, noise):
+    delta = 2 * math.pi / counts
+    sigma = noise * delta
+    w = min(0.3 / T, 0.25 / math.sqrt(delta**2 + 12 * sigma**2))
+    de = math.sqrt(delta**2 + 12 * sigma**2)
+    got = {k: D.derived_params(k, T, delta, sigma) for k in estimators.ESTIMATORS}
+    assert got["filter"] == got["dirty_derivative"] == {"A": pytest.approx(w)}
+    assert got["high_gain"] == {"epsilon": pytest.approx(1 / w)}
+    assert got["least_squares"] == {"window": pytest.approx(max(2 / w, 4 * T))}
+    assert got["adaptive_window"] == {"max_window": pytest.approx(max(1 / w, 2 * T))}
+    # the white-jerk Kalman filter's bandwidth (q / (var T))^(1/6) is 2.5 omega
+    q = got["kalman"]["jerk_psd"]
+    assert (q / (de**2 / 12 * T)) ** (1 / 6) == pytest.approx(D.KALMAN_FACTOR * w, rel=1e-12)
+    # Levant: its noise-limited accuracy sqrt(L Delta_eff) is omega Delta_eff
+    assert math.sqrt(got["levant"]["L"] * de) == pytest.approx(w * de, rel=1e-12)
+    assert got["difference"] == got["velocity"] == {}
+    # every derived value is a valid parameter of its estimator
+    for kind, params in got.items():
+        estimators.check_params(kind, params)
+
+
+def test_an_ideal_sensor_keeps_the_class_defaults_where_the_rule_needs_noise():
+    assert D.derived_params("kalman", 1e-3) == {}
+    assert D.derived_params("levant", 1e-3) == {}
+    assert D.derived_params("filter", 1e-3) == {"A": pytest.approx(300.0)}
+
+
+def test_auto_A_counts_the_noise():
+    """The automatic A (the filter's default in a scenario) is the same bandwidth: with a
+    1-count noise at T = 0.5 ms, 2^14 counts it is 181 1/s (600 before: the noise was ignored;
+    the study's tuned value there is 100)."""
+    from pvfc.robot import load_robot
+
+    r = load_robot("paper_2link")
+    q0 = np.array([0.5, 1.2])
+    delta = 2 * math.pi / 2**14
+    _, A = auto.auto_gains(r, q0, "sampled", 5e-4, 2**14, delta)
+    assert A == pytest.approx(D.bandwidth(5e-4, delta, delta))
+    assert 150 < A < 200
+    _, A0 = auto.auto_gains(r, q0, "sampled", 5e-4, 2**14)
+    assert A0 == pytest.approx(600.0)
+
+
+def test_the_runner_derives_missing_parameters_and_keeps_given_ones():
+    T, counts = 4e-4, 8192
+    delta = 2 * math.pi / counts
+    sets = [*QUIET, f"simulation.control_period={T}", f"sensor.encoder_counts={counts}",
+            f"sensor.noise_std={delta}", "simulation.duration=0.4"]
+    s = build(load_scenario(None, [*sets, "estimator.type=kalman"]))
+    want = D.derived_params("kalman", T, delta, delta)["jerk_psd"]
+    assert np.allclose(s.controller.estimator.jerk_psd, want)
+    assert s.chosen["estimator"] == {"value": {"jerk_psd": pytest.approx(want)},
+                                     "source": "auto"}
+    s = build(load_scenario(None, [*sets, "estimator.type=kalman",
+                                   "estimator.params={jerk_psd: 1000.0}"]))
+    assert np.allclose(s.controller.estimator.jerk_psd, 1000.0)
+    assert "estimator" not in s.chosen
+    s = build(load_scenario(None, [*sets, "estimator.type=levant",
+                                   "estimator.params={lambda1: 1.5}"]))
+    assert np.allclose(s.controller.estimator.L, D.derived_params("levant", T, delta, delta)["L"])
+    assert s.controller.estimator.lambda1 == 1.5
+    # the filter's A: controller.A when given, else the automatic one (the same rule)
+    s = build(load_scenario(None, [*sets, "estimator.type=filter", "controller.A=null"]))
+    assert np.allclose(s.controller.estimator.A, D.bandwidth(T, delta, delta))
+
+
+def test_pvfc_estimators_prints_the_rule(capsys):
+    from pvfc.cli import main
+
+    assert main(["estimators"]) == 0
+    out = capsys.readouterr().out
+    assert "bandwidth omega = min(0.3 / T, 0.25 rad/s / Delta_eff)" in out
