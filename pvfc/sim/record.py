@@ -259,6 +259,7 @@ def _finish(controller, plant, log: _Log, stats: _TorqueStats, wall, config, mes
         distance=dist, p_world=p_world, robot=robot.name, joint_names=tuple(robot.joint_names),
         task_axes=tuple(robot.task.axes), field_type=getattr(field, "type_name", ""),
         diverged=bool(message) and not stopped, message=message,
+        joint_units=tuple(getattr(robot, "joint_units", ())),
     )
     floor = sensor_floor(controller, sensor, q[-1], config.control_period) if N else 0.0
     result.effort_limit = stats.limit / (1.0 + verdict.EFFORT_RTOL)
