@@ -18,9 +18,8 @@ Every choice is deterministic and recorded in ``summary["chosen"]`` (``source: "
   filter, not a backward difference), A = :data:`A_CONTINUOUS` = 300 1/s in continuous mode;
   with an encoder of c counts per revolution, one count Delta = 2 pi / c moves the filter's
   estimate by ~A Delta [rad/s], so A is capped at :data:`XI_PER_COUNT` / Delta: a single count
-  then keeps xi within tanh's linear range (tanh(0.25) = 0.98 x 0.25). With measurement noise
-  sigma, Delta becomes Delta_eff = sqrt(Delta^2 + 12 sigma^2) (issue 26: the same bandwidth
-  rule derives every estimator's defaults, :mod:`pvfc.estimators.defaults`).
+  then keeps xi within tanh's linear range (tanh(0.25) = 0.98 x 0.25). The same bandwidth rule
+  derives every estimator's defaults (issue 26, :mod:`pvfc.estimators.defaults`).
 
 **Start posture** (:func:`start_posture`), when ``robot.q0`` is not given: the robot's reference
 posture q_ref (the catalog's, or the middle of each joint range) if it is at least
@@ -99,10 +98,8 @@ def auto_gains(robot, q0: np.ndarray, mode: str, period: float,
         mode: ``"sampled"`` or ``"continuous"``.
         period: control period T [s].
         encoder_counts: counts per revolution (None: ideal; a list: the coarsest is used).
-        noise_std: measurement noise sigma [rad] (scalar or per joint): A is capped at
-            XI_PER_COUNT / Delta_eff, Delta_eff = sqrt(Delta^2 + 12 sigma^2)
-            (:func:`pvfc.estimators.defaults.bandwidth`, the rule of every estimator's
-            defaults).
+        noise_std: measurement noise sigma [rad]: not used (the bandwidth rule of
+            :func:`pvfc.estimators.defaults.bandwidth` counts the resolution only).
     """
     M = np.diag(robot.mass(q0)).copy()
     Kv = KAPPA * np.maximum(M, INERTIA_FLOOR * float(M.max()))

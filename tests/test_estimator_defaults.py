@@ -20,13 +20,11 @@ DELTA_4096 = 2 * math.pi / 4096
 def test_bandwidth_closed_forms():
     assert D.bandwidth(1e-3) == pytest.approx(300.0)  # ideal: 0.3 / T
     assert D.bandwidth(1e-3, DELTA_4096) == pytest.approx(0.25 * 4096 / (2 * math.pi))
-    # one count of noise: Delta_eff = Delta sqrt(1 + 12)
-    assert D.bandwidth(1e-3, DELTA_4096, DELTA_4096) == pytest.approx(
-        0.25 / (DELTA_4096 * math.sqrt(13)))
+    # the noise is not in the rule (module docstring: the study's evidence)
+    assert D.bandwidth(1e-3, DELTA_4096, DELTA_4096) == D.bandwidth(1e-3, DELTA_4096)
     assert D.bandwidth(1e-4, 2 * math.pi / 2**18) == pytest.approx(3000.0)  # T-limited
     # per-joint arrays: the coarsest joint counts
-    assert D.effective_resolution(np.array([1e-3, 2e-3]), np.array([0.0, 1e-4])) == \
-        pytest.approx(math.sqrt(4e-6 + 12 * 1e-8))
+    assert D.effective_resolution(np.array([1e-3, 2e-3]), np.array([0.0, 1e-4])) == 2e-3
 
 
 @pytest.mark.parametrize("T, counts, noise", [(1e-3, 4096, 0), (5e-4, 16384, 1),
@@ -34,17 +32,18 @@ def test_bandwidth_closed_forms():
 def test_each_estimator_follows_the_rule(T, counts, noise):
     delta = 2 * math.pi / counts
     sigma = noise * delta
-    w = min(0.3 / T, 0.25 / math.sqrt(delta**2 + 12 * sigma**2))
-    de = math.sqrt(delta**2 + 12 * sigma**2)
+    w = min(0.3 / T, 0.25 / delta)
+    de = delta
     got = {k: D.derived_params(k, T, delta, sigma) for k in estimators.ESTIMATORS}
     assert got["filter"] == got["dirty_derivative"] == {"A": pytest.approx(w)}
     assert got["high_gain"] == {"epsilon": pytest.approx(1 / w)}
     assert got["least_squares"] == {"window": pytest.approx(max(2 / w, 4 * T))}
-    assert got["adaptive_window"] == {"max_window": pytest.approx(max(1 / w, 2 * T))}
+    assert got["adaptive_window"] == {"max_window": pytest.approx(min(max(1 / w, 2 * T),
+                                                                      32 * T))}
     # the white-jerk Kalman filter's bandwidth (q / (var T))^(1/6) is 2.5 omega
     q = got["kalman"]["jerk_psd"]
     assert (q / (de**2 / 12 * T)) ** (1 / 6) == pytest.approx(D.KALMAN_FACTOR * w, rel=1e-12)
-    # Levant: its noise-limited accuracy sqrt(L Delta_eff) is omega Delta_eff
+    # Levant: its quantization-limited accuracy sqrt(L Delta) is omega Delta
     assert math.sqrt(got["levant"]["L"] * de) == pytest.approx(w * de, rel=1e-12)
     assert got["difference"] == got["velocity"] == {}
     # every derived value is a valid parameter of its estimator
@@ -58,20 +57,18 @@ def test_an_ideal_sensor_keeps_the_class_defaults_where_the_rule_needs_noise():
     assert D.derived_params("filter", 1e-3) == {"A": pytest.approx(300.0)}
 
 
-def test_auto_A_counts_the_noise():
-    """The automatic A (the filter's default in a scenario) is the same bandwidth: with a
-    1-count noise at T = 0.5 ms, 2^14 counts it is 181 1/s (600 before: the noise was ignored;
-    the study's tuned value there is 100)."""
+def test_auto_A_is_the_rule_s_bandwidth():
+    """The automatic A (the filter's default in a scenario) is the same bandwidth."""
     from pvfc.robot import load_robot
 
     r = load_robot("paper_2link")
     q0 = np.array([0.5, 1.2])
-    delta = 2 * math.pi / 2**14
-    _, A = auto.auto_gains(r, q0, "sampled", 5e-4, 2**14, delta)
-    assert A == pytest.approx(D.bandwidth(5e-4, delta, delta))
-    assert 150 < A < 200
-    _, A0 = auto.auto_gains(r, q0, "sampled", 5e-4, 2**14)
-    assert A0 == pytest.approx(600.0)
+    for T, counts in ((5e-4, 2**14), (1e-3, 2**11), (2e-3, None)):
+        delta = None if counts is None else 2 * math.pi / counts
+        _, A = auto.auto_gains(r, q0, "sampled", T, counts)
+        assert A == pytest.approx(D.bandwidth(T, delta))
+    _, A = auto.auto_gains(r, q0, "sampled", 5e-4, 2**14)
+    assert A == pytest.approx(600.0)
 
 
 def test_the_runner_derives_missing_parameters_and_keeps_given_ones():
@@ -94,7 +91,7 @@ def test_the_runner_derives_missing_parameters_and_keeps_given_ones():
     assert s.controller.estimator.lambda1 == 1.5
     # the filter's A: controller.A when given, else the automatic one (the same rule)
     s = build(load_scenario(None, [*sets, "estimator.type=filter", "controller.A=null"]))
-    assert np.allclose(s.controller.estimator.A, D.bandwidth(T, delta, delta))
+    assert np.allclose(s.controller.estimator.A, D.bandwidth(T, delta))
 
 
 def test_pvfc_estimators_prints_the_rule(capsys):
@@ -102,4 +99,4 @@ def test_pvfc_estimators_prints_the_rule(capsys):
 
     assert main(["estimators"]) == 0
     out = capsys.readouterr().out
-    assert "bandwidth omega = min(0.3 / T, 0.25 rad/s / Delta_eff)" in out
+    assert "bandwidth omega = min(0.3 / T, 0.25 rad/s / Delta)" in out

@@ -1,15 +1,15 @@
 """Each estimator's defaults derived from the control period T and the sensor (issue 26).
 
-One rule for every estimator: a **bandwidth**
+One rule for every estimator: a **bandwidth** from T and the encoder's resolution Delta
 
-    omega(T, Delta, sigma) = min(ALPHA / T, XI_PER_COUNT / Delta_eff)            [1/s]
-    Delta_eff = sqrt(Delta^2 + 12 sigma^2)                                       [rad]
+    omega(T, Delta) = min(ALPHA / T, XI_PER_COUNT / Delta)                       [1/s]
 
-(:data:`ALPHA` = 0.3: omega T < 1, the estimator stays a filter and not a backward
-difference; :data:`XI_PER_COUNT` = 0.25 rad/s: a reading error of one Delta_eff moves
-the estimate by about omega Delta_eff <= 0.25 rad/s, inside tanh's linear range. Delta_eff is the
-reading error's RMS times sqrt(12), equal to Delta for a noiseless encoder; an ideal sensor has
-Delta_eff = 0 and omega = ALPHA / T.) Each estimator's parameters follow from omega:
+(:data:`ALPHA` = 0.3: omega T < 1, the estimator stays a filter and not a backward difference;
+:data:`XI_PER_COUNT` = 0.25 rad/s: one count moves the estimate by about omega Delta <= 0.25
+rad/s, inside tanh's linear range; an ideal sensor has omega = ALPHA / T). The measurement noise
+is not in the rule: with Delta_eff = sqrt(Delta^2 + 12 sigma^2) in place of Delta, the widened
+study's first block (2^11 counts, 2 counts of noise: omega = 12 1/s) left every estimator above
+29 mm of contour error. Each estimator's parameters follow from omega:
 
 ==================  =========================================================================
 estimator           derived parameters
@@ -17,15 +17,17 @@ estimator           derived parameters
 filter              A = omega [1/s] (the automatic ``controller.A``, :func:`pvfc.auto.auto_gains`)
 dirty_derivative    A = omega [1/s]
 high_gain           epsilon = 1 / omega [s]
-kalman              jerk_psd = var T (KALMAN_FACTOR omega)^6 [rad^2/s^5], var = Delta^2/12 +
-                    sigma^2: the white-jerk filter's bandwidth (q / (var T))^(1/6) is
+kalman              jerk_psd = var T (KALMAN_FACTOR omega)^6 [rad^2/s^5], var = Delta^2/12:
+                    the white-jerk filter's bandwidth (q / (var T))^(1/6) is
                     KALMAN_FACTOR x omega (it weighs the noise it is told about, so it affords a
                     wider band); ideal sensor: the class default
 least_squares       window = max(LS_WINDOW / omega, 4 T) [s]
-adaptive_window     max_window = max(1 / omega, 2 T) [s]
-levant              L = LEVANT_FACTOR omega^2 Delta_eff [rad/s^2] (the super-twisting
-                    differentiator's noise-limited accuracy ~ sqrt(L Delta_eff) is then about
-                    omega Delta_eff, a linear filter's of bandwidth omega); ideal sensor: the
+adaptive_window     max_window = min(max(1 / omega, 2 T), AW_MAX_SAMPLES T) [s] (its work per
+                    update grows with the window's samples: 1 / omega of hundreds of samples
+                    stalled the study)
+levant              L = LEVANT_FACTOR omega^2 Delta [rad/s^2] (the super-twisting
+                    differentiator's quantization-limited accuracy ~ sqrt(L Delta) is then
+                    about omega Delta, a linear filter's of bandwidth omega); ideal sensor: the
                     class default
 difference          (no parameter)
 ==================  =========================================================================
@@ -38,7 +40,6 @@ grid of T 0.125-4 ms, 2^11-2^18 counts, noise 0-2 counts and on held-back condit
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -51,25 +52,28 @@ XI_PER_COUNT = 0.25
 KALMAN_FACTOR = 2.5
 #: least squares' window in units of 1 / omega
 LS_WINDOW = 2.0
+#: adaptive windowing's longest window, at most this many samples
+AW_MAX_SAMPLES = 32
 #: Levant's L in units of omega^2 Delta_eff
 LEVANT_FACTOR = 1.0
 
 
 def effective_resolution(resolution: Any = None, noise_std: Any = 0.0) -> float:
-    """Delta_eff = sqrt(Delta^2 + 12 sigma^2) of the coarsest joint [rad] (0: ideal)."""
-    d = 0.0 if resolution is None else float(np.max(np.atleast_1d(resolution)))
-    s = float(np.max(np.atleast_1d(noise_std))) if noise_std is not None else 0.0
-    return math.sqrt(d * d + 12.0 * s * s)
+    """The resolution the rule uses: Delta of the coarsest joint [rad] (0: ideal).
+
+    ``noise_std`` is accepted and not used (the module docstring says why).
+    """
+    return 0.0 if resolution is None else float(np.max(np.atleast_1d(resolution)))
 
 
 def bandwidth(period: float, resolution: Any = None, noise_std: Any = 0.0) -> float:
-    """omega(T, Delta, sigma) of the module docstring [1/s].
+    """omega(T, Delta) of the module docstring [1/s].
 
     Args:
         period: control period T [s] (> 0).
         resolution: encoder resolution Delta [rad], scalar or per joint (the coarsest counts),
             or None (ideal).
-        noise_std: measurement noise sigma [rad], scalar or per joint.
+        noise_std: measurement noise sigma [rad]: not used by the rule (module docstring).
     """
     w = ALPHA / float(period)
     de = effective_resolution(resolution, noise_std)
@@ -101,7 +105,7 @@ def derived_params(kind: str, period: float, resolution: Any = None,
     if kind == "least_squares":
         return {"window": max(LS_WINDOW / w, 4.0 * T)}
     if kind == "adaptive_window":
-        return {"max_window": max(1.0 / w, 2.0 * T)}
+        return {"max_window": min(max(1.0 / w, 2.0 * T), AW_MAX_SAMPLES * T)}
     if kind == "kalman" and de > 0:
         var = de * de / 12.0
         return {"jerk_psd": var * T * (KALMAN_FACTOR * w) ** 6}
@@ -113,12 +117,12 @@ def derived_params(kind: str, period: float, resolution: Any = None,
 def rule_text() -> str:
     """The rule in one paragraph (``pvfc estimators`` prints it)."""
     return ("Defaults derived from the control period T and the sensor (pvfc.estimators."
-            "defaults): bandwidth omega = min(0.3 / T, 0.25 rad/s / Delta_eff), Delta_eff = "
-            "sqrt(Delta^2 + 12 sigma^2); filter and dirty derivative A = omega; high-gain "
+            "defaults): bandwidth omega = min(0.3 / T, 0.25 rad/s / Delta), Delta = 2 pi / "
+            "counts (noise not counted); filter and dirty derivative A = omega; high-gain "
             "epsilon = 1 / omega; Kalman jerk_psd = var T (2.5 omega)^6; least squares window = "
-            "max(2 / omega, 4 T); adaptive window max_window = max(1 / omega, 2 T); Levant L = "
-            "omega^2 Delta_eff. A parameter the scenario sets is kept.")
+            "max(2 / omega, 4 T); adaptive window max_window = min(max(1 / omega, 2 T), 32 T); "
+            "Levant L = omega^2 Delta. A parameter the scenario sets is kept.")
 
 
-__all__ = ["ALPHA", "KALMAN_FACTOR", "LEVANT_FACTOR", "LS_WINDOW", "XI_PER_COUNT", "bandwidth",
-           "derived_params", "effective_resolution", "rule_text"]
+__all__ = ["ALPHA", "AW_MAX_SAMPLES", "KALMAN_FACTOR", "LEVANT_FACTOR", "LS_WINDOW",
+           "XI_PER_COUNT", "bandwidth", "derived_params", "effective_resolution", "rule_text"]
