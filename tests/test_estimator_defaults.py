@@ -36,15 +36,13 @@ def test_each_estimator_follows_the_rule(T, counts, noise):
     de = delta
     got = {k: D.derived_params(k, T, delta, sigma) for k in estimators.ESTIMATORS}
     assert got["filter"] == got["dirty_derivative"] == {"A": pytest.approx(w)}
-    assert got["high_gain"] == {"epsilon": pytest.approx(1 / w)}
+    assert got["high_gain"] == got["levant"] == {}  # their tuned class defaults
     assert got["least_squares"] == {"window": pytest.approx(max(2 / w, 4 * T))}
     assert got["adaptive_window"] == {"max_window": pytest.approx(min(max(1 / w, 2 * T),
                                                                       32 * T))}
     # the white-jerk Kalman filter's bandwidth (q / (var T))^(1/6) is 2.5 omega
     q = got["kalman"]["jerk_psd"]
     assert (q / (de**2 / 12 * T)) ** (1 / 6) == pytest.approx(D.KALMAN_FACTOR * w, rel=1e-12)
-    # Levant: its quantization-limited accuracy sqrt(L Delta) is omega Delta
-    assert math.sqrt(got["levant"]["L"] * de) == pytest.approx(w * de, rel=1e-12)
     assert got["difference"] == got["velocity"] == {}
     # every derived value is a valid parameter of its estimator
     for kind, params in got.items():
@@ -53,7 +51,6 @@ def test_each_estimator_follows_the_rule(T, counts, noise):
 
 def test_an_ideal_sensor_keeps_the_class_defaults_where_the_rule_needs_noise():
     assert D.derived_params("kalman", 1e-3) == {}
-    assert D.derived_params("levant", 1e-3) == {}
     assert D.derived_params("filter", 1e-3) == {"A": pytest.approx(300.0)}
 
 
@@ -85,10 +82,11 @@ def test_the_runner_derives_missing_parameters_and_keeps_given_ones():
                                    "estimator.params={jerk_psd: 1000.0}"]))
     assert np.allclose(s.controller.estimator.jerk_psd, 1000.0)
     assert "estimator" not in s.chosen
-    s = build(load_scenario(None, [*sets, "estimator.type=levant",
-                                   "estimator.params={lambda1: 1.5}"]))
-    assert np.allclose(s.controller.estimator.L, D.derived_params("levant", T, delta, delta)["L"])
-    assert s.controller.estimator.lambda1 == 1.5
+    s = build(load_scenario(None, [*sets, "estimator.type=least_squares",
+                                   "estimator.params={order: 1}"]))
+    assert s.controller.estimator.window == pytest.approx(
+        D.derived_params("least_squares", T, delta)["window"])
+    assert s.controller.estimator.order == 1
     # the filter's A: controller.A when given, else the automatic one (the same rule)
     s = build(load_scenario(None, [*sets, "estimator.type=filter", "controller.A=null"]))
     assert np.allclose(s.controller.estimator.A, D.bandwidth(T, delta))

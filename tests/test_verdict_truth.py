@@ -48,7 +48,7 @@ def test_a_torque_above_the_effort_limit_fails_the_verdict(tmp_path, capsys):
 
 def _columns(out, name):
     head = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
-    return head.index(name)
+    return next(i for i, h in enumerate(head) if h == name or h.startswith(name + " "))
 
 
 def test_a_run_saturated_by_torque_limit_reports_it_and_may_pass():

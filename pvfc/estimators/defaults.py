@@ -16,7 +16,6 @@ estimator           derived parameters
 ==================  =========================================================================
 filter              A = omega [1/s] (the automatic ``controller.A``, :func:`pvfc.auto.auto_gains`)
 dirty_derivative    A = omega [1/s]
-high_gain           epsilon = 1 / omega [s]
 kalman              jerk_psd = var T (KALMAN_FACTOR omega)^6 [rad^2/s^5], var = Delta^2/12:
                     the white-jerk filter's bandwidth (q / (var T))^(1/6) is
                     KALMAN_FACTOR x omega (it weighs the noise it is told about, so it affords a
@@ -25,10 +24,10 @@ least_squares       window = max(LS_WINDOW / omega, 4 T) [s]
 adaptive_window     max_window = min(max(1 / omega, 2 T), AW_MAX_SAMPLES T) [s] (its work per
                     update grows with the window's samples: 1 / omega of hundreds of samples
                     stalled the study)
-levant              L = LEVANT_FACTOR omega^2 Delta [rad/s^2] (the super-twisting
-                    differentiator's quantization-limited accuracy ~ sqrt(L Delta) is then
-                    about omega Delta, a linear filter's of bandwidth omega); ideal sensor: the
-                    class default
+high_gain, levant   their class defaults, the study's tuned values for the paper arm
+                    (epsilon = 2 ms; L = 500 rad/s^2): the rule's epsilon = 1 / omega and
+                    L = omega^2 Delta failed the paper example at 1 kHz / 4096 counts (contour
+                    error above 1 mm, tests/test_estimators_new.py)
 difference          (no parameter)
 ==================  =========================================================================
 
@@ -54,8 +53,6 @@ KALMAN_FACTOR = 2.5
 LS_WINDOW = 2.0
 #: adaptive windowing's longest window, at most this many samples
 AW_MAX_SAMPLES = 32
-#: Levant's L in units of omega^2 Delta_eff
-LEVANT_FACTOR = 1.0
 
 
 def effective_resolution(resolution: Any = None, noise_std: Any = 0.0) -> float:
@@ -100,8 +97,6 @@ def derived_params(kind: str, period: float, resolution: Any = None,
     de = effective_resolution(resolution, noise_std)
     if kind in ("filter", "dirty_derivative"):
         return {"A": w}
-    if kind == "high_gain":
-        return {"epsilon": 1.0 / w}
     if kind == "least_squares":
         return {"window": max(LS_WINDOW / w, 4.0 * T)}
     if kind == "adaptive_window":
@@ -109,8 +104,6 @@ def derived_params(kind: str, period: float, resolution: Any = None,
     if kind == "kalman" and de > 0:
         var = de * de / 12.0
         return {"jerk_psd": var * T * (KALMAN_FACTOR * w) ** 6}
-    if kind == "levant" and de > 0:
-        return {"L": LEVANT_FACTOR * w * w * de}
     return {}
 
 
@@ -118,11 +111,11 @@ def rule_text() -> str:
     """The rule in one paragraph (``pvfc estimators`` prints it)."""
     return ("Defaults derived from the control period T and the sensor (pvfc.estimators."
             "defaults): bandwidth omega = min(0.3 / T, 0.25 rad/s / Delta), Delta = 2 pi / "
-            "counts (noise not counted); filter and dirty derivative A = omega; high-gain "
-            "epsilon = 1 / omega; Kalman jerk_psd = var T (2.5 omega)^6; least squares window = "
-            "max(2 / omega, 4 T); adaptive window max_window = min(max(1 / omega, 2 T), 32 T); "
-            "Levant L = omega^2 Delta. A parameter the scenario sets is kept.")
+            "counts (noise not counted); filter and dirty derivative A = omega; Kalman jerk_psd "
+            "= var T (2.5 omega)^6, var = Delta^2 / 12; least squares window = max(2 / omega, "
+            "4 T); adaptive window max_window = min(max(1 / omega, 2 T), 32 T); high-gain and "
+            "Levant keep their tuned class defaults. A parameter the scenario sets is kept.")
 
 
-__all__ = ["ALPHA", "AW_MAX_SAMPLES", "KALMAN_FACTOR", "LEVANT_FACTOR", "LS_WINDOW",
+__all__ = ["ALPHA", "AW_MAX_SAMPLES", "KALMAN_FACTOR", "LS_WINDOW",
            "XI_PER_COUNT", "bandwidth", "derived_params", "effective_resolution", "rule_text"]
