@@ -256,6 +256,7 @@ def run_realtime(controller, plant, q0, qdot0, config, sensor, safety, options, 
     wall = time.perf_counter() - wall0
     result = _finish(controller, plant, log, stats, wall, config, message, stopped=stopped,
                      sensor=sensor)
+    result.loop_started = wall0
     # the ticks of a last cycle that advanced the plant but gave no sample to the law
     lost_stop = tick - k - lost - lost_wakeup
     result.realtime = {
