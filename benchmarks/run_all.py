@@ -31,7 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 
 NAMES = ("step", "scaling", "simulate", "coldstart", "startup", "memory", "estimators",
-         "robustness", "realtime", "estimator_study", "estimator_defaults", "learned")
+         "robustness", "realtime", "estimator_study", "estimator_defaults", "learned",
+         "baselines")
 #: benchmarks that are a mode of another script: name -> (script, extra arguments)
 MODES = {"estimator_defaults": ("estimator_study", ["--defaults", "--workers", "1"])}
 
@@ -49,6 +50,8 @@ def run(names: list[str], results: Path, tiny: bool) -> None:
             cmd += ["--png", str(results / "robustness.png")]
         if name == "estimator_study":
             cmd += ["--png", str(results / "estimator_pareto.png")]
+        if name == "baselines":  # its RESULTS.md section is written by write_report below
+            cmd.append("--no-results-md")
         if name == "learned" and not tiny:  # the docs figure of a learned field
             cmd += ["--figure", str(C.HERE.parent / "docs" / "img" / "learned_field.png")]
         if tiny:
@@ -666,6 +669,13 @@ def learned_section(d: dict[str, Any]) -> list[str]:
     return out
 
 
+def baselines_section(d: dict[str, Any]) -> list[str]:
+    """The baselines study (bench_baselines.py writes the same section itself)."""
+    from bench_baselines import report_section
+
+    return report_section(d)
+
+
 def sweep_section(d: dict[str, Any]) -> list[str]:
     """The sweep benchmark (another module's), if it saved its JSON."""
     cols = d.get("columns") or (list(d["rows"][0]) if d.get("rows") else [])
@@ -768,7 +778,7 @@ def write_report(results: Path, out: Path) -> Path:
                 "estimators": estimators_section, "robustness": robustness_section,
                 "realtime": realtime_section, "estimator_study": estimator_study_section,
                 "estimator_defaults": estimator_defaults_section,
-                "learned": learned_section}
+                "learned": learned_section, "baselines": baselines_section}
     for name, fn in sections.items():
         if name in data:
             lines += fn(data[name])

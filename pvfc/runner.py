@@ -23,12 +23,11 @@ import numpy as np
 import pinocchio
 
 import pvfc
-from pvfc import auto, estimators
+from pvfc import auto, controllers, estimators
 from pvfc._atomic import atomic_open
 from pvfc._outdir import check_output_dir, previous_outputs, retire, staging
 from pvfc._scenario import _joint_vector, load_robot_from, make_field  # (public here too)
 from pvfc.config import Scenario
-from pvfc.controller import VelocityFieldController
 from pvfc.dls import Damping
 from pvfc.exceptions import ConfigError, PvfcError
 from pvfc.reach import check_reach
@@ -166,8 +165,8 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
     )
     if scn.simulation.mode == "continuous":
         estimators.check_continuous(estimator)
-    controller = VelocityFieldController(
-        robot, field, estimator, Kv,
+    controller = controllers.make(
+        c.type, c.params, robot, field, estimator, Kv,
         damping=Damping(c.damping.epsilon, c.damping.lambda_max),
         torque_path=c.torque_path, jdot_pinv=c.jdot_pinv, friction=c.friction,
         torque_limit=c.torque_limit, nullspace_gain=c.nullspace_gain,
@@ -341,6 +340,13 @@ def versions() -> dict[str, str]:
     }
 
 
+def controller_summary(controller) -> dict[str, Any]:
+    """``summary["controller"]``: the law's ``controller.type`` and its resolved parameters."""
+    params = getattr(controller, "params", None)
+    return {"type": getattr(controller, "name", "paper"),
+            "params": dict(params) if isinstance(params, dict) else {}}
+
+
 def summarize(setup: Setup, result: Result) -> dict[str, Any]:
     """The ``summary.json`` mapping: metrics, the run's context, versions, resolved scenario."""
     robot = setup.robot
@@ -357,6 +363,7 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
                     "simulated_time": float(result.t[-1]) if result.t.size else 0.0},
         q0=setup.q0.tolist(),
         chosen=setup.chosen,
+        controller=controller_summary(setup.controller),
         safety=result.safety,
         realtime=result.realtime,
         interrupted=bool(getattr(result, "interrupted", False)),
