@@ -128,8 +128,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a scenario key (scenario targets)")
     _add_allow_python(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    p = sub.add_parser("estimators", help="list the velocity estimators and their parameters")
+    p = sub.add_parser("estimators", help="list the velocity estimators, their parameters, the "
+                       "rule of their defaults and the recommendation per condition")
     p.add_argument("--json", action="store_true", help="print the listing as JSON")
+    p.add_argument("--recommended", action="store_true",
+                   help="with --json: also the defaults rule and the recommendation per condition")
     p = sub.add_parser("tune", help="the paper's gain conditions (Appendix A) for a scenario")
     _add_scenario_args(p, optional=True)
     p.add_argument("--json", default=None, help="write the report as JSON here")
@@ -264,6 +267,16 @@ def print_summary(summary: dict, out: Path | None) -> None:
         ("diverged", str(summary["diverged"]) + (f": {summary['message']}"
                                                  if summary["message"] else "")),
     ]
+    if summary.get("encoder_floor"):
+        rows.append(("encoder floor / threshold [m/s]",
+                     f"{_fmt(summary['encoder_floor'])} / "
+                     f"{_fmt(summary.get('convergence_threshold'))}"))
+    for o in summary.get("effort_exceeded") or []:
+        rows.append((f"over effort limit: {o['joint']}",
+                     f"peak {o['peak']:.4g} > {o['limit']:.4g} N m in "
+                     f"{100 * o['fraction']:.3g} % of samples"))
+    if summary.get("saturated_fraction"):
+        rows.append(("torque-limited samples", f"{100 * summary['saturated_fraction']:.3g} %"))
     if summary.get("undefined_samples"):
         rows.append(("undefined field samples", str(summary["undefined_samples"])))
     for key, item in summary.get("chosen", {}).items():
@@ -461,10 +474,16 @@ def cmd_estimators(args) -> int:
     import json
 
     from pvfc.estimators import describe
+    from pvfc.estimators._recommended import DATE, RECOMMENDED
+    from pvfc.estimators.defaults import rule_text
 
     info = describe()
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(json.dumps({"estimators": info, "defaults_rule": rule_text(),
+                          "recommended": [dict(zip(("T_ms", "counts", "noise_counts",
+                                                    "estimator", "contour_mm"), r, strict=True))
+                                          for r in RECOMMENDED], "study_date": DATE}
+                         if args.recommended else info, indent=2))
         return EXIT_OK
     for name, e in info.items():
         modes = ", ".join(e["modes"])
@@ -474,6 +493,17 @@ def cmd_estimators(args) -> int:
             unit = f" [{p['unit']}]" if p["unit"] else ""
             choices = f" (one of {p['choices']})" if p.get("choices") else ""
             print(f"    params.{pname}{unit} = {p['default']!r}{choices}  {p['description']}")
+    print()
+    print(rule_text())
+    if RECOMMENDED:
+        print()
+        print(f"Recommended estimator per condition (benchmarks/bench_estimator_study.py "
+              f"--defaults, {DATE}; paper arm, derived defaults, lowest contour error + "
+              "1e-4 m/(N m) x torque chatter):")
+        print(f"  {'T [ms]':>7}  {'counts':>6}  {'noise':>5}  {'estimator':<17} contour [mm]")
+        for t, counts, noise, kind, ce in RECOMMENDED:
+            print(f"  {t:>7g}  {counts:>6}  {noise:>5}  {kind or '(none)':<17} "
+                  f"{'-' if ce is None else f'{ce:.3g}'}")
     return EXIT_OK
 
 
@@ -501,7 +531,7 @@ def cmd_sweep(args) -> int:
     """
     from pvfc.config import check_name
     from pvfc.sweep.columns import DEFAULT_Q0_SPREAD
-    from pvfc.sweep.execution import run_sweep, sweep_exit_code
+    from pvfc.sweep.execution import failed_verdicts, run_sweep, sweep_exit_code
     from pvfc.sweep.grid import describe, parse_grid
     from pvfc.viz.sweep_plots import metric_value
 
@@ -535,7 +565,9 @@ def cmd_sweep(args) -> int:
     c = report.counts
     if not args.quiet:
         print(f"  cells     {c['total']} ({c['skipped']} already done, {c['ran']} run now)")
-        print(f"  status    {c['ok']} ok, {c['diverged']} diverged, {c['error']} error")
+        print(f"  status    {c['ok']} ok ({failed_verdicts(report.rows)} did not converge or "
+              f"failed the verdict: see results.csv, columns converged and verdict), "
+              f"{c['diverged']} diverged, {c['error']} error")
         ok = [r for r in report.rows if r["status"] == "ok"
               and math.isfinite(metric_value(r, report.metric))]
         if ok:

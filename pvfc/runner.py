@@ -23,12 +23,11 @@ import numpy as np
 import pinocchio
 
 import pvfc
-from pvfc import auto, budget, estimators
+from pvfc import auto, budget, controllers, estimators
 from pvfc._atomic import atomic_open
 from pvfc._outdir import check_output_dir, previous_outputs, retire, staging
 from pvfc._scenario import _joint_vector, load_robot_from, make_field  # (public here too)
 from pvfc.config import Scenario
-from pvfc.controller import VelocityFieldController
 from pvfc.dls import Damping
 from pvfc.exceptions import ConfigError, PvfcError
 from pvfc.reach import check_reach
@@ -38,6 +37,7 @@ from pvfc.sim import Encoder, SimulationConfig, simulate
 from pvfc.sim.plants import make_plant
 from pvfc.sim.realtime import RealtimeOptions
 from pvfc.sim.record import check_log_size
+from pvfc.verdict import UNDEFINED_LIMIT  # noqa: F401  (its home is pvfc.verdict)
 from pvfc.verdict import verdict as convergence_verdict
 
 #: the files a run may write (stale ones from an earlier run in the same folder are removed)
@@ -137,7 +137,7 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
     field = make_field(spec)
     # -- gains: given or from the model and the sample period (pvfc.auto) --------------------
     Kv_auto, A_auto = auto.auto_gains(robot, q0, sim.mode, sim.control_period,
-                                      scn.sensor.encoder_counts)
+                                      scn.sensor.encoder_counts, scn.sensor.noise_std)
     Kv = Kv_auto if c.Kv is None else c.Kv
     A = A_auto if c.A is None else c.A
     chosen["Kv"] = {"value": np.atleast_1d(np.asarray(Kv, float)).tolist(),
@@ -151,14 +151,22 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
         est_spec["discretization"] = e.discretization
     s = scn.sensor
     sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
+    if e.type not in ("filter", "dirty_derivative"):  # their A: controller.A / auto above
+        # the estimator's other defaults derived from T and the sensor (estimators.defaults)
+        derived = {k: v for k, v in estimators.derived_params(
+            e.type, sim.control_period, sensor.resolution, sensor.noise_std).items()
+            if k not in est_spec}
+        if derived:
+            est_spec.update(derived)
+            chosen["estimator"] = {"value": derived, "source": "auto"}
     estimator = estimators.make(
         est_spec, n, measurement=estimators.MeasurementModel.of_encoder(sensor, n),
         continuous_joints=getattr(robot, "continuous", None),
     )
     if scn.simulation.mode == "continuous":
         estimators.check_continuous(estimator)
-    controller = VelocityFieldController(
-        robot, field, estimator, Kv,
+    controller = controllers.make(
+        c.type, c.params, robot, field, estimator, Kv,
         damping=Damping(c.damping.epsilon, c.damping.lambda_max),
         torque_path=c.torque_path, jdot_pinv=c.jdot_pinv, friction=c.friction,
         torque_limit=c.torque_limit, nullspace_gain=c.nullspace_gain,
@@ -184,7 +192,7 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
         mode=sim.mode, duration=sim.duration, control_period=sim.control_period,
         substeps=substeps, log_every=scn.output.log_every, rtol=sim.rtol, atol=sim.atol,
         method=sim.method, max_joint_speed=sim.max_joint_speed,
-        convergence_window=sim.convergence_window,
+        convergence_window=None if sim.convergence_window == "auto" else sim.convergence_window,
     ).validated()
     if sim.mode == "sampled":  # after the period itself is checked
         check_gain_period(est_spec, sim.control_period,
@@ -356,6 +364,13 @@ def versions() -> dict[str, str]:
     }
 
 
+def controller_summary(controller) -> dict[str, Any]:
+    """``summary["controller"]``: the law's ``controller.type`` and its resolved parameters."""
+    params = getattr(controller, "params", None)
+    return {"type": getattr(controller, "name", "paper"),
+            "params": dict(params) if isinstance(params, dict) else {}}
+
+
 def summarize(setup: Setup, result: Result) -> dict[str, Any]:
     """The ``summary.json`` mapping: metrics, the run's context, versions, resolved scenario."""
     robot = setup.robot
@@ -372,6 +387,7 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
                     "simulated_time": float(result.t[-1]) if result.t.size else 0.0},
         q0=setup.q0.tolist(),
         chosen=setup.chosen,
+        controller=controller_summary(setup.controller),
         safety=result.safety,
         realtime=result.realtime,
         interrupted=bool(getattr(result, "interrupted", False)),
@@ -387,27 +403,13 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
     return summary
 
 
-#: the verdict fails when the field is undefined at more than this fraction of the samples
-UNDEFINED_LIMIT = 0.01
-
-
 def verdict(summary: dict[str, Any]) -> dict[str, Any]:
     """The run's verdict from its summary: ``{"passed": bool, "reasons": [str, ...]}``.
 
-    Each failed criterion adds one reason that says by how much (docs/CONTRACTS.md); a run
-    that did not diverge exits 3 when ``passed`` is false. Criteria: the field undefined at more
-    than :data:`UNDEFINED_LIMIT` of the logged samples (``undefined_samples``), and the
-    convergence criteria of :func:`pvfc.verdict.verdict` (did not converge, by how much).
+    :func:`pvfc.verdict.verdict` (every reason and its constants live there; docs/verdict.md);
+    a run that did not diverge exits 3 when ``passed`` is false.
     """
-    reasons: list[str] = list(convergence_verdict(summary)["reasons"])
-    samples = int(summary["simulation"]["samples"])
-    undefined = int(summary.get("undefined_samples", 0))
-    if undefined > UNDEFINED_LIMIT * samples:
-        reasons.append(
-            f"the field is undefined at {undefined} of {samples} samples "
-            f"({100.0 * undefined / max(samples, 1):.3g} %, limit {100 * UNDEFINED_LIMIT:g} %)"
-        )
-    return {"passed": not reasons, "reasons": reasons}
+    return convergence_verdict(summary)
 
 
 def _start_time_iso(start: float | None) -> str | None:

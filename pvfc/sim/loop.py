@@ -35,7 +35,8 @@ from typing import Literal
 import numpy as np
 
 from pvfc import kernels as _kernels
-from pvfc.capabilities import CONTINUOUS, supports
+from pvfc import verdict as _verdict
+from pvfc.capabilities import CONTINUOUS, LAW_STATE, supports
 from pvfc.exceptions import ConfigError, PvfcError
 from pvfc.result import Result
 from pvfc.sim.plant import Plant
@@ -48,6 +49,7 @@ from pvfc.sim.record import (  # noqa: F401  (re-exported: the log, the figures,
     _TorqueStats,
     check_log_size,
     compute_metrics,
+    effort_limits,
     interrupt_message,
     safety_message,
     speed_message,
@@ -76,8 +78,9 @@ class SimulationConfig:
         method: ``solve_ivp`` method of the continuous mode.
         max_joint_speed: divergence threshold on |qdot_i| [rad/s].
         convergence_fraction: field error threshold for ``convergence_time``, as a fraction of the
-            field's nominal speed.
-        convergence_window: moving-RMS window of ``convergence_time`` [s] (:mod:`pvfc.verdict`).
+            field's nominal speed (:data:`pvfc.verdict.CONVERGENCE_FRACTION`).
+        convergence_window: moving-RMS window of ``convergence_time`` [s], or ``None`` (auto:
+            min(0.5 s, duration / 2), :func:`pvfc.verdict.window_for`).
     """
 
     mode: Mode = "sampled"
@@ -89,8 +92,13 @@ class SimulationConfig:
     atol: float = 1e-10
     method: str = "DOP853"
     max_joint_speed: float = 200.0
-    convergence_fraction: float = 0.05
-    convergence_window: float = 0.5
+    convergence_fraction: float = _verdict.CONVERGENCE_FRACTION
+    convergence_window: float | None = None
+
+    @property
+    def window(self) -> float:
+        """The moving-RMS window of this run [s] (:func:`pvfc.verdict.window_for`)."""
+        return _verdict.window_for(self.duration, self.convergence_window)
 
     def validated(self) -> SimulationConfig:
         """Return self after range checks (ConfigError naming the key otherwise)."""
@@ -100,7 +108,8 @@ class SimulationConfig:
             "simulation.substeps": self.substeps >= 1,
             "simulation.log_every": self.log_every >= 1,
             "simulation.max_joint_speed": self.max_joint_speed > 0,
-            "simulation.convergence_window": self.convergence_window > 0,
+            "simulation.convergence_window": self.convergence_window is None
+            or self.convergence_window > 0,
         }
         for key, ok in checks.items():
             if not ok:
@@ -111,6 +120,7 @@ class SimulationConfig:
             )
         if self.mode == "sampled":
             check_whole_periods(self.duration, self.control_period)
+        _verdict.window_for(self.duration, self.convergence_window)  # long enough to judge
         return self
 
 
@@ -224,7 +234,7 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
     log_every = config.log_every
     n = plant.n
     log = _Log(steps // log_every + 2, n, controller.robot.m)
-    stats = _TorqueStats(n, start=steps // 2)
+    stats = _TorqueStats(n, start=steps // 2, limit=effort_limits(controller))
     trace = _ErrorTrace(controller, steps + 1) if log_every > 1 else None
     sensor.reset()
     q, qd = q0, qdot0
@@ -260,7 +270,8 @@ def _sampled(controller, plant, q0, qdot0, config, sensor, progress, safety=None
     wall = time.perf_counter() - wall0
     stats.errors = None if trace is None else trace.series(T)
     result = _finish(controller, plant, log, stats, wall, config, message,
-                     stopped=interrupted or (safety is not None and safety.finished))
+                     stopped=interrupted or (safety is not None and safety.finished),
+                     sensor=sensor)
     result.interrupted = interrupted
     result.loop_started = wall0
     if safety is not None:
@@ -340,31 +351,48 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
 
     n = plant.n
     est = controller.estimator
-    k0 = controller.resolve(q0)
-    s0 = est.initial_state(q0, k0.omega_d, qdot0 if est.needs_velocity else None)
-    ns = s0.size
+    # a law with its own state (pvfc.controllers: capability law_state) appends it to the ODE
+    stateful = supports(controller, LAW_STATE)
+    qd_est0 = qdot0 if est.needs_velocity else None
+    if stateful:
+        c0, k0 = controller.continuous_start(q0, qd_est0)
+        w0 = controller.estimator_input(k0, c0)
+    else:
+        c0, k0 = np.zeros(0), controller.resolve(q0)
+        w0 = k0.omega_d
+    s0 = est.initial_state(q0, w0, qd_est0)
+    ns, nc = s0.size, c0.size
     vmax = config.max_joint_speed
     failure: list[str] = []
 
-    def evaluate(x):
-        q, qd, s = x[:n], x[n : 2 * n], x[2 * n :]
-        k = controller.resolve(q)
-        xi = est.xi(s, q, k.omega_d, qd)
-        tau, tau_ff, a, sat = controller.torque(q, k, xi)
-        return q, qd, s, k, xi, tau, sat
+    def evaluate(t, x):
+        q, qd, s = x[:n], x[n : 2 * n], x[2 * n : 2 * n + ns]
+        if stateful:  # the estimator is handed w (pvfc.controllers.base.FeedbackLaw)
+            c = x[2 * n + ns :]
+            k = controller.law_kinematics(t, q, c)
+            w, xi_e, xi, tau, sat, _, dc = controller.evaluate(
+                t, q, k, c, lambda w: est.xi(s, q, w, qd))
+        else:
+            k = controller.resolve(q)
+            xi = xi_e = est.xi(s, q, k.omega_d, qd)
+            tau, tau_ff, a, sat = controller.torque(q, k, xi)
+            w, dc = k.omega_d, None
+        return q, qd, s, k, xi, tau, sat, dc, w, xi_e
 
     def rhs(t, x):
         if failure:
             return np.zeros_like(x)
         try:
-            q, qd, s, k, xi, tau, _ = evaluate(x)
+            q, qd, s, k, xi, tau, _, dc, w, xi_e = evaluate(t, x)
         except PvfcError as exc:
             failure.append(stop_message(t, exc))
             return np.zeros_like(x)
         dx = np.empty_like(x)
         dx[:n] = qd
         dx[n : 2 * n] = plant.acceleration(q, qd, tau)
-        dx[2 * n :] = est.derivative(s, q, k.omega_d, xi) if ns else 0.0
+        dx[2 * n : 2 * n + ns] = est.derivative(s, q, w, xi_e) if ns else 0.0
+        if nc:
+            dx[2 * n + ns :] = dc
         return dx
 
     def runaway(t, x):
@@ -381,7 +409,7 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
     t_eval = t_eval[t_eval <= config.duration + 1e-12]
     wall0 = time.perf_counter()
     sol = solve_ivp(
-        rhs, (0.0, config.duration), np.concatenate([q0, qdot0, s0]), method=config.method,
+        rhs, (0.0, config.duration), np.concatenate([q0, qdot0, s0, c0]), method=config.method,
         t_eval=t_eval, rtol=config.rtol, atol=config.atol, events=(runaway, stopped),
     )
     wall = time.perf_counter() - wall0
@@ -397,11 +425,11 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
         message = f"the ODE solver failed: {sol.message}"
     N = sol.t.size
     log = _Log(N, n, controller.robot.m)
-    stats = _TorqueStats(n, start=N // 2)
+    stats = _TorqueStats(n, start=N // 2, limit=effort_limits(controller))
     for i in range(N):
         x = sol.y[:, i]
         try:
-            q, qd, s, k, xi, tau, sat = evaluate(x)
+            q, qd, s, k, xi, tau, sat = evaluate(sol.t[i], x)[:7]
         except PvfcError:
             break
         out = _Out(k.omega_d, xi, tau, sat, k.v, getattr(k, "scale", 1.0))
@@ -412,6 +440,8 @@ def _continuous(controller, plant, q0, qdot0, config, progress) -> Result:
         progress(1.0)
     result = _finish(controller, plant, log, stats, wall, config, message)
     result.loop_started = wall0
+    if nc:  # the law's own state at the logged instants (docs/CONTRACTS.md "Controllers")
+        result.law_state = sol.y[2 * n + ns :, : log.k].T.copy()
     return result
 
 
