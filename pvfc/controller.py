@@ -51,7 +51,7 @@ task [rad/s], world-aligned).
 from __future__ import annotations
 
 import math
-from typing import Literal, NamedTuple
+from typing import ClassVar, Literal, NamedTuple
 
 import numpy as np
 
@@ -189,6 +189,13 @@ class VelocityFieldController:
         InvalidGainError: non-positive or non-finite gains; TaskSpecError: field and robot task
         dimensions differ; ConfigError: unknown option values.
     """
+
+    #: ``controller.type`` of this law and what it works with (pvfc.controllers, CONTRACTS)
+    name: ClassVar[str] = "paper"
+    capabilities: ClassVar[frozenset[str]] = frozenset({
+        "continuous", "sampled", "estimator", "safety", "fused", "kernel", "tune", "inspect",
+        "auto_gains", "driver",
+    })
 
     def __init__(
         self,
@@ -365,7 +372,11 @@ class VelocityFieldController:
             if spec != keyword:
                 raise ConfigError(f"controller.{key}: unknown {spec!r}; valid: {valid}")
             return np.asarray(getattr(self.robot, attr), dtype=float)
-        return np.broadcast_to(np.asarray(spec, dtype=float), (self.n,)).copy()
+        arr = np.asarray(spec, dtype=float)
+        if arr.ndim > 1 or arr.size not in (1, self.n):
+            raise ConfigError(f"controller.{key}: one value for every joint or one per joint "
+                              f"({self.n}); got {arr.size} values; valid: {valid}")
+        return np.broadcast_to(arr.reshape(-1)[0] if arr.size == 1 else arr, (self.n,)).copy()
 
     def _check_q(self, q) -> np.ndarray:
         if type(q) is not np.ndarray or q.dtype != np.float64:

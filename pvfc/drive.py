@@ -95,8 +95,16 @@ def prepare(scn, driver: Driver, *, dry_run: bool = False):
     Raises:
         PvfcError: anything that does not fit (exit 2): nothing has moved.
     """
+    from pvfc.capabilities import DRIVER, supports
+    from pvfc.controllers import CONTROLLERS
     from pvfc.runner import build
 
+    law = scn.controller.type  # capability "driver" (docs/CONTRACTS.md): before connecting
+    if not supports(CONTROLLERS[law], DRIVER):
+        valid = ", ".join(k for k, c in CONTROLLERS.items() if supports(c, DRIVER))
+        raise ConfigError(f"pvfc drive: controller.type {law!r} cannot drive a robot (it runs "
+                          f"the NumPy path, and the driver's stop uses the paper law's K_v); "
+                          f"valid: {valid}")
     driver.connect()
     state = driver.read()
     driver.check(state)
@@ -292,10 +300,13 @@ def driver_block(driver, profile, rec, state, moved: bool, dry_run: bool,
     return block
 
 
-def load_for_drive(path: str | Path, overrides: Sequence[str]):
-    """The scenario of ``pvfc drive`` (as ``pvfc run`` loads it)."""
+def load_for_drive(path: str | Path, overrides: Sequence[str], *, allow_python: bool = False):
+    """The scenario of ``pvfc drive``, loaded as ``pvfc run`` loads it.
+
+    ``allow_python`` (``--allow-python``): a ``type: python`` field may name code outside pvfc.
+    """
     from pvfc.config import load_scenario
 
     if path is None:
         raise ConfigError("pvfc drive needs a SCENARIO file")
-    return load_scenario(path, overrides)
+    return load_scenario(path, overrides, allow_python=allow_python)

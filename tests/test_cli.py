@@ -195,7 +195,7 @@ def test_exit_code_table_in_help_and_docs():
         encoding="utf-8")
     top = cli.build_parser().format_help()
     run_help = dict(_all_parsers())["pvfc run"].format_help()
-    assert [c for c, _ in cli.EXIT_CODES] == [0, 1, 2, 3, 4, 130]
+    assert [c for c, _ in cli.EXIT_CODES] == [0, 1, 2, 3, 4, 130, 143]
     for code, text in cli.EXIT_CODES:
         line = f"  {code:<4} {text}"
         assert line in top and line in run_help, line

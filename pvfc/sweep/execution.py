@@ -79,7 +79,8 @@ def _connect(scheduler: str, timeout: str = "10s"):
 
     try:
         return Client(scheduler, timeout=timeout)
-    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+    except Exception as exc:  # noqa: BLE001 - whatever answered (MemoryError: bytes read as a
+        # frame length from a server that is not Dask's); every failure here is one line
         text = " ".join(str(exc).split())[:200]
         raise SweepError(f"--scheduler {scheduler[:200]!r}: cannot connect ({type(exc).__name__}: "
                          f"{text}); give the address of a running Dask scheduler, e.g. "
@@ -150,6 +151,8 @@ def run_sweep(
     plot_keys: Sequence[str] | None = None,
     q0_spread: float = DEFAULT_Q0_SPREAD,
     retries: int = 2,
+    allow_python: bool = False,
+    max_cells: int | None = None,
 ) -> SweepReport:
     """Run a parameter sweep on Dask, resuming from ``out_dir/results.csv`` (see :mod:`pvfc.sweep`).
 
@@ -171,6 +174,10 @@ def run_sweep(
         retries: Dask retries of a task that raised (``run_cell`` itself records cell errors;
             this covers failures around it). A task whose worker died is rescheduled by Dask
             independently of this.
+        allow_python: run the code a ``type: python`` field names (the scenario's or a grid
+            point's; see :func:`pvfc.config.check_python_fields`).
+        max_cells: most cells (grid points x max(1, samples)); default
+            :data:`pvfc.budget.MAX_SWEEP_CELLS`.
 
     Returns:
         The :class:`SweepReport`.
@@ -192,7 +199,8 @@ def run_sweep(
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         raise SweepError(f"retries = {retries!r}: must be an integer >= 0")
     cells = plan_cells(scenario_path, grid, base_overrides=base_overrides, samples=samples,
-                       seed=seed, q0_spread=q0_spread)
+                       seed=seed, q0_spread=q0_spread, allow_python=allow_python,
+                       max_cells=max_cells)
     out = Path(out_dir)
     _check_out(out)
     if scheduler is not None:  # unreachable: fail before anything is written in out
@@ -298,11 +306,17 @@ def sweep_exit_code(rows: list[dict[str, Any]]) -> int:
     """The exit code of ``pvfc sweep`` from its rows (``shared/DESIGN.md``).
 
     1 when some cell failed (status ``error``) or diverged; else 3 when some cell ran to its end
-    without converging (``converged`` false; rows of older folders without the column count as
-    unknown, not as failures); else 0.
+    without converging or failed the verdict otherwise (``converged`` / ``passed`` false; rows
+    of older folders without the columns count as unknown, not as failures); else 0.
     """
     if any(r["status"] in ("error", "diverged") or r.get("diverged") is True for r in rows):
         return 1
-    if any(r.get("converged") is False for r in rows):
+    if any(r.get("converged") is False or r.get("passed") is False for r in rows):
         return 3
     return 0
+
+
+def failed_verdicts(rows: list[dict[str, Any]]) -> int:
+    """Cells that ran to their end (status ``ok``) and did not converge or failed the verdict."""
+    return sum(1 for r in rows if r.get("status") == "ok"
+               and (r.get("converged") is False or r.get("passed") is False))
