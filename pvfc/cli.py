@@ -18,10 +18,11 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
+from pvfc import _signals, budget
 from pvfc.exceptions import PvfcError, SweepError
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VERDICT = 0, 1, 2, 3
-EXIT_IO, EXIT_INTERRUPTED = 4, 130
+EXIT_IO, EXIT_INTERRUPTED, EXIT_TERMINATED = 4, 130, 143
 #: the exit code of a command whose reader closed the pipe (as a program killed by SIGPIPE)
 EXIT_BROKEN_PIPE = 141
 #: failed cells of ``pvfc sweep`` listed on stderr (the rest are in results.csv)
@@ -36,6 +37,7 @@ EXIT_CODES = (
     (3, "ran to the end, verdict failed; outputs written, reasons on stderr"),
     (4, "I/O or internal error after the run started; one line on stderr"),
     (130, "interrupted (Ctrl-C); a sampled run writes what it computed (`interrupted: true`)"),
+    (143, "terminated (SIGTERM): handled as Ctrl-C, outputs as for 130"),
 )
 DESCRIPTION = ("Velocity field control of robot arms from joint position measurements only: "
                "run, check and tune scenarios.")
@@ -81,6 +83,13 @@ def _add_scenario_args(p: argparse.ArgumentParser, optional: bool) -> None:
                    "fields/paper_circle.yaml, `pvfc fields` lists the field types)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key, VALUE parsed as YAML (repeatable)")
+    _add_allow_python(p)
+
+
+def _add_allow_python(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--allow-python", action="store_true",
+                   help="run the code a 'type: python' field names (module:callable); without "
+                   "it such a scenario is refused (targets inside pvfc excepted)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -117,9 +126,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", default=None, help="task axes, e.g. xyz (robot or URDF)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key (scenario targets)")
+    _add_allow_python(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    p = sub.add_parser("estimators", help="list the velocity estimators and their parameters")
+    p = sub.add_parser("estimators", help="list the velocity estimators, their parameters, the "
+                       "rule of their defaults and the recommendation per condition")
     p.add_argument("--json", action="store_true", help="print the listing as JSON")
+    p.add_argument("--recommended", action="store_true",
+                   help="with --json: also the defaults rule and the recommendation per condition")
     p = sub.add_parser("tune", help="the paper's gain conditions (Appendix A) for a scenario")
     _add_scenario_args(p, optional=True)
     p.add_argument("--json", default=None, help="write the report as JSON here")
@@ -143,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="grid keys of the plot axes (default: the first two)")
     p.add_argument("--q0-spread", type=float, default=None,
                    help="half-width of the random q0 perturbation per joint [rad] (default 0.1)")
+    p.add_argument("--max-cells", type=int, default=None, metavar="N",
+                   help=f"run more than the {budget.MAX_SWEEP_CELLS} cells (grid points x "
+                   "samples) pvfc sweeps by default (pvfc.budget)")
     p.add_argument("--quiet", action="store_true",
                    help="no progress bar, no summary lines and no Dask warnings (failed cells "
                    "are still listed on stderr)")
@@ -169,6 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-hardware-profile", action="store_true",
                    help="DANGEROUS: send the law's torque without the hardware safety profile "
                    "(no soft start, torque-rate, effort, limit or watchdog checks)")
+    _add_allow_python(p)
     from pvfc.fields.learned.cli import add_parser as _add_learn  # issue 17: pvfc learn
 
     _add_learn(sub)
@@ -250,6 +267,16 @@ def print_summary(summary: dict, out: Path | None) -> None:
         ("diverged", str(summary["diverged"]) + (f": {summary['message']}"
                                                  if summary["message"] else "")),
     ]
+    if summary.get("encoder_floor"):
+        rows.append(("encoder floor / threshold [m/s]",
+                     f"{_fmt(summary['encoder_floor'])} / "
+                     f"{_fmt(summary.get('convergence_threshold'))}"))
+    for o in summary.get("effort_exceeded") or []:
+        rows.append((f"over effort limit: {o['joint']}",
+                     f"peak {o['peak']:.4g} > {o['limit']:.4g} N m in "
+                     f"{100 * o['fraction']:.3g} % of samples"))
+    if summary.get("saturated_fraction"):
+        rows.append(("torque-limited samples", f"{100 * summary['saturated_fraction']:.3g} %"))
     if summary.get("undefined_samples"):
         rows.append(("undefined field samples", str(summary["undefined_samples"])))
     for key, item in summary.get("chosen", {}).items():
@@ -280,7 +307,7 @@ def cmd_run(args) -> int:
     overrides = list(args.overrides)
     if getattr(args, "realtime", False):  # a clock paces sampled runs (before the user's --set)
         overrides[:0] = ["simulation.mode=sampled", "simulation.realtime.enabled=true"]
-    scn = load_scenario(args.scenario, overrides)
+    scn = load_scenario(args.scenario, overrides, allow_python=args.allow_python)
     folders = output_folders(scn)
     if args.out is not None:
         out = check_output_dir(args.out, OUTPUT_FILES, folders=folders)
@@ -309,7 +336,8 @@ def cmd_run(args) -> int:
         if bar is not None:
             bar.close()
     try:
-        summary, _ = write_outputs(setup, result, out)
+        with _signals.deferred():  # a signal now waits for the outputs (then exit 130 / 143)
+            summary, _ = write_outputs(setup, result, out)
     except (OSError, PvfcError) as exc:
         if args.debug:
             raise
@@ -319,9 +347,10 @@ def cmd_run(args) -> int:
     if not args.quiet:
         print_summary(summary, out)
     rt = result.realtime
-    if result.interrupted or (rt is not None and rt.get("interrupted")):
-        print(f"pvfc: interrupted: {result.message} (outputs kept in {out})", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    if result.interrupted or (rt is not None and rt.get("interrupted")) or _signals.received():
+        message = result.message or f"after the run, while writing {out}"
+        print(f"pvfc: {_signals.name()}: {message} (outputs kept in {out})", file=sys.stderr)
+        return _signals.exit_code()
     if (result.safety or {}).get("finished"):  # stopped early by the safety layer
         print(f"pvfc: run stopped: {result.message} (outputs kept in {out})", file=sys.stderr)
         return EXIT_DIVERGED
@@ -344,7 +373,8 @@ def cmd_drive(args) -> int:
     from pvfc.drivers.franka import FrankaDriver
     from pvfc.runner import OUTPUT_FILES
 
-    scn = load_for_drive(args.scenario, args.overrides)
+    scn = load_for_drive(args.scenario, args.overrides,
+                         allow_python=getattr(args, "allow_python", False))
     name = scn.name or check_name(Path(args.scenario).stem, f"{args.scenario}: the file name "
                                   "(set name: in the scenario, or give --out)")
     out = check_output_dir(args.out if args.out is not None else Path("out") / name,
@@ -380,7 +410,7 @@ def cmd_validate(args) -> int:
     from pvfc.config import load_scenario
     from pvfc.runner import build
 
-    scn = load_scenario(args.scenario, args.overrides)
+    scn = load_scenario(args.scenario, args.overrides, allow_python=args.allow_python)
     setup = build(scn)
     print(f"{args.scenario}: ok ({setup.robot.name}, {setup.robot.n} DOF, task "
           f"{''.join(setup.robot.task.axes) if setup.robot.task.kind == 'position' else 'pose'}, "
@@ -433,7 +463,8 @@ def cmd_inspect(args) -> int:
 
     from pvfc.inspection import format_report, inspect_target
 
-    rep = inspect_target(args.target, args.ee_frame, args.task, args.overrides)
+    rep = inspect_target(args.target, args.ee_frame, args.task, args.overrides,
+                         allow_python=args.allow_python)
     print(json.dumps(rep, indent=2) if args.json else format_report(rep))
     return EXIT_OK
 
@@ -443,10 +474,16 @@ def cmd_estimators(args) -> int:
     import json
 
     from pvfc.estimators import describe
+    from pvfc.estimators._recommended import DATE, RECOMMENDED
+    from pvfc.estimators.defaults import rule_text
 
     info = describe()
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(json.dumps({"estimators": info, "defaults_rule": rule_text(),
+                          "recommended": [dict(zip(("T_ms", "counts", "noise_counts",
+                                                    "estimator", "contour_mm"), r, strict=True))
+                                          for r in RECOMMENDED], "study_date": DATE}
+                         if args.recommended else info, indent=2))
         return EXIT_OK
     for name, e in info.items():
         modes = ", ".join(e["modes"])
@@ -456,6 +493,17 @@ def cmd_estimators(args) -> int:
             unit = f" [{p['unit']}]" if p["unit"] else ""
             choices = f" (one of {p['choices']})" if p.get("choices") else ""
             print(f"    params.{pname}{unit} = {p['default']!r}{choices}  {p['description']}")
+    print()
+    print(rule_text())
+    if RECOMMENDED:
+        print()
+        print(f"Recommended estimator per condition (benchmarks/bench_estimator_study.py "
+              f"--defaults, {DATE}; paper arm, derived defaults, lowest contour error + "
+              "1e-4 m/(N m) x torque chatter):")
+        print(f"  {'T [ms]':>7}  {'counts':>6}  {'noise':>5}  {'estimator':<17} contour [mm]")
+        for t, counts, noise, kind, ce in RECOMMENDED:
+            print(f"  {t:>7g}  {counts:>6}  {noise:>5}  {kind or '(none)':<17} "
+                  f"{'-' if ce is None else f'{ce:.3g}'}")
     return EXIT_OK
 
 
@@ -483,7 +531,7 @@ def cmd_sweep(args) -> int:
     """
     from pvfc.config import check_name
     from pvfc.sweep.columns import DEFAULT_Q0_SPREAD
-    from pvfc.sweep.execution import run_sweep, sweep_exit_code
+    from pvfc.sweep.execution import failed_verdicts, run_sweep, sweep_exit_code
     from pvfc.sweep.grid import describe, parse_grid
     from pvfc.viz.sweep_plots import metric_value
 
@@ -511,11 +559,15 @@ def cmd_sweep(args) -> int:
         seed=args.seed, out_dir=out, scheduler=args.scheduler, n_workers=args.workers,
         progress=not args.quiet, metric=args.metric, plot_keys=plot_keys,
         q0_spread=DEFAULT_Q0_SPREAD if spread is None else spread,
+        allow_python=getattr(args, "allow_python", False),
+        max_cells=getattr(args, "max_cells", None),
     )
     c = report.counts
     if not args.quiet:
         print(f"  cells     {c['total']} ({c['skipped']} already done, {c['ran']} run now)")
-        print(f"  status    {c['ok']} ok, {c['diverged']} diverged, {c['error']} error")
+        print(f"  status    {c['ok']} ok ({failed_verdicts(report.rows)} did not converge or "
+              f"failed the verdict: see results.csv, columns converged and verdict), "
+              f"{c['diverged']} diverged, {c['error']} error")
         ok = [r for r in report.rows if r["status"] == "ok"
               and math.isfinite(metric_value(r, report.metric))]
         if ok:
@@ -555,9 +607,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Every error path prints one line on stderr (``--debug``: the traceback): a
     :class:`~pvfc.exceptions.PvfcError` is bad input (2), an error after a run started, an
-    ``OSError`` or an unexpected exception is 4, Ctrl-C is 130.
+    ``OSError`` or an unexpected exception is 4, Ctrl-C is 130, SIGTERM (handled as Ctrl-C:
+    :mod:`pvfc._signals`) is 143.
     """
     started = time.perf_counter()  # the origin of a run's startup_time
+    with _signals.handled():
+        return _main(argv, started)
+
+
+def _main(argv: Sequence[str] | None, started: float) -> int:
     args = build_parser().parse_args(argv)
     args.started = started
     debug = bool(getattr(args, "debug", False))
@@ -575,8 +633,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"pvfc: error: {_one_line(exc)}", file=sys.stderr)
             return EXIT_BAD_INPUT
         except KeyboardInterrupt:
-            print("pvfc: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            print(f"pvfc: {_signals.name()}", file=sys.stderr)
+            return _signals.exit_code()
         except BrokenPipeError:  # `pvfc estimators | head`: the reader left; not an error
             _silence_stdout()
             return EXIT_BROKEN_PIPE

@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio
 
 import pvfc
-from pvfc import auto, controllers, estimators
+from pvfc import auto, budget, controllers, estimators
 from pvfc._atomic import atomic_open
 from pvfc._outdir import check_output_dir, previous_outputs, retire, staging
 from pvfc._scenario import _joint_vector, load_robot_from, make_field  # (public here too)
@@ -37,6 +37,7 @@ from pvfc.sim import Encoder, SimulationConfig, simulate
 from pvfc.sim.plants import make_plant
 from pvfc.sim.realtime import RealtimeOptions
 from pvfc.sim.record import check_log_size
+from pvfc.verdict import UNDEFINED_LIMIT  # noqa: F401  (its home is pvfc.verdict)
 from pvfc.verdict import verdict as convergence_verdict
 
 #: the files a run may write (stale ones from an earlier run in the same folder are removed)
@@ -50,9 +51,9 @@ OUTPUT_FOLDERS = ("rosbag",)
 NPZ_THRESHOLD = 500_000
 #: version of the summary.json layout (keys are added, never renamed)
 SUMMARY_SCHEMA_VERSION = 3
-#: most plant RK4 steps (control steps x substeps) a run may take: at ~10 us a step, about
-#: half an hour; beyond, the scenario is refused before it starts
-MAX_PLANT_STEPS = 200_000_000
+#: most plant RK4 steps (control steps x substeps) a run may take (:mod:`pvfc.budget`);
+#: beyond, the scenario is refused before it starts
+MAX_PLANT_STEPS = budget.MAX_PLANT_STEPS
 #: test hook: called with the name of each point of :func:`write_outputs` between two file
 #: system changes ("staged", "summary-removed", "stale-removed", "renamed:<file>", "done"), so
 #: the regression suite can stop a run there as a kill would
@@ -136,7 +137,7 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
     field = make_field(spec)
     # -- gains: given or from the model and the sample period (pvfc.auto) --------------------
     Kv_auto, A_auto = auto.auto_gains(robot, q0, sim.mode, sim.control_period,
-                                      scn.sensor.encoder_counts)
+                                      scn.sensor.encoder_counts, scn.sensor.noise_std)
     Kv = Kv_auto if c.Kv is None else c.Kv
     A = A_auto if c.A is None else c.A
     chosen["Kv"] = {"value": np.atleast_1d(np.asarray(Kv, float)).tolist(),
@@ -150,6 +151,14 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
         est_spec["discretization"] = e.discretization
     s = scn.sensor
     sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
+    if e.type not in ("filter", "dirty_derivative"):  # their A: controller.A / auto above
+        # the estimator's other defaults derived from T and the sensor (estimators.defaults)
+        derived = {k: v for k, v in estimators.derived_params(
+            e.type, sim.control_period, sensor.resolution, sensor.noise_std).items()
+            if k not in est_spec}
+        if derived:
+            est_spec.update(derived)
+            chosen["estimator"] = {"value": derived, "source": "auto"}
     estimator = estimators.make(
         est_spec, n, measurement=estimators.MeasurementModel.of_encoder(sensor, n),
         continuous_joints=getattr(robot, "continuous", None),
@@ -183,12 +192,18 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
         mode=sim.mode, duration=sim.duration, control_period=sim.control_period,
         substeps=substeps, log_every=scn.output.log_every, rtol=sim.rtol, atol=sim.atol,
         method=sim.method, max_joint_speed=sim.max_joint_speed,
-        convergence_window=sim.convergence_window,
+        convergence_window=None if sim.convergence_window == "auto" else sim.convergence_window,
     ).validated()
     if sim.mode == "sampled":  # after the period itself is checked
         check_gain_period(est_spec, sim.control_period,
                           "estimator.params.A" if "A" in e.params else "controller.A")
     qdot0 = _joint_vector(scn.robot.qdot0, n, "robot.qdot0")
+    if qdot0 is not None and float(np.max(np.abs(qdot0))) > sim.max_joint_speed:
+        raise ConfigError(
+            f"robot.qdot0: {float(np.max(np.abs(qdot0))):.3g} rad/s is above "
+            f"simulation.max_joint_speed = {sim.max_joint_speed:g} rad/s (the run would stop "
+            "as diverged at its first step); give a smaller initial speed"
+        )
     try:
         controller.desired_velocity(q0)
     except PvfcError as exc:
@@ -284,20 +299,38 @@ def auto_substeps(plant, q0: np.ndarray, period: float) -> int:
     return max(1, int(np.ceil(need)))
 
 
+#: fewest logged samples after the start that a decimated log (output.log_every > 1) may keep
+MIN_LOGGED_SAMPLES = 10
+
+
 def check_work(sim, substeps: int, log_every: int, n: int, m: int) -> None:
     """Refuse a run whose work (steps x substeps) or time-series log is too large, before it starts.
 
     Raises:
-        ConfigError: more than :data:`MAX_PLANT_STEPS` plant steps, or a log over
-            :data:`pvfc.sim.loop.LOG_MEMORY_LIMIT`; the message names the keys to change.
+        ConfigError: more than :data:`MAX_PLANT_STEPS` plant steps, a continuous run longer
+            than :data:`pvfc.budget.MAX_CONTINUOUS_DURATION`, a log over
+            :data:`pvfc.sim.loop.LOG_MEMORY_LIMIT` or decimated below
+            :data:`MIN_LOGGED_SAMPLES`; the message names the keys to change.
     """
     steps = int(round(sim.duration / sim.control_period))
     check_log_size(steps // log_every + 2, n, m)
     if sim.mode == "sampled" and steps * substeps > MAX_PLANT_STEPS:
         raise ConfigError(
             f"simulation: {steps} control steps x {substeps} substeps = {steps * substeps:.3g} "
-            f"plant steps, more than the {MAX_PLANT_STEPS:.3g} pvfc runs; lower "
+            f"plant steps, more than the {MAX_PLANT_STEPS:.3g} pvfc runs (pvfc.budget); lower "
             "simulation.substeps or simulation.duration, or lengthen simulation.control_period"
+        )
+    if sim.mode == "continuous" and sim.duration > budget.MAX_CONTINUOUS_DURATION:
+        raise ConfigError(
+            f"simulation.duration: {sim.duration:g} s in continuous mode is more than the "
+            f"{budget.MAX_CONTINUOUS_DURATION:g} s pvfc integrates (pvfc.budget: the ODE solver "
+            "takes seconds per simulated second); shorten it, or use simulation.mode=sampled"
+        )
+    if log_every > 1 and steps // log_every < MIN_LOGGED_SAMPLES:
+        raise ConfigError(
+            f"output.log_every: {log_every} keeps {steps // log_every} of the run's {steps} "
+            f"samples after the start; the metrics need at least {MIN_LOGGED_SAMPLES}: use at "
+            f"most {max(1, steps // MIN_LOGGED_SAMPLES)}"
         )
 
 
@@ -370,27 +403,13 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
     return summary
 
 
-#: the verdict fails when the field is undefined at more than this fraction of the samples
-UNDEFINED_LIMIT = 0.01
-
-
 def verdict(summary: dict[str, Any]) -> dict[str, Any]:
     """The run's verdict from its summary: ``{"passed": bool, "reasons": [str, ...]}``.
 
-    Each failed criterion adds one reason that says by how much (docs/CONTRACTS.md); a run
-    that did not diverge exits 3 when ``passed`` is false. Criteria: the field undefined at more
-    than :data:`UNDEFINED_LIMIT` of the logged samples (``undefined_samples``), and the
-    convergence criteria of :func:`pvfc.verdict.verdict` (did not converge, by how much).
+    :func:`pvfc.verdict.verdict` (every reason and its constants live there; docs/verdict.md);
+    a run that did not diverge exits 3 when ``passed`` is false.
     """
-    reasons: list[str] = list(convergence_verdict(summary)["reasons"])
-    samples = int(summary["simulation"]["samples"])
-    undefined = int(summary.get("undefined_samples", 0))
-    if undefined > UNDEFINED_LIMIT * samples:
-        reasons.append(
-            f"the field is undefined at {undefined} of {samples} samples "
-            f"({100.0 * undefined / max(samples, 1):.3g} %, limit {100 * UNDEFINED_LIMIT:g} %)"
-        )
-    return {"passed": not reasons, "reasons": reasons}
+    return convergence_verdict(summary)
 
 
 def _start_time_iso(start: float | None) -> str | None:
