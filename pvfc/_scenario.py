@@ -29,6 +29,9 @@ def load_robot_from(section) -> Any:
         lock_joints=section.lock_joints,
         friction_viscous=section.friction_viscous,
         repair_inertia=section.repair_inertia,
+        friction_coulomb=section.friction_coulomb,
+        armature=section.armature,
+        dynamics=section.dynamics,
     )
 
 

@@ -2,7 +2,8 @@
 
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc estimators``,
-``pvfc inspect``, ``pvfc tune`` and ``pvfc sweep`` are the other subcommands. Exit codes:
+``pvfc inspect``, ``pvfc tune``, ``pvfc sweep``, ``pvfc learn`` and ``pvfc identify`` are the
+other subcommands. Exit codes:
 :data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the docs).
 The help texts are plain text (what a terminal shows), not reStructuredText.
 """
@@ -18,11 +19,12 @@ import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
+from pvfc import _signals, budget
 from pvfc._warnings import collected, collecting
 from pvfc.exceptions import PvfcError, SweepError
 
 EXIT_OK, EXIT_DIVERGED, EXIT_BAD_INPUT, EXIT_VERDICT = 0, 1, 2, 3
-EXIT_IO, EXIT_INTERRUPTED = 4, 130
+EXIT_IO, EXIT_INTERRUPTED, EXIT_TERMINATED = 4, 130, 143
 #: the exit code of a command whose reader closed the pipe (as a program killed by SIGPIPE)
 EXIT_BROKEN_PIPE = 141
 #: failed cells of ``pvfc sweep`` listed on stderr (the rest are in results.csv)
@@ -37,6 +39,7 @@ EXIT_CODES = (
     (3, "ran to the end, verdict failed; outputs written, reasons on stderr"),
     (4, "I/O or internal error after the run started; one line on stderr"),
     (130, "interrupted (Ctrl-C); a sampled run writes what it computed (`interrupted: true`)"),
+    (143, "terminated (SIGTERM): handled as Ctrl-C, outputs as for 130"),
 )
 DESCRIPTION = ("Velocity field control of robot arms from joint position measurements only: "
                "run, check and tune scenarios.")
@@ -82,6 +85,13 @@ def _add_scenario_args(p: argparse.ArgumentParser, optional: bool) -> None:
                    "fields/paper_circle.yaml, `pvfc fields` lists the field types)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key, VALUE parsed as YAML (repeatable)")
+    _add_allow_python(p)
+
+
+def _add_allow_python(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--allow-python", action="store_true",
+                   help="run the code a 'type: python' field names (module:callable); without "
+                   "it such a scenario is refused (targets inside pvfc excepted)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -118,9 +128,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", default=None, help="task axes, e.g. xyz (robot or URDF)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key (scenario targets)")
+    _add_allow_python(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    p = sub.add_parser("estimators", help="list the velocity estimators and their parameters")
+    p = sub.add_parser("estimators", help="list the velocity estimators, their parameters, the "
+                       "rule of their defaults and the recommendation per condition")
     p.add_argument("--json", action="store_true", help="print the listing as JSON")
+    p.add_argument("--recommended", action="store_true",
+                   help="with --json: also the defaults rule and the recommendation per condition")
     p = sub.add_parser("tune", help="the paper's gain conditions (Appendix A) for a scenario")
     _add_scenario_args(p, optional=True)
     p.add_argument("--json", default=None, help="write the report as JSON here")
@@ -144,6 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="grid keys of the plot axes (default: the first two)")
     p.add_argument("--q0-spread", type=float, default=None,
                    help="half-width of the random q0 perturbation per joint [rad] (default 0.1)")
+    p.add_argument("--max-cells", type=int, default=None, metavar="N",
+                   help=f"run more than the {budget.MAX_SWEEP_CELLS} cells (grid points x "
+                   "samples) pvfc sweeps by default (pvfc.budget)")
     p.add_argument("--quiet", action="store_true",
                    help="no progress bar, no summary lines and no Dask warnings (failed cells "
                    "are still listed on stderr)")
@@ -170,6 +187,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-hardware-profile", action="store_true",
                    help="DANGEROUS: send the law's torque without the hardware safety profile "
                    "(no soft start, torque-rate, effort, limit or watchdog checks)")
+    _add_allow_python(p)
+    p = sub.add_parser("identify", help="identify the arm's dynamics (inertias, armature, "
+                       "friction) from an excitation run; writes DIR/dynamics.yaml",
+                       description="Run a multi-sine excitation on the scenario's plant, fit "
+                       "Pinocchio's joint-torque regressor plus armature, viscous and Coulomb "
+                       "columns from the measured positions and commanded torques, and write "
+                       "dynamics.yaml (use it with robot.dynamics: PATH). Exit 3: some "
+                       "parameters were not identified (named; the rest is written).")
+    _add_scenario_args(p, optional=False)
+    p.add_argument("--out", required=True, help="output folder (dynamics.yaml, excitation.npz, "
+                   "identify.json)")
+    p.add_argument("--duration", type=float, default=5.0, help="excitation length [s] "
+                   "(default 5)")
+    p.add_argument("--params", default="all", choices=("all", "drive"),
+                   help="what to fit: all (link inertias, armature, friction) or drive "
+                   "(armature and friction; the link inertias kept at the model's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the excitation")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
     from pvfc.fields.learned.cli import add_parser as _add_learn  # issue 17: pvfc learn
 
     _add_learn(sub)
@@ -251,6 +286,16 @@ def print_summary(summary: dict, out: Path | None) -> None:
         ("diverged", str(summary["diverged"]) + (f": {summary['message']}"
                                                  if summary["message"] else "")),
     ]
+    if summary.get("encoder_floor"):
+        rows.append(("encoder floor / threshold [m/s]",
+                     f"{_fmt(summary['encoder_floor'])} / "
+                     f"{_fmt(summary.get('convergence_threshold'))}"))
+    for o in summary.get("effort_exceeded") or []:
+        rows.append((f"over effort limit: {o['joint']}",
+                     f"peak {o['peak']:.4g} > {o['limit']:.4g} N m in "
+                     f"{100 * o['fraction']:.3g} % of samples"))
+    if summary.get("saturated_fraction"):
+        rows.append(("torque-limited samples", f"{100 * summary['saturated_fraction']:.3g} %"))
     if summary.get("undefined_samples"):
         rows.append(("undefined field samples", str(summary["undefined_samples"])))
     for key, item in summary.get("chosen", {}).items():
@@ -281,7 +326,7 @@ def cmd_run(args) -> int:
     overrides = list(args.overrides)
     if getattr(args, "realtime", False):  # a clock paces sampled runs (before the user's --set)
         overrides[:0] = ["simulation.mode=sampled", "simulation.realtime.enabled=true"]
-    scn = load_scenario(args.scenario, overrides)
+    scn = load_scenario(args.scenario, overrides, allow_python=args.allow_python)
     folders = output_folders(scn)
     if args.out is not None:
         out = check_output_dir(args.out, OUTPUT_FILES, folders=folders)
@@ -310,7 +355,8 @@ def cmd_run(args) -> int:
         if bar is not None:
             bar.close()
     try:
-        summary, _ = write_outputs(setup, result, out)
+        with _signals.deferred():  # a signal now waits for the outputs (then exit 130 / 143)
+            summary, _ = write_outputs(setup, result, out)
     except (OSError, PvfcError) as exc:
         if args.debug:
             raise
@@ -323,9 +369,10 @@ def cmd_run(args) -> int:
         print(f"pvfc: {len(summary['warnings'])} warning(s), listed in {out / 'summary.json'} "
               f"(warnings); the first: {summary['warnings'][0]}", file=sys.stderr)
     rt = result.realtime
-    if result.interrupted or (rt is not None and rt.get("interrupted")):
-        print(f"pvfc: interrupted: {result.message} (outputs kept in {out})", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    if result.interrupted or (rt is not None and rt.get("interrupted")) or _signals.received():
+        message = result.message or f"after the run, while writing {out}"
+        print(f"pvfc: {_signals.name()}: {message} (outputs kept in {out})", file=sys.stderr)
+        return _signals.exit_code()
     if (result.safety or {}).get("finished"):  # stopped early by the safety layer
         print(f"pvfc: run stopped: {result.message} (outputs kept in {out})", file=sys.stderr)
         return EXIT_DIVERGED
@@ -348,7 +395,8 @@ def cmd_drive(args) -> int:
     from pvfc.drivers.franka import FrankaDriver
     from pvfc.runner import OUTPUT_FILES
 
-    scn = load_for_drive(args.scenario, args.overrides)
+    scn = load_for_drive(args.scenario, args.overrides,
+                         allow_python=getattr(args, "allow_python", False))
     name = scn.name or check_name(Path(args.scenario).stem, f"{args.scenario}: the file name "
                                   "(set name: in the scenario, or give --out)")
     out = check_output_dir(args.out if args.out is not None else Path("out") / name,
@@ -384,7 +432,7 @@ def cmd_validate(args) -> int:
     from pvfc.config import load_scenario
     from pvfc.runner import build
 
-    scn = load_scenario(args.scenario, args.overrides)
+    scn = load_scenario(args.scenario, args.overrides, allow_python=args.allow_python)
     setup = build(scn)
     print(f"{args.scenario}: ok ({setup.robot.name}, {setup.robot.n} DOF, task "
           f"{''.join(setup.robot.task.axes) if setup.robot.task.kind == 'position' else 'pose'}, "
@@ -437,7 +485,8 @@ def cmd_inspect(args) -> int:
 
     from pvfc.inspection import format_report, inspect_target
 
-    rep = inspect_target(args.target, args.ee_frame, args.task, args.overrides)
+    rep = inspect_target(args.target, args.ee_frame, args.task, args.overrides,
+                         allow_python=args.allow_python)
     print(json.dumps(rep, indent=2) if args.json else format_report(rep))
     return EXIT_OK
 
@@ -447,10 +496,16 @@ def cmd_estimators(args) -> int:
     import json
 
     from pvfc.estimators import describe
+    from pvfc.estimators._recommended import DATE, RECOMMENDED
+    from pvfc.estimators.defaults import rule_text
 
     info = describe()
     if args.json:
-        print(json.dumps(info, indent=2))
+        print(json.dumps({"estimators": info, "defaults_rule": rule_text(),
+                          "recommended": [dict(zip(("T_ms", "counts", "noise_counts",
+                                                    "estimator", "contour_mm"), r, strict=True))
+                                          for r in RECOMMENDED], "study_date": DATE}
+                         if args.recommended else info, indent=2))
         return EXIT_OK
     for name, e in info.items():
         modes = ", ".join(e["modes"])
@@ -460,6 +515,17 @@ def cmd_estimators(args) -> int:
             unit = f" [{p['unit']}]" if p["unit"] else ""
             choices = f" (one of {p['choices']})" if p.get("choices") else ""
             print(f"    params.{pname}{unit} = {p['default']!r}{choices}  {p['description']}")
+    print()
+    print(rule_text())
+    if RECOMMENDED:
+        print()
+        print(f"Recommended estimator per condition (benchmarks/bench_estimator_study.py "
+              f"--defaults, {DATE}; paper arm, derived defaults, lowest contour error + "
+              "1e-4 m/(N m) x torque chatter):")
+        print(f"  {'T [ms]':>7}  {'counts':>6}  {'noise':>5}  {'estimator':<17} contour [mm]")
+        for t, counts, noise, kind, ce in RECOMMENDED:
+            print(f"  {t:>7g}  {counts:>6}  {noise:>5}  {kind or '(none)':<17} "
+                  f"{'-' if ce is None else f'{ce:.3g}'}")
     return EXIT_OK
 
 
@@ -487,7 +553,7 @@ def cmd_sweep(args) -> int:
     """
     from pvfc.config import check_name
     from pvfc.sweep.columns import DEFAULT_Q0_SPREAD
-    from pvfc.sweep.execution import run_sweep, sweep_exit_code
+    from pvfc.sweep.execution import failed_verdicts, run_sweep, sweep_exit_code
     from pvfc.sweep.grid import describe, parse_grid
     from pvfc.viz.sweep_plots import metric_value
 
@@ -515,11 +581,15 @@ def cmd_sweep(args) -> int:
         seed=args.seed, out_dir=out, scheduler=args.scheduler, n_workers=args.workers,
         progress=not args.quiet, metric=args.metric, plot_keys=plot_keys,
         q0_spread=DEFAULT_Q0_SPREAD if spread is None else spread,
+        allow_python=getattr(args, "allow_python", False),
+        max_cells=getattr(args, "max_cells", None),
     )
     c = report.counts
     if not args.quiet:
         print(f"  cells     {c['total']} ({c['skipped']} already done, {c['ran']} run now)")
-        print(f"  status    {c['ok']} ok, {c['diverged']} diverged, {c['error']} error")
+        print(f"  status    {c['ok']} ok ({failed_verdicts(report.rows)} did not converge or "
+              f"failed the verdict: see results.csv, columns converged and verdict), "
+              f"{c['diverged']} diverged, {c['error']} error")
         ok = [r for r in report.rows if r["status"] == "ok"
               and math.isfinite(metric_value(r, report.metric))]
         if ok:
@@ -549,9 +619,59 @@ def cmd_learn(args) -> int:
     return learn_main(args)
 
 
+def cmd_identify(args) -> int:
+    """``pvfc identify``: see :mod:`pvfc.identify` (exit 0, 1 diverged, 3 not all identified)."""
+    import json
+
+    from pvfc._outdir import check_output_dir
+    from pvfc.config import load_scenario
+    from pvfc.identify import OUTPUT_FILES, identify
+
+    scn = load_scenario(args.scenario, list(args.overrides))
+    out = check_output_dir(args.out, OUTPUT_FILES)
+    try:
+        outcome = identify(scn, out, duration=args.duration, mode=args.params, seed=args.seed)
+    except PvfcError:
+        raise
+    except OSError as exc:
+        if args.debug:
+            raise
+        raise _AfterStart(f"cannot write into {out}: {_one_line(exc)}") from None
+    rep = outcome.report
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    elif outcome.fit is not None:
+        _print_identified(outcome, out)
+    if outcome.fit is None:
+        print(f"pvfc: the excitation diverged (a joint beyond simulation.max_joint_speed); its "
+              f"data is in {out / 'excitation.npz'}, nothing was fitted", file=sys.stderr)
+        return EXIT_DIVERGED
+    if outcome.fit.unexcited:
+        names = outcome.fit.unexcited
+        shown = ", ".join(names[:12]) + (f", ... ({len(names)} in all)" if len(names) > 12
+                                         else "")
+        print(f"pvfc: ill-conditioned: the excitation did not identify {shown} (kept at the "
+              f"model's values in {out / 'dynamics.yaml'}; lengthen --duration, or fit "
+              "--params drive)", file=sys.stderr)
+        return EXIT_VERDICT
+    return EXIT_OK
+
+
+def _print_identified(outcome, out: Path) -> None:
+    fit, robot = outcome.fit, outcome.robot
+    n = robot.n
+    print(f"  identified {robot.name}: {fit.rows} rows, condition number "
+          f"{fit.condition_number:.4g}; written to {out / 'dynamics.yaml'}")
+    print(f"  {'joint':<24} {'armature':>10} {'viscous':>10} {'coulomb':>10} {'residual':>10}")
+    for i, name in enumerate(robot.joint_names):
+        a, v, c = (fit.theta[(10 + k) * n + i] for k in range(3))
+        print(f"  {name:<24} {a:>10.4g} {v:>10.4g} {c:>10.4g} {fit.residual_rms[i]:>10.3g}")
+
+
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
             "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep, "inspect": cmd_inspect,
-            "estimators": cmd_estimators, "learn": cmd_learn, "drive": cmd_drive}
+            "estimators": cmd_estimators, "learn": cmd_learn, "drive": cmd_drive,
+            "identify": cmd_identify}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -559,9 +679,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Every error path prints one line on stderr (``--debug``: the traceback): a
     :class:`~pvfc.exceptions.PvfcError` is bad input (2), an error after a run started, an
-    ``OSError`` or an unexpected exception is 4, Ctrl-C is 130.
+    ``OSError`` or an unexpected exception is 4, Ctrl-C is 130, SIGTERM (handled as Ctrl-C:
+    :mod:`pvfc._signals`) is 143.
     """
     started = time.perf_counter()  # the origin of a run's startup_time
+    with _signals.handled():
+        return _main(argv, started)
+
+
+def _main(argv: Sequence[str] | None, started: float) -> int:
     args = build_parser().parse_args(argv)
     args.started = started
     debug = bool(getattr(args, "debug", False))
@@ -583,8 +709,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"pvfc: error: {_one_line(exc)}", file=sys.stderr)
             return EXIT_BAD_INPUT
         except KeyboardInterrupt:
-            print("pvfc: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            print(f"pvfc: {_signals.name()}", file=sys.stderr)
+            return _signals.exit_code()
         except BrokenPipeError:  # `pvfc estimators | head`: the reader left; not an error
             _silence_stdout()
             return EXIT_BROKEN_PIPE

@@ -300,10 +300,13 @@ def driver_block(driver, profile, rec, state, moved: bool, dry_run: bool,
     return block
 
 
-def load_for_drive(path: str | Path, overrides: Sequence[str]):
-    """The scenario of ``pvfc drive`` (as ``pvfc run`` loads it)."""
+def load_for_drive(path: str | Path, overrides: Sequence[str], *, allow_python: bool = False):
+    """The scenario of ``pvfc drive``, loaded as ``pvfc run`` loads it.
+
+    ``allow_python`` (``--allow-python``): a ``type: python`` field may name code outside pvfc.
+    """
     from pvfc.config import load_scenario
 
     if path is None:
         raise ConfigError("pvfc drive needs a SCENARIO file")
-    return load_scenario(path, overrides)
+    return load_scenario(path, overrides, allow_python=allow_python)

@@ -24,9 +24,10 @@ import numpy as np
 import pinocchio as pin
 
 from pvfc import auto
+from pvfc._limits import short
 from pvfc._scenario import _joint_vector, load_robot_from
 from pvfc.config import load_scenario
-from pvfc.exceptions import PvfcError
+from pvfc.exceptions import ConfigError, PvfcError
 from pvfc.robot import load_robot
 from pvfc.robot.model import ConfigMap
 
@@ -58,22 +59,31 @@ def _num(x: float) -> float | None:
 
 
 def inspect_target(target: str, ee_frame: str | None = None, task: str | None = None,
-                   overrides: list[str] | None = None) -> dict[str, Any]:
+                   overrides: list[str] | None = None, *,
+                   allow_python: bool = False) -> dict[str, Any]:
     """The report of ``pvfc inspect`` as a JSON-ready mapping (module docstring).
 
     Args:
         target: a catalog name, a ``.urdf`` path or a scenario ``.yaml`` path.
         ee_frame: end-effector frame (URDF or catalog robot; a scenario gives its own).
         task: task axes (URDF or catalog robot).
-        overrides: ``--set`` overrides of a scenario.
+        overrides: ``--set`` overrides of a scenario (refused for a robot or URDF target).
+        allow_python: a scenario's ``type: python`` field may name code outside pvfc (see
+            :func:`pvfc.config.check_python_fields`).
 
     Raises:
-        PvfcError: unknown robot, unreadable file, a model that fails the controllable check.
+        PvfcError: unknown robot, unreadable file, a model that fails the controllable check,
+            ``--set`` with a target that is not a scenario.
     """
     mode, period, counts, eps, q0 = "sampled", 1e-3, None, 0.02, None
     p = Path(target)
-    if p.suffix in (".yaml", ".yml"):
-        scn = load_scenario(p, overrides or [])
+    is_scenario = p.suffix in (".yaml", ".yml")
+    if overrides and not is_scenario:
+        raise ConfigError(f"--set {short(overrides[0])}: overrides apply to a scenario target "
+                          f"(.yaml), not to {short(target)}; use --ee-frame / --task for a "
+                          "robot or a URDF")
+    if is_scenario:
+        scn = load_scenario(p, overrides or [], allow_python=allow_python)
         robot = load_robot_from(scn.robot)
         mode, period = scn.simulation.mode, scn.simulation.control_period
         counts, eps = scn.sensor.encoder_counts, scn.controller.damping.epsilon
@@ -141,11 +151,34 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
         "gravity": np.asarray(robot.gravity(q0)).tolist(),
         "workspace": {"min": pts.min(axis=0).tolist(), "max": pts.max(axis=0).tolist(),
                       "reach": reach, "base": base.tolist(), "samples": WORKSPACE_SAMPLES},
+        "friction": friction_report(robot, Kv),
         "auto_gains": {"Kv": Kv.tolist(), "A": A, "mode": mode, "control_period": period,
                        "encoder_counts": counts, "mu_max": mu, "mu_bound": auto.MU_BOUND,
                        "mu_postures": len(postures)},
         "suggested_placement": placement,
     }
+
+
+#: K_v,i / F_c,i below this: the joint's feedback cannot overpower a full reversal error of the
+#: Coulomb compensation (up to 2 F_c where sgn omega_d and sgn q' differ), issue 28
+FRICTION_MARGIN = 2.0
+
+
+def friction_report(robot, Kv: np.ndarray) -> dict[str, Any]:
+    """The joints' friction and armature beside the gains: the friction margin K_v,i / F_c,i.
+
+    K_v tanh(xi) is the law's only feedback and saturates at K_v: where the Coulomb friction
+    F_c (declared, or identified: ``robot.dynamics``) is not cancelled, a joint with K_v below
+    F_c stalls. The margin is None where F_c = 0.
+    """
+    fc = np.asarray(robot.F_c, dtype=float)
+    kv = np.broadcast_to(np.asarray(Kv, dtype=float), fc.shape)
+    margin = [None if f <= 0 else float(k / f) for k, f in zip(kv, fc, strict=True)]
+    low = [j for j, m in zip(robot.joint_names, margin, strict=True)
+           if m is not None and m < FRICTION_MARGIN]
+    return {"coulomb": fc.tolist(), "viscous": np.asarray(robot.F_v).tolist(),
+            "armature": np.asarray(robot.armature).tolist(), "margin": margin,
+            "margin_needed": FRICTION_MARGIN, "below_margin": low}
 
 
 def _f(x: Any, fmt: str = ".4g") -> str:
@@ -212,6 +245,16 @@ def format_report(rep: dict[str, Any]) -> str:
         lines.append(f"sampled-loop bound: mu_max = max eig(T M(q)^-1 Kv) = {g['mu_max']:.3g} over "
                      f"{g['mu_postures']} postures (automatic gains keep <= {g['mu_bound']:g}; "
                      "the loop is unstable from 2)")
+    fr = rep.get("friction")
+    if fr is not None and any(fr["coulomb"]):
+        lines.append(
+            f"Coulomb friction F_c [N m]: {_f(fr['coulomb'], '.3g')}; friction margin K_v / F_c: "
+            f"{_f(fr['margin'], '.3g')}" + (
+                f" (below {fr['margin_needed']:g} on {', '.join(fr['below_margin'])}: the "
+                "feedback cannot overpower a reversal error of the compensation; raise "
+                "controller.Kv there)" if fr["below_margin"] else ""))
+    if fr is not None and any(fr["armature"]):
+        lines.append(f"armature [kg m^2]: {_f(fr['armature'], '.3g')}")
     pl = rep["suggested_placement"]
     if pl is not None:
         lines.append("suggested field: " + json.dumps(pl["field"])

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import os
 import platform
 import time
@@ -23,7 +24,7 @@ import numpy as np
 import pinocchio
 
 import pvfc
-from pvfc import auto, controllers, estimators
+from pvfc import auto, budget, controllers, estimators
 from pvfc._atomic import atomic_open
 from pvfc._outdir import check_output_dir, previous_outputs, retire, staging
 from pvfc._scenario import _joint_vector, load_robot_from, make_field  # (public here too)
@@ -38,7 +39,10 @@ from pvfc.sim import Encoder, SimulationConfig, simulate
 from pvfc.sim.plants import make_plant
 from pvfc.sim.realtime import RealtimeOptions
 from pvfc.sim.record import check_log_size
+from pvfc.verdict import UNDEFINED_LIMIT  # noqa: F401  (its home is pvfc.verdict)
 from pvfc.verdict import verdict as convergence_verdict
+
+_log = logging.getLogger(__name__)
 
 #: the files a run may write (stale ones from an earlier run in the same folder are removed)
 OUTPUT_FILES = (
@@ -51,9 +55,9 @@ OUTPUT_FOLDERS = ("rosbag",)
 NPZ_THRESHOLD = 500_000
 #: version of the summary.json layout (keys are added, never renamed)
 SUMMARY_SCHEMA_VERSION = 3
-#: most plant RK4 steps (control steps x substeps) a run may take: at ~10 us a step, about
-#: half an hour; beyond, the scenario is refused before it starts
-MAX_PLANT_STEPS = 200_000_000
+#: most plant RK4 steps (control steps x substeps) a run may take (:mod:`pvfc.budget`);
+#: beyond, the scenario is refused before it starts
+MAX_PLANT_STEPS = budget.MAX_PLANT_STEPS
 #: test hook: called with the name of each point of :func:`write_outputs` between two file
 #: system changes ("staged", "summary-removed", "stale-removed", "renamed:<file>", "done"), so
 #: the regression suite can stop a run there as a kill would
@@ -140,7 +144,8 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
     sampled = sim.mode != "continuous"
     postures = auto.gain_postures(robot, q0, field, eps) if sampled else None
     Kv_auto, A_auto = auto.auto_gains(robot, q0, sim.mode, sim.control_period,
-                                      scn.sensor.encoder_counts, postures=postures)
+                                      scn.sensor.encoder_counts, scn.sensor.noise_std,
+                                      postures=postures)
     Kv = Kv_auto if c.Kv is None else c.Kv
     A = A_auto if c.A is None else c.A
     chosen["Kv"] = {"value": np.atleast_1d(np.asarray(Kv, float)).tolist(),
@@ -157,6 +162,14 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
         est_spec["discretization"] = e.discretization
     s = scn.sensor
     sensor = Encoder(n, s.encoder_counts, s.noise_std, s.delay, s.seed)
+    if e.type not in ("filter", "dirty_derivative"):  # their A: controller.A / auto above
+        # the estimator's other defaults derived from T and the sensor (estimators.defaults)
+        derived = {k: v for k, v in estimators.derived_params(
+            e.type, sim.control_period, sensor.resolution, sensor.noise_std).items()
+            if k not in est_spec}
+        if derived:
+            est_spec.update(derived)
+            chosen["estimator"] = {"value": derived, "source": "auto"}
     estimator = estimators.make(
         est_spec, n, measurement=estimators.MeasurementModel.of_encoder(sensor, n),
         continuous_joints=getattr(robot, "continuous", None),
@@ -170,13 +183,14 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
         torque_limit=c.torque_limit, nullspace_gain=c.nullspace_gain,
         posture=_joint_vector(c.posture, n, "controller.posture"),
         velocity_limit=c.velocity_limit, joint_limit_gain=c.joint_limit_gain,
+        coulomb=c.coulomb, coulomb_smoothing=c.coulomb_smoothing,
     )
     sim = scn.simulation
     if sim.plant != "pinocchio" and sim.mode == "continuous":
         raise ConfigError(f"simulation.plant: {sim.plant!r} runs simulation.mode 'sampled' only "
                           "(the continuous mode integrates the Pinocchio model); valid with "
                           "'continuous': 'pinocchio'")
-    plant = make_plant(robot, scn.plant, sim.plant)
+    plant = make_plant(plant_robot(scn, robot), scn.plant, sim.plant)
     substeps = sim.substeps
     if substeps == "auto":
         substeps = auto_substeps(plant, q0, sim.control_period)
@@ -190,12 +204,18 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
         mode=sim.mode, duration=sim.duration, control_period=sim.control_period,
         substeps=substeps, log_every=scn.output.log_every, rtol=sim.rtol, atol=sim.atol,
         method=sim.method, max_joint_speed=sim.max_joint_speed,
-        convergence_window=sim.convergence_window,
+        convergence_window=None if sim.convergence_window == "auto" else sim.convergence_window,
     ).validated()
     if sim.mode == "sampled":  # after the period itself is checked
         check_gain_period(est_spec, sim.control_period,
                           "estimator.params.A" if "A" in e.params else "controller.A")
     qdot0 = _joint_vector(scn.robot.qdot0, n, "robot.qdot0")
+    if qdot0 is not None and float(np.max(np.abs(qdot0))) > sim.max_joint_speed:
+        raise ConfigError(
+            f"robot.qdot0: {float(np.max(np.abs(qdot0))):.3g} rad/s is above "
+            f"simulation.max_joint_speed = {sim.max_joint_speed:g} rad/s (the run would stop "
+            "as diverged at its first step); give a smaller initial speed"
+        )
     try:
         controller.desired_velocity(q0)
     except PvfcError as exc:
@@ -206,6 +226,17 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
     safety, realtime = _safety_and_realtime(scn, controller)
     return Setup(scn, robot, field, controller, plant, sensor, sim_cfg, q0, qdot0, chosen,
                  safety=safety, realtime=realtime, started=started)
+
+
+def plant_robot(scn: Scenario, robot):
+    """The robot a simulated plant starts from (before the ``plant.*`` changes).
+
+    The controller's robot, except with ``robot.dynamics``: an identified model is what the
+    controller believes, so the simulated arm stays the URDF's (``plant.*`` keys change it).
+    """
+    if scn.robot.dynamics is None:
+        return robot
+    return load_robot_from(scn.robot.model_copy(update={"dynamics": None}))
 
 
 #: the largest a_i T pvfc runs with the implicit filter or the dirty derivative: their pole
@@ -267,20 +298,65 @@ def _safety_and_realtime(scn: Scenario, controller) -> tuple[Any, Any]:
 RK4_STIFFNESS_LIMIT = 1.5
 
 
+#: Coulomb friction may raise the substeps to at most max(the viscous friction's, this)
+COULOMB_SUBSTEPS = 4
+#: a widened Coulomb smoothing above this [rad/s] means a friction far too large for the joint
+MAX_COULOMB_SMOOTHING = 10.0
+
+
 def auto_substeps(plant, q0: np.ndarray, period: float) -> int:
     """Plant substeps per control period so that h * lambda_max <= RK4_STIFFNESS_LIMIT.
 
     lambda_max [1/s] is the fastest decay rate of the joint friction, the largest generalized
     eigenvalue of (F_v + F_c / v_eps, M(q0)): e.g. 1.4e4 1/s for the xArm7's wrist (damping 2 N m
     s/rad on 1.4e-4 kg m^2), against 13 1/s for the paper arm.
+
+    The smoothed Coulomb term F_c tanh(q' / v_eps) of the Pinocchio plant is as stiff as a
+    viscous friction F_c / v_eps: on the xArm7's wrist (its URDF's friction 1 N m, read since
+    issue 28) 7e5 1/s, 491 substeps. It may raise the substeps to max(the viscous friction's,
+    :data:`COULOMB_SUBSTEPS`); beyond, the plant widens v_eps on the joints that need it to
+    F_c,i h / (RK4_STIFFNESS_LIMIT M_ii) (logged; the xArm7's joint 7: 0.48 rad/s), the
+    friction's level unchanged. MuJoCo's friction loss is a constraint of its solver, not an
+    explicit force: it does not count.
     """
     from scipy.linalg import eigh
 
     M = plant.robot.mass(q0)
-    D = np.diag(plant.F_v + plant.F_c / plant.v_eps)
-    with np.errstate(all="ignore"):
-        lam = float(np.max(eigh(D, M, eigvals_only=True))) if np.all(np.isfinite(D)) else np.inf
-        need = period * lam / RK4_STIFFNESS_LIMIT
+    explicit = hasattr(plant, "widen_coulomb")
+    F_c = np.asarray(plant.F_c, dtype=float) if explicit else np.zeros(plant.n)
+
+    def rate(D: np.ndarray) -> float:
+        with np.errstate(all="ignore"):
+            if not np.all(np.isfinite(D)):
+                return np.inf
+            return float(np.max(eigh(np.diag(D), M, eigvals_only=True)))
+
+    lam = rate(plant.F_v + F_c / plant.v_eps)
+    need = period * lam / RK4_STIFFNESS_LIMIT
+    if np.isfinite(need) and explicit and np.any(F_c > 0):
+        cap = max(COULOMB_SUBSTEPS, int(np.ceil(period * rate(np.asarray(plant.F_v, float))
+                                                / RK4_STIFFNESS_LIMIT)))
+        if need > cap:
+            h = period / cap
+            wide = F_c * h / (RK4_STIFFNESS_LIMIT * np.diag(M))
+            current = np.broadcast_to(plant.v_eps, (plant.n,))
+            if not np.all(wide <= MAX_COULOMB_SMOOTHING):
+                i = int(np.argmax(np.where(np.isfinite(wide), wide, np.inf)))
+                raise ConfigError(
+                    f"simulation.substeps: joint {plant.robot.joint_names[i]!r}'s Coulomb "
+                    f"friction {F_c[i]:.3g} N m on {M[i, i]:.3g} kg m^2: the friction is "
+                    "unphysically large (its smooth sign would span more than "
+                    f"{MAX_COULOMB_SMOOTHING:g} rad/s); lower plant.friction_coulomb / "
+                    "robot.friction_coulomb, or set simulation.substeps")
+            if np.any(wide > current):
+                joints = [plant.robot.joint_names[i] for i in np.flatnonzero(wide > current)]
+                _log.info("plant: Coulomb smoothing widened to %s rad/s on %s (F_c tanh(q'/"
+                             "v_eps) too stiff for %d substeps on their inertia)",
+                             np.round(np.maximum(wide, current)[wide > current], 4).tolist(),
+                             ", ".join(joints), cap)
+                plant.widen_coulomb(wide)
+            lam = rate(plant.F_v + F_c / plant.v_eps)
+            need = min(float(cap), period * lam / RK4_STIFFNESS_LIMIT)
     if not np.isfinite(need) or need > MAX_PLANT_STEPS:
         raise ConfigError(
             f"simulation.substeps: auto would take {need:.3g} plant steps per control period "
@@ -291,20 +367,38 @@ def auto_substeps(plant, q0: np.ndarray, period: float) -> int:
     return max(1, int(np.ceil(need)))
 
 
+#: fewest logged samples after the start that a decimated log (output.log_every > 1) may keep
+MIN_LOGGED_SAMPLES = 10
+
+
 def check_work(sim, substeps: int, log_every: int, n: int, m: int) -> None:
     """Refuse a run whose work (steps x substeps) or time-series log is too large, before it starts.
 
     Raises:
-        ConfigError: more than :data:`MAX_PLANT_STEPS` plant steps, or a log over
-            :data:`pvfc.sim.loop.LOG_MEMORY_LIMIT`; the message names the keys to change.
+        ConfigError: more than :data:`MAX_PLANT_STEPS` plant steps, a continuous run longer
+            than :data:`pvfc.budget.MAX_CONTINUOUS_DURATION`, a log over
+            :data:`pvfc.sim.loop.LOG_MEMORY_LIMIT` or decimated below
+            :data:`MIN_LOGGED_SAMPLES`; the message names the keys to change.
     """
     steps = int(round(sim.duration / sim.control_period))
     check_log_size(steps // log_every + 2, n, m)
     if sim.mode == "sampled" and steps * substeps > MAX_PLANT_STEPS:
         raise ConfigError(
             f"simulation: {steps} control steps x {substeps} substeps = {steps * substeps:.3g} "
-            f"plant steps, more than the {MAX_PLANT_STEPS:.3g} pvfc runs; lower "
+            f"plant steps, more than the {MAX_PLANT_STEPS:.3g} pvfc runs (pvfc.budget); lower "
             "simulation.substeps or simulation.duration, or lengthen simulation.control_period"
+        )
+    if sim.mode == "continuous" and sim.duration > budget.MAX_CONTINUOUS_DURATION:
+        raise ConfigError(
+            f"simulation.duration: {sim.duration:g} s in continuous mode is more than the "
+            f"{budget.MAX_CONTINUOUS_DURATION:g} s pvfc integrates (pvfc.budget: the ODE solver "
+            "takes seconds per simulated second); shorten it, or use simulation.mode=sampled"
+        )
+    if log_every > 1 and steps // log_every < MIN_LOGGED_SAMPLES:
+        raise ConfigError(
+            f"output.log_every: {log_every} keeps {steps // log_every} of the run's {steps} "
+            f"samples after the start; the metrics need at least {MIN_LOGGED_SAMPLES}: use at "
+            f"most {max(1, steps // MIN_LOGGED_SAMPLES)}"
         )
 
 
@@ -378,27 +472,13 @@ def summarize(setup: Setup, result: Result) -> dict[str, Any]:
     return summary
 
 
-#: the verdict fails when the field is undefined at more than this fraction of the samples
-UNDEFINED_LIMIT = 0.01
-
-
 def verdict(summary: dict[str, Any]) -> dict[str, Any]:
     """The run's verdict from its summary: ``{"passed": bool, "reasons": [str, ...]}``.
 
-    Each failed criterion adds one reason that says by how much (docs/CONTRACTS.md); a run
-    that did not diverge exits 3 when ``passed`` is false. Criteria: the field undefined at more
-    than :data:`UNDEFINED_LIMIT` of the logged samples (``undefined_samples``), and the
-    convergence criteria of :func:`pvfc.verdict.verdict` (did not converge, by how much).
+    :func:`pvfc.verdict.verdict` (every reason and its constants live there; docs/verdict.md);
+    a run that did not diverge exits 3 when ``passed`` is false.
     """
-    reasons: list[str] = list(convergence_verdict(summary)["reasons"])
-    samples = int(summary["simulation"]["samples"])
-    undefined = int(summary.get("undefined_samples", 0))
-    if undefined > UNDEFINED_LIMIT * samples:
-        reasons.append(
-            f"the field is undefined at {undefined} of {samples} samples "
-            f"({100.0 * undefined / max(samples, 1):.3g} %, limit {100 * UNDEFINED_LIMIT:g} %)"
-        )
-    return {"passed": not reasons, "reasons": reasons}
+    return convergence_verdict(summary)
 
 
 def _start_time_iso(start: float | None) -> str | None:

@@ -53,6 +53,8 @@ def load_robot(
     friction_coulomb: float | Sequence[float] | None = None,
     q_ref: Sequence[float] | None = None,
     repair_inertia: bool = False,
+    armature: float | Sequence[float] | None = None,
+    dynamics: str | Path | None = None,
 ) -> Robot:
     """Load a fixed-base arm into Pinocchio, by catalog name or from a URDF file.
 
@@ -87,13 +89,20 @@ def load_robot(
         friction_viscous: Viscous friction F_v [N m s/rad]: a scalar for every joint or a
             sequence (n,). Default: the URDF's ``<dynamics damping>`` (0 where absent).
         friction_coulomb: Coulomb friction F_c [N m]: scalar or (n,). Default: 0 (the paper's
-            model (2) has viscous friction only; the URDF's ``<dynamics friction>`` is ignored
-            unless given here).
+            model (2) has viscous friction only; the URDF's ``<dynamics friction>`` is not
+            applied by default: docs/dynamics.md).
         q_ref: Reference posture (n,) [rad]. Default: the catalog's; for a URDF the middle of
             each finite joint range (0 where unlimited).
         repair_inertia: Drop the inertia of massless links and move impossible inertias to
             the nearest physical ones (:mod:`pvfc.robot.inertia`) instead of refusing them;
             each change is logged and kept in ``robot.inertia_repairs``.
+        armature: Rotor inertia reflected at each joint, I_a [kg m^2] ([kg] for prismatic):
+            scalar or (n,), finite and >= 0; Pinocchio's ``model.armature`` (added to M's
+            diagonal by ``crba``, honoured by ``rnea`` and ``aba`` alike). Default: 0.
+        dynamics: a ``dynamics.yaml`` written by ``pvfc identify``
+            (:mod:`pvfc.identify.dynfile`): its armature, friction and link inertias replace the
+            URDF's; ``friction_viscous``, ``friction_coulomb`` and ``armature`` given here win
+            over the file's.
 
     Returns:
         The robot.
@@ -110,6 +119,7 @@ def load_robot(
         ShapeError: An array override of the wrong length.
         NonFiniteInputError: A NaN or infinite override.
         RobotError: Other invalid overrides (negative friction, q_ref outside the limits).
+        DynamicsFileError: a ``dynamics`` file that cannot be read or does not fit the robot.
     """
     load_args: dict[str, Any] = {
         "name": name,
@@ -123,6 +133,8 @@ def load_robot(
         "friction_coulomb": friction_coulomb,
         "q_ref": q_ref,
         "repair_inertia": repair_inertia,
+        "armature": armature,
+        "dynamics": dynamics,
     }
     entry: CatalogEntry | None = None
     if urdf is None:
@@ -191,7 +203,8 @@ def load_robot(
     fid = find_frame(model, ee_frame, label)
 
     # -- limits and friction (angle coordinates) ---------------------------------------------
-    lower, upper, effort, velocity, damping = _joint_arrays(info, joint_names, label, entry)
+    lower, upper, effort, velocity, damping, coulomb = _joint_arrays(info, joint_names, label,
+                                                                      entry)
     # the catalog's per-joint values are aligned with its default (reduced) joint list; match
     # them by joint name, since lock_joints may have changed which joints are controlled
     entry_joints = tuple(j for j in full.names[1:] if j not in entry.lock_joints) if entry else ()
@@ -206,11 +219,19 @@ def load_robot(
         if friction_viscous is None
         else _per_joint(friction_viscous, n, "friction_viscous", "[N m s/rad]", joint_names)
     )
+    # the URDF's <dynamics friction> (``coulomb``) is parsed but not applied by default: with it,
+    # the automatic gains stall TIAGo's and hextilt's light joints (tests/test_arms.py) until
+    # the gains stand above the friction (issue 28, item 4); give friction_coulomb to use it
+    del coulomb
     F_c = (
         np.zeros(n)
         if friction_coulomb is None
         else _per_joint(friction_coulomb, n, "friction_coulomb", "[N m]", joint_names)
     )
+
+    if armature is not None:
+        model.armature[:] = _per_joint(armature, n, "armature", "[kg m^2]", joint_names,
+                                       "an armature (rotor inertia)")
 
     # -- reference posture -------------------------------------------------------------------
     if q_ref is None:
@@ -254,7 +275,7 @@ def load_robot(
                 obj.meshPath = str(p.resolve())
         return geom
 
-    return Robot(
+    robot = Robot(
         name=label,
         model=model,
         ee_frame=ee_frame,
@@ -277,6 +298,14 @@ def load_robot(
         inertia_repairs=tuple(repairs),
         urdf_text=repaired_text,
     )
+    if dynamics is not None:
+        from pvfc.identify.dynfile import apply_dynamics, read_dynamics
+
+        robot = apply_dynamics(robot, read_dynamics(dynamics, robot),
+                               keep_viscous=friction_viscous is not None,
+                               keep_coulomb=friction_coulomb is not None,
+                               keep_armature=armature is not None)
+    return robot
 
 
 def _rebuild(kwargs: dict[str, Any]) -> Robot:
@@ -513,8 +542,18 @@ def _joint_arrays(
     n = len(joint_names)
     lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
     effort, velocity, damping = np.full(n, np.inf), np.full(n, np.inf), np.zeros(n)
+    coulomb = np.zeros(n)
     for i, jn in enumerate(joint_names):
         ji = info.joints[jn]
+        where = f"{label}: joint {jn!r}"
+        # a user's URDF is refused; a catalog model (a file pvfc does not own, e.g. from
+        # example-robot-data, whose double pendulum has velocity="0") keeps the old reading
+        if entry is None and ji.lower > ji.upper:
+            raise URDFParseError(f"{where}: <limit lower> {ji.lower:g} is above upper "
+                                 f"{ji.upper:g}; swap them (equal limits: unlimited)")
+        if ji.velocity == 0.0:  # many published URDFs (e.g. example-robot-data's) write 0
+            _log.warning("%s: joint %r has <limit velocity=\"0\">: read as no speed limit",
+                         label, jn)
         if ji.lower < ji.upper:
             lower[i], upper[i] = ji.lower, ji.upper
         elif ji.type in ("revolute", "prismatic") and not (entry and entry.unlimited_positions):
@@ -532,7 +571,8 @@ def _joint_arrays(
         if ji.velocity is not None and ji.velocity > 0:
             velocity[i] = ji.velocity
         damping[i] = max(ji.damping, 0.0)
-    return lower, upper, effort, velocity, damping
+        coulomb[i] = max(ji.friction, 0.0)
+    return lower, upper, effort, velocity, damping, coulomb
 
 
 def _by_name(
@@ -555,8 +595,13 @@ def _vector(x: Any, n: int, name: str, unit: str) -> np.ndarray:
     return arr
 
 
-def _per_joint(x: Any, n: int, name: str, unit: str, joint_names: tuple[str, ...]) -> np.ndarray:
-    arr = np.asarray(x, dtype=float)
+def _per_joint(x: Any, n: int, name: str, unit: str, joint_names: tuple[str, ...],
+               what: str = "friction coefficients") -> np.ndarray:
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ShapeError(f"{name} must be a number or {n} numbers {unit}; got "
+                         f"{str(x)[:60]!r}") from None
     arr = np.full(n, float(arr)) if arr.ndim == 0 else _vector(arr, n, name, unit)
     if not np.all(np.isfinite(arr)):
         raise NonFiniteInputError(f"{name} must be finite {unit}, got {arr.tolist()}")
@@ -564,7 +609,7 @@ def _per_joint(x: Any, n: int, name: str, unit: str, joint_names: tuple[str, ...
         i = int(np.flatnonzero(arr < 0)[0])
         raise RobotError(
             f"{name}[{i}] (joint {joint_names[i]!r}) = {arr[i]:g} {unit} is negative; "
-            "friction coefficients must be >= 0"
+            f"{what} must be >= 0"
         )
     return arr
 
