@@ -66,7 +66,7 @@ def test_armature_enters_mass_rnea_and_aba_alike():
     np.testing.assert_allclose(r2.mass(q), r.mass(q), atol=1e-14)
     field = fields.make({"type": "circle3d", "center": [0.4, 0.0, 0.5], "radius": 0.05,
                          "normal": [0, 0, 1]})
-    ff = [VelocityFieldController(rb, field, PositionFilter(base.n), coulomb=0.0)
+    ff = [VelocityFieldController(rb, field, PositionFilter(base.n), Kv=5.0, coulomb=0.0)
           for rb in (base, r)]
     c0, c1 = ff
     k = c1.resolve(q.copy())
@@ -112,7 +112,7 @@ def test_mujoco_plant_carries_armature_damping_and_frictionloss():
 def _circle_controller(rb, **kw):
     field = fields.make({"type": "circle3d", "center": [0.45, 0.0, 0.45], "radius": 0.08,
                          "normal": [0, 0, 1]})
-    return VelocityFieldController(rb, field, PositionFilter(rb.n, A=300.0), **kw)
+    return VelocityFieldController(rb, field, PositionFilter(rb.n, A=300.0), Kv=5.0, **kw)
 
 
 def test_coulomb_compensation_is_f_c_tanh_omega_d_over_eps_in_numpy_and_kernel():
