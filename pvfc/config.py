@@ -166,6 +166,13 @@ class RobotSection(_Section):
     def _nonnegative(cls, value: Gain | None) -> Gain | None:
         return _check_nonnegative(value)
 
+    @model_validator(mode="after")
+    def _one_source(self) -> RobotSection:
+        if self.name is not None and self.urdf is not None:
+            raise ValueError(f"give name ({short(self.name)}) or urdf ({short(self.urdf)}), "
+                             "not both (a --set of one replaces the other)")
+        return self
+
 
 def _check_nonnegative(value: Gain | None) -> Gain | None:
     """A scalar or per-joint value that must be finite and >= 0 (the length: at load)."""
@@ -175,13 +182,6 @@ def _check_nonnegative(value: Gain | None) -> Gain | None:
     if not vals or any(not (math.isfinite(v) and v >= 0) for v in vals):
         raise ValueError("must be finite and >= 0 (a scalar or one value per joint)")
     return value
-
-    @model_validator(mode="after")
-    def _one_source(self) -> RobotSection:
-        if self.name is not None and self.urdf is not None:
-            raise ValueError(f"give name ({short(self.name)}) or urdf ({short(self.urdf)}), "
-                             "not both (a --set of one replaces the other)")
-        return self
 
 
 class DampingSection(_Section):
