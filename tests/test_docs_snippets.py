@@ -4,8 +4,10 @@ One test per page: its blocks run in order in a fresh temporary folder (the cwd)
 the page's blocks:
 
 - ``python``: a fresh interpreter of the test environment (the source tree first on its path);
-- ``bash`` / ``sh`` / ``console``: ``bash -e`` with ``pvfc`` on ``PATH`` and a 10 s budget per
-  block, CPU time (a ``console`` block runs its ``$ `` lines only, the rest is output);
+- ``bash`` / ``sh`` / ``console``: ``bash -e`` with ``pvfc`` on ``PATH`` (a ``console`` block runs
+  its ``$ `` lines only, the rest is output); a block must exit 0. Its CPU time is measured and
+  a block over the 10 s guide gets a warning, never a failure: a timing is not a test outcome
+  (a cold Numba cache or a slower CPU moves it); the wall-clock limit only catches a hang;
 - ``yaml`` after ``<!-- file: NAME -->``: written to ``NAME`` (later blocks use it); any other
   ``yaml`` block must parse;
 - a block after ``<!-- skip: reason -->`` is not run: :func:`test_skipped_blocks_are_listed`
@@ -26,6 +28,7 @@ import shutil
 import subprocess
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,9 +36,10 @@ import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
-# docs/CONTRACTS.md: a shell block's budget, counted in CPU time (the block's processes, user +
-# system), so that a loaded machine (two test workers, other jobs) does not fail a block that
-# does 10 s of work in 30 s of wall time; the wall-clock limit only catches a hang.
+# docs/CONTRACTS.md: a shell block's guide, in CPU time (the block's processes, user + system).
+# Going over it warns (PytestWarning, in the summary) and does not fail: timings move between
+# machines, days and Numba cache states (CI failed once at 10.1 s on a cold cache). The
+# wall-clock limit only catches a hang.
 SHELL_BUDGET_S = 10.0
 WALL_LIMIT_S = 600.0
 SHELLS = {"bash", "sh", "console", "shell"}
@@ -235,10 +239,10 @@ def run_block(block: Block, cwd: Path, env: dict[str, str]) -> float | None:
     if proc.returncode != 0:
         _fail(block, f"exit code {proc.returncode} (after {wall:.1f} s)", proc)
     if shell and cpu > SHELL_BUDGET_S:
-        _fail(block, f"took {cpu:.1f} s of CPU time ({wall:.1f} s of wall time), over the "
-                     f"{SHELL_BUDGET_S:.0f} s budget of a shell block; shorten it "
-                     "(--set simulation.duration=..., a --tiny form) or mark it "
-                     "<!-- skip: reason -->", proc)
+        warnings.warn(f"{block.where}: took {cpu:.1f} s of CPU time ({wall:.1f} s of wall "
+                      f"time), over the {SHELL_BUDGET_S:.0f} s guide of a shell block; shorten "
+                      "it (--set simulation.duration=..., a --tiny form) or mark it "
+                      "<!-- skip: reason -->", pytest.PytestWarning, stacklevel=1)
     return cpu
 
 
