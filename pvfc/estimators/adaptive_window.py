@@ -56,7 +56,7 @@ MIN_BAND = 1e-9
 
 
 class AdaptiveWindow(Estimator):
-    """End-fit first-order adaptive windowing (Janabi-Sharifi, Hayward & Chen 2000).
+    """First-order adaptive windowing, best-fit (default) or end-fit (Janabi-Sharifi et al. 2000).
 
     Args:
         n: number of joints.
@@ -68,8 +68,8 @@ class AdaptiveWindow(Estimator):
 
     name: ClassVar[str] = "adaptive_window"
     capabilities: ClassVar[frozenset[str]] = frozenset()
-    description: ClassVar[str] = ("adaptive windowing, end-fit FOAW (Janabi-Sharifi, Hayward "
-                                  "& Chen 2000)")
+    description: ClassVar[str] = ("adaptive windowing, best-fit or end-fit FOAW (Janabi-Sharifi, "
+                                  "Hayward & Chen 2000)")
     PARAMS: ClassVar[dict[str, Param]] = {
         "max_window": Param("s", 0.003, "longest window M T", maximum=10.0),
         "band": Param("rad", None, "uncertainty band d of a reading (null: Delta/2 + 2 sigma "

@@ -1,0 +1,99 @@
+# Single-line mutants of benchmarks/bench_mutation.py (issue 29).
+#
+# Each: id; module (the table's row); file; original (text that must occur exactly once in the
+# file); replacement; tests (the module's test files or node ids, run with -x -n 0); kernel
+# (true: the mutant is in a compiled kernel, run with the kernels on; default false:
+# PVFC_NO_JIT=1); survivor (true: one of the 10 that survived the outside review); tiny (true:
+# in the --tiny run); equivalent (a reason, for a mutant that changes no behaviour).
+mutants:
+# ---------------------------------------------------------------- Kalman (estimators/kalman.py)
+- id: kalman-q11
+  module: kalman
+  file: pvfc/estimators/kalman.py
+  original: "[T**5 / 20.0, T**4 / 8.0, T**3 / 6.0],"
+  replacement: "[T**5 / 10.0, T**4 / 8.0, T**3 / 6.0],"
+  tests: &kalman [tests/test_oracles_estimators.py, tests/test_estimators_new.py]
+  survivor: true
+- id: kalman-p0-accel
+  module: kalman
+  file: pvfc/estimators/kalman.py
+  original: "self._P[:, 2, 2] = 1.0e4"
+  replacement: "self._P[:, 2, 2] = 1.0e8"
+  tests: *kalman
+  survivor: true
+- id: kalman-q12
+  module: kalman
+  file: pvfc/estimators/kalman.py
+  original: "[T**4 / 8.0, T**3 / 3.0, T**2 / 2.0],"
+  replacement: "[T**4 / 8.0, T**3 / 2.0, T**2 / 2.0],"
+  tests: *kalman
+- id: kalman-f-accel
+  module: kalman
+  file: pvfc/estimators/kalman.py
+  original: "F = np.array([[1.0, T, 0.5 * T * T], [0.0, 1.0, T], [0.0, 0.0, 1.0]])"
+  replacement: "F = np.array([[1.0, T, T * T], [0.0, 1.0, T], [0.0, 0.0, 1.0]])"
+  tests: *kalman
+- id: kalman-p0-velocity
+  module: kalman
+  file: pvfc/estimators/kalman.py
+  original: "self._P[:, 1, 1] = 1.0"
+  replacement: "self._P[:, 1, 1] = 100.0"
+  tests: *kalman
+- id: kalman-gain-denominator
+  module: kalman
+  file: pvfc/estimators/kalman.py
+  original: "np.divide(P[:, :, 0], (P[:, 0, 0] + self.R)[:, None], out=K)"
+  replacement: "np.divide(P[:, :, 0], (P[:, 0, 0] + 2 * self.R)[:, None], out=K)"
+  tests: *kalman
+- id: kalman-steady-gain
+  module: kalman
+  file: pvfc/estimators/kalman.py
+  original: "K = P[:, 0] / (P[0, 0] + R)"
+  replacement: "K = P[:, 0] / (P[0, 0] + 2 * R)"
+  tests: *kalman
+# ------------------------------------------------- adaptive window (estimators/adaptive_window.py)
+- id: foaw-end-slope-sign
+  module: adaptive_window
+  file: pvfc/estimators/adaptive_window.py
+  original: "np.negative(self._theta, out=self._theta)"
+  replacement: "np.positive(self._theta, out=self._theta)"
+  tests: &foaw [tests/test_oracles_estimators.py, tests/test_estimators_new.py]
+  survivor: true
+- id: foaw-best-band-x10
+  module: adaptive_window
+  file: pvfc/estimators/adaptive_window.py
+  original: "self._band_b = np.broadcast_to(self.band, (M, M + 1, n)).copy()"
+  replacement: "self._band_b = np.broadcast_to(10 * self.band, (M, M + 1, n)).copy()"
+  tests: *foaw
+  survivor: true
+- id: foaw-best-mask
+  module: adaptive_window
+  file: pvfc/estimators/adaptive_window.py
+  original: "(jj <= m)[:, :, None]"
+  replacement: "(jj < m)[:, :, None]"
+  tests: *foaw
+  survivor: true
+- id: foaw-end-band-x10
+  module: adaptive_window
+  file: pvfc/estimators/adaptive_window.py
+  original: "self._band3 = np.broadcast_to(self.band, (M, M, n)).copy()"
+  replacement: "self._band3 = np.broadcast_to(10 * self.band, (M, M, n)).copy()"
+  tests: *foaw
+- id: foaw-end-mask
+  module: adaptive_window
+  file: pvfc/estimators/adaptive_window.py
+  original: "self._mask = np.broadcast_to((j < m)[:, :, None], (M, M, n)).copy()"
+  replacement: "self._mask = np.broadcast_to((j <= m)[:, :, None], (M, M, n)).copy()"
+  tests: *foaw
+- id: foaw-end-chord
+  module: adaptive_window
+  file: pvfc/estimators/adaptive_window.py
+  original: "self._R = np.where(j < m, j / m, 0.0)[:, :, None]"
+  replacement: "self._R = np.where(j < m, j / (m + 1), 0.0)[:, :, None]"
+  tests: *foaw
+- id: foaw-shorter-window-fails
+  module: adaptive_window
+  file: pvfc/estimators/adaptive_window.py
+  original: "np.logical_or.accumulate(fail, axis=0, out=fail)  # ... or a shorter one did"
+  replacement: "pass"
+  tests: *foaw
