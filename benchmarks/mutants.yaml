@@ -97,3 +97,36 @@ mutants:
   original: "np.logical_or.accumulate(fail, axis=0, out=fail)  # ... or a shorter one did"
   replacement: "pass"
   tests: *foaw
+# ------------------------------------------------------ velocity limit (limits/velocity_limit.py)
+- id: vlimit-pass-ratio
+  module: velocity_limit
+  file: pvfc/limits/velocity_limit.py
+  original: "self.pass_ratio = R_ONSET / k ** (1.0 / P_NORM) if k else math.inf"
+  replacement: "self.pass_ratio = R_ONSET if k else math.inf"
+  tests: &vlimit [tests/test_oracles_limits.py, tests/test_limits.py]
+  survivor: true
+  tiny: true
+- id: vlimit-ceiling
+  module: velocity_limit
+  file: pvfc/limits/velocity_limit.py
+  original: "CEILING = 0.95"
+  replacement: "CEILING = 0.9"
+  tests: *vlimit
+- id: vlimit-onset
+  module: velocity_limit
+  file: pvfc/limits/velocity_limit.py
+  original: "        if r <= R_ONSET:\n            return _UNSCALED"
+  replacement: "        if r <= R_ONSET + 0.05:\n            return _UNSCALED"
+  tests: *vlimit
+- id: vlimit-dsigma
+  module: velocity_limit
+  file: pvfc/limits/velocity_limit.py
+  original: "dsig = 1.0 - th * th"
+  replacement: "dsig = 1.0 - th"
+  tests: *vlimit
+- id: vlimit-dr
+  module: velocity_limit
+  file: pvfc/limits/velocity_limit.py
+  original: "return r, ((mx / r) ** (P_NORM - 1)) * xp * self.inv"
+  replacement: "return r, ((mx / r) ** P_NORM) * xp * self.inv"
+  tests: *vlimit
