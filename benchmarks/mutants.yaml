@@ -130,3 +130,45 @@ mutants:
   original: "return r, ((mx / r) ** (P_NORM - 1)) * xp * self.inv"
   replacement: "return r, ((mx / r) ** P_NORM) * xp * self.inv"
   tests: *vlimit
+# ---------------------------------------------------------------------------- verdict (verdict.py)
+- id: verdict-fraction-x10
+  module: verdict
+  file: pvfc/verdict.py
+  original: "CONVERGENCE_FRACTION = 0.05"
+  replacement: "CONVERGENCE_FRACTION = 0.5"
+  tests: &verdict [tests/test_verdict_constants.py, tests/test_verdict.py,
+                   tests/test_verdict_truth.py]
+  survivor: true
+  tiny: true
+- id: verdict-window-5s
+  module: verdict
+  file: pvfc/verdict.py
+  original: "DEFAULT_WINDOW = 0.5"
+  replacement: "DEFAULT_WINDOW = 5.0"
+  tests: *verdict
+  survivor: true
+- id: verdict-contour-100pc
+  module: verdict
+  file: pvfc/verdict.py
+  original: "CONTOUR_TOLERANCE_FRACTION = 0.1"
+  replacement: "CONTOUR_TOLERANCE_FRACTION = 1.0"
+  tests: *verdict
+  survivor: true
+- id: verdict-floor-factor
+  module: verdict
+  file: pvfc/verdict.py
+  original: "FLOOR_FACTOR = 0.5"
+  replacement: "FLOOR_FACTOR = 1.0"
+  tests: *verdict
+- id: verdict-half-duration
+  module: verdict
+  file: pvfc/verdict.py
+  original: "and conv_time <= 0.5 * duration"
+  replacement: "and conv_time <= 1.0 * duration"
+  tests: *verdict
+- id: verdict-outlier-clock
+  module: verdict
+  file: pvfc/verdict.py
+  original: "cand = np.nonzero(ok & (e[: last_full + 1] < threshold))[0]"
+  replacement: "cand = np.nonzero(ok)[0]"
+  tests: *verdict

@@ -18,6 +18,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from pvfc.exceptions import MissingDependencyError
+from pvfc.verdict import DEFAULT_WINDOW
 
 #: the nine entries of a pose task's rotation matrix in y, row-major
 ROTATION_LABELS = ("R00", "R01", "R02", "R10", "R11", "R12", "R20", "R21", "R22")
@@ -111,7 +112,7 @@ class Metrics:
     converged: bool = False
     contour_error_final: float = float("nan")
     contour_tolerance: float = float("nan")
-    convergence_window: float = 0.5
+    convergence_window: float = DEFAULT_WINDOW
     velocity_error_rms: float = float("nan")
     velocity_lag: float | None = None
     convergence_threshold: float = float("nan")

@@ -120,9 +120,15 @@ def encoder_floor(mass: np.ndarray, jacobian: np.ndarray, kv: np.ndarray, period
     return math.sqrt(tr) if tr > 0 and math.isfinite(tr) else 0.0
 
 
-def threshold_for(nominal_speed: float, floor: float = 0.0) -> float:
-    """The field-error threshold [m/s]: max(5 % of the nominal speed, FLOOR_FACTOR x floor)."""
-    return max(CONVERGENCE_FRACTION * float(nominal_speed), FLOOR_FACTOR * float(floor))
+def threshold_for(nominal_speed: float, floor: float = 0.0, fraction: float | None = None
+                  ) -> float:
+    """The field-error threshold [m/s]: max(5 % of the nominal speed, FLOOR_FACTOR x floor).
+
+    ``fraction``: the share of the nominal speed (default :data:`CONVERGENCE_FRACTION`; a
+    :class:`pvfc.sim.loop.SimConfig` may set its own).
+    """
+    frac = CONVERGENCE_FRACTION if fraction is None else float(fraction)
+    return max(frac * float(nominal_speed), FLOOR_FACTOR * float(floor))
 
 
 def moving_rms(err: np.ndarray, width: int) -> np.ndarray:

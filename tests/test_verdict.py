@@ -9,7 +9,6 @@ automatic gains, start posture and field centre.
 from __future__ import annotations
 
 import csv
-import json
 import math
 
 import numpy as np
@@ -74,19 +73,9 @@ def test_sampled_paper_runs_converge_within_0_3_s(sets):
     assert m.convergence_time < 0.3  # measured 0.114 s and 0.112 s
 
 
-def test_a_run_that_does_not_converge_exits_3_and_writes_its_outputs(tmp_path, capsys):
-    out = tmp_path / "o"
-    # a joint loop far too weak to follow the field (K_v = 0.05 N m): a short run is judged
-    # over its last half (issue 26), so only a run that truly does not converge fails
-    code = main(["run", "--out", str(out), "--quiet", "--set", "simulation.duration=0.4",
-                 "--set", "controller.Kv=0.05", *NO_FILES])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 3
-    assert len(err) == 1 and err[0].startswith("pvfc: verdict failed: not converged")
-    assert "% of 0.65 m/s" in err[0]  # by how much
-    s = json.loads((out / "summary.json").read_text())
-    assert s["converged"] is False and s["verdict"]["passed"] is False
-    assert (out / "trajectory.csv").exists()
+# the run that does not converge (exit 3, by how much): tests/test_verdict_constants.py, a run
+# whose field error sits between 5 % and 50 % of the nominal speed (issue 29: the 0.4 s run here
+# could not tell a 5 % threshold from a 50 % one)
 
 
 @pytest.mark.parametrize("q0, match", [

@@ -178,8 +178,9 @@ def test_the_encoder_floor_sets_the_threshold_and_the_reason_names_both(tmp_path
                  "sensor.encoder_counts=4096", "--set", "simulation.duration=2.0", *NO_FILES])
     s = json.loads((out / "summary.json").read_text())
     assert code == 0, capsys.readouterr().err
-    assert s["encoder_floor"] > 0.05 * 0.2 / verdict.FLOOR_FACTOR
-    assert s["convergence_threshold"] == pytest.approx(verdict.FLOOR_FACTOR * s["encoder_floor"])
+    # the documented factor 0.5 (docs/verdict.md), a literal: not the constant under test
+    assert s["encoder_floor"] > 0.05 * 0.2 / 0.5
+    assert s["convergence_threshold"] == pytest.approx(0.5 * s["encoder_floor"], rel=1e-12)
     assert s["field_error_rms"] < s["convergence_threshold"]
     # a reason, when the run does fail, names the field error and the floor
     s2 = dict(s, converged=False, convergence_time=None)

@@ -293,8 +293,7 @@ def compute_metrics(result: Result, robot, field, stats, wall: float, config,
     if t.size == 0:
         raise ConfigError("the run produced no sample")
     half = t >= 0.5 * t[-1]
-    threshold = max(config.convergence_fraction * float(field.nominal_speed),
-                    verdict.FLOOR_FACTOR * float(floor))
+    threshold = verdict.threshold_for(field.nominal_speed, floor, config.convergence_fraction)
     window = config.window
     te, ee = (t, err) if stats.errors is None else stats.errors
     conv = None if result.diverged else verdict.convergence_time(te, ee, threshold, window)

@@ -507,7 +507,9 @@ def _threshold(field: Any) -> float | None:
         speed = float(speed)
     except (TypeError, ValueError):
         return None
-    return 0.05 * speed if np.isfinite(speed) and speed > 0 else None
+    from pvfc.verdict import threshold_for
+
+    return threshold_for(speed) if np.isfinite(speed) and speed > 0 else None
 
 
 def _diverged(result: Any) -> bool:
