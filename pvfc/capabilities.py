@@ -16,6 +16,7 @@ The contract is in ``shared/DESIGN.md`` ("Capabilities, not type checks").
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -24,7 +25,6 @@ __all__ = [
     "CONTINUOUS",
     "DRIVER",
     "ESTIMATOR",
-    "FLOATS2",
     "FUSED",
     "INSPECT",
     "KERNEL",
@@ -41,9 +41,6 @@ __all__ = [
 #: An estimator with a continuous-time form (``initial_state``, ``xi``, ``derivative``), so it
 #: can run in ``simulation.mode: continuous``. A field or plant never needs it.
 CONTINUOUS = "continuous"
-#: A plain-float evaluation for n = m = 2 (the controller's 2 x 2 path): a field's
-#: ``_eval_floats(y1, y2, want_jac)`` or an estimator's ``_update_floats(q, omega_d, dt)``.
-FLOATS2 = "floats2"
 #: A compiled (Numba) kernel that evaluates the same as the class's NumPy methods.
 KERNEL = "kernel"
 
@@ -112,7 +109,7 @@ def fast_entry(
 
     Args:
         obj: the plug-in instance.
-        capability: the kernel capability (e.g. :data:`FLOATS2`).
+        capability: the kernel capability (e.g. :data:`KERNEL`).
         entry: the name of the fast method (e.g. ``"_eval_floats"``).
         evaluations: names of the public methods the fast method is equivalent to.
     """
@@ -152,3 +149,21 @@ def own_method(obj: Any, name: str, owner: str) -> bool:
     module, _, cls = owner.rpartition(".")
     return (getattr(fn, "__module__", None) == module
             and getattr(fn, "__qualname__", None) == f"{cls}.{name}")
+
+
+#: deprecated names (issue 29) -> (value, what to use instead); removed in the next version
+_DEPRECATED = {
+    "FLOATS2": ("floats2", "no code path reads the 2 x 2 plain-float entries any more (the "
+                "compiled step, pvfc.kernels, retired the controller's 2 x 2 step); declare "
+                "KERNEL with a kernel instead"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Deprecated names: the value, with a DeprecationWarning (PEP 562)."""
+    if name in _DEPRECATED:
+        value, instead = _DEPRECATED[name]
+        warnings.warn(f"pvfc.capabilities.{name} is deprecated and will be removed in the next "
+                      f"version: {instead}", DeprecationWarning, stacklevel=2)
+        return value
+    raise AttributeError(f"module 'pvfc.capabilities' has no attribute {name!r}")

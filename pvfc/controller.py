@@ -76,10 +76,24 @@ JdotPinv = Literal["analytic", "finite_difference"]
 FD_STEP = 6e-6
 #: K_v [N m] used (with a FutureWarning) when ``VelocityFieldController`` is given no Kv
 PAPER_KV = 5.0
-#: the public evaluations a field's ``floats2`` entry ``_eval_floats`` stands for
-FIELD_EVALUATIONS = ("velocity", "jacobian", "velocity_and_jacobian", "_eval")
-#: the evaluations an estimator's ``floats2`` entry ``_update_floats`` stands for
-ESTIMATOR_EVALUATIONS = ("update", "_update")
+#: deprecated names (issue 29: only tests read them, and they differed from the lists the
+#: compiled step uses, :mod:`pvfc.kernels.programs`) -> their old values; removed next version
+_DEPRECATED = {
+    "FIELD_EVALUATIONS": ("velocity", "jacobian", "velocity_and_jacobian", "_eval"),
+    "ESTIMATOR_EVALUATIONS": ("update", "_update"),
+}
+
+
+def __getattr__(name: str):
+    """Deprecated names: the old value, with a DeprecationWarning (PEP 562)."""
+    if name in _DEPRECATED:
+        import warnings
+
+        warnings.warn(f"pvfc.controller.{name} is deprecated and will be removed in the next "
+                      f"version; the compiled step's lists are pvfc.kernels.programs.{name}",
+                      DeprecationWarning, stacklevel=2)
+        return _DEPRECATED[name]
+    raise AttributeError(f"module 'pvfc.controller' has no attribute {name!r}")
 
 
 class KinematicState(NamedTuple):

@@ -1,9 +1,11 @@
-"""Declared capabilities (pvfc/capabilities.py): continuous-time estimators and the 2 x 2 path.
+"""Declared capabilities (pvfc/capabilities.py): continuous-time estimators and the kernels.
 
 An estimator without a continuous-time form is refused in ``simulation.mode: continuous`` at
-validation (exit 2, one line); a plug-in's fast entry (the ``floats2`` float entry, the compiled
-step's ``kernel``, :mod:`pvfc.kernels`) is taken only when the class declares it and no subclass
-overrides what the entry stands for.
+validation (exit 2, one line); a plug-in's compiled kernel (``kernel``, :mod:`pvfc.kernels`) is
+taken only when the class declares it and no subclass overrides what the kernel stands for: the
+entries checked here are the ones the compiled step consults (``field_program``,
+``estimator_program``), and the run is compared with the general NumPy path. (The ``floats2``
+entries these tests used to check were read by no product code; issue 29 deprecated them.)
 """
 
 from __future__ import annotations
@@ -13,8 +15,8 @@ import pytest
 from conftest import robot
 
 from pvfc import cli, estimators, fields
-from pvfc.capabilities import CONTINUOUS, FLOATS2, fast_entry, supports
-from pvfc.controller import ESTIMATOR_EVALUATIONS, FIELD_EVALUATIONS, VelocityFieldController
+from pvfc.capabilities import CONTINUOUS, KERNEL, supports
+from pvfc.controller import VelocityFieldController
 from pvfc.estimators import BackwardDifference, PositionFilter
 from pvfc.exceptions import ConfigError
 from pvfc.fields.paper_circle import PaperCircleField
@@ -60,21 +62,11 @@ def test_continuous_capability_is_declared_by_the_estimators_that_implement_it()
 
 
 class _ScaledCircle(PaperCircleField):
-    """Overrides the field's evaluation without declaring floats2: must take the general path."""
+    """Overrides the field's evaluation without declaring kernel: must take the general path."""
 
     def _eval(self, y, want_jac):
         v, jac = super()._eval(y, want_jac)
         return 0.5 * v, (None if jac is None else 0.5 * jac)
-
-
-class _ScaledCircleDeclared(_ScaledCircle):
-    """Declares floats2 again, with a float entry that matches its override."""
-
-    capabilities = frozenset({FLOATS2})
-    _eval = PaperCircleField._eval  # which evaluates through the (scaled) float entry
-
-    def _eval_floats(self, y1, y2, want_jac=True):
-        return tuple(0.5 * x for x in super()._eval_floats(y1, y2, want_jac))
 
 
 class _TiltedCircle(PaperCircleField):
@@ -94,7 +86,7 @@ class _OffsetUpdate(PositionFilter):
 
 
 class _LaggingFilter(PositionFilter):
-    """Overrides update (adds a constant to xi) without declaring floats2."""
+    """Overrides update (adds a constant to xi) without declaring kernel."""
 
     def _update(self, q, omega_d, dt, qdot):
         return super()._update(q, omega_d, dt, qdot) + 0.01
@@ -111,20 +103,11 @@ def _run(field, est, steps=50):
 
 
 def _entries(ctrl):
-    """The field's and the estimator's ``floats2`` entries (None: their public methods).
-
-    With the compiled step (pvfc.kernels) an override without a declaration also loses the
-    kernel: checked beside (a field program / estimator kernel only where the entry is kept).
-    """
+    """The field's and the estimator's compiled programs (None: the compiled step runs their
+    Python methods), as the compiled step (pvfc.kernels.programs) takes them."""
     from pvfc.kernels.programs import estimator_program, field_program
 
-    f = fast_entry(ctrl.field, FLOATS2, "_eval_floats", FIELD_EVALUATIONS)
-    e = fast_entry(ctrl.estimator, FLOATS2, "_update_floats", ESTIMATOR_EVALUATIONS)
-    if f is None:
-        assert field_program(ctrl.field) is None
-    if e is None and isinstance(ctrl.estimator, PositionFilter):
-        assert estimator_program(ctrl.estimator) is None
-    return f, e
+    return field_program(ctrl.field), estimator_program(ctrl.estimator)
 
 
 def _general(field, est, steps=50):
@@ -143,7 +126,6 @@ CASES = {  # case: (field class, estimator class)
     "field-public-override": (_TiltedCircle, PositionFilter),
     "estimator-override": (PaperCircleField, _LaggingFilter),
     "estimator-public-override": (PaperCircleField, _OffsetUpdate),
-    "field-redeclared": (_ScaledCircleDeclared, PositionFilter),
 }
 
 
@@ -152,16 +134,10 @@ def test_an_overriding_subclass_takes_the_general_path(case):
     field, est_cls = CASES[case]
     ctrl, fast = _run(field(), est_cls(2, 1000.0))
     field_entry, est_entry = _entries(ctrl)
-    if case.startswith("field-") and case != "field-redeclared":
+    if case.startswith("field-"):
         assert field_entry is None and est_entry is not None
-    elif case.startswith("estimator-"):
+    else:
         assert field_entry is not None and est_entry is None
-    else:  # declared again in its own body: keeps its (own) float entry
-        assert field_entry.__func__ is _ScaledCircleDeclared._eval_floats
-        # and, declaring floats2 but not kernel, it runs its Python methods in the compiled step
-        from pvfc.kernels.programs import field_program
-
-        assert field_program(ctrl.field) is None
     ref = _general(field(), est_cls(2, 1000.0))
     for a, b in zip(fast, ref, strict=True):
         # the same formulas in another order (tests/test_fast_paths.py): rounding only
@@ -173,14 +149,10 @@ def test_an_overriding_subclass_takes_the_general_path(case):
     assert not np.allclose(fast[-1].tau, plain[-1].tau, rtol=1e-6)
 
 
-def test_the_plain_classes_keep_their_float_entries():
-    ctrl, _ = _run(PaperCircleField(), PositionFilter(2, 1000.0), steps=1)
-    f_entry, e_entry = _entries(ctrl)
-    assert f_entry is not None and e_entry is not None
-    ctrl, _ = _run(PaperCircleField(), BackwardDifference(2), steps=1)
-    assert _entries(ctrl)[1] is None  # no floats2 declared
-    from pvfc.kernels.programs import estimator_program, field_program
-
-    # the compiled step's kernels (declared ``kernel``): the paper field and both estimators
-    assert field_program(ctrl.field) is not None
-    assert estimator_program(ctrl.estimator) is not None
+def test_the_plain_classes_keep_their_kernels():
+    """The paper field and both estimators declare ``kernel``, and the compiled step takes it."""
+    for est in (PositionFilter(2, 1000.0), BackwardDifference(2)):
+        assert supports(est, KERNEL) and supports(PaperCircleField, KERNEL)
+        ctrl, _ = _run(PaperCircleField(), est, steps=1)
+        f_entry, e_entry = _entries(ctrl)
+        assert f_entry is not None and e_entry is not None

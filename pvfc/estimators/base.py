@@ -70,8 +70,8 @@ class Estimator(abc.ABC):
         state_size: length of the continuous-time state (0 if the estimator is memoryless).
         capabilities: what the class declares (:mod:`pvfc.capabilities`): ``"continuous"``
             when it implements the continuous-time form (:meth:`initial_state`, :meth:`xi`,
-            :meth:`derivative`), which ``simulation.mode: continuous`` needs; ``"floats2"``
-            when it has the plain-float entry ``_update_floats`` of the 2 x 2 controller step.
+            :meth:`derivative`), which ``simulation.mode: continuous`` needs; ``"kernel"`` when
+            a compiled kernel (:mod:`pvfc.kernels`) evaluates the same as its update.
     """
 
     name: ClassVar[str] = ""

@@ -40,7 +40,7 @@ from typing import ClassVar, Literal
 
 import numpy as np
 
-from pvfc.capabilities import CONTINUOUS, FLOATS2, KERNEL
+from pvfc.capabilities import CONTINUOUS, KERNEL
 from pvfc.estimators.base import Estimator, positive_gain
 from pvfc.exceptions import ConfigError, NotResetError
 
@@ -62,7 +62,7 @@ class PositionFilter(Estimator):
     """
 
     name: ClassVar[str] = "filter"
-    capabilities: ClassVar[frozenset[str]] = frozenset({CONTINUOUS, FLOATS2, KERNEL})
+    capabilities: ClassVar[frozenset[str]] = frozenset({CONTINUOUS, KERNEL})
     _kernel_evaluations = ("_update_floats", "_solve_implicit")
 
     def __init__(

@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from pvfc.capabilities import FLOATS2, KERNEL
+from pvfc.capabilities import KERNEL
 from pvfc.exceptions import FieldDomainError
 from pvfc.fields.base import EvaluatedField, Region, check_direction, check_float, check_vector
 from pvfc.fields.registry import register
@@ -53,8 +53,9 @@ class PaperCircleField(EvaluatedField):
         direction: "ccw" (counter-clockwise, the paper's) or "cw".
     """
 
-    #: the plain-float entry ``_eval_floats`` (2 x 2 fast entry) and a compiled kernel
-    capabilities: ClassVar[frozenset[str]] = frozenset({FLOATS2, KERNEL})
+    #: a compiled kernel (the same formulas as ``_eval_floats``, the plain-float evaluation
+    #: behind ``_eval``)
+    capabilities: ClassVar[frozenset[str]] = frozenset({KERNEL})
     _kernel_evaluations = ("_eval", "_eval_floats")
 
     def __init__(

@@ -200,11 +200,19 @@ class LearnedField(EvaluatedField):
         return v, jac
 
     def velocity_many(self, y: Any) -> np.ndarray:
-        """Velocity at many points, shape (n, dim) [m/s].
+        """Velocity at many points, shape (n, dim) [m/s] (deprecated: ``evaluate_many``).
+
+        Deprecated (issue 29: no code calls it); removed in the next version. Use
+        ``evaluate_many(y, False)[0]``.
 
         Args:
             y: task positions, shape (n, dim) [m].
         """
+        import warnings
+
+        warnings.warn("LearnedField.velocity_many is deprecated and will be removed in the next "
+                      "version; use evaluate_many(y, False)[0]", DeprecationWarning,
+                      stacklevel=2)
         return self.evaluate_many(y, False)[0]
 
     def _eval(self, y: Any, want_jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
