@@ -19,7 +19,7 @@ Usage::
 
     python benchmarks/bench_mutation.py --json benchmarks/results/mutation.json
     python benchmarks/bench_mutation.py --only kalman-q11 --keep     # one mutant, keep the copy
-    python benchmarks/bench_mutation.py --tiny                        # the mutants marked tiny
+    python benchmarks/bench_mutation.py --tiny     # the mutants marked tiny (a test runs it)
 
 Writes its section of ``benchmarks/RESULTS.md`` (between the markers below) unless
 ``--no-results-md``.
@@ -87,7 +87,7 @@ def load_mutants(path: Path = MUTANTS, root: Path = ROOT) -> list[dict[str, Any]
                                   f"in {m['file']} (must be exactly once): {m['original']!r}")
         if m["replacement"] == m["original"]:
             raise MutantListError(f"{where} ({m['id']}): the replacement equals the original")
-        for t in m["tests"]:
+        for t in [*m["tests"], *(m.get("tiny_tests") or [])]:
             if not (root / t.split("::")[0]).is_file():
                 raise MutantListError(f"{where} ({m['id']}): no test file {t}")
         out.append({"kernel": False, "survivor": False, "tiny": False, "equivalent": None, **m})
@@ -112,7 +112,8 @@ def run_tests(tree: Path, tests: list[str], kernel: bool, timeout: float = TIMEO
     env["PYTHONDONTWRITEBYTECODE"] = "1"
     if kernel:
         env.pop("PVFC_NO_JIT", None)
-        env["NUMBA_CACHE_DIR"] = str(tree / ".numba-cache")
+        # beside the copy, not in it: the suite checks that it leaves its tree as it found it
+        env["NUMBA_CACHE_DIR"] = str(tree.parent / f"{tree.name}.numba-cache")
     else:
         env["PVFC_NO_JIT"] = "1"
     cmd = [sys.executable, "-m", "pytest", "-q", "-x", "-n", "0", "-p", "no:cacheprovider",
@@ -123,10 +124,11 @@ def run_tests(tree: Path, tests: list[str], kernel: bool, timeout: float = TIMEO
                               timeout=timeout)
     except subprocess.TimeoutExpired:
         return {"passed": False, "seconds": time.perf_counter() - t0, "timeout": True,
-                "first_failure": None}
+                "first_failure": None, "tail": []}
     failed = [ln.split(" ", 1)[1].split(" - ")[0] for ln in proc.stdout.splitlines()
               if ln.startswith(("FAILED ", "ERROR "))]
     return {"passed": proc.returncode == 0, "seconds": time.perf_counter() - t0,
+            "tail": proc.stdout.strip().splitlines()[-15:],
             "timeout": False, "first_failure": failed[0] if failed else
             (None if proc.returncode == 0 else proc.stdout.strip().splitlines()[-1:])}
 
@@ -148,6 +150,7 @@ def run_mutant(mutant: dict[str, Any], work: Path, keep: bool = False) -> dict[s
     finally:
         if not keep:
             shutil.rmtree(tree, ignore_errors=True)
+            shutil.rmtree(work / f"{tree.name}.numba-cache", ignore_errors=True)
     if not res["passed"]:
         status = "caught"
     elif mutant.get("equivalent"):
@@ -176,6 +179,8 @@ def baselines(mutants: list[dict[str, Any]], work: Path) -> list[dict[str, Any]]
                         "first_failure": res["first_failure"]})
             C.log(f"baseline {'kernel ' if kernel else ''}{' '.join(tests)}: "
                   f"{'pass' if res['passed'] else 'FAIL'} ({res['seconds']:.1f} s)")
+            if not res["passed"]:
+                C.log("\n".join(res.get("tail") or []))
     finally:
         shutil.rmtree(tree, ignore_errors=True)
     return out
@@ -251,8 +256,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if unknown:
             raise SystemExit(f"bench_mutation: no mutant {sorted(unknown)} in {args.list}")
         mutants = [m for m in mutants if m["id"] in args.only]
-    elif args.tiny:
-        mutants = [m for m in mutants if m["tiny"]]
+    elif args.tiny:  # the marked mutants, on their tiny_tests (one quick file) if given
+        mutants = [{**m, "tests": m.get("tiny_tests") or m["tests"]} for m in mutants
+                   if m["tiny"]]
     t0 = time.perf_counter()
     work = Path(tempfile.mkdtemp(prefix="pvfc-mutation-"))
     try:

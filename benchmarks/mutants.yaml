@@ -4,7 +4,7 @@
 # file); replacement; tests (the module's test files or node ids, run with -x -n 0); kernel
 # (true: the mutant is in a compiled kernel, run with the kernels on; default false:
 # PVFC_NO_JIT=1); survivor (true: one of the 10 that survived the outside review); tiny (true:
-# in the --tiny run); equivalent (a reason, for a mutant that changes no behaviour).
+# in the --tiny run, on tiny_tests if given); equivalent (a reason, for a mutant that changes no behaviour).
 mutants:
 # ---------------------------------------------------------------- Kalman (estimators/kalman.py)
 - id: kalman-q11
@@ -106,12 +106,15 @@ mutants:
   tests: &vlimit [tests/test_oracles_limits.py, tests/test_limits.py]
   survivor: true
   tiny: true
+  tiny_tests: &vlimit_tiny [tests/test_oracles_limits.py]
 - id: vlimit-ceiling
   module: velocity_limit
   file: pvfc/limits/velocity_limit.py
   original: "CEILING = 0.95"
   replacement: "CEILING = 0.9"
   tests: *vlimit
+  tiny: true
+  tiny_tests: *vlimit_tiny
 - id: vlimit-onset
   module: velocity_limit
   file: pvfc/limits/velocity_limit.py
@@ -139,7 +142,6 @@ mutants:
   tests: &verdict [tests/test_verdict_constants.py, tests/test_verdict.py,
                    tests/test_verdict_truth.py]
   survivor: true
-  tiny: true
 - id: verdict-window-5s
   module: verdict
   file: pvfc/verdict.py
@@ -172,3 +174,119 @@ mutants:
   original: "cand = np.nonzero(ok & (e[: last_full + 1] < threshold))[0]"
   replacement: "cand = np.nonzero(ok)[0]"
   tests: *verdict
+# -------------------------------------------- the core law, NumPy reference (controller.py, dls.py)
+- id: law-tanh
+  module: law (NumPy)
+  file: pvfc/controller.py
+  original: "        tau = np.tanh(xi)\n        tau *= self.Kv"
+  replacement: "        tau = xi.copy()\n        tau *= self.Kv"
+  tests: &law [tests/test_controller.py]
+- id: law-kv
+  module: law (NumPy)
+  file: pvfc/controller.py
+  original: "        tau *= self.Kv\n        tau += tau_ff"
+  replacement: "        tau *= 0.5 * self.Kv\n        tau += tau_ff"
+  tests: *law
+- id: law-feedforward-sign
+  module: law (NumPy)
+  file: pvfc/controller.py
+  original: "        tau *= self.Kv\n        tau += tau_ff"
+  replacement: "        tau *= self.Kv\n        tau -= tau_ff"
+  tests: *law
+- id: law-viscous-sign
+  module: law (NumPy)
+  file: pvfc/controller.py
+  original: "            tau += self.F_v * wd\n"
+  replacement: "            tau -= self.F_v * wd\n"
+  tests: *law
+- id: law-coulomb
+  module: law (NumPy)
+  file: pvfc/controller.py
+  original: "            tau += self.F_c * np.tanh(wd / self.coulomb_smoothing)"
+  replacement: "            tau += self.F_c * np.tanh(wd * self.coulomb_smoothing)"
+  tests: [tests/test_controller.py,
+          tests/test_dynamics.py::test_coulomb_compensation_is_f_c_tanh_omega_d_over_eps_in_numpy_and_kernel]
+- id: law-null-space
+  module: law (NumPy)
+  file: pvfc/controller.py
+  original: "omega_d = omega_d + z - J.T @ (G @ (J @ z))"
+  replacement: "omega_d = omega_d + z"
+  tests: *law
+- id: law-accel-task-velocity
+  module: law (NumPy)
+  file: pvfc/controller.py
+  original: "        ydot_d = J @ wd\n"
+  replacement: "        ydot_d = 0.5 * (J @ wd)\n"
+  tests: *law
+- id: dls-gram
+  module: law (NumPy)
+  file: pvfc/dls.py
+  original: "G = (U * (1.0 / (w + lam2))) @ U.T"
+  replacement: "G = (U * (1.0 / (w + 2 * lam2))) @ U.T"
+  tests: [tests/test_controller.py, tests/test_dls.py]
+# ------------------------------------------------- the core law, compiled kernels (kernels/_lawk.py)
+- id: kernel-torque-feedforward
+  module: law (kernels)
+  file: pvfc/kernels/_lawk.py
+  original: "t = th * buf[kv + i] + tau_ff[i]"
+  replacement: "t = th * buf[kv + i] - tau_ff[i]"
+  tests: &kernels
+    - tests/test_kernels.py::test_compiled_step_equals_numpy_step_for_every_estimator
+    - tests/test_kernels.py::test_compiled_step_options_equal_numpy_step
+    - tests/test_kernels.py::test_compiled_step_with_the_velocity_limit_binding_equals_numpy
+    - tests/test_dynamics.py::test_coulomb_compensation_is_f_c_tanh_omega_d_over_eps_in_numpy_and_kernel
+  kernel: true
+- id: kernel-torque-tanh
+  module: law (kernels)
+  file: pvfc/kernels/_lawk.py
+  original: "th = buf[oth + i] if known else math.tanh(buf[oxi + i])"
+  replacement: "th = buf[oth + i] if known else buf[oxi + i]"
+  tests: *kernels
+  kernel: true
+- id: kernel-viscous-sign
+  module: law (kernels)
+  file: pvfc/kernels/_lawk.py
+  original: "t += buf[fv + i] * buf[owd + i]"
+  replacement: "t -= buf[fv + i] * buf[owd + i]"
+  tests: *kernels
+  kernel: true
+- id: kernel-coulomb
+  module: law (kernels)
+  file: pvfc/kernels/_lawk.py
+  original: "t += buf[fc + i] * math.tanh(buf[owd + i] / eps)"
+  replacement: "t += buf[fc + i] * math.tanh(buf[owd + i] * eps)"
+  tests: *kernels
+  kernel: true
+- id: kernel-velocity-limit-dsigma
+  module: law (kernels)
+  file: pvfc/kernels/_lawk.py
+  original: "    dsig = 1.0 - th * th\n    c = (dsig * r - sig) / (r * r)"
+  replacement: "    dsig = 1.0 - th\n    c = (dsig * r - sig) / (r * r)"
+  tests: *kernels
+  kernel: true
+# ------------------------------------------------------------------ automatic gains (auto.py)
+- id: auto-kt-guard
+  module: auto
+  file: pvfc/auto.py
+  original: "Kv = np.minimum(Kv, KT_OVER_M * M / period)"
+  replacement: "Kv = Kv.copy()"
+  tests: &auto [tests/test_auto_oracles.py, tests/test_verdict.py, tests/test_inspect.py]
+  survivor: true
+- id: auto-mu-bound
+  module: auto
+  file: pvfc/auto.py
+  original: "MU_BOUND = MU_STABLE / (1.0 + MU_MARGIN)"
+  replacement: "MU_BOUND = 100.0"
+  tests: *auto
+- id: auto-kappa
+  module: auto
+  file: pvfc/auto.py
+  original: "KAPPA = 25.0"
+  replacement: "KAPPA = 50.0"
+  tests: *auto
+- id: auto-inertia-floor
+  module: auto
+  file: pvfc/auto.py
+  original: "INERTIA_FLOOR = 0.01"
+  replacement: "INERTIA_FLOOR = 0.1"
+  tests: *auto

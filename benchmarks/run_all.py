@@ -5,7 +5,9 @@ RESULTS.md is written from those JSON files (targets, tables, where the time goe
 estimator study's findings). ``benchmarks/bench_sweep.py`` (another module's benchmark) is run
 too when it exists, and its table included when ``results/sweep.json`` exists. The long
 profile of the loader fuzz test (``fuzz_long.py``, ~15 min) runs only with ``--only fuzz``; its
-record is included when ``results/fuzz.json`` exists, and the old-tree/new-tree comparison
+record is included when ``results/fuzz.json`` exists; likewise the mutation testing
+(``bench_mutation.py``, ~10-20 min: ``--only mutation``, ``results/mutation.json``); and the
+old-tree/new-tree comparison
 (``bench_interleaved.py --old REV``, run by hand) when ``results/interleaved.json`` does.
 
 Usage::
@@ -13,6 +15,7 @@ Usage::
     python benchmarks/run_all.py                # run all, write RESULTS.md
     python benchmarks/run_all.py --only step simulate
     python benchmarks/run_all.py --only fuzz         # the 10 000-example fuzz record
+    python benchmarks/run_all.py --only mutation     # the mutation table (issue 29)
     python benchmarks/run_all.py --report-only  # rewrite RESULTS.md from the saved JSON
     python benchmarks/run_all.py --tiny --results DIR --out FILE   # smoke run elsewhere
 """
@@ -40,7 +43,7 @@ MODES = {"estimator_defaults": ("estimator_study", ["--defaults", "--workers", "
 def run(names: list[str], results: Path, tiny: bool) -> None:
     """Run the benchmark scripts (and bench_sweep.py if present) into ``results``."""
     results.mkdir(parents=True, exist_ok=True)
-    for name in (n for n in names if n not in ("sweep", "fuzz")):
+    for name in (n for n in names if n not in ("sweep", "fuzz", "mutation")):
         script, extra = MODES.get(name, (name, []))
         cmd = [sys.executable, str(C.HERE / f"bench_{script}.py"), *extra, "--json",
                str(results / f"{name}.json")]
@@ -63,6 +66,11 @@ def run(names: list[str], results: Path, tiny: bool) -> None:
                str(results / "fuzz.json")] + (["--tiny"] if tiny else [])
         C.log("run_all:", " ".join(cmd[1:]))
         subprocess.run(cmd, check=False)
+    if "mutation" in names:  # long: only when asked for (not in the default set)
+        cmd = [sys.executable, str(C.HERE / "bench_mutation.py"), "--no-results-md", "--json",
+               str(results / "mutation.json")] + (["--tiny"] if tiny else [])
+        C.log("run_all:", " ".join(cmd[1:]))
+        subprocess.run(cmd, check=True)
     sweep = C.HERE / "bench_sweep.py"
     if sweep.exists() and "sweep" in names:
         cmd = [sys.executable, str(sweep), "--json", str(results / "sweep.json")]
@@ -801,6 +809,11 @@ def write_report(results: Path, out: Path) -> Path:
     fuzz = load(results, "fuzz")
     if fuzz is not None:
         lines += fuzz_section(fuzz)
+    mutation = load(results, "mutation")
+    if mutation is not None:
+        from bench_mutation import BEGIN, END, report_section
+
+        lines += [BEGIN, *report_section(mutation), END]
     out.write_text("\n".join(lines).rstrip() + "\n")
     return out
 
@@ -808,7 +821,8 @@ def write_report(results: Path, out: Path) -> Path:
 def main(argv: list[str] | None = None) -> None:
     """Command line entry point."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--only", nargs="+", choices=(*NAMES, "sweep", "fuzz"), help="run only these")
+    p.add_argument("--only", nargs="+", choices=(*NAMES, "sweep", "fuzz", "mutation"),
+                   help="run only these")
     p.add_argument("--report-only", action="store_true", help="only rewrite RESULTS.md")
     p.add_argument("--tiny", action="store_true", help="smoke-test sizes")
     p.add_argument("--results", default=str(C.RESULTS_DIR), help="JSON folder")

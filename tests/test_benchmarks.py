@@ -1,7 +1,11 @@
 """Benchmarks smoke tests: each script at its ``--tiny`` size, in a subprocess.
 
-Each must write JSON with machine info and per-row ``robot``, ``dof`` and its named figures.
-No timing is asserted (the fast paths themselves are checked in test_fast_paths.py).
+Each must write JSON with machine info and per-row ``robot``, ``dof`` and its named figures,
+and the figures must hold what they claim (issue 29: the keys alone proved nothing): the
+identities between a row's own columns (a ratio is its quotient, a rate its count over its
+time, percentiles in order, the resolution 2 pi / counts), physical bounds (the plant's
+integration error, times and memory that cannot be negative). No timing is asserted against a
+target (the fast paths themselves are checked in test_fast_paths.py).
 """
 
 from __future__ import annotations
@@ -35,6 +39,62 @@ FIGURES = {
 MACHINE = ("cpu", "cores", "python", "numpy", "pinocchio", "date")
 
 
+def _ordered(*xs: float) -> bool:
+    """Non-decreasing (percentiles, min <= median, part <= whole), rounding allowed."""
+    return all(a <= b * (1 + 1e-9) + 1e-12 for a, b in zip(xs, xs[1:], strict=False))
+
+
+def _check_values(name: str, data: dict) -> None:
+    """The value checks of one benchmark's tiny JSON (module docstring)."""
+    approx = pytest.approx
+    for r in data["rows"]:
+        if name in ("step", "scaling"):
+            assert 0 < r["median_us"] and _ordered(r["median_us"], r["p95_us"], r["p99_us"]), r
+            if name == "scaling":
+                assert r["n"] == r["dof"]
+                assert r["pinocchio_share"] == approx(r["pinocchio_us"] / r["median_us"])
+            else:
+                assert r["ratio"] == approx(r["median_us"] / r["floor_us"])
+        elif name == "simulate":
+            assert r["rtf"] == approx(r["duration_s"] / r["wall_s"], rel=1e-6)
+            assert _ordered(r["loop_s"], r["wall_s"])
+            if r["plant_error_rad"] is not None:  # against a 10x finer plant step [rad]
+                assert 0 <= r["plant_error_rad"] < 1e-6
+        elif name == "memory":
+            assert r["samples_logged"] >= 1 and r["diverged"] is False
+            assert _ordered(r["rss_before_mb"], r["peak_rss_mb"])
+            assert r["peak_minus_before_mb"] == approx(r["peak_rss_mb"] - r["rss_before_mb"])
+        elif name == "estimators":
+            assert r["contour_error_rms_mm"] == approx(1e3 * r["contour_error_rms"])
+            counts = r["counts"]
+            if isinstance(counts, str) and counts.startswith("2^"):
+                assert r["resolution_rad"] == approx(2 * math.pi / 2 ** int(counts[2:]))
+            if not r["diverged"]:
+                assert r["contour_error_rms"] >= 0 and r["field_error_rms"] >= 0
+                assert max(r["torque_chatter_joints"]) == approx(r["torque_chatter"])
+        elif name == "realtime":
+            # the clock's ticks over the run; a sample per tick at most (late ones are lost)
+            assert r["ticks"] == approx(r["seconds"] * 1e6 / r["T_us"], abs=1)
+            assert 0 < r["samples"] <= r["ticks"] and r["ticks_lost"] >= 0
+            assert r["p99_over_T"] == approx(r["compute_p99_us"] / r["T_us"])
+            assert _ordered(r["compute_p50_us"], r["compute_p99_us"], r["compute_max_us"])
+            assert r["overruns"] >= 0 and _ordered(0, r["jitter_p99_us"], r["jitter_max_us"])
+        elif name == "learned":
+            assert r["matches_shipped"] is True
+            assert 0 <= r["grid_success"] <= 1 and 0 <= r["grid_success_base"] <= 1
+            assert r["rmse_mm_s"] >= 0 and r["dtw_mm"] >= 0
+        elif name == "coldstart":
+            assert _ordered(0, r["first_step_s"], r["process_s"])
+        elif name in ("startup", "frontdoor"):
+            assert _ordered(0, r["min_s"], r["median_s"]) and r["runs"] >= 1
+    if name == "robustness":  # each ratio is the row's error over its robot's exact-model row
+        nominal = {r["robot"]: r for r in data["rows"] if r["nominal"]}
+        for r in data["rows"]:
+            if r["status"] == "ok" and r["robot"] in nominal:
+                want = r["contour_error_rms_mm"] / nominal[r["robot"]]["contour_error_rms_mm"]
+                assert r["contour_ratio"] == approx(want, rel=1e-6)
+
+
 def run_script(name: str, *extra: str) -> subprocess.CompletedProcess:
     cmd = [sys.executable, str(BENCH / f"bench_{name}.py"), "--tiny", *extra]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
@@ -59,6 +119,7 @@ def test_benchmark_script_tiny_writes_its_json(name, tmp_path):
         for key in (() if name == "learned" else ("robot", "dof")) + FIGURES[name]:
             assert key in row, (name, key)
     assert "| " in proc.stdout  # the table was printed
+    _check_values(name, data)
     if name in ("estimators", "robustness"):
         assert (tmp_path / "est.png").stat().st_size > 10_000
     if name == "robustness":  # the exact-model cell is the reference of every ratio

@@ -25,8 +25,13 @@ def test_inspect_json_of_a_catalog_arm(capsys):
     assert rep["sigma_min"] == pytest.approx(auto.sigma_min(r, q0))
     np.testing.assert_allclose(rep["mass_diagonal"], np.diag(r.mass(q0)))
     np.testing.assert_allclose(rep["gravity"], r.gravity(q0))
-    np.testing.assert_allclose(rep["auto_gains"]["Kv"],
-                               auto.auto_gains(r, q0, "sampled", 1e-3, None)[0])
+    # the documented rule, constants as literals (kappa 25 1/s, inertia floor 0.01; at 1 ms
+    # neither K_v T / M <= 0.5 nor mu <= 4/3 binds on the Panda: checked here from M)
+    d = np.asarray(rep["mass_diagonal"])
+    want = 25.0 * np.maximum(d, 0.01 * d.max())
+    assert np.all(1e-3 * want / d <= 0.5)
+    assert np.linalg.eigvals(1e-3 * np.linalg.solve(r.mass(q0), np.diag(want))).real.max() < 0.5
+    np.testing.assert_allclose(rep["auto_gains"]["Kv"], want, rtol=1e-9)
     w = rep["workspace"]
     assert all(lo < hi for lo, hi in zip(w["min"], w["max"], strict=True))
     assert 0.7 < w["reach"] < 1.3  # the Panda reaches ~0.85 m (+ hand)

@@ -128,11 +128,15 @@ def test_chosen_records_the_automatic_gains_posture_and_centre():
     c = s.chosen
     assert {k: c[k]["source"] for k in c} == {"q0": "auto", "field_center": "auto",
                                                "Kv": "auto", "A": "auto"}
+    # the documented rule with its documented constants as literals (not auto's): kappa 25 1/s,
+    # inertia floor 0.01, K_v T / M <= 0.5; at T = 2 ms the Panda's sampled loop is far from
+    # its bound (mu <= 4/3, from the eigenvalues of T M^-1 K_v here), so nothing lowers them
     M = np.diag(s.robot.mass(s.q0))
-    kv = auto.KAPPA * np.maximum(M, auto.INERTIA_FLOOR * M.max())
-    kv = np.minimum(kv, auto.KT_OVER_M * M / 0.002)
-    np.testing.assert_allclose(c["Kv"]["value"], kv)
-    np.testing.assert_allclose(s.controller.Kv, kv)
+    kv = np.minimum(25.0 * np.maximum(M, 0.01 * M.max()), 0.5 * M / 0.002)
+    mu = np.linalg.eigvals(0.002 * np.linalg.solve(s.robot.mass(s.q0), np.diag(kv))).real
+    assert mu.max() < 0.5
+    np.testing.assert_allclose(c["Kv"]["value"], kv, rtol=1e-9)
+    np.testing.assert_allclose(s.controller.Kv, kv, rtol=1e-9)
     # A = 0.3 / T = 150 1/s, capped by the encoder at 0.25 x 4096 / (2 pi) = 163: 150
     assert c["A"]["value"] == [pytest.approx(150.0)]
     assert auto.auto_gains(s.robot, s.q0, "sampled", 1e-3, 4096)[1] == pytest.approx(
