@@ -67,7 +67,8 @@ ROBOTS = {
 CONTROLLERS: dict[str, tuple[list[str], str, list[float]]] = {
     "paper": (["controller.type=paper"], "Kv_bandwidth", [12.5, 25.0, 50.0, 100.0]),
     "passive": (["controller.type=passive"], "controller.params.gain", [10.0, 20.0, 40.0, 80.0]),
-    "pi": (["controller.type=pi"], "controller.params.bandwidth", [25.0, 50.0, 100.0, 200.0]),
+    "pi": (["controller.type=pi", "controller.params.integral_limit=null"],
+           "controller.params.bandwidth", [25.0, 50.0, 100.0, 200.0]),
     "ct": (["controller.type=tracking", "controller.params.variant=computed_torque"],
            "controller.params.bandwidth", [10.0, 20.0, 40.0, 80.0]),
     "pd+": (["controller.type=tracking", "controller.params.variant=pd_plus"],

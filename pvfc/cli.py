@@ -2,7 +2,7 @@
 
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc estimators``,
-``pvfc inspect``, ``pvfc tune``, ``pvfc sweep``, ``pvfc learn`` and ``pvfc identify`` are the
+``pvfc controllers``, ``pvfc inspect``, ``pvfc tune``, ``pvfc sweep``, ``pvfc learn`` and ``pvfc identify`` are the
 other subcommands. Exit codes:
 :data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the docs).
 The help texts are plain text (what a terminal shows), not reStructuredText.
@@ -135,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the listing as JSON")
     p.add_argument("--recommended", action="store_true",
                    help="with --json: also the defaults rule and the recommendation per condition")
+    p = sub.add_parser("controllers", help="list the control laws (controller.type), their "
+                       "parameters (units, defaults) and capabilities")
+    p.add_argument("--json", action="store_true", help="print the listing as JSON")
     p = sub.add_parser("tune", help="the paper's gain conditions (Appendix A) for a scenario")
     _add_scenario_args(p, optional=True)
     p.add_argument("--json", default=None, help="write the report as JSON here")
@@ -529,6 +532,27 @@ def cmd_estimators(args) -> int:
     return EXIT_OK
 
 
+def cmd_controllers(args) -> int:
+    """``pvfc controllers``: control law types, their ``controller.params`` and capabilities."""
+    import json
+
+    from pvfc.controllers import DEFAULT, describe
+
+    info = describe()
+    if args.json:
+        print(json.dumps(info, indent=2, default=str))
+        return EXIT_OK
+    for name, c in info.items():
+        tag = " (default)" if name == DEFAULT else ""
+        print(f"{name}{tag}: {c['description']}")
+        print(f"    capabilities: {', '.join(c['capabilities'])}")
+        for pname, p in c["params"].items():
+            unit = f" [{p['unit']}]" if p["unit"] else ""
+            choices = f" (one of {p['choices']})" if p.get("choices") else ""
+            print(f"    params.{pname}{unit} = {p['default']!r}{choices}  {p['description']}")
+    return EXIT_OK
+
+
 def cmd_tune(args) -> int:
     """``pvfc tune``: see :mod:`pvfc.tuning`."""
     from pvfc.tuning import main as tune_main
@@ -670,7 +694,7 @@ def _print_identified(outcome, out: Path) -> None:
 
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
             "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep, "inspect": cmd_inspect,
-            "estimators": cmd_estimators, "learn": cmd_learn, "drive": cmd_drive,
+            "estimators": cmd_estimators, "controllers": cmd_controllers, "learn": cmd_learn, "drive": cmd_drive,
             "identify": cmd_identify}
 
 

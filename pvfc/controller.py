@@ -505,6 +505,16 @@ class VelocityFieldController:
             tau += self.F_v * wd
         if self._use_coulomb:
             tau += self.F_c * np.tanh(wd / self.coulomb_smoothing)
+        tau, saturated = self._limit_torque(tau, q, "the torque")
+        return tau, tau_ff, a, saturated
+
+    def _limit_torque(self, tau: np.ndarray, q: np.ndarray, what: str
+                      ) -> tuple[np.ndarray, bool]:
+        """tau [N m] clipped to ``torque_limit`` (and whether it was), checked finite.
+
+        Raises:
+            ControllerError: a non-finite torque (``what`` names it, with q [rad]).
+        """
         saturated = False
         lim = self.torque_limit
         if lim is not None and np.any(np.abs(tau) > lim):
@@ -512,10 +522,10 @@ class VelocityFieldController:
             saturated = True
         if not math.isfinite(sum(tau.tolist())):
             raise ControllerError(
-                f"the torque is not finite ({tau.tolist()}) at q = {q.tolist()}: check the field "
-                "and the robot model near this configuration"
+                f"{what} is not finite ({tau.tolist()}) at q = {q.tolist()}: check the field, "
+                "the gains and the robot model near this configuration"
             )
-        return tau, tau_ff, a, saturated
+        return tau, saturated
 
     # ------------------------------------------------------------------ real-time API
     def reset(self, q0: np.ndarray, qdot0: np.ndarray | None = None) -> StepOutput:

@@ -166,6 +166,57 @@ def test_pi_converges_on_the_paper_arm_without_the_model(monkeypatch):
     assert m.contour_error_rms < 2e-3 and m.field_error_rms < 0.05 * 0.65
 
 
+def _urdf_efforts() -> list[float]:
+    """The bundled paper arm's <limit effort> per joint, read from its URDF text [N m]."""
+    import xml.etree.ElementTree as ET
+    from pathlib import Path
+
+    root = ET.parse(Path(__file__).resolve().parents[1] / "robots" / "paper_2link.urdf").getroot()
+    return [float(j.find("limit").get("effort")) for j in root.iter("joint")
+            if j.get("type") in ("revolute", "continuous")]
+
+
+@pytest.mark.parametrize("limit", [None, "null", "[2.0, 0.5]"])
+def test_the_pi_integral_is_bounded_by_the_effort_limit_by_default(limit):
+    """A held arm (q fixed while the field asks to move) winds the integral up: by default its
+    torque K_i c stops at the URDF's effort limit (read from the file here, not from pvfc's
+    loader); ``null`` lets it grow past it; a number per joint sets the bound."""
+    over = [] if limit is None else [f"controller.params.integral_limit={limit}"]
+    setup = build(scenario("controller.type=pi", "controller.params.bandwidth=100",
+                           "simulation.mode=sampled", *over))
+    law = setup.controller
+    law.reset(setup.q0)
+    T = 1e-3
+    for _ in range(4000):  # 4 s held: K_i xi t reaches >> 150 N m on joint 1
+        law.step(setup.q0, T)
+    integral_torque = np.abs(law.Ki * law.state[: law._own])
+    if limit is None:
+        bound = np.array(_urdf_efforts())
+        assert np.all(integral_torque <= bound * (1 + 1e-12))
+        assert np.allclose(integral_torque, bound, rtol=1e-9)  # held at the bound, not below
+    elif limit == "null":
+        assert np.any(integral_torque > np.array(_urdf_efforts()))
+    else:
+        assert np.allclose(integral_torque, [2.0, 0.5], rtol=1e-9)
+
+
+def test_pvfc_controllers_lists_every_law(capsys):
+    import json
+
+    from pvfc.cli import main
+
+    assert main(["controllers"]) == 0
+    text = capsys.readouterr().out
+    for name in ("paper (default)", "passive:", "pi:", "tracking:"):
+        assert name in text
+    assert "params.integral_limit [N m] = 'effort'" in text
+    assert main(["controllers", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert list(info) == ["paper", "passive", "pi", "tracking"]
+    assert info["pi"]["params"]["integral_limit"]["default"] == "effort"
+    assert info["tracking"]["params"]["variant"]["choices"] == ["computed_torque", "pd_plus"]
+
+
 # --- tracking: follows its timed reference --------------------------------------------------
 @pytest.mark.parametrize("variant", ["computed_torque", "pd_plus"])
 def test_tracking_follows_its_timed_reference_on_a_free_run(variant):

@@ -108,7 +108,7 @@ def describe() -> dict[str, dict[str, Any]]:
             "description": desc,
             "capabilities": sorted(getattr(cls, "capabilities", ())),
             "params": {k: {"unit": p.unit, "default": p.default, "description": p.description,
-                           **({"choices": list(p.choices)} if p.choices else {})}
+                           **({"choices": list(p.choices)} if p.kind == "choice" else {})}
                        for k, p in params_of(name).items()},
         }
     return out

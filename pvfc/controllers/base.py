@@ -23,7 +23,6 @@ Units: joint positions [rad], velocities [rad/s], torques [N m], time [s].
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -31,10 +30,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from pvfc._limits import short
+from pvfc._paramcheck import check_mapping, number
 from pvfc.controller import KinematicState, StepOutput, VelocityFieldController
 from pvfc.exceptions import (
     ConfigError,
-    ControllerError,
     NonFiniteInputError,
     NotResetError,
 )
@@ -60,7 +60,8 @@ class ControllerParam:
         kind: ``"positive"`` (a finite number > 0, or one per joint when ``per_joint``),
             ``"nonnegative"`` (finite >= 0), ``"bool"`` or ``"choice"`` (a string of
             ``choices``).
-        choices: the valid values of a ``"choice"``.
+        choices: the valid values of a ``"choice"``; for a number kind, the words valid
+            beside a number (e.g. ``"effort"``: a value the law derives).
         nullable: ``None`` is valid (the derived default).
         per_joint: a list with one value per joint is valid too.
     """
@@ -81,9 +82,11 @@ class ControllerParam:
                 return None
             raise ConfigError(f"{where}: controller '{law}' needs a value [{self.unit}]")
         if self.kind in ("positive", "nonnegative"):
-            value = _number(value)
+            if isinstance(value, str) and value in self.choices:
+                return value
+            value = number(value)
             if self.per_joint and isinstance(value, list):
-                value = [_number(v) for v in value]
+                value = [number(v) for v in value]
             vals = value if (self.per_joint and isinstance(value, list)) else [value]
             ok = bool(vals) and len(vals) <= 64 and all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
@@ -91,16 +94,17 @@ class ControllerParam:
             if not ok:
                 what = "> 0" if self.kind == "positive" else ">= 0"
                 per = " (or one per joint)" if self.per_joint else ""
-                raise ConfigError(f"{where}: must be a finite number {what} [{self.unit}]{per}; "
-                                  f"got {_short(value)}")
+                words = "".join(f" or '{c}'" for c in self.choices)
+                raise ConfigError(f"{where}: must be a finite number {what} [{self.unit}]{per}"
+                                  f"{words}; got {short(value)}")
             return [float(v) for v in vals] if isinstance(value, list) else float(value)
         if self.kind == "bool":
             if not isinstance(value, bool):
-                raise ConfigError(f"{where}: must be true or false; got {_short(value)}")
+                raise ConfigError(f"{where}: must be true or false; got {short(value)}")
             return value
         if not isinstance(value, str) or value not in self.choices:
             valid = ", ".join(repr(c) for c in self.choices)
-            raise ConfigError(f"{where}: must be one of {valid}; got {_short(value)}")
+            raise ConfigError(f"{where}: must be one of {valid}; got {short(value)}")
         return value
 
 
@@ -114,22 +118,6 @@ FEEDFORWARD_PARAMS.update({
 })
 
 
-def _number(value: Any) -> Any:
-    """A YAML 1.2 float written as text (PyYAML reads ``1e5`` as a string) as a float."""
-    if isinstance(value, str) and len(value) <= 64:
-        try:
-            return float(value)
-        except ValueError:
-            return value
-    return value
-
-
-def _short(value: Any) -> str:
-    from pvfc._limits import short
-
-    return short(value)
-
-
 def check_law_params(law: str, spec: Mapping[str, ControllerParam], params: Any
                      ) -> dict[str, Any]:
     """Validate ``controller.params`` against a law's parameters.
@@ -141,20 +129,7 @@ def check_law_params(law: str, spec: Mapping[str, ControllerParam], params: Any
         ConfigError: not a mapping, an unknown key (the message lists the valid ones) or a bad
             value.
     """
-    if not isinstance(params, Mapping):
-        raise ConfigError(f"controller.params: must be a mapping of parameter: value; got "
-                          f"{_short(params)}")
-    out = {}
-    for key, value in params.items():
-        if key not in spec:
-            close = difflib.get_close_matches(str(key), list(spec), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise ConfigError(
-                f"controller.params.{_short(key)}: not a parameter of controller '{law}'{hint}; "
-                f"valid: {', '.join(spec) or '(none)'}"
-            )
-        out[key] = spec[key].check(law, key, value)
-    return out
+    return check_mapping("controller.params", "controller", law, spec, params)
 
 
 class FeedbackLaw(VelocityFieldController):
@@ -323,16 +298,7 @@ class FeedbackLaw(VelocityFieldController):
             ControllerError: a non-finite torque.
         """
         tau, tau_model, dc = self.law_command(t, q, k, xi, c)
-        saturated = False
-        lim = self.torque_limit
-        if lim is not None and np.any(np.abs(tau) > lim):
-            tau = np.clip(tau, -lim, lim)
-            saturated = True
-        if not math.isfinite(sum(tau.tolist())):
-            raise ControllerError(
-                f"controller '{self.name}': the torque is not finite ({tau.tolist()}) at q = "
-                f"{q.tolist()}: check the field, the gains and the robot model there"
-            )
+        tau, saturated = self._limit_torque(tau, q, f"controller '{self.name}': the torque")
         return tau, tau_model, saturated, dc
 
     def reset(self, q0: np.ndarray, qdot0: np.ndarray | None = None) -> StepOutput:

@@ -19,7 +19,11 @@ Gains: ``Kp`` [N m s/rad] and ``Ki`` [N m/rad] per joint, or (when null) from ``
 wb [1/s] and the inertia diagonal at the start, K_p = wb M_ii(q0), K_i = K_p wb / 4 (the
 critically damped PI on a joint of inertia M_ii: M s^2 + K_p s + K_i = M (s + wb/2)^2). That
 default reads the model once at the start; given gains the law uses none.
-``integral_limit`` [N m] (null: none) clamps |K_i c_i| (anti-windup by clamping the state).
+``integral_limit`` [N m] clamps |K_i c_i| (anti-windup by clamping the state): by default
+(``"effort"``) the joint's effort limit (URDF ``<limit effort>``; joints without one unbounded),
+so a held or blocked arm cannot wind the integral past what the joint can apply (unbounded, it
+reached 1628 N m on the paper's arm and 7008 N m on the Panda in the baselines study); a
+number or one per joint [N m] sets it; ``null`` removes it.
 """
 
 from __future__ import annotations
@@ -45,8 +49,9 @@ class PIVelocityField(FeedbackLaw):
         "bandwidth": ControllerParam("1/s", 100.0, "wb of the default gains"),
         "gravity": ControllerParam("", False, "add the model's g(q) (false: model-free)",
                                    kind="bool"),
-        "integral_limit": ControllerParam("N m", None, "bound on |K_i integral| per joint "
-                                          "(null: none)", nullable=True, per_joint=True),
+        "integral_limit": ControllerParam("N m", "effort", "bound on |K_i integral| per joint "
+                                          "('effort': the joint's effort limit; null: none)",
+                                          nullable=True, per_joint=True, choices=("effort",)),
     }
 
     def _start(self, q0: np.ndarray, qd0: np.ndarray) -> np.ndarray:
@@ -60,6 +65,8 @@ class PIVelocityField(FeedbackLaw):
         self.Kp = np.asarray(Kp, dtype=float).copy()
         self.Ki = np.asarray(Ki, dtype=float).copy()
         lim = p["integral_limit"]
+        if isinstance(lim, str):  # "effort": the joint's limit (+inf where the URDF has none)
+            lim = np.asarray(self.robot.effort_limit, dtype=float)
         self._c_max = None if lim is None else np.broadcast_to(lim, (n,)) / self.Ki
         return np.zeros(n)
 

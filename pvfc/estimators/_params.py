@@ -16,7 +16,6 @@ Units: [rad] ([m] for prismatic joints), [s], [rad/s].
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -24,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from pvfc._limits import short
+from pvfc._paramcheck import check_mapping, number
 from pvfc.exceptions import ConfigError
 
 TWO_PI = 2.0 * math.pi
@@ -62,9 +63,9 @@ class Param:
                 return None
             raise ConfigError(f"{where}: estimator '{estimator}' needs a value ({self.unit})")
         if self.kind == "positive":
-            value = _number(value)
+            value = number(value)
             if isinstance(value, (list, tuple)):
-                value = [_number(v) for v in value]
+                value = [number(v) for v in value]
             vals = value if isinstance(value, (list, tuple)) else [value]
             ok = bool(vals) and all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
@@ -73,20 +74,20 @@ class Param:
             if not ok:
                 raise ConfigError(
                     f"{where}: must be a finite number > 0 [{self.unit}] (or one per joint); "
-                    f"got {value!r}"
+                    f"got {short(value)}"
                 )
             if any(v > self.maximum for v in vals):
                 raise ConfigError(
-                    f"{where}: must be at most {self.maximum:g} [{self.unit}]; got {value!r}"
+                    f"{where}: must be at most {self.maximum:g} [{self.unit}]; got {short(value)}"
                 )
             return [float(v) for v in vals] if isinstance(value, (list, tuple)) else float(value)
         if self.kind == "bool":
             if not isinstance(value, bool):
-                raise ConfigError(f"{where}: must be true or false; got {value!r}")
+                raise ConfigError(f"{where}: must be true or false; got {short(value)}")
             return value
         if value not in self.choices or isinstance(value, bool):
             valid = ", ".join(repr(c) for c in self.choices)
-            raise ConfigError(f"{where}: must be one of {valid}; got {value!r}")
+            raise ConfigError(f"{where}: must be one of {valid}; got {short(value)}")
         return value
 
 
@@ -94,16 +95,6 @@ def feedforward_param(default: bool = False) -> Param:
     """The ``feedforward`` parameter (:mod:`pvfc.estimators._feedforward`) with its default."""
     return Param("", default, "feed omega_d forward: differentiate q - sum(T omega_d) and add "
                  "omega_d (the paper filter's structure)", kind="bool")
-
-
-def _number(value: Any) -> Any:
-    """A YAML 1.2 float written as text (PyYAML reads ``1e5`` as a string) as a float."""
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return value
-    return value
 
 
 def check_params(estimator: str, spec: Mapping[str, Param], params: Mapping[str, Any]
@@ -121,20 +112,7 @@ def check_params(estimator: str, spec: Mapping[str, Param], params: Mapping[str,
     Raises:
         ConfigError: an unknown key (the message lists the valid ones) or a bad value.
     """
-    if not isinstance(params, Mapping):
-        raise ConfigError(f"estimator.params: must be a mapping of parameter: value; got "
-                          f"{params!r}")
-    out = {}
-    for key, value in params.items():
-        if key not in spec:
-            close = difflib.get_close_matches(str(key), list(spec), n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            raise ConfigError(
-                f"estimator.params.{key}: not a parameter of estimator '{estimator}'{hint}; "
-                f"valid: {', '.join(spec) or '(none)'}"
-            )
-        out[key] = spec[key].check(estimator, key, value)
-    return out
+    return check_mapping("estimator.params", "estimator", estimator, spec, params)
 
 
 @dataclass(frozen=True)
