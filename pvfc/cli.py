@@ -2,8 +2,8 @@
 
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc estimators``,
-``pvfc controllers``, ``pvfc inspect``, ``pvfc tune``, ``pvfc sweep``, ``pvfc learn`` and ``pvfc identify`` are the
-other subcommands. Exit codes:
+``pvfc controllers``, ``pvfc inspect``, ``pvfc tune``, ``pvfc sweep``, ``pvfc learn`` and
+``pvfc identify`` are the other subcommands. Exit codes:
 :data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the docs).
 The help texts are plain text (what a terminal shows), not reStructuredText.
 """
@@ -412,7 +412,9 @@ def cmd_drive(args) -> int:
     bar, update = (None, None) if args.quiet else _progress_bar(scn.simulation.duration)
     try:
         outcome = drive(scn, driver, out, dry_run=args.dry_run, yes=args.yes,
-                        profile_enabled=not args.no_hardware_profile, progress=update)
+                        profile_enabled=not args.no_hardware_profile, progress=update,
+                        started=None if args.quiet else
+                        (lambda line: print(f"pvfc: {line}", file=sys.stderr, flush=True)))
     except PvfcError:
         raise
     except OSError as exc:
@@ -694,7 +696,8 @@ def _print_identified(outcome, out: Path) -> None:
 
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
             "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep, "inspect": cmd_inspect,
-            "estimators": cmd_estimators, "controllers": cmd_controllers, "learn": cmd_learn, "drive": cmd_drive,
+            "estimators": cmd_estimators, "controllers": cmd_controllers, "learn": cmd_learn,
+            "drive": cmd_drive,
             "identify": cmd_identify}
 
 

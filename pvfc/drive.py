@@ -144,7 +144,7 @@ def prepare(scn, driver: Driver, *, dry_run: bool = False):
 def drive(scn, driver: Driver, out: str | Path | None, *, dry_run: bool = False,
           yes: bool = False, confirm: Callable[[str], bool] | None = None,
           profile_enabled: bool = True, progress=None,
-          write: bool = True) -> DriveOutcome:
+          write: bool = True, started: Callable[[str], None] | None = None) -> DriveOutcome:
     """Run a validated scenario on a driver (see the module docstring).
 
     Args:
@@ -158,6 +158,9 @@ def drive(scn, driver: Driver, out: str | Path | None, *, dry_run: bool = False,
         profile_enabled: False turns the hardware profile off (the CLI's loud flag only).
         progress: callback with the fraction done.
         write: write the outputs (False: return the summary only).
+        started: called once with one line of text when the set-up is done, right before
+            torque control starts (the CLI prints it: the arm is about to move); never from
+            inside the control loop.
 
     Raises:
         PvfcError: anything found before torque control (exit 2; nothing written or moved).
@@ -211,6 +214,10 @@ def drive(scn, driver: Driver, out: str | Path | None, *, dry_run: bool = False,
         driver.close()
         raise
     setup.plant = driver
+    if started is not None:
+        started(f"dry run: reading the robot for {setup.sim.duration:g} s, nothing moves"
+                if dry_run else f"torque control starts: the arm moves for "
+                f"{setup.sim.duration:g} s (Ctrl-C or SIGTERM stops it with a ramp-down)")
     wall0 = time.perf_counter()
     try:
         q_start = state.q

@@ -155,24 +155,47 @@ def test_limits_stop_before_the_reflex(sim, tmp_path):
     assert s["driver"]["fault"] == "" and s["driver"]["final_mode"] == "idle"
 
 
-def test_sigterm_finishes_the_motion(sim, tmp_path):
+@pytest.mark.parametrize(("sig", "code", "name"), [(signal.SIGTERM, 143, "SIGTERM"),
+                                                   (signal.SIGINT, 130, "SIGINT")])
+def test_a_signal_finishes_the_motion(sim, tmp_path, sig, code, name):
+    """SIGTERM (a supervisor) and SIGINT (Ctrl-C) mid-motion: the driver ramps the torque down,
+    returns the robot to idle without a fault and writes what was logged (exit 143 / 130)."""
     if sim.name != "franky":
         pytest.skip("once is enough (franky-sim)")
+    import queue
+    import threading
+
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "pvfc", "drive", str(SCENARIO), "--franka",
-                             "127.0.0.1", "--out", str(out), "--quiet", *fr3_overrides(),
+                             "127.0.0.1", "--out", str(out), *fr3_overrides(),
                              "--set", "robot.q0=null", "--set", "simulation.duration=30"],
-                            cwd=REPO, stderr=subprocess.PIPE, text=True)
-    try:
-        time.sleep(12.0)  # start-up (model, kernels) then about a second of motion
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    lines: queue.Queue[str] = queue.Queue()
+    reader = threading.Thread(target=lambda: [lines.put(x) for x in proc.stderr], daemon=True)
+    reader.start()
+    err = []
+    try:  # the start-up (model, kernels: a cold cache takes ~30 s) ends with the CLI's line
+        deadline = time.monotonic() + 180.0
+        while not any("torque control starts" in x for x in err):
+            assert time.monotonic() < deadline and proc.poll() is None, "".join(err)
+            try:
+                err.append(lines.get(timeout=1.0))
+            except queue.Empty:
+                pass
+        time.sleep(1.5)  # about a second of motion
+        proc.send_signal(sig)
+        proc.wait(timeout=60)
+        reader.join(timeout=10)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 143, err
+    while not lines.empty():
+        err.append(lines.get())
+    err = "".join(err)
+    assert proc.returncode == code, err
     s = json.loads((out / "summary.json").read_text())
-    assert s["interrupted"] and s["driver"]["signal"] == "SIGTERM"
+    assert s["interrupted"] and s["driver"]["signal"] == name
     assert s["driver"]["final_mode"] == "idle" and s["driver"]["fault"] == ""
 
 
