@@ -151,6 +151,25 @@ def test_dry_run_is_open_loop():
     assert o.summary["driver"]["mode"] == "open-loop" and o.summary["driver"]["cycles"] == 50
 
 
+@pytest.mark.parametrize("dry_run", [False, True])
+def test_started_is_said_once_before_torque_control(dry_run):
+    """``started`` (the CLI's "torque control starts" line) is called once, after the set-up and
+    before the driver's start(): nothing of it comes from inside the loop."""
+    d = FakeDriver(robot("panda"), panda_q0())
+    said = []
+    d_start = d.start
+    d.start = lambda: (said.append(("start", len(said))), d_start())[1]
+    o = drive(scenario("driver.dry_run_duration=0.05"), d, None, write=False, dry_run=dry_run,
+              started=lambda line: said.append((line, len(d.sent))))
+    assert o.code in (0, 3)
+    lines = [x for x in said if x[0] != "start"]
+    assert len(lines) == 1 and lines[0][1] == 0  # once, before any command was sent
+    if dry_run:
+        assert "nothing moves" in lines[0][0] and "start" not in d.calls
+    else:
+        assert "torque control starts" in lines[0][0] and said[1][0] == "start"
+
+
 class _SignalAt(FakeDriver):
     def __init__(self, *a, at: int, sig: int, **k) -> None:
         super().__init__(*a, **k)
