@@ -8,9 +8,11 @@
 # and no joint leaves its limits. The self-motion is left free (no posture term): over the
 # few laps of this run the drift stays small (see the joint drift in the robots table).
 # Speed 0.15 m/s (one lap in 3.4 s), approach speed 0.1 m/s.
-# Gains: K_v_i = 25 1/s x M_ii(q_ref) (rounded), a joint-loop rate of ~25 1/s on every joint,
-# five times the field's convergence rate approach_speed / width = 5 1/s, K_v T / M << 1
-# (see panda_circle3d.yaml). A = 300 1/s (A T = 0.3 at T = 1 ms).
+# Gains: automatic (controller.Kv: null, pvfc.auto): the sampled loop's bound keeps mu_max,
+# the largest eigenvalue of T M(q)^-1 K_v over the start and the circle, at 1.2 <= 4/3. The
+# hand-set K_v_i = 25 1/s x M_ii(q_ref) used before gave mu_max = 2.4, past the linearised
+# loop's stability limit 2 (the light wrist is driven through M^-1 by the heavy joints' torques;
+# pvfc now warns about such given gains). A = 300 1/s (A T = 0.3 at T = 1 ms).
 # Plant integration: the xArm7 URDF's joint damping (F_v = 10 ... 2 N m s/rad) is stiff on the
 # light wrist: joint 7 has M77 = 1.4e-4 kg m^2 and F_v = 2 N m s/rad, a time constant of
 # 70 us, and RK4 at h = T = 1 ms is unstable (the run blows up in 2 ms). substeps: auto (the
@@ -33,7 +35,7 @@ field:
   width: 0.02
   circulation_width: 0.1
 controller:
-  Kv: [9.1, 26.0, 14.0, 11.0, 0.15, 0.29, 0.0035]
+  Kv: null
   A: 300.0
   damping: {epsilon: 0.02, lambda_max: 0.02}
 estimator:

@@ -153,6 +153,14 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
                     "mu_max": (auto.mu_max(robot, Kv, sim.control_period, postures,
                                               refine=auto.MU_REFINE)
                                if sampled else None)}
+    mu = chosen["Kv"]["mu_max"]
+    if c.Kv is not None and mu is not None and mu > auto.MU_BOUND:
+        _log.warning(
+            "controller.Kv: the sampled loop's mu_max = %.3g (largest eigenvalue of T M(q)^-1 "
+            "K_v over the start and the field's region) is above the automatic rule's bound "
+            "%.3g%s; lower controller.Kv, or set it to null for the automatic gains",
+            mu, auto.MU_BOUND, " and the linearised loop's stability limit 2: the joint "
+            "loop may oscillate or diverge" if mu >= auto.MU_STABLE else "")
     chosen["A"] = {"value": np.atleast_1d(np.asarray(A, float)).tolist(),
                    "source": "auto" if c.A is None else "scenario"}
     est_spec: dict[str, Any] = {"type": e.type, **estimators.check_params(e.type, e.params)}

@@ -141,3 +141,38 @@ def test_inspect_prints_mu_max(tmp_path, capsys):
     assert main(["inspect", str(urdf), "--task", "yz"]) == 0
     out = capsys.readouterr().out
     assert f"mu_max = max eig(T M(q)^-1 Kv) = {g['mu_max']:.3g}" in out
+
+
+@pytest.mark.parametrize("scale", [0.5, 3.0])
+def test_given_gains_above_the_bound_are_warned_about(scale, caplog):
+    """Given K_v whose mu at the start posture alone (eigenvalues of T M(q0)^-1 K_v from
+    Pinocchio's CRBA here, not pvfc.auto) exceeds the linearised limit 2: a warning naming
+    mu_max, the bound and the limit; gains at half the bound there: none is given when mu_max
+    over the region stays below the bound too (checked from the summary's record)."""
+    import logging
+
+    import pinocchio as pin
+
+    from pvfc.config import load_scenario
+
+    base = ["simulation.mode=sampled", "simulation.control_period=0.001",
+            "output.plots=false", "output.animation=false"]
+    first = build(load_scenario(None, base))  # the paper's arm and circle, its start q0
+    robot, q0, T = first.robot, first.q0, 1e-3
+    M = pin.crba(robot.model, robot.model.createData(), robot.to_config(q0))
+    M = np.triu(M) + np.triu(M, 1).T
+    d = np.diag(M)
+    mu0 = max(np.linalg.eigvals(T * np.linalg.solve(M, np.diag(d / T))).real)  # Kv = M_ii / T
+    Kv = (scale / mu0) * d / T  # mu at q0 = scale exactly (mu scales with K_v)
+    scn = load_scenario(None, [*base, f"controller.Kv={Kv.tolist()}"])
+    with caplog.at_level(logging.WARNING, logger="pvfc"):
+        setup = build(scn)
+    mu_max = setup.chosen["Kv"]["mu_max"]
+    assert mu_max >= scale * (1 - 1e-9)  # the region includes q0
+    said = [r.getMessage() for r in caplog.records if "controller.Kv: the sampled loop" in
+            r.getMessage()]
+    if mu_max > auto.MU_BOUND:
+        assert len(said) == 1 and f"{mu_max:.3g}" in said[0]
+        assert ("stability limit 2" in said[0]) == (mu_max >= 2.0)
+    else:
+        assert said == []
