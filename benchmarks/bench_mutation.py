@@ -198,6 +198,12 @@ def per_module(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return list(table.values())
 
 
+def _code(text: str) -> str:
+    """A change as one table cell: code, lines joined by ' / ', pipes escaped."""
+    one = " / ".join(ln.strip() for ln in text.splitlines() if ln.strip())
+    return "`" + one.replace("|", "\\|") + "`"
+
+
 def report_section(d: dict[str, Any]) -> list[str]:
     """The RESULTS.md section (also written by benchmarks/run_all.py from the JSON)."""
     s = d["summary"]
@@ -210,13 +216,14 @@ def report_section(d: dict[str, Any]) -> list[str]:
         f"Caught **{s['caught']}**, survived **{s['survived']}**, equivalent "
         f"{s['equivalent']}; the review's {s['review_survivors']} survivors (issue 29): "
         f"{s['review_survivors_caught']} caught. Wall time {s['wall_s']:.0f} s "
-        f"(load average {d['machine'].get('load_average')}); every baseline (the unmutated "
+        f"(load average {d['machine'].get('load_average_start')} at the start, "
+        f"{d['machine'].get('load_average_end')} at the end; the machine is shared); every "
+        "baseline (the unmutated "
         f"tests) passed: {C.fmt(s['baselines_passed'])}.", "",
         C.markdown_table(d["per_module"], ["module", "mutants", "caught", "survived",
                                            "equivalent", "seconds"]), "",
         "Per mutant (`caught_by`: the first test that failed):", "",
-        C.markdown_table([{**r, "change": "`" + r["change"].replace("|", "\\|") + "`"}
-                          for r in d["rows"]],
+        C.markdown_table([{**r, "change": _code(r["change"])} for r in d["rows"]],
                          ["id", "module", "change", "status", "review_survivor", "caught_by",
                           "seconds"]), "",
     ]
