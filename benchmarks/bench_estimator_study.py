@@ -673,6 +673,27 @@ def recommendation_table(cells: list[dict]) -> list[str]:
     return lines
 
 
+def held_back_meaning(held: list[dict]) -> str:
+    """What the held-back figures say, in words from the numbers (RESULTS.md and the docs)."""
+    met = [h for h in held if h["met"]]
+    missed = [h for h in held if not h["met"]]
+    text = f"The ranking carries over (tau-b >= 0.6) on {len(met)} of {len(held)} held-back " \
+        "conditions."
+    if not missed:
+        return text
+    moves = []
+    for h in missed:
+        a, b = h["contour_mm_held_back"], h["contour_mm_grid"]
+        k = max(a, key=lambda x: abs(math.log(a[x] / b[x])) if a[x] > 0 and b[x] > 0 else 0.0)
+        moves.append(f"{h['condition']}: {k} {b[k]:.3g} mm at {h['nearest']}, "
+                     f"{a[k]:.3g} mm here")
+    return (text + " Where it does not, the order at a grid condition does not transfer to "
+            "one a step away (a factor of 2-4 in T or counts, or one count of noise; largest "
+            "move: " + "; ".join(moves) + "): the recommendation holds for its own "
+            "condition, and for a condition between the rows it is a starting point to "
+            "compare on that condition (`pvfc sweep`), not a ranking to rely on.")
+
+
 def update_docs_block(payload: dict[str, Any], path: Path) -> None:
     """Replace the generated block of docs/verdict.md (between the markers)."""
     text = path.read_text()
@@ -686,7 +707,8 @@ def update_docs_block(payload: dict[str, Any], path: Path) -> None:
              "Held-back conditions (outside the grid; Kendall tau-b of the contour-error "
              "ranking against the nearest grid condition, target >= 0.6): "
              + "; ".join(f"{h['condition']} vs {h['nearest']}: {h['kendall_tau_b']:.2f}"
-                         for h in payload["held_back"]) + ".", "", DEFAULTS_END]
+                         for h in payload["held_back"]) + ". "
+             + held_back_meaning(payload["held_back"]), "", DEFAULTS_END]
     head, rest = text.split(DEFAULTS_START, 1)
     path.write_text(head + "\n".join(block) + rest.split(DEFAULTS_END, 1)[1])
 
@@ -769,6 +791,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                        "0-2 counts, the recommendation per condition, the held-back check")
 
     args = C.parse(__doc__.splitlines()[0], argv, extend)
+    if args.from_json and args.defaults:  # the generated module and docs block, no runs
+        payload = json.loads(Path(args.from_json).read_text())
+        write_recommended(payload["recommended"], payload["date"])
+        update_docs_block(payload, REPO / "docs" / "verdict.md")
+        return payload
     if args.from_json:
         return refresh(args)
     if args.defaults:

@@ -766,7 +766,10 @@ def estimator_defaults_section(d: dict[str, Any]) -> list[str]:
         out.append(f"| {h['condition']} | {h['nearest']} | {h['kendall_tau_b']:.3g} | "
                    f"{'yes' if h['met'] else 'no'} | "
                    f"{', '.join(h['not_converged_held_back']) or '-'} |")
-    return out + [""]
+    sys.path.insert(0, str(C.HERE))
+    from bench_estimator_study import held_back_meaning
+
+    return out + ["", held_back_meaning(d["held_back"]), ""]
 
 
 def write_report(results: Path, out: Path) -> Path:

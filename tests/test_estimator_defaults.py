@@ -98,3 +98,53 @@ def test_pvfc_estimators_prints_the_rule(capsys):
     assert main(["estimators"]) == 0
     out = capsys.readouterr().out
     assert "bandwidth omega = min(0.3 / T, 0.25 rad/s / Delta)" in out
+
+
+def _study():
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks/results/estimator_defaults.json"
+    return json.loads(path.read_text())
+
+
+def test_the_recommendation_is_the_study_s(capsys):
+    # The generated module pvfc.estimators._recommended is the widened study's table
+    # (benchmarks/results/estimator_defaults.json, full size): every grid condition, its
+    # estimator and contour error; `pvfc estimators` prints it and its JSON carries it.
+    import json
+
+    from pvfc.cli import main
+    from pvfc.estimators._recommended import DATE, RECOMMENDED
+
+    study = _study()
+    assert study["tiny"] is False and DATE == study["date"]
+    g = study["grid"]
+    assert len(RECOMMENDED) == len(g["T_ms"]) * len(g["counts"]) * len(g["noise_counts"]) == 24
+    got = {(t, c, nz): (k, ce) for t, c, nz, k, ce in RECOMMENDED}
+    for cell in study["recommended"]:
+        kind, ce = got[(cell["T_ms"], cell["counts"], cell["noise_counts"])]
+        assert kind == cell["recommended"] and kind in estimators.ESTIMATORS
+        assert ce == pytest.approx(cell["contour_mm"], rel=1e-3)  # rounded to 4 decimals
+    assert main(["estimators"]) == 0
+    out = capsys.readouterr().out
+    assert "Recommended estimator per condition" in out
+    for t, c, nz, k, _ in RECOMMENDED:
+        assert any(line.split()[:4] == [f"{t:g}", c, str(nz), k] for line in out.splitlines())
+    assert main(["estimators", "--json", "--recommended"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert len(data["recommended"]) == 24 and data["study_date"] == DATE
+
+
+@pytest.mark.parametrize("T, counts, noise, want", [
+    (4e-4, 8192, 1, (0.5, "2^14", 2)),  # the condition: nearest in log T, log counts
+    (1.25e-4, 2**18, 0, (0.125, "2^18", 0)),  # a grid condition is its own
+    (2.5e-3, None, 0, (2.0, "2^18", 0)),  # an ideal sensor counts as the finest encoder
+])
+def test_recommendation_returns_the_nearest_condition(T, counts, noise, want):
+    from pvfc.estimators._recommended import RECOMMENDED
+
+    r = estimators.recommendation(T, counts, noise)
+    assert (r["T_ms"], r["counts"], r["noise_counts"]) == want
+    row = next(x for x in RECOMMENDED if x[:3] == want)
+    assert (r["estimator"], r["contour_mm"]) == row[3:]
