@@ -19,6 +19,8 @@ pytestmark = pytest.mark.browser
 # test_viz sits in the same folder (pytest puts it on sys.path): reuse its stand-ins.
 from test_viz import (  # noqa: E402
     PaperCircleField,
+    _decode_commands,
+    _project,
     panda_result,
     planar_result,
     planar_robot,
@@ -189,28 +191,6 @@ def _legend_colors(page) -> dict[str, np.ndarray]:
             for k, m in (("path", path), ("ee", ee))}
 
 
-def _project(points: np.ndarray, camera: dict, width: int, height: int,
-             fov_deg: float = 75.0) -> np.ndarray:
-    """Pixel coordinates (u right, v down) of world points [m] seen by the page's camera.
-
-    The oracle is written here from the camera's position and target alone: meshcat's world
-    is z-up and three.js's y-up ((x, y, z) -> (x, z, -y)), the camera looks at its target with
-    y up, and its perspective has a vertical field of view of 75 degrees (meshcat's default).
-    """
-    p3 = np.column_stack([points[:, 0], points[:, 2], -points[:, 1]])
-    eye, target = np.asarray(camera["position"]), np.asarray(camera["target"])
-    fwd = (target - eye) / np.linalg.norm(target - eye)
-    side = np.cross(fwd, [0.0, 1.0, 0.0])
-    side /= np.linalg.norm(side)
-    up = np.cross(side, fwd)
-    rel = p3 - eye
-    depth = rel @ fwd
-    t = np.tan(np.radians(fov_deg) / 2)
-    x_ndc = (rel @ side) / (depth * t * width / height)
-    y_ndc = (rel @ up) / (depth * t)
-    return np.column_stack([(x_ndc + 1) / 2 * width, (1 - y_ndc) / 2 * height])
-
-
 def _near(mask: np.ndarray, uv: np.ndarray, radius: int) -> np.ndarray:
     """For each pixel position, whether ``mask`` holds within ``radius`` px of it."""
     h, w = mask.shape
@@ -272,3 +252,124 @@ def test_whole_path_only_after_playing(chromium, planar_page, tmp_path):
 
     assert count(shots["poster"]) > 2000
     assert count(shots["start"]) < 0.2 * count(shots["poster"])
+
+
+# ------------------------------------------------------------------------------------------
+# a user's URDF without its meshes: the stand-in figure and the field in view (issue 25)
+# ------------------------------------------------------------------------------------------
+def _standin_urdf(path):
+    """A 3-joint arm whose links name mesh files that are not there (a vendor URDF copied
+    without its meshes folder): pvfc draws its stick figure."""
+    def link(name, m, length):
+        i = m * length ** 2 / 12 + 1e-4
+        return (f'<link name="{name}"><inertial><origin xyz="0 0 {length / 2}"/>'
+                f'<mass value="{m}"/><inertia ixx="{i}" ixy="0" ixz="0" iyy="{i}" iyz="0" '
+                f'izz="1e-4"/></inertial><visual><geometry>'
+                f'<mesh filename="meshes/{name}.obj"/></geometry></visual></link>')
+
+    def joint(name, parent, child, z, axis):
+        return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
+                f'<child link="{child}"/><origin xyz="0 0 {z}"/><axis xyz="{axis}"/>'
+                '<limit lower="-2.5" upper="2.5" effort="50" velocity="3"/></joint>')
+
+    path.write_text("\n".join([
+        '<robot name="no_meshes">', '<link name="base"/>',
+        link("l1", 2.0, 0.3), joint("j1", "base", "l1", 0.1, "0 0 1"),
+        link("l2", 1.5, 0.3), joint("j2", "l1", "l2", 0.3, "1 0 0"),
+        link("l3", 1.0, 0.3), joint("j3", "l2", "l3", 0.3, "1 0 0"),
+        '<link name="tcp"/><joint name="tcp_fix" type="fixed"><parent link="l3"/>'
+        '<child link="tcp"/><origin xyz="0 0 0.39"/></joint>', "</robot>"]))
+    return path
+
+
+def _overlay_boxes(shot: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """The page's overlays (the legend, upper left; the viewer's control bar, upper right) as
+    (u0, v0, u1, v1) pixel boxes, found in a screenshot with every scene object hidden: the
+    background is a vertical gradient, uniform along each row."""
+    off = np.abs(shot - np.median(shot, axis=1, keepdims=True)).sum(axis=2) > 30
+    boxes = []
+    half = shot.shape[1] // 2
+    for lo, hi in ((0, half), (half, shot.shape[1])):
+        vs, us = np.nonzero(off[:, lo:hi])
+        if vs.size:
+            boxes.append((lo + us.min(), vs.min(), lo + us.max() + 1, vs.max() + 1))
+    return boxes
+
+
+def test_standin_arm_and_field_are_framed(chromium, tmp_path):
+    # A run of a URDF whose meshes are missing: the animation draws the stick figure, and its
+    # camera (fitted to the arm over the run, the path and the curve) shows the whole arm and
+    # the path, none of it under the legend or the viewer's control bar. Before the camera was
+    # fitted (a sphere around the scene's bounding box at a fixed distance factor) the arm's
+    # upper joint sat under the legend and the path at the top edge (issue 25, item 3).
+    import pinocchio as pin
+
+    from pvfc import api
+
+    urdf = _standin_urdf(tmp_path / "arm.urdf")
+    out = tmp_path / "out"
+    res = api.run({"robot": {"urdf": str(urdf)},
+                   "field": {"type": "circle3d", "center": "auto", "radius": 0.04,
+                             "normal": [0, 0, 1]},
+                   "simulation": {"mode": "sampled", "control_period": 0.002, "duration": 1.0},
+                   "output": {"plots": False, "animation": True}}, out=out)
+    page = out / "animation.html"
+    drawn = {c["path"] for c in _decode_commands(page.read_text(encoding="utf-8"))
+             if c["type"] == "set_object"}
+    assert {"/pvfc/robot/joint_j1", "/pvfc/robot/joint_j3"} <= drawn  # the stick figure
+    width, height = 900, 600
+    shots = {name: _rgb(browser.screenshot(page, tmp_path / f"{name}.png", fragment=frag,
+                                           width=width, height=height, budget_ms=8000))
+             for name, frag in (("poster", "poster"),
+                                ("norobot", "poster&hide=pvfc/robot"),
+                                ("empty", "poster&hide=pvfc/robot,pvfc/path,pvfc/ee,"
+                                 "pvfc/desired_curve,Grid"))}
+    boxes = _overlay_boxes(shots["empty"])
+    assert len(boxes) == 2, boxes  # the legend and the control bar
+
+    def visible(uv):
+        ok = (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
+        for u0, v0, u1, v1 in boxes:
+            ok &= ~((uv[:, 0] >= u0) & (uv[:, 0] < u1) & (uv[:, 1] >= v0) & (uv[:, 1] < v1))
+        return ok
+
+    camera = _page_config(page)["camera"]
+    # The arm's link origins (every joint and the tip) over the run, by Pinocchio's forward
+    # kinematics of the run's joint positions on the robot pvfc loaded.
+    from pvfc.robot import load_robot
+
+    robot = load_robot(urdf=str(urdf))
+    model, data = robot.model, robot.model.createData()
+    tip = model.getFrameId(robot.ee_frame)
+    origins, end = [], None
+    for k in range(0, len(res.t), 10):
+        pin.framesForwardKinematics(model, data, robot.to_config(res.q[k]))
+        pts = [data.oMi[j].translation.copy() for j in range(1, model.njoints)]
+        pts.append(data.oMf[tip].translation.copy())
+        origins += pts
+    pin.framesForwardKinematics(model, data, robot.to_config(res.q[-1]))
+    end = np.array([data.oMi[j].translation for j in range(1, model.njoints)]
+                   + [data.oMf[tip].translation])
+    uv_arm = _project(np.array(origins), camera, width, height)
+    assert visible(uv_arm).mean() >= 0.9, visible(uv_arm).mean()
+    uv_path = _project(np.asarray(res.p_world, dtype=float), camera, width, height)
+    assert visible(uv_path).mean() >= 0.99, visible(uv_path).mean()
+    # The scene fills the view (a camera far away would pass the checks above): the arm and
+    # the path span at least half the frame's height.
+    span = np.ptp(np.vstack([uv_arm, uv_path])[:, 1])
+    assert span >= 0.5 * height, span
+
+    # In the picture: the arm is drawn at its final link origins (the poster is the run's end),
+    # the path where the oracle puts it, and the arm is not cut by the frame's edges.
+    robot_px = _robot_pixels(shots["poster"], shots["norobot"])
+    uv_end = _project(end, camera, width, height)
+    assert _near(robot_px, uv_end[:-1], radius=4).all(), uv_end  # every joint
+    colors = _legend_colors(page)
+    u, v = np.rint(uv_end[-1]).astype(int)  # the tip, under the end-effector marker
+    marker = shots["poster"][v - 2:v + 3, u - 2:u + 3].reshape(-1, 3)
+    assert (np.abs(marker - colors["ee"]).sum(axis=1) <= 24).mean() > 0.8, marker
+    path_px = np.abs(shots["poster"] - colors["path"][None, None, :]).sum(axis=2) <= 24
+    assert _near(path_px, uv_path, radius=3).mean() >= 0.9
+    border = np.concatenate([robot_px[:3].ravel(), robot_px[-3:].ravel(),
+                             robot_px[:, :3].ravel(), robot_px[:, -3:].ravel()])
+    assert border.mean() < 0.005, border.mean()

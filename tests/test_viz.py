@@ -701,6 +701,66 @@ def test_panda_animation_inlines_meshes(panda, tmp_path):
     assert 3e6 < path.stat().st_size < 8e6  # ~10.5 MB of Collada, gzip + base64: ~5.3 MB
 
 
+def _project(points: np.ndarray, camera: dict, width: int, height: int,
+             fov_deg: float = 75.0) -> np.ndarray:
+    """Pixel coordinates (u right, v down) of world points [m] seen by the page's camera.
+
+    The oracle is written here from the camera's position and target alone: meshcat's world
+    is z-up and three.js's y-up ((x, y, z) -> (x, z, -y)), the camera looks at its target with
+    y up, and its perspective has a vertical field of view of 75 degrees (meshcat's default).
+    """
+    p3 = np.column_stack([points[:, 0], points[:, 2], -points[:, 1]])
+    eye, target = np.asarray(camera["position"]), np.asarray(camera["target"])
+    fwd = (target - eye) / np.linalg.norm(target - eye)
+    side = np.cross(fwd, [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)
+    up = np.cross(side, fwd)
+    rel = p3 - eye
+    depth = rel @ fwd
+    t = np.tan(np.radians(fov_deg) / 2)
+    x_ndc = (rel @ side) / (depth * t * width / height)
+    y_ndc = (rel @ up) / (depth * t)
+    return np.column_stack([(x_ndc + 1) / 2 * width, (1 - y_ndc) / 2 * height])
+
+
+@pytest.mark.parametrize("axes", [("x", "y", "z"), ("x", "z"), ("y", "z"), ("x", "y")])
+@pytest.mark.parametrize("seed", range(4))
+def test_camera_fits_the_points_into_the_frame(axes, seed):
+    # Issue 25, item 3: the camera frames every point it is given (the arm over the run, the
+    # path, the curve) inside the frame that leaves the legend's top band free, and tightly:
+    # the scene touches that frame (a camera far away would frame anything). Checked with the
+    # projection oracle above (written from the camera's position and target alone), at the
+    # narrowest window aspect the framing assumes (4:3) and at a wide one.
+    from pvfc.viz import scene
+
+    rng = np.random.default_rng(seed)
+    # an elongated cloud (an arm reaching out) far from the origin, and a small one
+    pts = rng.normal(size=(300, 3)) * rng.uniform(0.02, 1.0, size=3) + rng.uniform(-2, 2, 3)
+    cam = scene._camera(pts, axes)
+    for width, height in ((800, 600), (1600, 600)):
+        uv = _project(pts, cam, width, height)
+        x_ndc = 2 * uv[:, 0] / width - 1
+        y_ndc = 1 - 2 * uv[:, 1] / height
+        aspect = width / height
+        xmax = scene._FRAME_X * scene._ASPECT / aspect  # the x bound scaled to this window
+        tol = 1e-9
+        assert np.all(np.abs(x_ndc) <= xmax + tol), np.abs(x_ndc).max()
+        assert np.all(y_ndc <= scene._FRAME_Y[1] + tol) and np.all(y_ndc >= scene._FRAME_Y[0] - tol)
+        if width == 800:  # tight at 4:3: one of the two directions reaches both of its bounds
+            # (unless the eye is as near the scene as the camera allows: 0.2 x its radius in
+            # front of the nearest point)
+            eye = np.array([cam["position"][0], -cam["position"][2], cam["position"][1]])
+            target = np.array([cam["target"][0], -cam["target"][2], cam["target"][1]])
+            fwd = (target - eye) / np.linalg.norm(target - eye)
+            radius = 0.5 * np.linalg.norm(np.ptp(pts, axis=0))
+            if np.isclose(((pts - eye) @ fwd).min(), 0.2 * radius):
+                continue
+            tight_x = np.isclose(x_ndc.max(), xmax) and np.isclose(x_ndc.min(), -xmax)
+            tight_y = np.isclose(y_ndc.max(), scene._FRAME_Y[1]) and np.isclose(
+                y_ndc.min(), scene._FRAME_Y[0])
+            assert tight_x or tight_y, (x_ndc.min(), x_ndc.max(), y_ndc.min(), y_ndc.max())
+
+
 def test_real_paper_robot(tmp_path):
     from pvfc.robot import load_robot
     from pvfc.viz import write_animation

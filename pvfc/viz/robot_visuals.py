@@ -329,9 +329,17 @@ def _local_box(gobj: Any) -> np.ndarray | None:
         return None
     if half is not None:
         lo, hi = -half, half
-    corners = np.array(np.meshgrid(*zip(lo, hi, strict=True), indexing="ij")).reshape(3, -1).T
+    corners = _box_corners(lo, hi)
     scale = np.asarray(getattr(gobj, "meshScale", np.ones(3)), dtype=float).reshape(-1)[:3]
     return corners * scale
+
+
+def _box_corners(lo: np.ndarray, hi: np.ndarray | None = None) -> np.ndarray:
+    """The 8 corners (8, 3) of the box [lo, hi] (of [-lo, lo] without ``hi``) [m]."""
+    lo = np.asarray(lo, dtype=float)
+    if hi is None:
+        lo, hi = -lo, lo
+    return np.array(np.meshgrid(*zip(lo, hi, strict=True), indexing="ij")).reshape(3, -1).T
 
 
 def _safe_name(name: str, index: int, used: set[str]) -> str:
@@ -396,7 +404,7 @@ def _stick_figure(model: Any, used: set[str], ee_frame: str | None) -> list[_Vis
         visuals.append(_Visual(
             f"{ROBOT_PATH}/{_safe_name('joint_' + model.names[j], j, used)}",
             _mesh_object(sphere, _phong(STICK_COLOR)),
-            lambda data, j=j: data.oMi[j].homogeneous,
+            lambda data, j=j: data.oMi[j].homogeneous, _box_corners(np.full(3, 1.4 * radius)),
         ))
     for k, (parent, offset) in enumerate(segments):
         length = float(np.linalg.norm(offset))
@@ -413,10 +421,13 @@ def _stick_figure(model: Any, used: set[str], ee_frame: str | None) -> list[_Vis
         frame[:3, 3] = 0.5 * offset
         cyl = {"uuid": _uid(), "type": "CylinderGeometry", "radiusTop": radius,
                "radiusBottom": radius, "height": length, "radialSegments": 24}
+        # its bounding box in the parent joint's frame (the camera frames it)
+        box = _box_corners(np.array([radius, 0.5 * length, radius])) @ frame[:3, :3].T \
+            + frame[:3, 3]
         visuals.append(_Visual(
             f"{ROBOT_PATH}/{_safe_name(f'link_{k}', k, used)}",
             _mesh_object(cyl, _phong(STICK_COLOR), frame),
-            lambda data, parent=parent: data.oMi[parent].homogeneous,
+            lambda data, parent=parent: data.oMi[parent].homogeneous, box,
         ))
     return visuals
 

@@ -7,7 +7,8 @@ Pinocchio's forward kinematics. The desired curve and the travelled end-effector
 as tubes in the world frame (the path in chunks that appear as the end-effector reaches them);
 for a 2-D task the curve's task coordinates are embedded into 3-D through the task axes, the
 remaining coordinate taken from the end-effector's initial position ``p_world[0]``. The camera
-frames the visuals' bounding boxes, the path and the curve.
+frames the visuals' bounding boxes (the stick figure's too), the path and the curve, fitted in
+closed form into a frame clear of the page's legend (:func:`_camera`).
 
 The result is a :class:`_Scene` (the ordered ``set_object``, ``set_transform``,
 ``set_property`` and ``set_animation`` commands, msgpack-encoded by :meth:`_Scene.encode`) and
@@ -60,6 +61,13 @@ from pvfc.viz._objects import (
 from pvfc.viz.robot_visuals import _robot_visuals
 
 _FOV_DEG = 75.0  # the viewer's default camera
+#: the narrowest window aspect (width / height) the camera's framing assumes
+_ASPECT = 4.0 / 3.0
+#: the frame the scene is fitted into, in normalized device coordinates: |x| <= _FRAME_X,
+#: _FRAME_Y[0] <= y <= _FRAME_Y[1] (the top fifth of the page holds the legend and the
+#: viewer's control bar)
+_FRAME_X = 0.88
+_FRAME_Y = (-0.88, 0.6)
 _CURVE_POINTS = 600
 _MAX_PATH_POINTS = 1500
 
@@ -151,8 +159,25 @@ def _embed_curve(curve: np.ndarray, axes: tuple[str, ...], base: np.ndarray) -> 
 
 
 def _camera(points: np.ndarray, axes: tuple[str, ...]) -> dict[str, list[float]]:
-    """Camera position and target (three.js coordinates) that frame the scene's points."""
-    lo, hi = points.min(axis=0), points.max(axis=0)
+    """Camera position and target (three.js coordinates) that frame the scene's points.
+
+    The view direction is fixed per task (from the front, a little from above; a planar task
+    is seen across its plane). Along it, the target and the distance are solved in closed form
+    so that every point projects inside the frame: |x_ndc| <= :data:`_FRAME_X` at the
+    narrowest window aspect the framing assumes (:data:`_ASPECT`), and y_ndc within
+    :data:`_FRAME_Y`, which keeps the top band of the page (the legend and the viewer's control
+    bar) free. For the perspective camera (vertical field of view :data:`_FOV_DEG`) a point at
+    lateral offsets (a, b) and depth D - c from an eye at distance D projects to
+    x_ndc = a / ((D - c) tan(fov/2) aspect), y_ndc = b / ((D - c) tan(fov/2)); shifting the
+    target in the image plane changes a and b only, so the smallest D for which a shift
+    exists is a maximum over pairs of points, and the shift is the middle of its range.
+
+    Args:
+        points: (N, 3) points the view must contain [m, world frame, z up].
+        axes: the task's position axes (picks the view direction).
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
     center = 0.5 * (lo + hi)
     radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.05)
     missing = [a for a in POSITION_AXES if a not in axes]
@@ -160,14 +185,29 @@ def _camera(points: np.ndarray, axes: tuple[str, ...]) -> dict[str, list[float]]
         view = {"y": (0.2, -1.0, 0.3), "x": (1.0, 0.2, 0.3), "z": (0.15, -0.7, 1.0)}[missing[0]]
     else:
         view = (1.0, -0.9, 0.6)
-    direction = np.asarray(view) / np.linalg.norm(view)
-    distance = 1.15 * radius / math.tan(math.radians(_FOV_DEG) / 2)
-    eye = center + distance * direction
+    d = np.asarray(view, dtype=float) / np.linalg.norm(view)  # from the target to the eye
+    side = np.cross(-d, [0.0, 0.0, 1.0])  # the camera's up is the world's z (three.js y)
+    side /= np.linalg.norm(side)
+    up = np.cross(side, -d)
+    rel = pts - center
+    a, b, c = rel @ side, rel @ up, rel @ d  # c: towards the eye
+    t = math.tan(math.radians(_FOV_DEG) / 2)
+    kx = _FRAME_X * t * _ASPECT
+    kt, kb = _FRAME_Y[1] * t, -_FRAME_Y[0] * t
+    # a_i - kx (D - c_i) <= s <= a_j + kx (D - c_j) for all i, j (horizontal shift s)
+    d_h = float(np.max(a / (2 * kx) + c / 2) + np.max(-a / (2 * kx) + c / 2))
+    # b_i - kt (D - c_i) <= u <= b_j + kb (D - c_j) (vertical shift u)
+    d_v = float((np.max(b + kt * c) + np.max(-b + kb * c)) / (kt + kb))
+    dist = max(d_h, d_v, float(c.max()) + 0.2 * radius, 0.3 * radius / t)
+    s = 0.5 * (np.max(a - kx * (dist - c)) + np.min(a + kx * (dist - c)))
+    u = 0.5 * (np.max(b - kt * (dist - c)) + np.min(b + kb * (dist - c)))
+    target = center + s * side + u * up
+    eye = target + dist * d
 
     def three(p: np.ndarray) -> list[float]:  # meshcat's z-up world -> three.js y-up world
         return [float(p[0]), float(p[2]), float(-p[1])]
 
-    return {"position": three(eye), "target": three(center)}
+    return {"position": three(eye), "target": three(target)}
 
 
 def _to_configs(robot: Any, model: Any, q_frames: np.ndarray) -> list[np.ndarray]:
