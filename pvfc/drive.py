@@ -22,7 +22,10 @@ Anything found before torque control starts raises a :class:`~pvfc.exceptions.Pv
 profile / the safety layer -> 1 (outputs written, the robot stopped), Ctrl-C -> 130 and SIGTERM
 -> 143 (the motion braked and finished first, outputs written), else the verdict: 0 or 3.
 ``dry_run``: connect, check, read states in a loop, record what the law would command (open
-loop, ``driver.mode: open-loop``); 0 when every pre-check passed.
+loop, ``driver.mode: open-loop``); 0 when every pre-check passed. Nothing moves: a scenario
+whose ``robot.q0`` is away from the measured posture gets the move a run would make first in
+its last line and in ``summary["driver"]["would_move_to_q0"]`` (:func:`move_plan`: the change
+per joint [rad], the largest, the motion's duration [s]).
 """
 
 from __future__ import annotations
@@ -178,6 +181,8 @@ def drive(scn, driver: Driver, out: str | Path | None, *, dry_run: bool = False,
         if q_target is not None:
             profile.check_start(q_target)
         moved = False
+        plan = move_plan(driver, robot, state.q, q_target, scn.driver.move_speed) \
+            if q_target is not None else None
         if q_target is not None and not dry_run:
             dist = float(np.max(np.abs(q_target - state.q)))
             question = (f"pvfc drive: the arm moves from {np.round(state.q, 3).tolist()} to "
@@ -228,7 +233,10 @@ def drive(scn, driver: Driver, out: str | Path | None, *, dry_run: bool = False,
     result.scenario = setup.scenario.model_dump(mode="json")
     setup.driver_info = driver_block(driver, profile, rec, state, moved, dry_run,
                                      time.perf_counter() - wall0)
+    setup.driver_info["would_move_to_q0"] = plan if dry_run else None
     code, message = exit_of(rec, result, dry_run)
+    if dry_run and plan is not None:
+        message = "; ".join(m for m in (message, plan_text(plan)) if m)
     if not write or folder is None:
         summary = summarize(setup, result)
         code, message = _verdict_exit(code, message, summary)
@@ -236,6 +244,45 @@ def drive(scn, driver: Driver, out: str | Path | None, *, dry_run: bool = False,
     summary, _ = write_outputs(setup, result, folder)
     code, message = _verdict_exit(code, message, summary)
     return DriveOutcome(code, message, summary, folder, result, rec)
+
+
+def move_plan(driver: Driver, robot, q_from: np.ndarray, q_to: np.ndarray,
+              speed: float) -> dict[str, Any]:
+    """The move to ``robot.q0`` a run would make first: per-joint changes and its duration.
+
+    Args:
+        driver: the connected driver (its :meth:`~pvfc.drivers.base.Driver.move_time`).
+        robot: the scenario's robot (joint names and units).
+        q_from: the measured posture (n,) [rad].
+        q_to: the scenario's ``robot.q0`` (n,) [rad].
+        speed: ``driver.move_speed`` [rad/s], the average speed of the largest change.
+
+    Returns:
+        ``from`` and ``to`` [rad], ``delta`` (to - from, per joint) [rad], ``joints`` (names),
+        ``largest`` [rad] and ``largest_joint``, ``speed`` [rad/s], ``duration`` [s] (None when
+        the driver cannot move to a posture).
+    """
+    q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
+    delta = q_to - q_from
+    k = int(np.argmax(np.abs(delta)))
+    names = list(getattr(robot, "joint_names", [f"joint {i + 1}" for i in range(delta.size)]))
+    return {"from": q_from.tolist(), "to": q_to.tolist(), "delta": delta.tolist(),
+            "joints": names, "largest": float(abs(delta[k])), "largest_joint": names[k],
+            "speed": float(speed), "duration": driver.move_time(q_from, q_to, speed)}
+
+
+def plan_text(plan: dict[str, Any]) -> str:
+    """One line: what ``pvfc drive`` without ``--dry-run`` would do first (the move)."""
+    changes = ", ".join(f"{n} {d:+.3f}" for n, d in zip(plan["joints"], plan["delta"],
+                                                          strict=True))
+    head = (f"dry run: robot.q0 is {plan['largest']:.3f} rad from the measured posture "
+            f"(at {plan['largest_joint']}); ")
+    if plan["duration"] is None:
+        return head + (f"this driver cannot move there, so a run would be refused (start the "
+                       f"robot at robot.q0, or remove it); joint changes [rad]: {changes}")
+    return head + (f"a run would first MOVE THE ARM there by a slow joint-position motion of "
+                   f"{plan['duration']:.1f} s ({plan['speed']:g} rad/s on average, after a "
+                   f"confirmation unless --yes); joint changes [rad]: {changes}")
 
 
 def _verdict_exit(code: int | None, message: str, summary) -> tuple[int, str]:

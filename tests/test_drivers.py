@@ -151,6 +151,44 @@ def test_dry_run_is_open_loop():
     assert o.summary["driver"]["mode"] == "open-loop" and o.summary["driver"]["cycles"] == 50
 
 
+def test_dry_run_says_it_would_move_the_arm_to_a_far_q0(tmp_path, capsys, monkeypatch):
+    # failed before: a dry run with robot.q0 0.8 rad away exited 0 and said nothing of the
+    # move a run would make first (issue 27)
+    from pvfc import cli
+    from pvfc.drivers.base import quintic_move_time
+
+    r = robot("panda")
+    delta = np.array([0.8, 0.0, -0.3, 0.0, 0.0, 0.1, 0.0])
+    start = panda_q0() - delta  # robot.q0 is start + delta
+    d = FakeDriver(r, start)
+    o = drive(scenario("driver.dry_run_duration=0.05", "driver.move_speed=0.2"), d, None,
+              write=False, dry_run=True)
+    assert o.code == 0 and d.moved_to is None and "start" not in d.calls and not d.sent
+    plan = o.summary["driver"]["would_move_to_q0"]
+    np.testing.assert_allclose(plan["delta"], delta, atol=1e-12)
+    assert plan["largest"] == pytest.approx(0.8) and plan["largest_joint"] == "panda_joint1"
+    # the quintic's duration: peak speed 1.875 x the average 0.2 rad/s over 0.8 rad
+    assert plan["duration"] == pytest.approx(1.875 * 0.8 / 0.2)
+    assert plan["duration"] == pytest.approx(quintic_move_time(start, panda_q0(), 0.2))
+    assert "MOVE THE ARM" in o.message and "7.5 s" in o.message
+    assert "panda_joint1 +0.800" in o.message and "panda_joint3 -0.300" in o.message
+    # at the measured posture: nothing to say, nothing recorded
+    d = FakeDriver(r, panda_q0())
+    o = drive(scenario("driver.dry_run_duration=0.05"), d, None, write=False, dry_run=True)
+    assert o.code == 0 and o.message == "" and o.summary["driver"]["would_move_to_q0"] is None
+    # the command prints it as its last line, exit 0, nothing moved
+    monkeypatch.setattr("pvfc.drivers.franka.FrankaDriver",
+                        lambda ip: FakeDriver(r, start))
+    code = cli.main(["drive", str(SCENARIO), "--franka", "127.0.0.1", "--dry-run", "--quiet",
+                     "--out", str(tmp_path / "o"), *[f"--set={x}" for x in QUICK],
+                     "--set=driver.dry_run_duration=0.05"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 0, err
+    assert "would first MOVE THE ARM" in err[-1] and "panda_joint1 +0.800" in err[-1], err
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["driver"]["would_move_to_q0"]["largest"] == pytest.approx(0.8)
+
+
 class _SignalAt(FakeDriver):
     def __init__(self, *a, at: int, sig: int, **k) -> None:
         super().__init__(*a, **k)

@@ -129,6 +129,22 @@ class DriverSettings:
     load_inertia: tuple[float, ...] = field(default=(0.0,) * 9)
 
 
+#: a quintic in time (zero velocity and acceleration at both ends) peaks at 1.875 x its average
+QUINTIC_PEAK = 1.875
+#: the shortest move to a start posture [s]
+MOVE_MIN_TIME = 1.0
+
+
+def quintic_move_time(q_from: np.ndarray, q_to: np.ndarray, speed: float) -> float:
+    """Duration [s] of a quintic joint-position move from q_from to q_to [rad].
+
+    Its largest joint change runs at ``speed`` [rad/s] on average, its peak 1.875 x that
+    (:data:`QUINTIC_PEAK`); at least :data:`MOVE_MIN_TIME`.
+    """
+    dist = float(np.max(np.abs(np.asarray(q_to, dtype=float) - np.asarray(q_from, dtype=float))))
+    return max(MOVE_MIN_TIME, QUINTIC_PEAK * dist / float(speed))
+
+
 class Driver(ABC):
     """A robot behind one protocol (see the module docstring for the order of the calls).
 
@@ -169,6 +185,14 @@ class Driver(ABC):
 
     def configure(self, settings: DriverSettings) -> None:  # noqa: B027 - optional
         """Set collision behaviour and load before the run (default: nothing to set)."""
+
+    def move_time(self, q_from: np.ndarray, q_to: np.ndarray, speed: float) -> float | None:
+        """How long :meth:`move_to` from q_from to q_to [rad] at ``speed`` [rad/s] takes [s].
+
+        None (the default): this driver cannot move to a start posture. ``pvfc drive
+        --dry-run`` reports it beside the per-joint changes, moving nothing.
+        """
+        return None
 
     def move_to(self, q: np.ndarray, speed: float) -> DriverState:
         """Move slowly to joint positions q [rad] at most ``speed`` [rad/s] before the run."""

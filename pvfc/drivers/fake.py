@@ -12,7 +12,14 @@ from typing import Any
 
 import numpy as np
 
-from pvfc.drivers.base import Driver, DriverError, DriverFault, DriverState, RobotLimits
+from pvfc.drivers.base import (
+    Driver,
+    DriverError,
+    DriverFault,
+    DriverState,
+    RobotLimits,
+    quintic_move_time,
+)
 
 
 class FakeDriver(Driver):
@@ -87,6 +94,10 @@ class FakeDriver(Driver):
     def limits(self, robot) -> RobotLimits:
         """The limits given at construction (default: none of its own)."""
         return self._limits if self._limits is not None else RobotLimits.unlimited(robot.n)
+
+    def move_time(self, q_from, q_to, speed: float) -> float:
+        """A Franka's move time (:func:`pvfc.drivers.base.quintic_move_time`) [s]."""
+        return quintic_move_time(q_from, q_to, speed)
 
     def move_to(self, q, speed: float) -> DriverState:
         """Teleport (records the target): the move itself is the real drivers' business."""

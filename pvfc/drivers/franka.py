@@ -31,6 +31,7 @@ from pvfc.drivers.base import (
     DriverSettings,
     DriverState,
     RobotLimits,
+    quintic_move_time,
 )
 
 #: libfranka's command port
@@ -169,6 +170,10 @@ class FrankaDriver(Driver):
             raise DriverError(f"libfranka refused the driver settings: {type(exc).__name__}: "
                               f"{exc}") from None
 
+    def move_time(self, q_from: np.ndarray, q_to: np.ndarray, speed: float) -> float:
+        """The duration of :meth:`move_to` [s] (:func:`pvfc.drivers.base.quintic_move_time`)."""
+        return quintic_move_time(q_from, q_to, speed)
+
     def move_to(self, q: np.ndarray, speed: float) -> DriverState:
         """A slow joint-position motion to q [rad] at ``speed`` [rad/s] on average.
 
@@ -179,8 +184,7 @@ class FrankaDriver(Driver):
         start = self.read()
         q0 = start.q
         target = np.asarray(q, dtype=float)
-        dist = float(np.max(np.abs(target - q0)))
-        duration = max(1.0, 1.875 * dist / float(speed))  # the quintic's peak speed factor
+        duration = self.move_time(q0, target, speed)
         try:
             ctrl = self._robot.start_joint_position_control(lib.ControllerMode.JointImpedance)
             t = 0.0
