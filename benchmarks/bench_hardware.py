@@ -164,7 +164,8 @@ def main(argv=None) -> int:
              ["loop", "run"], info=info,
              extra={"targets": targets, "simulator": "franka-sim 1.1.7 (mujoco, "
                     "--enforce-comm-constraints --enforce-motion-limits)",
-                    "simulator_rate_warnings": slow[-5:], "pvfc_message": law["message"]})
+                    "simulator_rate_warnings": slow[-5:],
+                    "simulator_rate_warning_count": len(slow), "pvfc_message": law["message"]})
     return 0
 
 

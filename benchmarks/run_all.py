@@ -32,7 +32,10 @@ import _common as C  # noqa: E402
 
 NAMES = ("step", "scaling", "simulate", "coldstart", "startup", "memory", "estimators",
          "robustness", "realtime", "estimator_study", "estimator_defaults", "learned",
-         "baselines")
+         "baselines", "hardware")
+#: benchmarks that need something this machine may lack (hardware: the protocol simulators
+#: of .ci/sims); their failure is logged and the others run on
+OPTIONAL = ("hardware",)
 #: benchmarks that are a mode of another script: name -> (script, extra arguments)
 MODES = {"estimator_defaults": ("estimator_study", ["--defaults", "--workers", "1"])}
 
@@ -57,7 +60,9 @@ def run(names: list[str], results: Path, tiny: bool) -> None:
         if tiny:
             cmd.append("--tiny")
         C.log("run_all:", " ".join(cmd[1:]))
-        subprocess.run(cmd, check=True)
+        done = subprocess.run(cmd, check=name not in OPTIONAL)
+        if done.returncode:
+            C.log(f"run_all: {name} exited {done.returncode}; its saved JSON (if any) stays")
     if "fuzz" in names:
         cmd = [sys.executable, str(C.HERE / "fuzz_long.py"), "--json",
                str(results / "fuzz.json")] + (["--tiny"] if tiny else [])
@@ -547,6 +552,34 @@ def realtime_section(d: dict[str, Any]) -> list[str]:
     return out
 
 
+def hardware_section(d: dict[str, Any]) -> list[str]:
+    """pvfc's step inside libfranka's torque loop on franka-sim (issue 27)."""
+    m = d["machine"]
+    out = ["## A real arm's loop (`bench_hardware.py`)", "",
+           f"pvfc drive inside libfranka's torque loop against {d.get('simulator')}, beside a "
+           "zero-torque loop in the same run (alternated, one simulator process): compute = "
+           "from the state read to the command written [us]; late = robot-clock period "
+           "> 1.5 ms; `first_over_median` = the first cycle's compute time over the run's "
+           "median (target <= 2; the target row is the median over the runs). "
+           f"Load average at the start {m.get('load_average_start')}, at the end "
+           f"{m.get('load_average_end')} (2 cores, shared: the simulator's physics and pvfc "
+           "compete for them).", "",
+           C.markdown_table(d["rows"], d["columns"]), ""]
+    for t in d.get("targets", []):
+        out.append(f"- {t['target']}: **{f(t['measured'])}** ({t['limit']}: "
+                   f"{'met' if t['met'] else 'not met'}).")
+    warn = d.get("simulator_rate_warnings") or []
+    if warn:
+        count = d.get("simulator_rate_warning_count")
+        out.append("- The simulator reported falling behind real time "
+                   + (f"{count} time(s)" if count is not None else "(its last reports kept)")
+                   + f" (last: `{warn[-1].split(': ', 1)[-1]}`).")
+    if d.get("pvfc_message"):
+        out.append(f"- pvfc's last line (the FR3 of franky-sim's URDF against franka-sim's "
+                   f"MuJoCo FR3; the verdict is the model-error issue's): {d['pvfc_message']}")
+    return out + [""]
+
+
 def estimator_study_section(d: dict[str, Any]) -> list[str]:
     """The issue-13 study: protocol, tuned parameters, tables, Pareto plot, findings."""
     pr = d["protocol"]
@@ -794,7 +827,8 @@ def write_report(results: Path, out: Path) -> Path:
                 "estimators": estimators_section, "robustness": robustness_section,
                 "realtime": realtime_section, "estimator_study": estimator_study_section,
                 "estimator_defaults": estimator_defaults_section,
-                "learned": learned_section, "baselines": baselines_section}
+                "learned": learned_section, "baselines": baselines_section,
+                "hardware": hardware_section}
     for name, fn in sections.items():
         if name in data:
             lines += fn(data[name])

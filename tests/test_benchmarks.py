@@ -168,3 +168,20 @@ def test_estimator_defaults_study_tiny_runs_its_protocol(tmp_path):
     table = S.recommendation_table([{"T_ms": 1.0, "counts": "2^12", "noise_counts": 0,
                                      "recommended": "kalman", "contour_mm": 0.2}])
     assert table[2] == "| 1 ms | kalman (0.2 mm) |"
+
+
+def test_hardware_section_renders_from_its_json():
+    """RESULTS.md's section of bench_hardware.py (issue 27): its rows, the first-cycle target
+    with its figure, and the machine's load average, from the saved full-size JSON."""
+    sys.path.insert(0, str(BENCH))
+    import run_all
+
+    assert "hardware" in run_all.NAMES and "hardware" in run_all.OPTIONAL
+    data = json.loads((BENCH / "results" / "hardware.json").read_text())
+    text = "\n".join(run_all.hardware_section(data))
+    (target,) = data["targets"]
+    assert target["target"].startswith("first cycle's compute time / median")
+    assert f"**{run_all.f(target['measured'])}**" in text
+    assert str(data["machine"]["load_average_start"]) in text
+    assert sum(line.startswith("| pvfc |") for line in text.splitlines()) == len(
+        [r for r in data["rows"] if r["loop"] == "pvfc"])
