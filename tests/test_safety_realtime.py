@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from pvfc.config import load_scenario
@@ -31,6 +31,10 @@ pos_dt = st.floats(1e-5, 1e-2)
 # ------------------------------------------------------------------------ torque-rate limit
 @settings(max_examples=60, deadline=None, database=None)  # no .hypothesis/ in the tree
 @given(last=vec, tau=vec, dt=pos_dt, rate=st.floats(1.0, 5000.0))
+# found by the suite: tau - last = -s exactly in floats while tau < last - s (a denormal tau);
+# the limiter clipped it to 0.0 (it compared t with last - s, not the change with s)
+@example(last=np.array([0.0078125, 0.0, 0.0]), tau=np.array([-2.307209267484537e-176, 0.0, 0.0]),
+         dt=0.0078125, rate=1.0)
 def test_rate_limit_passes_a_command_within_and_bounds_every_other(last, tau, dt, rate):
     el = TorqueRateLimit(3, rate)
     el.reset(np.zeros(3), last)

@@ -49,10 +49,11 @@ class TorqueRateLimit(SafetyElement):
         changed = False
         for i, (t, last, r) in enumerate(zip(out, self._last, self._rate, strict=True)):
             s = r * dt
-            if t > last + s:
+            d = t - last  # the change, compared as computed: |d| <= s passes t unchanged
+            if d > s:
                 out[i] = last + s
                 changed = True
-            elif t < last - s:
+            elif d < -s:
                 out[i] = last - s
                 changed = True
         self._last = out
