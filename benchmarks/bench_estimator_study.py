@@ -37,7 +37,12 @@ Writes ``benchmarks/results/estimator_study.json``, the Pareto plot
 estimator-study block of docs/estimators.md.
 
 Usage: ``python benchmarks/bench_estimator_study.py [--tiny] [--json FILE] [--workers N]
-[--png FILE] [--sweeps DIR] [--no-readme]``
+[--png FILE] [--sweeps DIR] [--no-readme]``; ``--defaults`` runs the widened study of the
+derived defaults instead (issue 26: 224 runs, 208 s wall / 127 s CPU in the cells on one worker
+of this 2-core machine, measured 2026-12-18). With ``--sweeps DIR`` an interrupted run resumes:
+every sweep journals each finished cell (``results.csv``) and a second run with the same DIR
+skips them; ``--defaults --from-json FILE`` rewrites ``pvfc/estimators/_recommended.py`` and the
+docs block from a saved study without running it.
 """
 
 from __future__ import annotations
@@ -780,7 +785,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     def extend(p: Any) -> None:
         p.add_argument("--png", default=str(C.RESULTS_DIR / "estimator_pareto.png"))
         p.add_argument("--workers", type=int, default=2, help="Dask workers (default 2)")
-        p.add_argument("--sweeps", default=None, help="keep the sweep folders here")
+        p.add_argument("--sweeps", default=None,
+                       help="keep the sweep folders here; a study interrupted and run again "
+                       "with the same DIR resumes (each sweep journals every finished cell in "
+                       "its results.csv and skips them)")
         p.add_argument("--no-readme", action="store_true", help="leave docs/estimators.md alone")
         p.add_argument("--from-json", default=None, metavar="FILE",
                        help="recompute tables, findings, plot and docs block from a saved study "
