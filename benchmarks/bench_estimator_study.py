@@ -856,7 +856,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "held_back": tau, "micro": micro, "findings": lines, "wall_time_s": wall,
         "runs": len(rows) + len(tuning_rows) + len(robots) * len(kinds),
         "cells_cpu_s": sum(r["cpu_time"] or 0.0 for r in rows + tuning_rows),
-        "cpu_count": os.cpu_count(),
+        "cpu_count": os.cpu_count(), "workers": args.workers,
         "targets": [C.target("study wall time", wall, "< 900 s on 2 cores", wall < 900)]
         + [C.target(f"held-back Kendall tau-b ({t['robot']})", t["kendall_tau_b"], ">= 0.6",
                     t["met"]) for t in tau],

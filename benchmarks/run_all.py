@@ -596,7 +596,8 @@ def estimator_study_section(d: dict[str, Any]) -> list[str]:
     out = [
         "## Velocity estimators compared (`bench_estimator_study.py`)", "",
         f"Run on {d['date']}: {d['runs']} closed-loop runs through `pvfc sweep` (Dask, one "
-        f"local cluster of 2 workers) in **{d['wall_time_s']:.0f} s** wall time "
+        f"local cluster of {d.get('workers', 2)} worker(s)) in **{d['wall_time_s']:.0f} s** "
+        "wall time "
         f"({d.get('cells_cpu_s', float('nan')):.0f} s of CPU time in the cells; load average "
         f"{d['machine'].get('load_average_start')} at the start, "
         f"{d['machine'].get('load_average_end')} at the end, on a 2-core machine shared "
