@@ -18,7 +18,7 @@ from pvfc.estimators import (
     LeastSquaresEndpoint,
     LevantDifferentiator,
 )
-from pvfc.estimators.kalman import steady_state, white_jerk_model
+from pvfc.estimators.kalman import steady_state
 from pvfc.estimators.least_squares import endpoint_weights
 from pvfc.estimators.levant import convergence_time
 from pvfc.exceptions import ConfigError
@@ -105,12 +105,22 @@ def test_levant_slew_rate_is_limited_to_lambda0_L_under_noise():
 # ----------------------------------------------------------------------------- Kalman
 def test_kalman_steady_state_error_variance_matches_the_riccati_solution():
     """White-jerk motion, white measurement noise of the modelled variance: the velocity
-    estimate's error variance is the DARE's a-posteriori P[1, 1]."""
+    estimate's error variance is the DARE's a-posteriori P[1, 1]. The motion is generated from
+    the exact discretisation by Van Loan's matrix exponential (scipy's expm), not from
+    white_jerk_model (issue 29: a truth made by the code under test could not catch its Q)."""
+    from scipy.linalg import expm
+
     rng = np.random.default_rng(12)
     n, T, q_psd = 300, 1e-3, 1e4  # n independent joints = replicas of the same filter
     R = (2 * math.pi / 4096) ** 2 / 12
     est = KalmanEstimator(n, jerk_psd=q_psd, measurement_std=math.sqrt(R))
-    F, Q = white_jerk_model(T, q_psd)
+    C = np.zeros((6, 6))
+    C[:3, :3] = -np.diag([1.0, 1.0], k=1)
+    C[2, 5] = q_psd  # B q B^T, B = e_3
+    C[3:, 3:] = np.diag([1.0, 1.0], k=1).T
+    G = expm(C * T)
+    F = G[3:, 3:].T
+    Q = F @ G[:3, 3:]
     S = np.diag([1.0, T, T * T])
     Lq = S @ np.linalg.cholesky(np.linalg.solve(S, np.linalg.solve(S, Q).T).T)
     x = np.zeros((n, 3))
