@@ -193,7 +193,8 @@ def make_controller(robot, field, control_period: float, *, estimator: Any = "fi
         if q0.shape != (robot.n,) or not np.all(np.isfinite(q0)):
             raise ConfigError(f"q0: needs {robot.n} finite values (one per joint) [rad]; got "
                               f"{short(q0.tolist())}")
-    Kv_auto, A_auto = auto.auto_gains(robot, q0, mode, period, encoder_counts)
+    Kv_auto, A_auto = auto.auto_gains(robot, q0, mode, period, encoder_counts, field=field,
+                                      coulomb=options.get("coulomb"), check_friction=Kv is None)
     Kv = Kv_auto if Kv is None else Kv
     A = A_auto if A is None else A
     if isinstance(estimator, str):

@@ -57,6 +57,14 @@ Every choice is deterministic and recorded in ``summary["chosen"]`` (``source: "
   forms, and closed-loop runs at the automatic gains (converge) and at 1.2 x the bound
   mu = 2 (do not). A measurement delay (``sensor.delay``) is not in this analysis and lowers
   the bound.
+- **Above the friction** (issue 28, :func:`friction_floor`): where the model has Coulomb
+  friction F_c (declared, or identified: ``robot.dynamics``), K_v,i tanh(omega_ref) >= m F_r,i
+  with m = :data:`FRICTION_MARGIN` = 2, omega_ref = v / R (the field's nominal speed over the
+  arm's reach, :data:`OMEGA_REF_DEFAULT` without a field) and F_r,i the friction the feedback
+  must carry: F_c,i where the law does not compensate it, :data:`FRICTION_RESIDUAL` x F_c,i
+  where it does. In sampled mode the joints at that floor keep it and the others give way to
+  mu_max (:func:`bound_gains` ``floor=``); where both cannot hold :class:`FrictionGainError`
+  (exit 2) names the joint. Derivation: docs/dynamics.md, "Gains above the friction".
 - A = alpha / T, alpha = :data:`ALPHA` = 0.3 in sampled mode (A T < 1: the filter stays a
   filter, not a backward difference), A = :data:`A_CONTINUOUS` = 300 1/s in continuous mode;
   with an encoder of c counts per revolution, one count Delta = 2 pi / c moves the filter's
@@ -103,6 +111,7 @@ from pvfc.estimators.defaults import (  # noqa: F401  (their one definition: the
 from pvfc.exceptions import (
     FieldParameterError,
     FieldRegionError,
+    InvalidGainError,
     PvfcError,
     RobotError,
     UnreachableRegionError,
@@ -136,6 +145,14 @@ MU_REFINE_SWEEPS = 3
 MU_NEIGHBOURHOOD = 0.1
 #: steps of the mode-weighted lowering of the gains (:func:`bound_gains`)
 MU_ITERATIONS = 40
+#: the automatic K_v,i tanh(omega_ref) is at least this x the friction the feedback carries
+FRICTION_MARGIN = 2.0
+#: the share of a compensated Coulomb friction the feedback must still be able to carry (the
+#: compensation's error: a joint's friction drifts with temperature and load)
+FRICTION_RESIDUAL = 0.25
+#: the representative joint speed omega_ref [rad/s] without a field (a tip speed of 0.2 reach/s,
+#: the arms table's fields)
+OMEGA_REF_DEFAULT = 0.2
 #: A in continuous mode [1/s]
 A_CONTINUOUS = 300.0
 #: the reference posture is used when it is this fraction of each range inside the limits
@@ -155,9 +172,82 @@ CENTER_TYPES = ("circle", "ellipse", "superellipse", "cassini", "paper_circle", 
                 "ellipse3d")
 
 
+class FrictionGainError(InvalidGainError):
+    """The automatic K_v cannot stand above a joint's Coulomb friction within mu_max (exit 2)."""
+
+
+def representative_speed(robot, field=None) -> float:
+    """omega_ref = v / R [rad/s]: the field's nominal speed v [m/s] over the arm's reach R [m].
+
+    The joint speed that moves the tip at v on the arm's longest lever; joints on shorter
+    levers move faster, so it errs on the slow side (the rule then asks more of the gains).
+    :data:`OMEGA_REF_DEFAULT` without a field or with a field at rest (an attractor).
+    """
+    v = float(getattr(field, "nominal_speed", 0.0) or 0.0) if field is not None else 0.0
+    R = arm_reach(robot) if v > 0 else 0.0
+    return v / R if v > 0 and R > 0 else OMEGA_REF_DEFAULT
+
+
+def friction_floor(robot, field=None, coulomb: Any = None) -> np.ndarray:
+    """The least automatic K_v,i [N m] the Coulomb friction asks for (n,) (module docstring).
+
+    K_v,i = m F_r,i / tanh(omega_ref): F_r,i = F_c,i (the robot's) where the law's compensation
+    ``coulomb`` (n,) [N m] is 0 on joint i, :data:`FRICTION_RESIDUAL` x F_c,i where it is on
+    (default: on wherever F_c > 0, the controller's default). Zero without friction.
+    """
+    fc = np.broadcast_to(np.asarray(getattr(robot, "F_c", 0.0), dtype=float), (robot.n,))
+    if not np.any(fc > 0):
+        return np.zeros(robot.n)
+    comp = fc if coulomb is None else np.broadcast_to(np.asarray(coulomb, float), (robot.n,))
+    carried = np.where(comp > 0, FRICTION_RESIDUAL * fc, fc)
+    return FRICTION_MARGIN * carried / math.tanh(representative_speed(robot, field))
+
+
+def _allowed_gain(robot, Kv: np.ndarray, i: int, period: float, postures: np.ndarray) -> float:
+    """The largest K_v,i [N m] with the other gains as they are and mu_max <= MU_BOUND.
+
+    mu is increasing in K_v,i; bisection below the diagonal ceiling MU_BOUND / (T (M^-1)_ii)
+    (the largest eigenvalue of T K^1/2 M^-1 K^1/2 is at least its diagonal entry).
+    """
+    qs = np.atleast_2d(postures)
+    minv = max(float(np.linalg.inv(robot.mass(q))[i, i]) for q in qs)
+    lo, hi = 0.0, MU_BOUND / (period * minv)
+    K = np.asarray(Kv, dtype=float).copy()
+    for _ in range(30):
+        K[i] = 0.5 * (lo + hi)
+        if period * _worst_mode(robot, K, qs)[0] <= MU_BOUND:
+            lo = K[i]
+        else:
+            hi = K[i]
+    return lo
+
+
+def _friction_error(robot, Kv: np.ndarray, floor: np.ndarray, period: float,
+                    postures: np.ndarray, field=None) -> FrictionGainError:
+    """The refusal naming the friction-bound joint furthest from what the bound allows.
+
+    ``Kv``: the gains without the floor (bounded); each joint's allowance is taken with the
+    others at those gains.
+    """
+    bound = np.flatnonzero(floor > Kv)
+    allowed = {int(i): _allowed_gain(robot, Kv, int(i), period, postures) for i in bound}
+    i = max(bound, key=lambda j: floor[j] / max(allowed[int(j)], 1e-300))
+    fc = float(np.asarray(robot.F_c, dtype=float)[i])
+    return FrictionGainError(
+        f"joint {robot.joint_names[i]!r}: its Coulomb friction F_c = {fc:.3g} N m asks for an "
+        f"automatic K_v >= {floor[i]:.3g} N m (K_v tanh(omega_ref) >= {FRICTION_MARGIN:g} x the "
+        f"friction the feedback carries, omega_ref = {representative_speed(robot, field):.3g} "
+        f"rad/s), but the sampled loop's bound (mu_max <= {MU_BOUND:.3g} at T = {period:g} s) "
+        f"allows at most {allowed[int(i)]:.3g} N m there; use a shorter "
+        "simulation.control_period, declare the joint's armature (robot.armature, or measure "
+        "it: pvfc identify), or give controller.Kv"
+    )
+
+
 def auto_gains(robot, q0: np.ndarray, mode: str, period: float,
                encoder_counts: int | list[int] | None, noise_std: Any = 0.0,
-               postures: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+               postures: np.ndarray | None = None, field=None, coulomb: Any = None,
+               check_friction: bool = True) -> tuple[np.ndarray, float]:
     """The automatic (K_v [N m], A [1/s]) of the module docstring.
 
     Args:
@@ -170,14 +260,33 @@ def auto_gains(robot, q0: np.ndarray, mode: str, period: float,
             :func:`pvfc.estimators.defaults.bandwidth` counts the resolution only).
         postures: the postures (k, n) [rad] over which the sampled loop's bound mu_max is
             kept (default :func:`gain_postures` without a field: q0 and random postures).
+        field: the field (its nominal speed sets omega_ref of :func:`friction_floor`).
+        coulomb: the law's Coulomb compensation (n,) [N m] (default: the robot's F_c).
+        check_friction: raise where the friction floor and mu_max cannot both hold (else
+            return the bounded gains without the floor there; ``pvfc inspect``).
+
+    Raises:
+        FrictionGainError: (sampled mode, ``check_friction``) a joint's friction floor is
+            above what mu_max <= MU_BOUND allows.
     """
     M = np.diag(robot.mass(q0)).copy()
     Kv = KAPPA * np.maximum(M, INERTIA_FLOOR * float(M.max()))
+    floor = friction_floor(robot, field, coulomb)
     if mode != "continuous":
         Kv = np.minimum(Kv, KT_OVER_M * M / period)
         if postures is None:
             postures = gain_postures(robot, q0)
-        Kv = bound_gains(robot, Kv, period, postures, MU_AIM * MU_BOUND)
+        if np.any(floor > Kv):
+            raised = bound_gains(robot, Kv, period, postures, MU_AIM * MU_BOUND, floor=floor)
+            if mu_max(robot, raised, period, postures, refine=MU_REFINE) > MU_BOUND * (1 + 1e-9):
+                raised = bound_gains(robot, Kv, period, postures, MU_AIM * MU_BOUND)
+                if check_friction:
+                    raise _friction_error(robot, raised, floor, period, postures, field)
+            Kv = raised
+        else:
+            Kv = bound_gains(robot, Kv, period, postures, MU_AIM * MU_BOUND)
+    else:
+        Kv = np.maximum(Kv, floor)
     A = A_CONTINUOUS if mode == "continuous" else ALPHA / period
     delta = None
     if encoder_counts is not None:
@@ -259,8 +368,8 @@ def _worst_mode(robot, Kv: np.ndarray, postures: np.ndarray) -> tuple[float, np.
     return best, vec
 
 
-def bound_gains(robot, Kv: np.ndarray, period: float, postures: np.ndarray, target: float
-                ) -> np.ndarray:
+def bound_gains(robot, Kv: np.ndarray, period: float, postures: np.ndarray, target: float,
+                floor: np.ndarray | None = None) -> np.ndarray:
     """Lower the gains K_v (n,) [N m] until mu_max over ``postures`` is at most ``target``.
 
     The joints taking part in the fastest mode give way, not all of them alike: with u the
@@ -270,19 +379,35 @@ def bound_gains(robot, Kv: np.ndarray, period: float, postures: np.ndarray, targ
     19 kg torso's gain 17 times for the wrist's sake). At most :data:`MU_ITERATIONS` steps
     (each only lowers gains, so mu only falls), then one common factor for what is left,
     with mu refined around the worst postures (:func:`mu_max`).
+
+    ``floor`` (n,) [N m] (issue 28, gains above the friction): no gain goes below it; the
+    joints at their floor take no share of a step (the others of the mode give way, the step
+    log K_v,i += w_i log(target / mu) / sum_j u_j^2 w_j with w_i = u_i^2 off the floor, 0 on
+    it), and the common factor spares them too. The result may then stay above ``target``:
+    the caller checks (:func:`auto_gains`).
     """
     Kv = np.asarray(Kv, dtype=float).copy()
     qs = np.atleast_2d(np.asarray(postures, dtype=float))
+    if floor is not None:
+        floor = np.asarray(floor, dtype=float)
+        Kv = np.maximum(Kv, floor)
     for _ in range(MU_ITERATIONS):
         lam, u = _worst_mode(robot, Kv, qs)
         mu = period * lam
         if mu <= target:
             break
         w = u * u
-        Kv *= np.exp(w * math.log(target / mu) / float(np.sum(w * w)))
+        if floor is None:
+            Kv *= np.exp(w * math.log(target / mu) / float(np.sum(w * w)))
+            continue
+        w = np.where(Kv <= floor * (1 + 1e-12), 0.0, w)
+        share = float(np.sum(u * u * w))
+        if share <= 1e-12:
+            break  # the fastest mode is the floored joints' own
+        Kv = np.maximum(Kv * np.exp(w * math.log(target / mu) / share), floor)
     mu = mu_max(robot, Kv, period, qs, refine=MU_REFINE)
     if mu > target:
-        Kv *= target / mu
+        Kv = Kv * (target / mu) if floor is None else np.maximum(Kv * (target / mu), floor)
     return Kv
 
 

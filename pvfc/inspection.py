@@ -122,7 +122,13 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
     base = auto.base_position(robot)
     reach = float(np.max(np.linalg.norm(pts - base, axis=1)))
     postures = auto.gain_postures(robot, q0)
-    Kv, A = auto.auto_gains(robot, q0, mode, period, counts, postures=postures)
+    try:
+        Kv, A = auto.auto_gains(robot, q0, mode, period, counts, postures=postures)
+        friction_error = None
+    except auto.FrictionGainError as exc:  # reported, not raised: inspect describes the arm
+        friction_error = str(exc)
+        Kv, A = auto.auto_gains(robot, q0, mode, period, counts, postures=postures,
+                                check_friction=False)
     mu = auto.mu_max(robot, Kv, period, postures, auto.MU_REFINE) if mode != "continuous" else None
     # a suggested placement: a circle of radius 0.08 R with center: auto
     r = round(0.08 * reach, 3)
@@ -151,7 +157,7 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
         "gravity": np.asarray(robot.gravity(q0)).tolist(),
         "workspace": {"min": pts.min(axis=0).tolist(), "max": pts.max(axis=0).tolist(),
                       "reach": reach, "base": base.tolist(), "samples": WORKSPACE_SAMPLES},
-        "friction": friction_report(robot, Kv),
+        "friction": {**friction_report(robot, Kv), "error": friction_error},
         "auto_gains": {"Kv": Kv.tolist(), "A": A, "mode": mode, "control_period": period,
                        "encoder_counts": counts, "mu_max": mu, "mu_bound": auto.MU_BOUND,
                        "mu_postures": len(postures)},
@@ -159,9 +165,10 @@ def inspect_target(target: str, ee_frame: str | None = None, task: str | None = 
     }
 
 
-#: K_v,i / F_c,i below this: the joint's feedback cannot overpower a full reversal error of the
-#: Coulomb compensation (up to 2 F_c where sgn omega_d and sgn q' differ), issue 28
-FRICTION_MARGIN = 2.0
+#: K_v,i / F_c,i below this is named: the automatic gains' rule (pvfc.auto.friction_floor,
+#: docs/dynamics.md "Gains above the friction") keeps K_v,i tanh(omega_ref) >= 2 x the friction
+#: the feedback carries, so a margin below 2 cannot carry even the whole friction at saturation
+FRICTION_MARGIN = auto.FRICTION_MARGIN
 
 
 def friction_report(robot, Kv: np.ndarray) -> dict[str, Any]:
@@ -169,7 +176,9 @@ def friction_report(robot, Kv: np.ndarray) -> dict[str, Any]:
 
     K_v tanh(xi) is the law's only feedback and saturates at K_v: where the Coulomb friction
     F_c (declared, or identified: ``robot.dynamics``) is not cancelled, a joint with K_v below
-    F_c stalls. The margin is None where F_c = 0.
+    F_c stalls. The margin is None where F_c = 0. ``floor`` is the automatic rule's least K_v
+    (:func:`pvfc.auto.friction_floor`, compensation on, no field: omega_ref =
+    :data:`pvfc.auto.OMEGA_REF_DEFAULT`).
     """
     fc = np.asarray(robot.F_c, dtype=float)
     kv = np.broadcast_to(np.asarray(Kv, dtype=float), fc.shape)
@@ -178,6 +187,7 @@ def friction_report(robot, Kv: np.ndarray) -> dict[str, Any]:
            if m is not None and m < FRICTION_MARGIN]
     return {"coulomb": fc.tolist(), "viscous": np.asarray(robot.F_v).tolist(),
             "armature": np.asarray(robot.armature).tolist(), "margin": margin,
+            "floor": auto.friction_floor(robot).tolist(),
             "margin_needed": FRICTION_MARGIN, "below_margin": low}
 
 
@@ -250,9 +260,12 @@ def format_report(rep: dict[str, Any]) -> str:
         lines.append(
             f"Coulomb friction F_c [N m]: {_f(fr['coulomb'], '.3g')}; friction margin K_v / F_c: "
             f"{_f(fr['margin'], '.3g')}" + (
-                f" (below {fr['margin_needed']:g} on {', '.join(fr['below_margin'])}: the "
-                "feedback cannot overpower a reversal error of the compensation; raise "
-                "controller.Kv there)" if fr["below_margin"] else ""))
+                f" (below {fr['margin_needed']:g} on {', '.join(fr['below_margin'])}: even "
+                "saturated, the feedback cannot carry twice the friction there; the "
+                "compensation must cancel it)" if fr["below_margin"] else "")
+            + f"; the automatic rule's least K_v: {_f(fr['floor'], '.3g')} N m")
+    if fr is not None and fr.get("error"):
+        lines.append(f"automatic gains below the friction: {fr['error']}")
     if fr is not None and any(fr["armature"]):
         lines.append(f"armature [kg m^2]: {_f(fr['armature'], '.3g')}")
     pl = rep["suggested_placement"]

@@ -145,7 +145,8 @@ def build(scn: Scenario, started: float | None = None) -> Setup:
     postures = auto.gain_postures(robot, q0, field, eps) if sampled else None
     Kv_auto, A_auto = auto.auto_gains(robot, q0, sim.mode, sim.control_period,
                                       scn.sensor.encoder_counts, scn.sensor.noise_std,
-                                      postures=postures)
+                                      postures=postures, field=field, coulomb=c.coulomb,
+                                      check_friction=c.Kv is None)
     Kv = Kv_auto if c.Kv is None else c.Kv
     A = A_auto if c.A is None else c.A
     chosen["Kv"] = {"value": np.atleast_1d(np.asarray(Kv, float)).tolist(),

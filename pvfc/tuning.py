@@ -764,7 +764,8 @@ def tune(
         notes.append(f"No recommendation: {rec['reason']}.")
     Kv_auto, A_auto = auto.auto_gains(setup.robot, setup.q0, scn.simulation.mode,
                                       scn.simulation.control_period, scn.sensor.encoder_counts,
-                                      scn.sensor.noise_std)
+                                      scn.sensor.noise_std, field=setup.field,
+                                      check_friction=False)
     rec.update(usable_on_arm(rec, setup.robot, scn.simulation.control_period))
     return TuningReport(
         scenario=scn.name or "", robot={"name": setup.robot.name, "dof": n},

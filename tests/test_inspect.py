@@ -85,12 +85,15 @@ def test_inspect_prints_the_friction_margin(capsys):
     fr = rep["friction"]
     r = load_robot("xarm7", friction_coulomb=1.0)
     q0 = np.array(rep["q0"]["value"])
-    Kv = auto.auto_gains(r, q0, "sampled", 1e-3, None)[0]
+    # 1 N m on the 0.005 kg m^2 wrist: the rule's 2.5 N m is beyond mu_max (issue 28, item 4):
+    # the report carries the refusal and the gains bounded without the floor
+    assert "allows at most" in fr["error"]
+    Kv = auto.auto_gains(r, q0, "sampled", 1e-3, None, check_friction=False)[0]
     np.testing.assert_allclose(fr["margin"], Kv / r.F_c)
     assert fr["below_margin"] == [j for j, k in zip(r.joint_names, Kv, strict=True)
                                   if k < inspection.FRICTION_MARGIN * 1.0]
     assert main(["inspect", x, "--set", "robot.friction_coulomb=1"]) == 0
     out = capsys.readouterr().out
-    assert "friction margin K_v / F_c" in out
+    assert "friction margin K_v / F_c" in out and "automatic gains below the friction" in out
     assert main(["inspect", "ur5", "--json"]) == 0  # no Coulomb friction declared
     assert json.loads(capsys.readouterr().out)["friction"]["margin"] == [None] * 6
