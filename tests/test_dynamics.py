@@ -330,3 +330,41 @@ def test_the_excitation_stays_within_limits():
         np.testing.assert_allclose((qp - qm) / (2 * h), ref.at(np.array([tk]))[1], atol=1e-6)
         vp, vm = ref.at(np.array([tk + h]))[1], ref.at(np.array([tk - h]))[1]
         np.testing.assert_allclose((vp - vm) / (2 * h), ref.at(np.array([tk]))[2], atol=1e-5)
+
+
+def test_a_derived_robot_pickles_with_its_derivations(tmp_path):
+    """Item 5 (sweeps on Dask pickle robots): a robot made by with_dynamics, with_payload or
+    with_model comes back from a pickle with the same armature, friction, smoothing, inertias
+    and payload (before, the pickle reloaded the URDF's robot: armature 0, F_c 0). Oracle: the
+    original object's own mass matrix, RNEA and friction, compared at random states."""
+    import pickle
+
+    base = robot("panda")
+    rng = np.random.default_rng(5)
+    inertias = np.array([base.model.inertias[i + 1].toDynamicParameters()
+                         for i in range(base.n)]) * 1.1
+    derived = (base.with_dynamics(armature=FR3_ARMATURE, F_c=FR3_COULOMB, F_v=0.2,
+                                  coulomb_smoothing=0.003, inertias=inertias)
+               .with_payload(0.7, (0.0, 0.0, 0.05)))
+    model = derived.model.copy()
+    model.inertias[3] = model.inertias[3] + model.inertias[3]
+    derived = derived.with_model(model, "panda+2x3")
+    back = pickle.loads(pickle.dumps(derived))
+    assert back.name == derived.name
+    np.testing.assert_array_equal(back.armature, FR3_ARMATURE)
+    np.testing.assert_array_equal(back.F_c, FR3_COULOMB)
+    np.testing.assert_array_equal(back.F_v, [0.2] * base.n)
+    assert back.coulomb_smoothing == 0.003
+    for _ in range(3):
+        q = base.random_q(rng)
+        w, a = rng.normal(size=(2, base.n))
+        np.testing.assert_allclose(back.mass(q), derived.mass(q), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(back.rnea(q, w, a), derived.rnea(q, w, a), rtol=1e-12,
+                                   atol=1e-12)
+        np.testing.assert_allclose(back.friction_torque(w), derived.friction_torque(w))
+    assert not np.allclose(back.mass(q), base.mass(q))
+    # a loaded robot still pickles as its load arguments (no derivation)
+    assert pickle.loads(pickle.dumps(base)).armature.tolist() == [0.0] * base.n
+    # an identified file applied at load travels as the load argument robot.dynamics
+    r = load_robot("panda", armature=FR3_ARMATURE)
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(r)).armature, FR3_ARMATURE)

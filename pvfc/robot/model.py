@@ -148,6 +148,14 @@ def _vector(x: Any, size: int, name: str, unit: str, where: str) -> np.ndarray:
     return arr
 
 
+def _replay(rebuild: Any, load_args: dict[str, Any], steps: tuple) -> Robot:
+    """Unpickle a derived :class:`Robot`: load it again, then replay its derivations."""
+    robot = rebuild(load_args)
+    for method, kwargs in steps:
+        robot = getattr(robot, method)(**kwargs)
+    return robot
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)
     a.flags.writeable = False
@@ -257,6 +265,9 @@ class Robot:
         #: the URDF text the model was built from when it differs from the file (repairs)
         self.urdf_text = urdf_text
         self._rebuild = rebuild
+        #: the derivations (``with_payload``, ``with_model``, ``with_dynamics``: (method,
+        #: keyword arguments)) that made this robot from the loaded one, replayed by the pickle
+        self._derivation: tuple = ()
         self._frozen = True
 
     # -- immutability, pickling, repr --------------------------------------------------------
@@ -268,10 +279,14 @@ class Robot:
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
         # Pinocchio Data is not part of the state: the pickle holds the function that built
         # this robot (given by the loader, pickled by reference) and its arguments.
+        # A derived robot (with_payload / with_model / with_dynamics) replays its derivations
+        # on the loaded one (a sweep on Dask pickles the plant's and the identified robots).
         if self._rebuild is None:
             raise TypeError(f"Robot {self.name!r} was built without a rebuild function: "
                             "only robots from pvfc.robot.load_robot can be pickled")
-        return self._rebuild, (self._load_args,)
+        if not self._derivation:
+            return self._rebuild, (self._load_args,)
+        return _replay, (self._rebuild, self._load_args, self._derivation)
 
     def __repr__(self) -> str:
         return (
@@ -522,7 +537,8 @@ class Robot:
         model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + pin.Inertia(
             mass, com_in_joint, np.zeros((3, 3))
         )
-        return self._on_model(model, f"{self.name}+payload")
+        return self._on_model(model, f"{self.name}+payload",
+                              ("with_payload", {"mass": mass, "position": p.tolist()}))
 
     def with_model(self, model: pin.Model, name: str, label: str | None = None) -> Robot:
         """A copy of this robot on another Pinocchio model of the same joints (a plant's).
@@ -542,7 +558,8 @@ class Robot:
                 definite).
         """
         check_controllable(model, self.to_config(self.q_ref), label=label or name)
-        return self._on_model(model, name)
+        return self._on_model(model, name, ("with_model", {"model": model.copy(), "name": name,
+                                                            "label": label}))
 
     def with_dynamics(self, *, armature: Any = None, F_v: Any = None, F_c: Any = None,
                       inertias: Any = None, coulomb_smoothing: float | None = None,
@@ -592,15 +609,20 @@ class Robot:
                 raise RobotError(f"{where}: coulomb_smoothing must be > 0 [rad/s]; got {eps}")
             fric["coulomb_smoothing"] = eps
         check_controllable(model, self.to_config(self.q_ref), label=where)
-        clone = self._on_model(model, name or self.name)
+        step = {"armature": armature, "F_v": F_v, "F_c": F_c, "inertias": inertias,
+                "coulomb_smoothing": coulomb_smoothing, "name": name, "label": label}
+        step = {k: (np.array(v, dtype=float) if k in ("armature", "F_v", "F_c", "inertias")
+                    else v) for k, v in step.items() if v is not None}
+        clone = self._on_model(model, name or self.name, ("with_dynamics", step))
         for key, value in fric.items():
             object.__setattr__(clone, key, value)
         return clone
 
-    def _on_model(self, model: pin.Model, name: str) -> Robot:
+    def _on_model(self, model: pin.Model, name: str, step: tuple[str, dict[str, Any]]) -> Robot:
         clone = object.__new__(Robot)
         state = {k: v for k, v in self.__dict__.items() if k not in ("_frozen",)}
-        state.update(model=model, _data=model.createData(), name=name)
+        state.update(model=model, _data=model.createData(), name=name,
+                     _derivation=(*self.__dict__.get("_derivation", ()), step))
         for key, value in state.items():
             object.__setattr__(clone, key, value)
         object.__setattr__(clone, "_frozen", True)
