@@ -213,35 +213,44 @@ def _allowed_gain(robot, Kv: np.ndarray, i: int, period: float, postures: np.nda
     minv = max(float(np.linalg.inv(robot.mass(q))[i, i]) for q in qs)
     lo, hi = 0.0, MU_BOUND / (period * minv)
     K = np.asarray(Kv, dtype=float).copy()
-    for _ in range(30):
+    for _ in range(20):
         K[i] = 0.5 * (lo + hi)
-        if period * _worst_mode(robot, K, qs)[0] <= MU_BOUND:
+        if mu_max(robot, K, period, qs, refine=MU_REFINE) <= MU_BOUND:
             lo = K[i]
         else:
             hi = K[i]
     return lo
 
 
-def _friction_error(robot, Kv: np.ndarray, floor: np.ndarray, period: float,
-                    postures: np.ndarray, field=None) -> FrictionGainError:
-    """The refusal naming the friction-bound joint furthest from what the bound allows.
+def _friction_error(robot, plain: np.ndarray, raised: np.ndarray, floor: np.ndarray,
+                    period: float, postures: np.ndarray, field=None) -> FrictionGainError:
+    """The refusal: the friction-bound joint furthest from what the bound allows, or the set.
 
-    ``Kv``: the gains without the floor (bounded); each joint's allowance is taken with the
-    others at those gains.
+    Each joint's allowance is taken with the other joints at ``plain`` (the gains bounded
+    without the floor): a joint whose floor is above it cannot hold whatever the others do.
+    When every floor holds alone but not together (``raised``, the gains with every floor, keep
+    mu_max above the bound), the joints at their floor are named together.
     """
-    bound = np.flatnonzero(floor > Kv)
-    allowed = {int(i): _allowed_gain(robot, Kv, int(i), period, postures) for i in bound}
+    bound = np.flatnonzero(floor > plain)
+    allowed = {int(i): _allowed_gain(robot, plain, int(i), period, postures) for i in bound}
     i = max(bound, key=lambda j: floor[j] / max(allowed[int(j)], 1e-300))
-    fc = float(np.asarray(robot.F_c, dtype=float)[i])
+    omega = representative_speed(robot, field)
+    rule = (f"K_v tanh(omega_ref) >= {FRICTION_MARGIN:g} x the friction the feedback carries, "
+            f"omega_ref = {omega:.3g} rad/s")
+    change = ("use a shorter simulation.control_period, declare the joints' armature "
+              "(robot.armature, or measure it: pvfc identify), or give controller.Kv")
+    bound_text = f"the sampled loop's bound (mu_max <= {MU_BOUND:.3g} at T = {period:g} s)"
+    if floor[i] > allowed[int(i)]:
+        fc = float(np.asarray(robot.F_c, dtype=float)[i])
+        return FrictionGainError(
+            f"joint {robot.joint_names[i]!r}: its Coulomb friction F_c = {fc:.3g} N m asks for "
+            f"an automatic K_v >= {floor[i]:.3g} N m ({rule}), but {bound_text} allows at most "
+            f"{allowed[int(i)]:.3g} N m there; {change}")
+    mu = mu_max(robot, raised, period, postures, refine=MU_REFINE)
+    names = ", ".join(f"{robot.joint_names[j]!r} ({floor[j]:.3g} N m)" for j in bound)
     return FrictionGainError(
-        f"joint {robot.joint_names[i]!r}: its Coulomb friction F_c = {fc:.3g} N m asks for an "
-        f"automatic K_v >= {floor[i]:.3g} N m (K_v tanh(omega_ref) >= {FRICTION_MARGIN:g} x the "
-        f"friction the feedback carries, omega_ref = {representative_speed(robot, field):.3g} "
-        f"rad/s), but the sampled loop's bound (mu_max <= {MU_BOUND:.3g} at T = {period:g} s) "
-        f"allows at most {allowed[int(i)]:.3g} N m there; use a shorter "
-        "simulation.control_period, declare the joint's armature (robot.armature, or measure "
-        "it: pvfc identify), or give controller.Kv"
-    )
+        f"joints {names}: each friction floor of the automatic K_v ({rule}) fits {bound_text} "
+        f"alone, not together (mu_max = {mu:.3g}); {change}")
 
 
 def auto_gains(robot, q0: np.ndarray, mode: str, period: float,
@@ -279,9 +288,10 @@ def auto_gains(robot, q0: np.ndarray, mode: str, period: float,
         if np.any(floor > Kv):
             raised = bound_gains(robot, Kv, period, postures, MU_AIM * MU_BOUND, floor=floor)
             if mu_max(robot, raised, period, postures, refine=MU_REFINE) > MU_BOUND * (1 + 1e-9):
-                raised = bound_gains(robot, Kv, period, postures, MU_AIM * MU_BOUND)
+                plain = bound_gains(robot, Kv, period, postures, MU_AIM * MU_BOUND)
                 if check_friction:
-                    raise _friction_error(robot, raised, floor, period, postures, field)
+                    raise _friction_error(robot, plain, raised, floor, period, postures, field)
+                raised = plain
             Kv = raised
         else:
             Kv = bound_gains(robot, Kv, period, postures, MU_AIM * MU_BOUND)

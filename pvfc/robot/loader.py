@@ -219,9 +219,9 @@ def load_robot(
         if friction_viscous is None
         else _per_joint(friction_viscous, n, "friction_viscous", "[N m s/rad]", joint_names)
     )
-    # the URDF's <dynamics friction> (``coulomb``) is parsed but not applied by default: with it,
-    # the automatic gains stall TIAGo's and hextilt's light joints (tests/test_arms.py) until
-    # the gains stand above the friction (issue 28, item 4); give friction_coulomb to use it
+    # the URDF's <dynamics friction> (``coulomb``) is parsed but not applied by default: the
+    # automatic gains must stand above it (issue 28, item 4), which the light joints of hextilt,
+    # TIAGo and TALOS's arm cannot at 1 kHz (docs/dynamics.md); give friction_coulomb to use it
     del coulomb
     F_c = (
         np.zeros(n)
