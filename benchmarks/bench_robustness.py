@@ -34,10 +34,21 @@ friction and the law's Coulomb compensation) and ``identified, no compensation``
 (``controller.coulomb=0``). The reference is the run without any drive in plant and model.
 The hand gains of ``fields/panda_circle3d.yaml`` (wrist K_v 1.1, 1.4, 0.17 N m) are kept.
 
+**On franky-sim** (issue 28's acceptance, :func:`franky_study`; ``--franky``, run alone, by
+hand or by ``run_all.py --only franky``: it needs the simulators of ``.ci/sims``): the Panda
+circle (``fields/panda_circle3d.yaml``) on franky-sim's FR3 (MuJoCo: armature, damping and
+Coulomb friction the URDF does not declare) through ``pvfc drive`` with the automatic gains,
+each on a fresh simulator at its default posture: ``model`` (the URDF's model), ``identify``
+(``pvfc identify --franka 127.0.0.1``, 5 s, through the hardware driver and its profile; the
+default ``--params all``, and ``--params drive``) and ``identified`` (``pvfc drive`` with
+``robot.dynamics`` set to that file). Contour error RMS over the last half of the 5 s run; the
+acceptance bar is 1 mm for ``identified``.
+
 Usage::
 
     python benchmarks/bench_robustness.py [--tiny] [--json FILE] [--png FILE] [--workers N]
         [--no-drives]
+    python benchmarks/bench_robustness.py --franky [--tiny] [--json FILE]
 """
 
 from __future__ import annotations
@@ -270,12 +281,108 @@ def plot(rows: list[dict], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+#: franky-sim's FR3 in pvfc's scenario (tests/test_hardware.py's overrides)
+FRANKY_DURATION = 5.0
+FRANKY_IDENTIFY = 5.0
+#: the acceptance bar on the identified run's contour error RMS over the last half [mm]
+FRANKY_BAR_MM = 1.0
+FRANKY_COLUMNS = ["way", "params", "exit", "contour_error_rms_mm", "identify_condition",
+                  "armature", "coulomb", "late_cycles", "gaps", "wall_s"]
+FRANKY_WAYS = (("model", None), ("identify", "all"), ("identified", "all"),
+               ("identify", "drive"), ("identified", "drive"))
+
+
+def franky_overrides(duration: float) -> list[str]:
+    """The --set arguments that put the Panda circle on franky-sim's FR3 (automatic gains)."""
+    from pvfc.drivers import simulators
+
+    urdf = simulators.franky_assets() / "fr3.urdf"
+    return [f"robot.urdf={urdf}", "robot.name=null", "robot.ee_frame=fr3_hand_tcp",
+            "robot.lock_joints=[fr3_finger_joint1, fr3_finger_joint2]", "robot.q0=null",
+            "field.center=auto", "controller.Kv=null", "controller.A=null",
+            "output.animation=false", "output.plots=false", f"simulation.duration={duration}"]
+
+
+def franky_study(tiny: bool) -> list[dict]:
+    """The franky-sim section of the module docstring: model, identify, identified."""
+    import subprocess
+    import time
+
+    from pvfc.drivers import simulators
+
+    if not simulators.available("franky"):
+        raise SystemExit(f"franky-sim is not installed under {simulators.sims_root()}: run "
+                         ".ci/sims")
+    scenario = ROOT / "fields" / "panda_circle3d.yaml"
+    drive_s, ident_s = (1.0, 2.0) if tiny else (FRANKY_DURATION, FRANKY_IDENTIFY)
+    sets = [a for kv in franky_overrides(drive_s) for a in ("--set", kv)]
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="pvfc-franky-") as tmp:
+
+        def pvfc(*args: str) -> tuple[subprocess.CompletedProcess, float]:
+            t0 = time.perf_counter()
+            with simulators.Simulator("franky", log=Path(tmp) / "server.log"):
+                p = subprocess.run([sys.executable, "-m", "pvfc", *args], capture_output=True,
+                                   text=True, cwd=ROOT, timeout=600)
+            return p, time.perf_counter() - t0
+
+        for way, params in FRANKY_WAYS:
+            C.log(f"robustness franky-sim: {way} {params or ''}")
+            row: dict = {"way": way, "params": params}
+            ident = Path(tmp) / f"ident-{params}"
+            if way == "identify":
+                p, wall = pvfc("identify", str(scenario), "--franka", "127.0.0.1", "--out",
+                               str(ident), "--params", params, "--duration", str(ident_s),
+                               "--yes", "--json", *sets)
+                row.update(exit=p.returncode, wall_s=wall)
+                if (ident / "identify.json").exists():
+                    rep = json.loads((ident / "identify.json").read_text())
+                    row.update(identify_condition=rep.get("condition_number"),
+                               gaps=rep.get("driver", {}).get("gaps"))
+                if (ident / "dynamics.yaml").exists():
+                    import yaml
+
+                    doc = yaml.safe_load((ident / "dynamics.yaml").read_text())
+                    joints = doc["joints"]
+                    row["armature"] = [round(j["armature"]["value"], 4) for j in joints.values()]
+                    row["coulomb"] = [round(j["coulomb"]["value"], 3) for j in joints.values()]
+                if p.returncode not in (0, 3):
+                    row["error"] = p.stderr.strip().splitlines()[-1:] or [""]
+                rows.append(row)
+                continue
+            out = Path(tmp) / f"{way}-{params}"
+            extra = ([] if way == "model" else
+                     ["--set", f"robot.dynamics={ident / 'dynamics.yaml'}"])
+            p, wall = pvfc("drive", str(scenario), "--franka", "127.0.0.1", "--out", str(out),
+                           "--quiet", *sets, *extra)
+            row.update(exit=p.returncode, wall_s=wall)
+            summary = out / "summary.json"
+            if summary.exists():
+                sm = json.loads(summary.read_text())
+                row.update(contour_error_rms_mm=1e3 * sm["contour_error_rms"],
+                           late_cycles=sm.get("realtime", {}).get("late_cycles"),
+                           Kv=[round(k, 3) for k in sm["chosen"]["Kv"]["value"]])
+            else:
+                row["error"] = p.stderr.strip().splitlines()[-1:] or [""]
+            rows.append(row)
+    return rows
+
+
 def main(argv=None) -> int:
     args = C.parse(__doc__.splitlines()[0], argv, extend=lambda p: (
         p.add_argument("--png", default=None, help="write the plot here"),
         p.add_argument("--workers", type=int, default=2, help="Dask workers"),
         p.add_argument("--replot", default=None, metavar="JSON", help="only redraw --png"),
-        p.add_argument("--no-drives", action="store_true", help="skip the drives study")))
+        p.add_argument("--no-drives", action="store_true", help="skip the drives study"),
+        p.add_argument("--franky", action="store_true",
+                       help="only the franky-sim section (needs .ci/sims)")))
+    if args.franky:
+        info = C.machine_info()
+        rows = franky_study(args.tiny)
+        C.finish(args, "robustness_franky", rows, FRANKY_COLUMNS, ["way", "params"],
+                 extra={"bar_mm": FRANKY_BAR_MM, "drive_s": FRANKY_DURATION,
+                        "identify_s": FRANKY_IDENTIFY}, info=info)
+        return 0
     if args.replot:  # redraw the plot of a saved run (no simulation)
         plot(json.loads(Path(args.replot).read_text())["rows"], Path(args.png))
         return 0

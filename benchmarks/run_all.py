@@ -492,6 +492,29 @@ def robustness_section(d: dict[str, Any]) -> list[str]:
     return out
 
 
+def franky_section(d: dict[str, Any]) -> list[str]:
+    """Issue 28's acceptance on franky-sim (``bench_robustness.py --franky``, run by hand)."""
+    rows = d["rows"]
+    by = {(r["way"], r.get("params")): r for r in rows}
+    model = by.get(("model", None), {}).get("contour_error_rms_mm")
+    ident = by.get(("identified", "all"), {}).get("contour_error_rms_mm")
+    verdict = ("" if model is None or ident is None else
+               f"The URDF's model leaves {f(model)} mm; identified (`--params all`), "
+               f"{f(ident)} mm: {'within' if ident <= d['bar_mm'] else 'above'} the "
+               f"{d['bar_mm']:g} mm bar.")
+    return ["## The arm as it is, on franky-sim (`bench_robustness.py --franky`)", "",
+            "The Panda circle (`fields/panda_circle3d.yaml`, automatic gains, the field placed "
+            "from the measured posture) on franky-sim's FR3 (MuJoCo: armature, damping and "
+            "Coulomb friction the URDF does not declare) through `pvfc drive`, each run on a "
+            "fresh simulator at its default posture: the URDF's model; `pvfc identify --franka` "
+            f"({f(d['identify_s'])} s, through the driver and its safety profile; the "
+            "regressor's torque is the command plus `Model.gravity(state)`), then `pvfc drive` "
+            "with `robot.dynamics` set to the identified file. Contour error RMS over the last "
+            f"half of the {f(d['drive_s'])} s run. {verdict} Run by hand (it needs `.ci/sims`); "
+            "`tests/test_hardware.py` runs the identified case in the hardware tests.", "",
+            C.markdown_table(rows, d["columns"]), ""]
+
+
 def robustness_findings(rows: list[dict[str, Any]], found: list[dict[str, Any]]) -> list[str]:
     """Plain statements computed from the study's numbers."""
     out = []
@@ -798,6 +821,9 @@ def write_report(results: Path, out: Path) -> Path:
     sweep = load(results, "sweep")
     if sweep is not None:
         lines += sweep_section(sweep)
+    franky = load(results, "robustness_franky")
+    if franky is not None:
+        lines += franky_section(franky)
     fuzz = load(results, "fuzz")
     if fuzz is not None:
         lines += fuzz_section(fuzz)

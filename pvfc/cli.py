@@ -204,6 +204,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what to fit: all (link inertias, armature, friction) or drive "
                    "(armature and friction; the link inertias kept at the model's)")
     p.add_argument("--seed", type=int, default=0, help="seed of the excitation")
+    p.add_argument("--franka", default=None, metavar="IP",
+                   help="run the excitation on a Franka at this FCI address (pylibfranka), "
+                   "behind the hardware profile, instead of the scenario's simulated plant")
+    p.add_argument("--yes", action="store_true",
+                   help="(--franka) start the excitation without asking")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     from pvfc.fields.learned.cli import add_parser as _add_learn  # issue 17: pvfc learn
 
@@ -628,9 +633,15 @@ def cmd_identify(args) -> int:
     from pvfc.identify import OUTPUT_FILES, identify
 
     scn = load_scenario(args.scenario, list(args.overrides))
+    driver = None
+    if args.franka is not None:
+        from pvfc.drivers.franka import FrankaDriver
+
+        driver = FrankaDriver(args.franka)  # the address checked before the folder is made
     out = check_output_dir(args.out, OUTPUT_FILES)
     try:
-        outcome = identify(scn, out, duration=args.duration, mode=args.params, seed=args.seed)
+        outcome = identify(scn, out, duration=args.duration, mode=args.params, seed=args.seed,
+                           driver=driver, yes=args.yes)
     except PvfcError:
         raise
     except OSError as exc:
@@ -643,8 +654,11 @@ def cmd_identify(args) -> int:
     elif outcome.fit is not None:
         _print_identified(outcome, out)
     if outcome.fit is None:
-        print(f"pvfc: the excitation diverged (a joint beyond simulation.max_joint_speed); its "
-              f"data is in {out / 'excitation.npz'}, nothing was fitted", file=sys.stderr)
+        drv = rep.get("driver")
+        why = ("a joint beyond simulation.max_joint_speed" if drv is None else
+               f"stopped on the robot: {drv['stop_reason'] or drv['fault']}")
+        print(f"pvfc: the excitation diverged ({why}); its data is in "
+              f"{out / 'excitation.npz'}, nothing was fitted", file=sys.stderr)
         return EXIT_DIVERGED
     if outcome.fit.unexcited:
         names = outcome.fit.unexcited

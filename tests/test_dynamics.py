@@ -368,3 +368,44 @@ def test_a_derived_robot_pickles_with_its_derivations(tmp_path):
     # an identified file applied at load travels as the load argument robot.dynamics
     r = load_robot("panda", armature=FR3_ARMATURE)
     np.testing.assert_array_equal(pickle.loads(pickle.dumps(r)).armature, FR3_ARMATURE)
+
+
+def test_identify_through_a_driver_that_adds_its_own_gravity(tmp_path):
+    """Item 3 on a robot (`pvfc identify --franka`'s path, on the fake driver: pvfc's own plant
+    behind the driver protocol, adding its g(q) like a Franka): the excitation runs behind the
+    hardware profile from the measured posture, the regressor's torque is the command plus the
+    robot's gravity (Driver.robot_gravity), and the FR3-like armature and Coulomb friction of
+    the plant (the oracle: the values the fake was built with) come back within 10 %."""
+    from pvfc.drivers.fake import FakeDriver
+    from pvfc.identify import identify
+    from pvfc.identify.dynfile import read_dynamics
+
+    # compute_stop 10 s: a machine shared by other work stalls a step now and then (as in
+    # tests/test_drivers.py); the fake has no real-time clock
+    scn = load_scenario(_scenario_path(PANDA), [*QUIET, "driver.profile.compute_stop=10.0"])
+    truth = robot("panda").with_dynamics(armature=FR3_ARMATURE, F_c=FR3_COULOMB)
+    q0 = np.array(scn.robot.q0) + 0.05
+    fake = FakeDriver(truth, q0)
+    asked = []
+    out = tmp_path / "ident"
+    outcome = identify(scn, out, duration=3.0, mode="drive", driver=fake,
+                       confirm=lambda question: asked.append(question) or True)
+    assert asked and "moves by itself" in asked[0]
+    rep = outcome.report
+    assert rep["plant"] == "fake" and rep["driver"]["gravity"] == "robot"
+    assert rep["driver"]["stop_reason"] == "" and rep["driver"]["fault"] == ""
+    assert fake.calls[-2:] == ["finish", "stop"] or "finish" in fake.calls
+    assert np.allclose(fake.sent[0], 0.0)  # the profile's first command: zero torque
+    rec = outcome.recording
+    np.testing.assert_allclose(rec.q[0], q0, atol=1e-9)  # centred at the measured posture
+    dyn = read_dynamics(out / "dynamics.yaml", robot("panda"))
+    np.testing.assert_allclose(dyn.armature, FR3_ARMATURE, rtol=0.10)
+    np.testing.assert_allclose(dyn.F_c, FR3_COULOMB, rtol=0.10)
+    # refused when not confirmed: nothing moved, nothing written
+    fake2 = FakeDriver(truth, q0)
+    from pvfc.drivers.base import DriverError
+
+    with pytest.raises(DriverError, match="not confirmed"):
+        identify(scn, tmp_path / "no", duration=3.0, mode="drive", driver=fake2,
+                 confirm=lambda question: False)
+    assert "start" not in fake2.calls and not (tmp_path / "no").exists()

@@ -207,3 +207,69 @@ def test_panda_from_the_catalog(sim, tmp_path):
     assert s["robot"]["name"] == "panda" and d["fault"] == "" and d["stop_reason"] == ""
     assert "FCI documented limits (panda)" in d["profile"]["limits"]["source"]
     assert d["torque_rate_peak"] <= 500.0 + 1e-6 and d["final_mode"] == "idle"
+
+
+def _mjcf_drives() -> dict[str, dict[str, float]]:
+    """franky-sim's own drive parameters, read from its MJCF (the oracle: not pvfc's fit)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(simulators.franky_assets() / "fr3.xml").getroot()
+    base = {k: float(v) for k, v in root.find("./default/default[@class='fr3']/joint")
+            .attrib.items()}
+    out = {}
+    for j in root.iter("joint"):
+        name = j.get("name", "")
+        if name.startswith("fr3_joint"):
+            out[name] = {**base, **{k: float(v) for k, v in j.attrib.items()
+                                    if k in ("damping", "armature", "frictionloss")}}
+    return out
+
+
+def test_identify_then_drive_brings_the_circle_under_a_millimetre(sim, tmp_path):
+    """Issue 28's acceptance on franky-sim: `pvfc identify --franka` (5 s, through the driver
+    and its profile, the regressor's torque = command + Model.gravity(state)) then `pvfc drive`
+    with the identified dynamics.yaml and automatic gains: the circle's contour error RMS over
+    the last half <= 1 mm (the URDF's model: ~15 mm). Each run on a fresh simulator at its
+    default posture (the module's simulator is stopped meanwhile and started again after).
+    The identified Coulomb friction is within 10 % of franky-sim's MJCF frictionloss on every
+    joint, the armature on every joint the fit could separate."""
+    if sim.name != "franky":
+        pytest.skip("franky-sim's FR3 carries the drives (franka-sim's does not)")
+    import yaml
+
+    sim.stop()
+    try:
+        ident = tmp_path / "ident"
+        with simulators.Simulator("franky", log=tmp_path / "identify.log"):
+            p = subprocess.run([sys.executable, "-m", "pvfc", "identify", str(SCENARIO),
+                                "--franka", "127.0.0.1", "--out", str(ident), "--duration", "5",
+                                "--yes", *fr3_overrides(), "--set", "robot.q0=null"],
+                               capture_output=True, text=True, cwd=REPO, timeout=240)
+        assert p.returncode in (0, 3), p.stderr
+        rep = json.loads((ident / "identify.json").read_text())
+        assert rep["plant"] == "franka" and rep["driver"]["gravity"] == "robot"
+        assert rep["driver"]["stop_reason"] == "" and rep["driver"]["fault"] == ""
+        doc = yaml.safe_load((ident / "dynamics.yaml").read_text())
+        truth = _mjcf_drives()
+        skipped = set(doc["unidentifiable"]["structural"]) | set(doc["unidentifiable"]
+                                                                  ["unexcited"])
+        separated = 0
+        for name, j in doc["joints"].items():
+            assert j["coulomb"]["value"] == pytest.approx(truth[name]["frictionloss"],
+                                                          rel=0.10), name
+            if f"{name}.armature" not in skipped:
+                separated += 1
+                assert j["armature"]["value"] == pytest.approx(truth[name]["armature"],
+                                                               rel=0.10), name
+        assert separated >= 5
+        with simulators.Simulator("franky", log=tmp_path / "drive.log"):
+            p, out, s = drive(tmp_path, *fr3_overrides(), "--set", "robot.q0=null",
+                              "--set", "simulation.duration=5.0", "--set", "output.plots=false",
+                              "--set", f"robot.dynamics={ident / 'dynamics.yaml'}")
+        assert p.returncode in (0, 3), p.stderr
+        assert s["driver"]["fault"] == "" and s["driver"]["stop_reason"] == ""
+        assert s["contour_error_rms"] <= 1e-3, s["contour_error_rms"]
+        print(f"\nfranky-sim identified: contour RMS {s['contour_error_rms'] * 1e3:.3f} mm, "
+              f"cond {rep['condition_number']:.3g}")
+    finally:
+        sim.start()

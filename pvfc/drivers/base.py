@@ -187,6 +187,15 @@ class Driver(ABC):
     def cycle(self) -> DriverState:
         """Wait for and return the robot's next state (:class:`DriverFault`)."""
 
+    def robot_gravity(self) -> np.ndarray | None:
+        """The gravity torque (n,) [N m] the robot adds to the command at the state read last.
+
+        For :attr:`adds_gravity` robots: what the joints get is the command plus this
+        (``pvfc identify --franka`` records that sum). None: the driver cannot say (pvfc's
+        model's g(q) then stands in).
+        """
+        return None
+
     @abstractmethod
     def finish(self) -> None:
         """Send the last command (zero torque) and end torque control: the robot holds."""

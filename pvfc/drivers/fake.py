@@ -121,6 +121,10 @@ class FakeDriver(Driver):
                 s = self._advance()
         return s
 
+    def robot_gravity(self) -> np.ndarray | None:
+        """The plant's own g(q) at the state now, when it adds gravity (else None)."""
+        return self._g(self._plant.state[0]) if self.adds_gravity else None
+
     def finish(self) -> None:
         """Torque control off."""
         self.calls.append("finish")

@@ -3,8 +3,10 @@
 Torque mode at the robot's 1 kHz: ``start_torque_control()`` returns the control object whose
 ``readOnce()`` / ``writeOnce(Torques)`` make each cycle (pylibfranka 0.21.3). A Franka's torque
 command excludes gravity: the robot adds its own g(q), so the loop sends tau - g(q) of pvfc's
-model (:attr:`FrankaDriver.adds_gravity`); libfranka's ``Model.gravity()`` is not used (against
-a simulator it returns zeros unless the state's gravity vector ``O_ddP_O`` is set).
+model (:attr:`FrankaDriver.adds_gravity`). The law does not use libfranka's ``Model.gravity()``;
+``pvfc identify --franka`` does (:meth:`FrankaDriver.robot_gravity`: what the robot adds, the
+regressor's torque is the command plus it), with the state's gravity vector ``O_ddP_O`` set to
+(0, 0, -9.81) m/s^2 (a simulator reports zeros there, and the model then returns zeros).
 
 Before ``Robot(...)`` (which takes no timeout: to an unreachable address it had not returned
 after 12 s), a TCP probe of port 1337 with a short timeout says whether anything answers.
@@ -57,6 +59,8 @@ FCI_LIMITS = {
         torque_rate=[1000.0] * 7,
     ),
 }
+#: the gravity vector set on the state for ``Model.gravity`` [m/s^2] (base frame, z up)
+GRAVITY = (0.0, 0.0, -9.81)
 #: libfranka's RobotMode names -> the protocol's modes
 MODES = {"Idle": "idle", "Move": "move", "Guiding": "guiding", "Reflex": "reflex",
          "UserStopped": "user stopped", "AutomaticErrorRecovery": "automatic error recovery",
@@ -121,6 +125,8 @@ class FrankaDriver(Driver):
         self._robot = None
         self._ctrl = None
         self._lib = None
+        self._model = None
+        self._raw = None
 
     def connect(self) -> None:
         """Import pylibfranka, probe port 1337, open ``Robot(address, kIgnore)``."""
@@ -205,7 +211,27 @@ class FrankaDriver(Driver):
         """``start_torque_control()`` and its first ``readOnce()``."""
         self._ctrl = self._robot.start_torque_control()
         s, _ = self._ctrl.readOnce()
+        self._raw = s
         return DriverState(np.array(s.q), np.array(s.dq), s.time.to_sec())
+
+    def load_gravity_model(self) -> None:
+        """``Robot.load_model()`` for :meth:`robot_gravity` (before torque control starts)."""
+        try:
+            self._model = self._robot.load_model()
+        except Exception as exc:  # noqa: BLE001
+            raise DriverError(f"libfranka could not load the robot's model: "
+                              f"{type(exc).__name__}: {exc}") from None
+
+    def robot_gravity(self) -> np.ndarray | None:
+        """``Model.gravity(state)`` [N m] at the state read last, ``O_ddP_O`` = (0, 0, -9.81).
+
+        None before :meth:`load_gravity_model` or outside torque control.
+        """
+        s = getattr(self, "_raw", None)
+        if getattr(self, "_model", None) is None or s is None:
+            return None
+        s.O_ddP_O = list(GRAVITY)
+        return np.array(self._model.gravity(s))
 
     def send(self, tau) -> None:
         """``writeOnce(Torques(tau))`` [N m], gravity excluded (the robot adds its own)."""
@@ -214,6 +240,7 @@ class FrankaDriver(Driver):
     def cycle(self) -> DriverState:
         """``readOnce()``: blocks until the robot's next state."""
         s, _ = self._ctrl.readOnce()
+        self._raw = s
         return DriverState(np.array(s.q), np.array(s.dq), s.time.to_sec())
 
     def finish(self) -> None:

@@ -87,7 +87,8 @@ def run_excitation(scn: Any, duration: float, seed: int = 0):
 
 
 def identify(scn: Any, out: Path, *, duration: float = 5.0, mode: str = "all",
-             seed: int = 0) -> IdentifyOutcome:
+             seed: int = 0, driver: Any = None, yes: bool = False,
+             confirm: Any = None) -> IdentifyOutcome:
     """Excite, fit and write ``dynamics.yaml``, ``excitation.npz``, ``identify.json`` in ``out``.
 
     Args:
@@ -96,6 +97,11 @@ def identify(scn: Any, out: Path, *, duration: float = 5.0, mode: str = "all",
         duration: excitation length [s].
         mode: ``all`` (inertias, armature, friction) or ``drive`` (armature, friction).
         seed: seed of the excitation.
+        driver: an unconnected :class:`pvfc.drivers.base.Driver` (``--franka IP``): the
+            excitation runs on the arm behind the hardware profile
+            (:mod:`pvfc.identify.hardware`); None: on the scenario's simulated plant.
+        yes: (driver) start the excitation without asking.
+        confirm: (driver) asks the question, True to go (default: the terminal).
     """
     from pvfc.exceptions import ConfigError
     from pvfc.identify.dynfile import dynamics_document, write_dynamics
@@ -103,14 +109,25 @@ def identify(scn: Any, out: Path, *, duration: float = 5.0, mode: str = "all",
 
     if mode not in MODES:
         raise ConfigError(f"identify --params: unknown {mode!r}; valid: {', '.join(MODES)}")
-    robot, rec, ref, plant = run_excitation(scn, duration, seed)
+    drive_info = None
+    if driver is None:
+        robot, rec, ref, plant = run_excitation(scn, duration, seed)
+        plant_name = scn.simulation.plant
+    else:
+        from pvfc.identify.hardware import excite_on_driver
+
+        robot, rec, ref, drive_info = excite_on_driver(scn, driver, duration, seed, yes=yes,
+                                                       confirm=confirm)
+        plant, plant_name = None, driver.name
     report: dict[str, Any] = {
-        "robot": robot.name, "plant": scn.simulation.plant, "duration": float(duration),
+        "robot": robot.name, "plant": plant_name, "duration": float(duration),
         "period": rec.period, "samples": int(rec.t.size), "parameters": mode, "seed": seed,
         "diverged": bool(rec.diverged),
         "smoothing": {"method": "savitzky-golay (zero phase)", "window_s": SG_WINDOW,
                       "order": SG_ORDER},
     }
+    if drive_info is not None:
+        report["driver"] = drive_info
     result = None
     if not rec.diverged:
         result = fit(robot, smooth(rec.q, rec.tau, rec.period), mode)
@@ -126,7 +143,7 @@ def identify(scn: Any, out: Path, *, duration: float = 5.0, mode: str = "all",
         np.savez_compressed(fh, t=rec.t, q=rec.q, tau=rec.tau, q_ref=rec.q_ref,
                             joint_names=np.array(robot.joint_names))
     if result is not None:
-        source = {"plant": scn.simulation.plant, "duration": float(duration),
+        source = {"plant": plant_name, "duration": float(duration),
                   "period": rec.period, "seed": seed, "smoothing": report["smoothing"]}
         eps = getattr(plant, "friction_smoothing", None)
         write_dynamics(out / "dynamics.yaml",

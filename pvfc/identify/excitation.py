@@ -82,9 +82,14 @@ class MultiSine:
         q0: centre posture (n,) [rad].
         duration: length of the excitation [s] (> 2 x RAMP).
         seed: seed of the coefficients and phases.
+        limits: the limits in force (``lower``, ``upper``, ``velocity``, ``effort``, (n,) each;
+            a :class:`pvfc.drivers.base.RobotLimits`), default the robot's.
+        hold_centre: keep the centre at q0 (a real arm starts there) and shrink a joint's band
+            instead, to 0.9 x its distance to the nearer limit.
     """
 
-    def __init__(self, robot: Any, q0: np.ndarray, duration: float, seed: int = 0) -> None:
+    def __init__(self, robot: Any, q0: np.ndarray, duration: float, seed: int = 0, *,
+                 limits: Any = None, hold_centre: bool = False) -> None:
         n = robot.n
         if not (math.isfinite(duration) and duration > 2.5 * RAMP):
             raise ConfigError(f"identify: the excitation must last more than {2.5 * RAMP:g} s; "
@@ -98,16 +103,28 @@ class MultiSine:
         b[:, 0] = rng.choice([-1.0, 1.0], n)
         self.b = b
         self.phi = rng.uniform(0.0, 2.0 * math.pi, size=(n, HARMONICS))
-        lo = np.asarray(robot.position_lower, float)
-        hi = np.asarray(robot.position_upper, float)
+        src = robot if limits is None else None
+        lo = np.asarray(src.position_lower if src else limits.lower, float)
+        hi = np.asarray(src.position_upper if src else limits.upper, float)
         fin = np.isfinite(lo) & np.isfinite(hi)
         half = np.where(fin, 0.5 * (np.where(fin, hi, 0) - np.where(fin, lo, 0)), np.inf)
         amp = np.where(fin, POSITION_FRACTION * half, FREE_AMPLITUDE)
         centre = np.asarray(q0, float).copy()
-        centre = np.where(fin, np.clip(centre, np.where(fin, lo, 0) + amp,
-                                       np.where(fin, hi, 0) - amp), centre)
+        if hold_centre:
+            room = np.minimum(np.where(np.isfinite(lo), centre - lo, np.inf),
+                              np.where(np.isfinite(hi), hi - centre, np.inf))
+            amp = np.minimum(amp, 0.9 * room)
+            if np.any(amp <= 1e-3):
+                i = int(np.argmin(amp))
+                raise ConfigError(f"identify: joint {robot.joint_names[i]!r} at "
+                                  f"{centre[i]:.4g} rad is at its limits [{lo[i]:.4g}, "
+                                  f"{hi[i]:.4g}] rad: no room to excite it; move the arm "
+                                  "inside its range first")
+        else:
+            centre = np.where(fin, np.clip(centre, np.where(fin, lo, 0) + amp,
+                                           np.where(fin, hi, 0) - amp), centre)
         self.centre = centre
-        vlim = np.asarray(robot.velocity_limit, float)
+        vlim = np.asarray(src.velocity_limit if src else limits.velocity, float)
         vmax = np.minimum(np.where(np.isfinite(vlim), VELOCITY_FRACTION * vlim, MAX_SPEED),
                           MAX_SPEED)
         t = np.linspace(0.0, 2.5 / FUNDAMENTAL, 2001)
@@ -121,7 +138,7 @@ class MultiSine:
                           np.max(np.abs(q - centre), axis=0) / amp)
         self.scale = self.scale / np.maximum(over, 1.0)
         # torque bound: shrink every joint's amplitude together until the model's torque fits
-        effort = np.asarray(robot.effort_limit, float)
+        effort = np.asarray(src.effort_limit if src else limits.effort, float)
         for _ in range(8):
             tt = np.linspace(0.0, self.duration, 200)
             q, qd, qdd = self.at(tt)
@@ -129,7 +146,15 @@ class MultiSine:
             ratio = float(np.max(np.abs(tau) / (TORQUE_FRACTION * effort)))
             if ratio <= 1.0:
                 break
-            self.scale = self.scale / min(ratio, 2.0) ** 0.5
+            # gravity does not shrink with the amplitude: shrink by what the motion's part
+            # (tau - g) must lose to fit beside the largest gravity along the band
+            g = np.array([robot.gravity(qi) for qi in q])
+            room = TORQUE_FRACTION * effort - np.max(np.abs(g), axis=0)
+            dyn = np.max(np.abs(tau - g), axis=0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                need = np.where(dyn > 0, dyn / np.maximum(room, 1e-9 * effort), 0.0)
+            shrink = min(max(float(np.max(need)) * 1.05, ratio ** 0.5), 4.0)
+            self.scale = self.scale / shrink
         else:
             raise ConfigError("identify: the excitation cannot keep the model's torque within "
                               f"{TORQUE_FRACTION:g} x the effort limits at this posture; "
@@ -159,6 +184,44 @@ class MultiSine:
         return q, qd, qdd
 
 
+class TrackingLaw:
+    """The excitation's tracking law (module docstring).
+
+    Inverse dynamics along the reference plus a position loop on the measured q, damped on a
+    dirty derivative, clipped at the effort limits.
+
+    Args:
+        robot: the controller's model.
+        reference: the :class:`MultiSine` (its centre sets the loop's inertia M_ii).
+        period: the nominal sample period [s] (the dirty derivative's filter).
+        effort: the effort limits in force (n,) [N m] (default the robot's).
+    """
+
+    def __init__(self, robot: Any, reference: MultiSine, period: float,
+                 effort: Any = None) -> None:
+        M0 = np.diag(robot.mass(reference.centre))
+        self.kp = TRACKING_RATE**2 * M0
+        self.kd = 2.0 * TRACKING_RATE * M0
+        self.effort = np.asarray(robot.effort_limit if effort is None else effort, float)
+        self.ws = robot.workspace()
+        self.fv, self.fc = np.asarray(robot.F_v), np.asarray(robot.F_c)
+        self.eps = robot.coulomb_smoothing
+        self.alpha = DERIVATIVE_BANDWIDTH * period / (1.0 + DERIVATIVE_BANDWIDTH * period)
+        self.z_prev: np.ndarray | None = None
+        self.vhat = np.zeros(robot.n)
+
+    def __call__(self, z: np.ndarray, qr: np.ndarray, qdr: np.ndarray, qddr: np.ndarray,
+                 dt: float) -> np.ndarray:
+        """The torque (n,) [N m] at measured z [rad], reference (qr, qr', qr''), dt [s]."""
+        if self.z_prev is not None and dt > 0:
+            self.vhat += self.alpha * ((z - self.z_prev) / dt - self.vhat)
+        self.z_prev = np.array(z, dtype=float)
+        self.ws.set_q(z)
+        tau = self.ws.rnea(qdr, qddr) + self.fv * qdr + self.fc * np.tanh(qdr / self.eps)
+        tau = tau + self.kp * (qr - z) + self.kd * (qdr - self.vhat)
+        return np.clip(tau, -self.effort, self.effort)
+
+
 def excite(robot: Any, plant: Any, sensor: Any, reference: MultiSine, period: float,
            substeps: int, max_speed: float = 50.0) -> Recording:
     """Track ``reference`` on ``plant`` at the control period; record measured q and command.
@@ -176,31 +239,17 @@ def excite(robot: Any, plant: Any, sensor: Any, reference: MultiSine, period: fl
     steps = int(round(reference.duration / period)) + 1
     t = np.arange(steps) * period
     qr, qdr, qddr = reference.at(t)
-    M0 = np.diag(robot.mass(reference.centre))
-    kp = TRACKING_RATE**2 * M0
-    kd = 2.0 * TRACKING_RATE * M0
-    effort = np.asarray(robot.effort_limit, float)
-    ws = robot.workspace()
-    fv, fc, eps = np.asarray(robot.F_v), np.asarray(robot.F_c), robot.coulomb_smoothing
+    law = TrackingLaw(robot, reference, period)
     plant.reset(qr[0], np.zeros(n), period, substeps)
     sensor.reset()
     q_meas = np.empty((steps, n))
     tau_rec = np.empty((steps, n))
-    z_prev = None
-    vhat = np.zeros(n)
-    alpha = DERIVATIVE_BANDWIDTH * period / (1.0 + DERIVATIVE_BANDWIDTH * period)
     q_true = qr[0].copy()
     diverged = False
     for k in range(steps):
         z = sensor.read(q_true)
         q_meas[k] = z
-        if z_prev is not None:
-            vhat += alpha * ((z - z_prev) / period - vhat)
-        z_prev = z
-        ws.set_q(z)
-        tau = ws.rnea(qdr[k], qddr[k]) + fv * qdr[k] + fc * np.tanh(qdr[k] / eps)
-        tau = tau + kp * (qr[k] - z) + kd * (qdr[k] - vhat)
-        tau = np.clip(tau, -effort, effort)
+        tau = law(z, qr[k], qdr[k], qddr[k], period)
         tau_rec[k] = tau
         q_true, qd_true = plant.advance(tau)
         if not (np.all(np.isfinite(qd_true)) and np.max(np.abs(qd_true)) <= max_speed):
