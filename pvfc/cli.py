@@ -2,8 +2,8 @@
 
 ``pvfc run [SCENARIO] [--out DIR] [--set KEY=VALUE ...]`` runs a scenario (the paper's example
 when none is given); ``pvfc validate``, ``pvfc robots``, ``pvfc fields``, ``pvfc estimators``,
-``pvfc inspect``, ``pvfc tune``, ``pvfc sweep``, ``pvfc learn`` and ``pvfc identify`` are the
-other subcommands. Exit codes:
+``pvfc controllers``, ``pvfc inspect``, ``pvfc tune``, ``pvfc sweep``, ``pvfc learn`` and
+``pvfc identify`` are the other subcommands. Exit codes:
 :data:`EXIT_CODES` (DESIGN.md's table, also printed by ``pvfc --help`` and in the docs).
 The help texts are plain text (what a terminal shows), not reStructuredText.
 """
@@ -135,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the listing as JSON")
     p.add_argument("--recommended", action="store_true",
                    help="with --json: also the defaults rule and the recommendation per condition")
+    p = sub.add_parser("controllers", help="list the control laws (controller.type), their "
+                       "parameters (units, defaults) and capabilities")
+    p.add_argument("--json", action="store_true", help="print the listing as JSON")
     p = sub.add_parser("tune", help="the paper's gain conditions (Appendix A) for a scenario")
     _add_scenario_args(p, optional=True)
     p.add_argument("--json", default=None, help="write the report as JSON here")
@@ -414,7 +417,9 @@ def cmd_drive(args) -> int:
     bar, update = (None, None) if args.quiet else _progress_bar(scn.simulation.duration)
     try:
         outcome = drive(scn, driver, out, dry_run=args.dry_run, yes=args.yes,
-                        profile_enabled=not args.no_hardware_profile, progress=update)
+                        profile_enabled=not args.no_hardware_profile, progress=update,
+                        started=None if args.quiet else
+                        (lambda line: print(f"pvfc: {line}", file=sys.stderr, flush=True)))
     except PvfcError:
         raise
     except OSError as exc:
@@ -531,6 +536,27 @@ def cmd_estimators(args) -> int:
         for t, counts, noise, kind, ce in RECOMMENDED:
             print(f"  {t:>7g}  {counts:>6}  {noise:>5}  {kind or '(none)':<17} "
                   f"{'-' if ce is None else f'{ce:.3g}'}")
+    return EXIT_OK
+
+
+def cmd_controllers(args) -> int:
+    """``pvfc controllers``: control law types, their ``controller.params`` and capabilities."""
+    import json
+
+    from pvfc.controllers import DEFAULT, describe
+
+    info = describe()
+    if args.json:
+        print(json.dumps(info, indent=2, default=str))
+        return EXIT_OK
+    for name, c in info.items():
+        tag = " (default)" if name == DEFAULT else ""
+        print(f"{name}{tag}: {c['description']}")
+        print(f"    capabilities: {', '.join(c['capabilities'])}")
+        for pname, p in c["params"].items():
+            unit = f" [{p['unit']}]" if p["unit"] else ""
+            choices = f" (one of {p['choices']})" if p.get("choices") else ""
+            print(f"    params.{pname}{unit} = {p['default']!r}{choices}  {p['description']}")
     return EXIT_OK
 
 
@@ -684,7 +710,8 @@ def _print_identified(outcome, out: Path) -> None:
 
 COMMANDS = {"run": cmd_run, "validate": cmd_validate, "robots": cmd_robots,
             "fields": cmd_fields, "tune": cmd_tune, "sweep": cmd_sweep, "inspect": cmd_inspect,
-            "estimators": cmd_estimators, "learn": cmd_learn, "drive": cmd_drive,
+            "estimators": cmd_estimators, "controllers": cmd_controllers, "learn": cmd_learn,
+            "drive": cmd_drive,
             "identify": cmd_identify}
 
 
