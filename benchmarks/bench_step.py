@@ -25,8 +25,10 @@ a warm-up pass). Beside the median, p95 and p99:
   more than 25 % waited for a core and is repeated, up to 3 times, the closest kept).
 
 Gate (issue 14): median <= 4 x the Pinocchio floor of the same run for the paper arm, panda,
-xarm7 and ur5 (pose) with the default options (RNEA path, analytic J^+). Absolute times moved
-2.2x between days on this shared machine; the ratio is what is compared.
+xarm7 and ur5 (pose) with the default options (RNEA path, analytic J^+), and (issue 28) the
+panda with FR3-like Coulomb friction in its model (``panda (coulomb)``: the law's Coulomb
+compensation F_c tanh(omega_d / eps) on, in the torque kernel; default options only).
+Absolute times moved 2.2x between days on this shared machine; the ratio is what is compared.
 
 Usage: ``python benchmarks/bench_step.py [--tiny] [--json FILE] [--compare OLD.json]``
 """
@@ -46,7 +48,9 @@ import pinocchio as pin  # noqa: E402
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 OPTIONS = (("rnea", "analytic"), ("explicit", "analytic"), ("rnea", "finite_difference"),
            ("explicit", "finite_difference"))
-GATED = ("paper_2link", "panda", "xarm7", "ur5 (pose)")
+GATED = ("paper_2link", "panda", "xarm7", "ur5 (pose)", "panda (coulomb)")
+#: issue 28: the Coulomb friction of the ``panda (coulomb)`` row [N m] (franky-sim's FR3)
+COULOMB = [1.137] * 4 + [0.763, 0.44, 0.248]
 RATIO_LIMIT = 4.0
 COLUMNS = ("robot", "dof", "m", "torque_path", "jdot_pinv", "path", "median_us", "p95_us",
            "floor_us", "ratio", "median_best_us", "ratio_best", "cpu_us", "floor_cpu_us",
@@ -174,6 +178,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             C.log(f"step: {name} {torque_path} {jdot_pinv}")
             rows.append(bench_arm(name, task, seq, robot, field, torque_path, jdot_pinv,
                                   repeats, period))
+    # issue 28: the law's Coulomb compensation on (the robot's F_c), default options
+    robot, field, q0 = C.arm_setup("panda")
+    robot = robot.with_dynamics(F_c=COULOMB)
+    seq = C.record_measurements(robot, field, q0, duration, period)
+    C.log("step: panda (coulomb) rnea analytic")
+    rows.append(bench_arm("panda", "coulomb", seq, robot, field, "rnea", "analytic", repeats,
+                          period))
     targets = []
     for row in rows:
         default = row["torque_path"] == "rnea" and row["jdot_pinv"] == "analytic"

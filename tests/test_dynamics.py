@@ -409,3 +409,15 @@ def test_identify_through_a_driver_that_adds_its_own_gravity(tmp_path):
         identify(scn, tmp_path / "no", duration=3.0, mode="drive", driver=fake2,
                  confirm=lambda question: False)
     assert "start" not in fake2.calls and not (tmp_path / "no").exists()
+
+
+def test_identify_franka_refuses_a_bad_address_before_anything(tmp_path, capsys):
+    """`pvfc identify --franka not-an-ip`: exit 2, one line, the output folder not made."""
+    from pvfc.cli import main
+
+    path = str(_scenario_path(PANDA))
+    out = tmp_path / "o"
+    assert main(["identify", path, "--franka", "not-an-ip", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not an IP address" in err[0]
+    assert not out.exists()

@@ -165,3 +165,26 @@ def test_inspect_prints_the_margin_and_the_refusal(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "friction margin K_v / F_c" in out
     assert "panda_joint7" in out and "allows at most" in out
+
+
+def test_floors_that_fit_alone_but_not_together_are_named_together():
+    """TALOS's arm with its URDF's 1 N m on every joint: each wrist joint's floor (2.53 N m)
+    fits mu_max <= 4/3 alone, the three together do not; the refusal names the three (exit 2
+    at build, a typed error), and the same arm without friction builds."""
+    import logging
+
+    from pvfc.arm_runs import arm_scenario
+    from pvfc.robot.arms import enumerate_arms, load_arm
+
+    logging.disable(logging.WARNING)
+    try:
+        arm = next(a for a in enumerate_arms() if a.name == "talos_arm")
+        scn = arm_scenario(arm, 1.0)
+        n = load_arm(arm).n
+    finally:
+        logging.disable(logging.NOTSET)
+    build(parse_scenario(scn, source="talos"))
+    scn["robot"]["friction_coulomb"] = [1.0] * n
+    with pytest.raises(InvalidGainError, match="not together") as err:
+        build(parse_scenario(scn, source="talos"))
+    assert str(err.value).count("arm_left_") >= 2

@@ -463,7 +463,11 @@ def test_robot_pickles_without_the_loader_module_importing_back():
     imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     assert "pvfc.robot.loader" not in imported
     paper = load_robot("paper")
-    assert pickle.loads(pickle.dumps(paper.with_payload(0.1))).name == "paper_2link"
+    # issue 28 (item 5): a derived robot comes back derived (before, the loaded one)
+    loaded = pickle.loads(pickle.dumps(paper.with_payload(0.1)))
+    assert loaded.name == "paper_2link+payload"
+    np.testing.assert_allclose(loaded.mass(paper.q_ref),
+                               paper.with_payload(0.1).mass(paper.q_ref))
     bare = object.__new__(model_mod.Robot)
     object.__setattr__(bare, "name", "bare")
     object.__setattr__(bare, "_rebuild", None)

@@ -147,7 +147,11 @@ def test_auto_substeps_follow_the_stiffest_friction_rate():
     # issue 28: Coulomb friction of 1 N m on every joint; on joint 7 (1.4e-4 kg m^2) its
     # tanh(q'/0.01) would need ~500 substeps: the plant widens v_eps there instead, to
     # F_c h / (1.5 M77) ~ 0.48 rad/s, and keeps 0.01 where the step allows it
-    xf = build(load_scenario("fields/xarm7_circle3d.yaml", ["robot.friction_coulomb=1"]))
+    # (the gains given: the automatic ones cannot stand above 1 N m on that wrist at 1 kHz,
+    # a refusal of tests/test_friction_gains.py's kind)
+    kv = xarm.chosen["Kv"]["value"]
+    xf = build(load_scenario("fields/xarm7_circle3d.yaml",
+                             ["robot.friction_coulomb=1", f"controller.Kv={kv}"]))
     assert xf.sim.substeps == xarm.sim.substeps
     v = np.asarray(xf.plant.v_eps)
     assert 0.3 < v[6] < 0.7 and np.all(v[:4] == 0.01)

@@ -116,6 +116,9 @@ def identify(scn: Any, out: Path, *, duration: float = 5.0, mode: str = "all",
     else:
         from pvfc.identify.hardware import excite_on_driver
 
+        if not (math.isfinite(duration) and 0 < duration <= MAX_DURATION):
+            raise ConfigError(f"identify --duration: {duration} s; give 0 < duration <= "
+                              f"{MAX_DURATION:g} s")
         robot, rec, ref, drive_info = excite_on_driver(scn, driver, duration, seed, yes=yes,
                                                        confirm=confirm)
         plant, plant_name = None, driver.name

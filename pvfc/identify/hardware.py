@@ -74,12 +74,10 @@ def excite_on_driver(scn: Any, driver: Any, duration: float, seed: int = 0, *,
     from pvfc.drive import settings_of
     from pvfc.drivers.base import DriverError, RobotLimits
     from pvfc.drivers.profile import HardwareProfile
-    from pvfc.identify import MAX_DURATION
     from pvfc.identify.excitation import MultiSine, Recording, TrackingLaw
 
-    if not (math.isfinite(duration) and 0 < duration <= MAX_DURATION):
-        raise ConfigError(f"identify --duration: {duration} s; give 0 < duration <= "
-                          f"{MAX_DURATION:g} s")
+    if not (math.isfinite(duration) and duration > 0):  # the cap: pvfc.identify.identify's
+        raise ConfigError(f"identify --duration: {duration} s; give a duration > 0 s")
     robot = load_robot_from(scn.robot)
     _, prof_settings = settings_of(scn.driver)
     try:
