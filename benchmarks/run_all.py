@@ -5,7 +5,9 @@ RESULTS.md is written from those JSON files (targets, tables, where the time goe
 estimator study's findings). ``benchmarks/bench_sweep.py`` (another module's benchmark) is run
 too when it exists, and its table included when ``results/sweep.json`` exists. The long
 profile of the loader fuzz test (``fuzz_long.py``, ~15 min) runs only with ``--only fuzz``; its
-record is included when ``results/fuzz.json`` exists, and the old-tree/new-tree comparison
+record is included when ``results/fuzz.json`` exists; likewise the mutation testing
+(``bench_mutation.py``, ~10-20 min: ``--only mutation``, ``results/mutation.json``); and the
+old-tree/new-tree comparison
 (``bench_interleaved.py --old REV``, run by hand) when ``results/interleaved.json`` does.
 
 Usage::
@@ -13,6 +15,7 @@ Usage::
     python benchmarks/run_all.py                # run all, write RESULTS.md
     python benchmarks/run_all.py --only step simulate
     python benchmarks/run_all.py --only fuzz         # the 10 000-example fuzz record
+    python benchmarks/run_all.py --only mutation     # the mutation table (issue 29)
     python benchmarks/run_all.py --report-only  # rewrite RESULTS.md from the saved JSON
     python benchmarks/run_all.py --tiny --results DIR --out FILE   # smoke run elsewhere
 """
@@ -32,7 +35,10 @@ import _common as C  # noqa: E402
 
 NAMES = ("step", "scaling", "simulate", "coldstart", "startup", "memory", "estimators",
          "robustness", "realtime", "estimator_study", "estimator_defaults", "learned",
-         "baselines")
+         "baselines", "hardware")
+#: benchmarks that need something this machine may lack (hardware: the protocol simulators
+#: of .ci/sims); their failure is logged and the others run on
+OPTIONAL = ("hardware",)
 #: benchmarks that are a mode of another script: name -> (script, extra arguments)
 MODES = {"estimator_defaults": ("estimator_study", ["--defaults", "--workers", "1"])}
 
@@ -40,7 +46,7 @@ MODES = {"estimator_defaults": ("estimator_study", ["--defaults", "--workers", "
 def run(names: list[str], results: Path, tiny: bool) -> None:
     """Run the benchmark scripts (and bench_sweep.py if present) into ``results``."""
     results.mkdir(parents=True, exist_ok=True)
-    for name in (n for n in names if n not in ("sweep", "fuzz")):
+    for name in (n for n in names if n not in ("sweep", "fuzz", "mutation")):
         script, extra = MODES.get(name, (name, []))
         cmd = [sys.executable, str(C.HERE / f"bench_{script}.py"), *extra, "--json",
                str(results / f"{name}.json")]
@@ -57,12 +63,19 @@ def run(names: list[str], results: Path, tiny: bool) -> None:
         if tiny:
             cmd.append("--tiny")
         C.log("run_all:", " ".join(cmd[1:]))
-        subprocess.run(cmd, check=True)
+        done = subprocess.run(cmd, check=name not in OPTIONAL)
+        if done.returncode:
+            C.log(f"run_all: {name} exited {done.returncode}; its saved JSON (if any) stays")
     if "fuzz" in names:
         cmd = [sys.executable, str(C.HERE / "fuzz_long.py"), "--json",
                str(results / "fuzz.json")] + (["--tiny"] if tiny else [])
         C.log("run_all:", " ".join(cmd[1:]))
         subprocess.run(cmd, check=False)
+    if "mutation" in names:  # long: only when asked for (not in the default set)
+        cmd = [sys.executable, str(C.HERE / "bench_mutation.py"), "--no-results-md", "--json",
+               str(results / "mutation.json")] + (["--tiny"] if tiny else [])
+        C.log("run_all:", " ".join(cmd[1:]))
+        subprocess.run(cmd, check=True)
     sweep = C.HERE / "bench_sweep.py"
     if sweep.exists() and "sweep" in names:
         cmd = [sys.executable, str(sweep), "--json", str(results / "sweep.json")]
@@ -570,6 +583,34 @@ def realtime_section(d: dict[str, Any]) -> list[str]:
     return out
 
 
+def hardware_section(d: dict[str, Any]) -> list[str]:
+    """pvfc's step inside libfranka's torque loop on franka-sim (issue 27)."""
+    m = d["machine"]
+    out = ["## A real arm's loop (`bench_hardware.py`)", "",
+           f"pvfc drive inside libfranka's torque loop against {d.get('simulator')}, beside a "
+           "zero-torque loop in the same run (alternated, one simulator process): compute = "
+           "from the state read to the command written [us]; late = robot-clock period "
+           "> 1.5 ms; `first_over_median` = the first cycle's compute time over the run's "
+           "median (target <= 2; the target row is the median over the runs). "
+           f"Load average at the start {m.get('load_average_start')}, at the end "
+           f"{m.get('load_average_end')} (2 cores, shared: the simulator's physics and pvfc "
+           "compete for them).", "",
+           C.markdown_table(d["rows"], d["columns"]), ""]
+    for t in d.get("targets", []):
+        out.append(f"- {t['target']}: **{f(t['measured'])}** ({t['limit']}: "
+                   f"{'met' if t['met'] else 'not met'}).")
+    warn = d.get("simulator_rate_warnings") or []
+    if warn:
+        count = d.get("simulator_rate_warning_count")
+        out.append("- The simulator reported falling behind real time "
+                   + (f"{count} time(s)" if count is not None else "(its last reports kept)")
+                   + f" (last: `{warn[-1].split(': ', 1)[-1]}`).")
+    if d.get("pvfc_message"):
+        out.append(f"- pvfc's last line (the FR3 of franky-sim's URDF against franka-sim's "
+                   f"MuJoCo FR3; the verdict is the model-error issue's): {d['pvfc_message']}")
+    return out + [""]
+
+
 def estimator_study_section(d: dict[str, Any]) -> list[str]:
     """The issue-13 study: protocol, tuned parameters, tables, Pareto plot, findings."""
     pr = d["protocol"]
@@ -789,7 +830,10 @@ def estimator_defaults_section(d: dict[str, Any]) -> list[str]:
         out.append(f"| {h['condition']} | {h['nearest']} | {h['kendall_tau_b']:.3g} | "
                    f"{'yes' if h['met'] else 'no'} | "
                    f"{', '.join(h['not_converged_held_back']) or '-'} |")
-    return out + [""]
+    sys.path.insert(0, str(C.HERE))
+    from bench_estimator_study import held_back_meaning
+
+    return out + ["", held_back_meaning(d["held_back"]), ""]
 
 
 def write_report(results: Path, out: Path) -> Path:
@@ -814,7 +858,8 @@ def write_report(results: Path, out: Path) -> Path:
                 "estimators": estimators_section, "robustness": robustness_section,
                 "realtime": realtime_section, "estimator_study": estimator_study_section,
                 "estimator_defaults": estimator_defaults_section,
-                "learned": learned_section, "baselines": baselines_section}
+                "learned": learned_section, "baselines": baselines_section,
+                "hardware": hardware_section}
     for name, fn in sections.items():
         if name in data:
             lines += fn(data[name])
@@ -827,6 +872,11 @@ def write_report(results: Path, out: Path) -> Path:
     fuzz = load(results, "fuzz")
     if fuzz is not None:
         lines += fuzz_section(fuzz)
+    mutation = load(results, "mutation")
+    if mutation is not None:
+        from bench_mutation import BEGIN, END, report_section
+
+        lines += [BEGIN, *report_section(mutation), END]
     out.write_text("\n".join(lines).rstrip() + "\n")
     return out
 
@@ -834,7 +884,8 @@ def write_report(results: Path, out: Path) -> Path:
 def main(argv: list[str] | None = None) -> None:
     """Command line entry point."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--only", nargs="+", choices=(*NAMES, "sweep", "fuzz"), help="run only these")
+    p.add_argument("--only", nargs="+", choices=(*NAMES, "sweep", "fuzz", "mutation"),
+                   help="run only these")
     p.add_argument("--report-only", action="store_true", help="only rewrite RESULTS.md")
     p.add_argument("--tiny", action="store_true", help="smoke-test sizes")
     p.add_argument("--results", default=str(C.RESULTS_DIR), help="JSON folder")

@@ -9,7 +9,6 @@ automatic gains, start posture and field centre.
 from __future__ import annotations
 
 import csv
-import json
 import math
 
 import numpy as np
@@ -74,19 +73,9 @@ def test_sampled_paper_runs_converge_within_0_3_s(sets):
     assert m.convergence_time < 0.3  # measured 0.114 s and 0.112 s
 
 
-def test_a_run_that_does_not_converge_exits_3_and_writes_its_outputs(tmp_path, capsys):
-    out = tmp_path / "o"
-    # a joint loop far too weak to follow the field (K_v = 0.05 N m): a short run is judged
-    # over its last half (issue 26), so only a run that truly does not converge fails
-    code = main(["run", "--out", str(out), "--quiet", "--set", "simulation.duration=0.4",
-                 "--set", "controller.Kv=0.05", *NO_FILES])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 3
-    assert len(err) == 1 and err[0].startswith("pvfc: verdict failed: not converged")
-    assert "% of 0.65 m/s" in err[0]  # by how much
-    s = json.loads((out / "summary.json").read_text())
-    assert s["converged"] is False and s["verdict"]["passed"] is False
-    assert (out / "trajectory.csv").exists()
+# the run that does not converge (exit 3, by how much): tests/test_verdict_constants.py, a run
+# whose field error sits between 5 % and 50 % of the nominal speed (issue 29: the 0.4 s run here
+# could not tell a 5 % threshold from a 50 % one)
 
 
 @pytest.mark.parametrize("q0, match", [
@@ -139,11 +128,15 @@ def test_chosen_records_the_automatic_gains_posture_and_centre():
     c = s.chosen
     assert {k: c[k]["source"] for k in c} == {"q0": "auto", "field_center": "auto",
                                                "Kv": "auto", "A": "auto"}
+    # the documented rule with its documented constants as literals (not auto's): kappa 25 1/s,
+    # inertia floor 0.01, K_v T / M <= 0.5; at T = 2 ms the Panda's sampled loop is far from
+    # its bound (mu <= 4/3, from the eigenvalues of T M^-1 K_v here), so nothing lowers them
     M = np.diag(s.robot.mass(s.q0))
-    kv = auto.KAPPA * np.maximum(M, auto.INERTIA_FLOOR * M.max())
-    kv = np.minimum(kv, auto.KT_OVER_M * M / 0.002)
-    np.testing.assert_allclose(c["Kv"]["value"], kv)
-    np.testing.assert_allclose(s.controller.Kv, kv)
+    kv = np.minimum(25.0 * np.maximum(M, 0.01 * M.max()), 0.5 * M / 0.002)
+    mu = np.linalg.eigvals(0.002 * np.linalg.solve(s.robot.mass(s.q0), np.diag(kv))).real
+    assert mu.max() < 0.5
+    np.testing.assert_allclose(c["Kv"]["value"], kv, rtol=1e-9)
+    np.testing.assert_allclose(s.controller.Kv, kv, rtol=1e-9)
     # A = 0.3 / T = 150 1/s, capped by the encoder at 0.25 x 4096 / (2 pi) = 163: 150
     assert c["A"]["value"] == [pytest.approx(150.0)]
     assert auto.auto_gains(s.robot, s.q0, "sampled", 1e-3, 4096)[1] == pytest.approx(
