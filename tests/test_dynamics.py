@@ -330,3 +330,94 @@ def test_the_excitation_stays_within_limits():
         np.testing.assert_allclose((qp - qm) / (2 * h), ref.at(np.array([tk]))[1], atol=1e-6)
         vp, vm = ref.at(np.array([tk + h]))[1], ref.at(np.array([tk - h]))[1]
         np.testing.assert_allclose((vp - vm) / (2 * h), ref.at(np.array([tk]))[2], atol=1e-5)
+
+
+def test_a_derived_robot_pickles_with_its_derivations(tmp_path):
+    """Item 5 (sweeps on Dask pickle robots): a robot made by with_dynamics, with_payload or
+    with_model comes back from a pickle with the same armature, friction, smoothing, inertias
+    and payload (before, the pickle reloaded the URDF's robot: armature 0, F_c 0). Oracle: the
+    original object's own mass matrix, RNEA and friction, compared at random states."""
+    import pickle
+
+    base = robot("panda")
+    rng = np.random.default_rng(5)
+    inertias = np.array([base.model.inertias[i + 1].toDynamicParameters()
+                         for i in range(base.n)]) * 1.1
+    derived = (base.with_dynamics(armature=FR3_ARMATURE, F_c=FR3_COULOMB, F_v=0.2,
+                                  coulomb_smoothing=0.003, inertias=inertias)
+               .with_payload(0.7, (0.0, 0.0, 0.05)))
+    model = derived.model.copy()
+    model.inertias[3] = model.inertias[3] + model.inertias[3]
+    derived = derived.with_model(model, "panda+2x3")
+    back = pickle.loads(pickle.dumps(derived))
+    assert back.name == derived.name
+    np.testing.assert_array_equal(back.armature, FR3_ARMATURE)
+    np.testing.assert_array_equal(back.F_c, FR3_COULOMB)
+    np.testing.assert_array_equal(back.F_v, [0.2] * base.n)
+    assert back.coulomb_smoothing == 0.003
+    for _ in range(3):
+        q = base.random_q(rng)
+        w, a = rng.normal(size=(2, base.n))
+        np.testing.assert_allclose(back.mass(q), derived.mass(q), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(back.rnea(q, w, a), derived.rnea(q, w, a), rtol=1e-12,
+                                   atol=1e-12)
+        np.testing.assert_allclose(back.friction_torque(w), derived.friction_torque(w))
+    assert not np.allclose(back.mass(q), base.mass(q))
+    # a loaded robot still pickles as its load arguments (no derivation)
+    assert pickle.loads(pickle.dumps(base)).armature.tolist() == [0.0] * base.n
+    # an identified file applied at load travels as the load argument robot.dynamics
+    r = load_robot("panda", armature=FR3_ARMATURE)
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(r)).armature, FR3_ARMATURE)
+
+
+def test_identify_through_a_driver_that_adds_its_own_gravity(tmp_path):
+    """Item 3 on a robot (`pvfc identify --franka`'s path, on the fake driver: pvfc's own plant
+    behind the driver protocol, adding its g(q) like a Franka): the excitation runs behind the
+    hardware profile from the measured posture, the regressor's torque is the command plus the
+    robot's gravity (Driver.robot_gravity), and the FR3-like armature and Coulomb friction of
+    the plant (the oracle: the values the fake was built with) come back within 10 %."""
+    from pvfc.drivers.fake import FakeDriver
+    from pvfc.identify import identify
+    from pvfc.identify.dynfile import read_dynamics
+
+    # compute_stop 10 s: a machine shared by other work stalls a step now and then (as in
+    # tests/test_drivers.py); the fake has no real-time clock
+    scn = load_scenario(_scenario_path(PANDA), [*QUIET, "driver.profile.compute_stop=10.0"])
+    truth = robot("panda").with_dynamics(armature=FR3_ARMATURE, F_c=FR3_COULOMB)
+    q0 = np.array(scn.robot.q0) + 0.05
+    fake = FakeDriver(truth, q0)
+    asked = []
+    out = tmp_path / "ident"
+    outcome = identify(scn, out, duration=3.0, mode="drive", driver=fake,
+                       confirm=lambda question: asked.append(question) or True)
+    assert asked and "moves by itself" in asked[0]
+    rep = outcome.report
+    assert rep["plant"] == "fake" and rep["driver"]["gravity"] == "robot"
+    assert rep["driver"]["stop_reason"] == "" and rep["driver"]["fault"] == ""
+    assert fake.calls[-2:] == ["finish", "stop"] or "finish" in fake.calls
+    assert np.allclose(fake.sent[0], 0.0)  # the profile's first command: zero torque
+    rec = outcome.recording
+    np.testing.assert_allclose(rec.q[0], q0, atol=1e-9)  # centred at the measured posture
+    dyn = read_dynamics(out / "dynamics.yaml", robot("panda"))
+    np.testing.assert_allclose(dyn.armature, FR3_ARMATURE, rtol=0.10)
+    np.testing.assert_allclose(dyn.F_c, FR3_COULOMB, rtol=0.10)
+    # refused when not confirmed: nothing moved, nothing written
+    fake2 = FakeDriver(truth, q0)
+    from pvfc.drivers.base import DriverError
+
+    with pytest.raises(DriverError, match="not confirmed"):
+        identify(scn, tmp_path / "no", duration=3.0, mode="drive", driver=fake2,
+                 confirm=lambda question: False)
+    assert "start" not in fake2.calls and not (tmp_path / "no").exists()
+
+
+def test_identify_franka_refuses_a_bad_address_before_anything(tmp_path, capsys):
+    """`pvfc identify --franka not-an-ip`: exit 2, one line, the output folder not made."""
+    from pvfc.cli import main
+
+    path = str(_scenario_path(PANDA))
+    out = tmp_path / "o"
+    assert main(["identify", path, "--franka", "not-an-ip", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not an IP address" in err[0]
+    assert not out.exists()
