@@ -801,12 +801,15 @@ def estimator_defaults_section(d: dict[str, Any]) -> list[str]:
         "(log T, log counts, log(1 + noise)); Kendall tau-b of the contour-error rankings "
         "(ties within 10 %; a failed run ranks last), target >= 0.6.", "",
         C.markdown_table(d["rows"], d["columns"]), "",
-        "| held-back condition | nearest grid condition | Kendall tau-b | met | not converged "
-        "(held back) |", "| --- | --- | --- | --- | --- |",
+        "| held-back condition | nearest grid condition | Kendall tau-b | met | nearest row's "
+        "pick | its extra contour error here | not converged (held back) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for h in d["held_back"]:
+        r = h.get("pick_regret")
         out.append(f"| {h['condition']} | {h['nearest']} | {h['kendall_tau_b']:.3g} | "
-                   f"{'yes' if h['met'] else 'no'} | "
+                   f"{'yes' if h['met'] else 'no'} | {h.get('nearest_pick') or '-'} | "
+                   f"{'-' if r is None else f'{100 * r:.0f} %'} | "
                    f"{', '.join(h['not_converged_held_back']) or '-'} |")
     sys.path.insert(0, str(C.HERE))
     from bench_estimator_study import held_back_meaning

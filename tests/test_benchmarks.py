@@ -223,9 +223,10 @@ def test_estimator_defaults_study_tiny_runs_its_protocol(tmp_path):
     text = "\n".join(run_all.estimator_defaults_section(data))
     assert "derived defaults" in text and h["condition"] in text
     # the nearest grid condition of a held-back one, and the generated table
-    near = S.nearest_cell({"T": 4e-4, "counts": 8192, "noise_counts": 1}, S.WIDE_PERIODS,
+    # (log distances: T 0.22 to 0.5 ms vs 0.47 to 0.25 ms; counts 0.49 to 2^14 vs 0.89 to 2^12)
+    near = S.nearest_cell({"T": 4e-4, "counts": 10000, "noise_counts": 1}, S.WIDE_PERIODS,
                           S.WIDE_COUNTS, S.WIDE_NOISE)
-    assert near == {"T": 5e-4, "counts": 2**14, "noise_counts": 2}
+    assert near == {"T": 5e-4, "counts": 2**14, "noise_counts": 1}
     table = S.recommendation_table([{"T_ms": 1.0, "counts": "2^12", "noise_counts": 0,
                                      "recommended": "kalman", "contour_mm": 0.2}])
     assert table[2] == "| 1 ms | kalman (0.2 mm) |"

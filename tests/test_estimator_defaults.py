@@ -120,12 +120,13 @@ def test_the_recommendation_is_the_study_s(capsys):
     study = _study()
     assert study["tiny"] is False and DATE == study["date"]
     g = study["grid"]
-    assert len(RECOMMENDED) == len(g["T_ms"]) * len(g["counts"]) * len(g["noise_counts"]) == 24
+    n_cells = len(g["T_ms"]) * len(g["counts"]) * len(g["noise_counts"])
+    assert len(RECOMMENDED) == n_cells == 90  # 6 periods x 5 encoders x 3 noise levels
     got = {(t, c, nz): (k, ce) for t, c, nz, k, ce in RECOMMENDED}
     for cell in study["recommended"]:
         kind, ce = got[(cell["T_ms"], cell["counts"], cell["noise_counts"])]
         assert kind == cell["recommended"] and kind in estimators.ESTIMATORS
-        assert ce == pytest.approx(cell["contour_mm"], rel=1e-3)  # rounded to 4 decimals
+        assert ce == pytest.approx(cell["contour_mm"], abs=5.01e-5)  # rounded to 4 decimals
     assert main(["estimators"]) == 0
     out = capsys.readouterr().out
     assert "Recommended estimator per condition" in out
@@ -133,11 +134,12 @@ def test_the_recommendation_is_the_study_s(capsys):
         assert any(line.split()[:4] == [f"{t:g}", c, str(nz), k] for line in out.splitlines())
     assert main(["estimators", "--json", "--recommended"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert len(data["recommended"]) == 24 and data["study_date"] == DATE
+    assert len(data["recommended"]) == n_cells and data["study_date"] == DATE
 
 
 @pytest.mark.parametrize("T, counts, noise, want", [
-    (4e-4, 8192, 1, (0.5, "2^14", 2)),  # the condition: nearest in log T, log counts
+    (4e-4, 10000, 1, (0.5, "2^14", 1)),  # nearest in log T (0.22 vs 0.47), log counts (0.49
+    # vs 0.89); the same noise level
     (1.25e-4, 2**18, 0, (0.125, "2^18", 0)),  # a grid condition is its own
     (2.5e-3, None, 0, (2.0, "2^18", 0)),  # an ideal sensor counts as the finest encoder
 ])
