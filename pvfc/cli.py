@@ -501,6 +501,14 @@ def cmd_inspect(args) -> int:
     return EXIT_OK
 
 
+def _print_params(params: dict) -> None:
+    """One line per plug-in parameter: name, unit, default, choices, description."""
+    for pname, p in params.items():
+        unit = f" [{p['unit']}]" if p["unit"] else ""
+        choices = f" (one of {p['choices']})" if p.get("choices") else ""
+        print(f"    params.{pname}{unit} = {p['default']!r}{choices}  {p['description']}")
+
+
 def cmd_estimators(args) -> int:
     """``pvfc estimators``: estimator types, their parameters (units, defaults), what they need."""
     import json
@@ -521,10 +529,7 @@ def cmd_estimators(args) -> int:
         modes = ", ".join(e["modes"])
         print(f"{name}: {e['description']}")
         print(f"    needs: {'; '.join(e['needs'])}; modes: {modes}")
-        for pname, p in e["params"].items():
-            unit = f" [{p['unit']}]" if p["unit"] else ""
-            choices = f" (one of {p['choices']})" if p.get("choices") else ""
-            print(f"    params.{pname}{unit} = {p['default']!r}{choices}  {p['description']}")
+        _print_params(e["params"])
     print()
     print(rule_text())
     if RECOMMENDED:
@@ -553,10 +558,7 @@ def cmd_controllers(args) -> int:
         tag = " (default)" if name == DEFAULT else ""
         print(f"{name}{tag}: {c['description']}")
         print(f"    capabilities: {', '.join(c['capabilities'])}")
-        for pname, p in c["params"].items():
-            unit = f" [{p['unit']}]" if p["unit"] else ""
-            choices = f" (one of {p['choices']})" if p.get("choices") else ""
-            print(f"    params.{pname}{unit} = {p['default']!r}{choices}  {p['description']}")
+        _print_params(c["params"])
     return EXIT_OK
 
 
