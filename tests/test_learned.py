@@ -2,8 +2,9 @@
 derivatives, hostile files, ``pvfc learn``, and the arm scenarios (shortened).
 
 The 30 shapes are tested from their shipped fits; one shape is refitted to check that the
-fit is reproducible (to 1e-9) and matches its shipped file. The full 10 x 10 grid check of
-all 30 shapes is marked ``slow`` (and measured by ``benchmarks/bench_learned.py``).
+fit is reproducible (to 1e-6: EM amplifies the CPU-specific rounding of the BLAS kernels, 4e-9
+on one shape under OPENBLAS_CORETYPE=Prescott) and matches its shipped file. The full 10 x 10
+grid check of all 30 shapes is marked ``slow`` (and measured by ``benchmarks/bench_learned.py``).
 """
 
 from __future__ import annotations
@@ -82,11 +83,12 @@ def test_every_shape_ships_a_small_fit():
 
 # ------------------------------------------------------------------------------ the fit
 def test_refit_matches_the_shipped_file_and_saves_losslessly(tmp_path):
-    """Deterministic: refitting one shape gives its shipped file (same versions, 1e-9)."""
+    """Deterministic: refitting one shape gives its shipped file (same versions, 1e-6 relative:
+    the rounding of BLAS's CPU-specific kernels, amplified by EM; another optimum is 1e-3 away)."""
     shipped = load_model(bundled_fit("Line"))
     m = fit(load_lasa("Line"), seed=0)
     for key in ARRAYS:
-        assert rel_diff(getattr(m, key), getattr(shipped, key)) <= 1e-9, key
+        assert rel_diff(getattr(m, key), getattr(shipped, key)) <= 1e-6, key
     path = save_model(m, tmp_path / "line.npz")
     back = load_model(path)
     for key in ARRAYS:
