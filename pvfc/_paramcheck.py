@@ -8,6 +8,7 @@ same messages (the key path, the valid keys, the closest one).
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Mapping
 from typing import Any, Protocol
 
@@ -31,6 +32,26 @@ def number(value: Any) -> Any:
         except ValueError:
             return value
     return value
+
+
+def finite_numbers(value: Any, *, lists: bool, positive: bool, max_len: int | None = None
+                   ) -> tuple[Any, list[float] | None]:
+    """A number, or (``lists``) a list of them, read as floats (:func:`number` for text).
+
+    Returns:
+        (the value as read, for messages; its numbers as floats, or ``None`` when one is not a
+        finite number > 0 (``positive``) / >= 0, when a list is empty or longer than
+        ``max_len``, or when a list was not allowed).
+    """
+    value = number(value)
+    seq = lists and isinstance(value, (list, tuple))
+    if seq:
+        value = [number(v) for v in value]
+    vals = value if seq else [value]
+    ok = bool(vals) and (max_len is None or len(vals) <= max_len) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        and (v > 0 if positive else v >= 0) for v in vals)
+    return value, ([float(v) for v in vals] if ok else None)
 
 
 def check_mapping(section: str, kind: str, owner: str, spec: Mapping[str, _Spec],

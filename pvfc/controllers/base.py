@@ -31,7 +31,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from pvfc._limits import short
-from pvfc._paramcheck import check_mapping, number
+from pvfc._paramcheck import check_mapping, finite_numbers
 from pvfc.controller import KinematicState, StepOutput, VelocityFieldController
 from pvfc.exceptions import (
     ConfigError,
@@ -84,20 +84,15 @@ class ControllerParam:
         if self.kind in ("positive", "nonnegative"):
             if isinstance(value, str) and value in self.choices:
                 return value
-            value = number(value)
-            if self.per_joint and isinstance(value, list):
-                value = [number(v) for v in value]
-            vals = value if (self.per_joint and isinstance(value, list)) else [value]
-            ok = bool(vals) and len(vals) <= 64 and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                and (v > 0 if self.kind == "positive" else v >= 0) for v in vals)
-            if not ok:
+            value, vals = finite_numbers(value, lists=self.per_joint, max_len=64,
+                                         positive=self.kind == "positive")
+            if vals is None:
                 what = "> 0" if self.kind == "positive" else ">= 0"
                 per = " (or one per joint)" if self.per_joint else ""
                 words = "".join(f" or '{c}'" for c in self.choices)
                 raise ConfigError(f"{where}: must be a finite number {what} [{self.unit}]{per}"
                                   f"{words}; got {short(value)}")
-            return [float(v) for v in vals] if isinstance(value, list) else float(value)
+            return vals if isinstance(value, list) else vals[0]
         if self.kind == "bool":
             if not isinstance(value, bool):
                 raise ConfigError(f"{where}: must be true or false; got {short(value)}")

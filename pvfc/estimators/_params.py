@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from pvfc._limits import short
-from pvfc._paramcheck import check_mapping, number
+from pvfc._paramcheck import check_mapping, finite_numbers
 from pvfc.exceptions import ConfigError
 
 TWO_PI = 2.0 * math.pi
@@ -63,15 +63,8 @@ class Param:
                 return None
             raise ConfigError(f"{where}: estimator '{estimator}' needs a value ({self.unit})")
         if self.kind == "positive":
-            value = number(value)
-            if isinstance(value, (list, tuple)):
-                value = [number(v) for v in value]
-            vals = value if isinstance(value, (list, tuple)) else [value]
-            ok = bool(vals) and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                and v > 0 for v in vals
-            )
-            if not ok:
+            value, vals = finite_numbers(value, lists=True, positive=True)
+            if vals is None:
                 raise ConfigError(
                     f"{where}: must be a finite number > 0 [{self.unit}] (or one per joint); "
                     f"got {short(value)}"
@@ -80,7 +73,7 @@ class Param:
                 raise ConfigError(
                     f"{where}: must be at most {self.maximum:g} [{self.unit}]; got {short(value)}"
                 )
-            return [float(v) for v in vals] if isinstance(value, (list, tuple)) else float(value)
+            return vals if isinstance(value, list) else vals[0]
         if self.kind == "bool":
             if not isinstance(value, bool):
                 raise ConfigError(f"{where}: must be true or false; got {short(value)}")
