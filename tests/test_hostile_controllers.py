@@ -58,6 +58,8 @@ def test_bad_controller_types_are_exit_2(tmp_path, capsys, override, expected):
     ("pi", "{Kp: [1.0, 2.0, 3.0]}", ["Kp", "2 joints"]),
     ("pi", "{Ki: []}", ["controller.params: Ki"]),
     ("pi", "{integral_limit: -3}", ["controller.params: integral_limit"]),
+    ("pi", "{integral_limit: efort}", ["controller.params: integral_limit", "or 'effort'"]),
+    ("pi", "{integral_limit: [1.0, 2.0, 3.0]}", ["integral_limit", "2 joints"]),
     ("pi", "{feedforward: sideways}", ["controller.params: feedforward", "'estimate', 'field'"]),
     ("tracking", "{variant: pid}", ["controller.params: variant", "'computed_torque', "
                                     "'pd_plus'"]),
